@@ -1,0 +1,72 @@
+"""Benchmarks of tlfmctl's hot paths: run with ``python benchmarks/run.py``.
+
+Shared, noisy machines: each figure is a median over repeats, and every speed target is a
+ratio against a reference measured side by side in the same run.
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+
+import numpy as np
+
+
+def median_time(func, number, repeat=15):
+    """Median over `repeat` runs of the mean time of one call (s)."""
+    samples = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        for _ in range(number):
+            func()
+        samples.append((time.perf_counter() - start) / number)
+    return statistics.median(samples)
+
+
+def interleaved(funcs, number, repeat=15):
+    """Median times of several functions, sampled alternately so load hits them alike."""
+    samples = {name: [] for name in funcs}
+    for _ in range(repeat):
+        for name, func in funcs.items():
+            start = time.perf_counter()
+            for _ in range(number):
+                func()
+            samples[name].append((time.perf_counter() - start) / number)
+    return {name: statistics.median(v) for name, v in samples.items()}
+
+
+def bench_model():
+    from tlfmctl import TLFM
+
+    arm = TLFM()
+    rng = np.random.default_rng(0)
+    q = np.concatenate([[0.3, -0.5], 1e-3 * rng.normal(size=4)])
+    qd = np.concatenate([[2.0, -1.0], 0.1 * rng.normal(size=4)])
+    tau = np.array([1.0, 0.2])
+    m = arm.mass_matrix(q)
+    b = rng.normal(size=6)
+    times = interleaved({"accelerations": lambda: arm.accelerations(q, qd, tau),
+                         "solve": lambda: np.linalg.solve(m, b)}, number=2000)
+    ratio = times["accelerations"] / times["solve"]
+    print("model (default arm, 2 modes per link)")
+    print(f"  accelerations, one call      {times['accelerations'] * 1e6:8.1f} us")
+    print(f"  numpy.linalg.solve 6x6       {times['solve'] * 1e6:8.1f} us")
+    print(f"  ratio                        {ratio:8.2f}   (target <= 8)")
+    qs = np.tile(q, (1000, 1)) + 1e-3 * rng.normal(size=(1000, 6))
+    qds = np.tile(qd, (1000, 1))
+    taus = np.tile(tau, (1000, 1))
+    batch = median_time(lambda: arm.accelerations(qs, qds, taus), number=20, repeat=9)
+    print(f"  1000 states, one batched call {batch * 1e3:7.2f} ms "
+          f"({batch * 1e6 / 1000:.2f} us per state)")
+    return ratio
+
+
+def main():
+    print(f"python {sys.version.split()[0]}, numpy {np.__version__}")
+    bench_model()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

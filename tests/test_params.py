@@ -1,0 +1,50 @@
+"""TLFMParams: defaults from their sources, variants, and validation."""
+
+import math
+
+import pytest
+
+from tlfmctl.params import TABLE1_LINK_INERTIA, TLFMParams
+
+
+def test_defaults_match_design_notes():
+    p = TLFMParams()
+    assert p.flexural_rigidity == pytest.approx((2.690, 0.4614), rel=2e-4)
+    assert p.hub_inertia == pytest.approx((0.0635, 0.00302), rel=1e-3)
+    assert p.joint_limit == pytest.approx((math.pi / 2, math.pi / 2))
+
+
+def test_table1_bare_link_inertia_is_rho_l3_over_3():
+    # Table 1's "inertia of link w.r.t. joints" is the bare beam about its joint to 2-3 %.
+    p = TLFMParams()
+    for rho, l, table in zip(p.link_density, p.link_length, TABLE1_LINK_INERTIA):
+        assert rho * l**3 / 3 == pytest.approx(table, rel=0.035)
+
+
+def test_variants_are_new_frozen_objects():
+    p = TLFMParams()
+    q = p.replace(payload_mass=0.3)
+    assert (p.payload_mass, q.payload_mass) == (0.157, 0.3)
+    assert TLFMParams(payload_mass=0.3) == q
+    with pytest.raises(AttributeError):
+        p.payload_mass = 1.0
+
+
+@pytest.mark.parametrize("field, value, words", [
+    ("link_length", (0.2, 0.0), "link_length must be positive"),
+    ("link_density", (-1.0, 0.3), "link_density must be positive"),
+    ("flexural_rigidity", (1.0, float("nan")), "flexural_rigidity must be finite"),
+    ("hub_inertia", (-0.1, 0.1), "hub_inertia must be non-negative"),
+    ("elbow_mass", -1.0, "elbow_mass must be non-negative"),
+    ("payload_mass", float("nan"), "payload_mass must be finite"),
+    ("payload_inertia", -1e-6, "payload_inertia must be non-negative"),
+    ("modal_damping", -0.01, "modal_damping must be non-negative"),
+    ("joint_damping", (0.0, -1.0), "joint_damping must be non-negative"),
+    ("link_length", (0.2, 0.2, 0.2), "link_length must be a 2-tuple"),
+    ("link_length", 0.2, "link_length must be a 2-tuple"),
+    ("payload_mass", "heavy", "payload_mass must be a real number"),
+])
+def test_bad_values_name_field_and_value(field, value, words):
+    with pytest.raises(ValueError, match=words) as info:
+        TLFMParams(**{field: value})
+    assert repr(value) in str(info.value)

@@ -1,0 +1,77 @@
+"""The ``tlfmctl`` command line: what people type.
+
+``tlfmctl info`` prints the arm's parameters and natural frequencies. The command only
+formats what the library computes; it holds no physics of its own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from .model import TLFM
+from .params import TLFMParams
+
+__all__ = ["main", "info_text"]
+
+
+def _format_value(value):
+    if isinstance(value, tuple):
+        return ", ".join(f"{v:.6g}" for v in value)
+    return f"{value:.6g}"
+
+
+def info_text(params=None, n_modes=2):
+    """The parameter table and natural frequencies at theta2 = 0, as text.
+
+    Parameters
+    ----------
+    params : TLFMParams, optional
+    n_modes : int
+        Modes per link.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> print(info_text().splitlines()[0])
+    tlfmctl: two-link flexible arm (Quanser 2DSFL defaults), 2 modes per link
+    """
+    params = TLFMParams() if params is None else params
+    arm = TLFM(params, n_modes)
+    lines = [f"tlfmctl: two-link flexible arm (Quanser 2DSFL defaults), "
+             f"{n_modes} modes per link", "",
+             f"{'parameter':<20} {'value (link 1, link 2)':<28} unit"]
+    for name, value, unit in params.table():
+        lines.append(f"{name:<20} {_format_value(value):<28} {unit}")
+    lines += ["", "natural frequencies at rest, theta2 = 0 (Hz):"]
+    for joints in ("clamped", "free"):
+        f = arm.natural_frequencies(0.0, joints) / (2 * np.pi)
+        lines.append(f"  joints {joints:<8} " + "  ".join(f"{v:8.3f}" for v in f))
+    for i, m in enumerate(arm.modes):
+        f = m.omega / (2 * np.pi)
+        lines.append(f"  link {i + 1} clamped-mass modes " + "  ".join(f"{v:8.3f}" for v in f))
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    """Entry point of the ``tlfmctl`` console script."""
+    parser = argparse.ArgumentParser(prog="tlfmctl", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    info = sub.add_parser("info", help="print the arm's parameters and natural frequencies")
+    info.add_argument("--modes", type=int, default=2, help="modes per link (default 2)")
+    args = parser.parse_args(argv)
+    if args.command == "info":
+        try:
+            print(info_text(n_modes=args.modes))
+        except ValueError as error:
+            parser.error(str(error))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,424 @@
+"""The arm's dynamics: the De Luca-Siciliano closed-form assumed-modes model (eqs. 1-4).
+
+q = [theta1, theta2, delta_11..delta_1n1, delta_21..delta_2n2] (the paper's eta), and
+
+    N(q) q'' + h(q, q') + K q + D q' = [I; 0] tau                              (eq. 4)
+
+for the planar arm in a horizontal plane (no gravity). Each link deflects in its clamped-mass
+modes (`tlfmctl.modes`); the frame of link 2 turns with the tip slope of link 1; the elbow
+drive (mass m_h2, inertia J_h2) sits at the tip of link 1; the payload (M_p, J_p) at the tip
+of link 2.
+
+The kinetic energy is kept to first order in the deflections, as in the closed form
+(De Luca & Siciliano 1991), which makes the mass matrix
+
+    N(q) = N_0 + cos(theta2) P + sin(theta2) sum_k delta_k Q_k,
+
+with constant N_0, P, Q_k built once. The Coriolis/centrifugal vector h is then derived
+from N by the Christoffel symbols, evaluated in closed form from the same matrices, so that
+the model conserves E = q'^T N q' / 2 + q^T K q / 2 exactly. The singular-perturbation split
+and everything about control live downstream (`tlfmctl.perturbation` onwards).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .modes import arm_modes
+from .params import TLFMParams
+
+__all__ = ["TLFM"]
+
+
+def _sym(a, b):
+    """a b^T + b a^T."""
+    return np.outer(a, b) + np.outer(b, a)
+
+
+class TLFM:
+    """Assumed-modes model of a planar two-link flexible arm (eq. 4).
+
+    Parameters
+    ----------
+    params : TLFMParams, optional
+        The arm; defaults to the Quanser rig of Table 1.
+    n_modes : int or tuple of int
+        Clamped-mass modes per link, the same for both or (link 1, link 2), 1 to 6.
+
+    Attributes
+    ----------
+    params : TLFMParams
+    modes : tuple of LinkModes
+        Mode shapes of link 1 and link 2.
+    n_modes : tuple of int
+        Modes of link 1 and link 2.
+    n_dof : int
+        2 + n1 + n2, the length of q.
+    stiffness_matrix : ndarray, shape (n_dof, n_dof)
+        K = diag(0, 0, omega_ij^2 m_i): K_1 = 0 and K_2 of eq. (5).
+    damping_matrix : ndarray, shape (n_dof, n_dof)
+        D = diag(b_1, b_2, 2 zeta omega_ij m_i): D_1 and D_2 of eq. (5).
+    state_names : list of str
+        ``theta[0], theta[1], eta[0], ...`` in the order of q.
+
+    Examples
+    --------
+    >>> arm = TLFM()
+    >>> arm.n_dof
+    6
+    >>> (arm.natural_frequencies(joints="clamped") / (2 * np.pi)).round(2)
+    array([ 2.67,  6.63, 22.85, 61.18])
+    """
+
+    def __init__(self, params=None, n_modes=2):
+        if params is None:
+            params = TLFMParams()
+        if not isinstance(params, TLFMParams):
+            raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+        self.params = params
+        self.modes = arm_modes(params, n_modes)
+        m1, m2 = self.modes
+        self.n_modes = (m1.n_modes, m2.n_modes)
+        n1, n2 = self.n_modes
+        n = self.n_dof = 2 + n1 + n2
+        self._d1 = slice(2, 2 + n1)
+        self._d2 = slice(2 + n1, n)
+        self.state_names = (["theta[0]", "theta[1]"]
+                            + [f"eta[{j}]" for j in range(n1 + n2)])
+        self._build_mass_terms()
+
+        stiffness = np.concatenate([m1.omega**2 * m1.link_mass, m2.omega**2 * m2.link_mass])
+        damping = np.concatenate([2 * params.modal_damping * m1.omega * m1.link_mass,
+                                  2 * params.modal_damping * m2.omega * m2.link_mass])
+        self.stiffness_matrix = np.diag(np.concatenate([[0.0, 0.0], stiffness]))
+        self.damping_matrix = np.diag(np.concatenate([params.joint_damping, damping]))
+        self._k_diag = np.diag(self.stiffness_matrix).copy()
+        self._d_diag = np.diag(self.damping_matrix).copy()
+
+    def __repr__(self):
+        return f"TLFM(n_modes={self.n_modes}, n_dof={self.n_dof})"
+
+    # -- construction -----------------------------------------------------------------
+
+    def _embed(self, link, vector):
+        """A length-n_dof vector holding `vector` in the deflection slots of `link`."""
+        out = np.zeros(self.n_dof)
+        out[self._d1 if link == 0 else self._d2] = vector
+        return out
+
+    def _build_mass_terms(self):
+        """N_0, P and Q_k of the first-order kinetic energy (De Luca & Siciliano 1991).
+
+        In the frame of link 1, the elbow moves with a = [-theta1' w1e, r],
+        r = l1 theta1' + w1e', and a point x of link 2 with a + R(theta2 + alpha1) b,
+        b = [-omega2 w2, omega2 x + w2'], omega2 = theta1' + theta2' + alpha1'
+        (alpha1 = w1'(l1), the tip slope of link 1). Each scalar velocity is a row vector
+        u acting on q'; a term c (u.q')(v.q') of 2T adds c (u v^T + v u^T) / 2 to N.
+        """
+        p = self.params
+        m1, m2 = self.modes
+        n = self.n_dof
+        l1 = p.link_length[0]
+        l2 = p.link_length[1]
+        mp, jp = p.payload_mass, p.payload_inertia
+
+        # Link 2 together with the payload point mass at x = l2.
+        mass2 = m2.link_mass + mp                                  # kg
+        first2 = m2.link_mass * l2 / 2 + mp * l2                   # int x dm, kg m
+        second2 = m2.density * l2**3 / 3 + mp * l2**2              # int x^2 dm, kg m^2
+        integral2 = m2.integral + mp * m2.tip_value                # int phi dm
+        moment2 = m2.moment + mp * l2 * m2.tip_value               # int x phi dm
+        modal2 = m2.mass + mp * np.outer(m2.tip_value, m2.tip_value)
+
+        e1 = np.zeros(n)
+        e1[0] = 1.0
+        e2 = np.zeros(n)
+        e2[1] = 1.0
+        u_r = l1 * e1 + self._embed(0, m1.tip_value)               # r = l1 th1' + w1e'
+        u_w = e1 + e2 + self._embed(0, m1.tip_slope)               # omega2
+        u_i = first2 * u_w + self._embed(1, integral2)             # int (omega2 x + w2') dm
+        u_p = u_w + self._embed(1, m2.tip_slope)                   # payload rotation rate
+
+        n0 = np.zeros((n, n))
+        # Hub 1 and link 1 about the joint: J_h1 th1'^2 + int rho (th1' x + w1')^2.
+        n0[0, 0] = p.hub_inertia[0] + m1.density * l1**3 / 3
+        n0 += _sym(e1, self._embed(0, m1.moment))
+        n0[self._d1, self._d1] += m1.mass
+        # Elbow drive mass and link 2 + payload carried along by the elbow: (m_h2 + m2*) r^2.
+        n0 += (p.elbow_mass + mass2) * np.outer(u_r, u_r)
+        # Elbow drive rotor and link 2 + payload turning and bending about the elbow.
+        n0 += (p.hub_inertia[1] + second2) * np.outer(u_w, u_w)
+        n0 += _sym(u_w, self._embed(1, moment2))
+        n0[self._d2, self._d2] += modal2
+        n0 += jp * np.outer(u_p, u_p)
+
+        # 2 a . R(theta2 + alpha1) b to first order in the deflections.
+        ri = _sym(u_r, u_i)
+        self._n0 = n0
+        self._p = ri
+        q = np.empty((m1.n_modes + m2.n_modes, n, n))
+        for j in range(m1.n_modes):
+            q[j] = -m1.tip_slope[j] * ri + m1.tip_value[j] * _sym(e1, u_i)
+        rw = _sym(u_r, u_w)
+        for j in range(m2.n_modes):
+            q[m1.n_modes + j] = -integral2[j] * rw
+        self._q = q
+        # Both N and h are linear in g = [cos, sin, cos delta, sin delta] (theta2 in the
+        # trigonometric terms), so each is one matmul against a constant table.
+        nd = q.shape[0]
+        n_table = np.zeros((2 + 2 * nd, n, n))
+        n_table[0] = ri
+        n_table[2 + nd:] = q
+        h_table = np.zeros((2 + 2 * nd, n, n, n))
+        christoffel = self._christoffel_tensors()
+        h_table[1] = christoffel[0]
+        h_table[2:2 + nd] = christoffel[1:]
+        self._n_table = n_table.reshape(2 + 2 * nd, n * n)
+        self._h_table = h_table.reshape(-1, n * n).T.copy()
+
+    def _christoffel_tensors(self):
+        """Constant tensors of h(q, q') = sin th2 T(q', q') + cos th2 sum_k delta_k U_k(q', q').
+
+        From h = N' q' - (1/2) [q'^T (dN/dq_i) q']_i with dN/dtheta1 = 0,
+        dN/dtheta2 = -sin P + cos Q(delta) and dN/ddelta_k = sin Q_k, where
+        Q(v) = sum_k v_k Q_k. Slot 0 holds T, slot 1 + k holds U_k; entry [., i] is the
+        matrix of the quadratic form giving h_i.
+        """
+        n = self.n_dof
+        p, q = self._p, self._q
+        e2 = np.zeros(n)
+        e2[1] = 1.0
+        out = np.zeros((1 + q.shape[0], n, n, n))
+        t = out[0]
+        for i in range(n):
+            t[i] -= np.outer(e2, p[i])                       # -theta2' (P q')_i
+            for k in range(q.shape[0]):
+                t[i, 2 + k] += q[k, i]                       # (Q(delta') q')_i
+        t[1] += 0.5 * p
+        for k in range(q.shape[0]):
+            t[2 + k] -= 0.5 * q[k]
+            u = out[1 + k]
+            for i in range(n):
+                u[i] += np.outer(e2, q[k, i])                # theta2' (Q_k q')_i
+            u[1] -= 0.5 * q[k]
+        return out
+
+    # -- validation --------------------------------------------------------------------
+
+    def _check(self, name, value, size=None):
+        size = self.n_dof if size is None else size
+        array = np.asarray(value, dtype=float)
+        if array.ndim not in (1, 2) or array.shape[-1] != size:
+            raise ValueError(f"{name} must have shape ({size},) or (m, {size}), "
+                             f"got shape {array.shape}")
+        # One dot product screens for NaN and inf cheaply; only a hit pays the full test
+        # (finite values above ~1e154 overflow the screen but pass the test).
+        if not np.isfinite(np.sum(array * array)) and not np.all(np.isfinite(array)):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+        return array
+
+    # -- dynamics ----------------------------------------------------------------------
+
+    @staticmethod
+    def _trig_terms(q):
+        """g = [cos th2, sin th2, cos th2 delta, sin th2 delta], the only q-dependence."""
+        c = np.cos(q[..., 1:2])
+        s = np.sin(q[..., 1:2])
+        return np.concatenate([c, s, c * q[..., 2:], s * q[..., 2:]], axis=-1)
+
+    def _mass(self, q, g=None):
+        g = self._trig_terms(q) if g is None else g
+        return self._n0 + (g @ self._n_table).reshape(q.shape[:-1] + (self.n_dof,) * 2)
+
+    def _bias(self, q, qd, g=None):
+        """h(q, q') from the precomputed Christoffel tensors (see `_christoffel_tensors`).
+
+        Written with matmul broadcasting so one path serves a state and a batch.
+        """
+        n = self.n_dof
+        g = self._trig_terms(q) if g is None else g
+        quadratic = (qd[..., :, None] * qd[..., None, :]).reshape(qd.shape[:-1] + (n * n,))
+        forms = (quadratic @ self._h_table).reshape(qd.shape[:-1] + (-1, n))
+        return (g[..., None, :] @ forms)[..., 0, :]
+
+    def mass_matrix(self, q):
+        """Inertia matrix N(q) of eq. (4).
+
+        Parameters
+        ----------
+        q : array_like, shape (n_dof,) or (m, n_dof)
+            Joint angles (rad) and modal coordinates.
+
+        Returns
+        -------
+        ndarray, shape (n_dof, n_dof) or (m, n_dof, n_dof)
+            Symmetric and positive definite for deflections within the model's range.
+
+        Examples
+        --------
+        >>> arm = TLFM()
+        >>> N = arm.mass_matrix(np.zeros(arm.n_dof))
+        >>> bool(np.allclose(N, N.T))
+        True
+        """
+        return self._mass(self._check("q", q))
+
+    def bias_forces(self, q, qd):
+        """Coriolis and centrifugal forces h(q, q') of eq. (4), from Christoffel symbols.
+
+        Parameters
+        ----------
+        q, qd : array_like, shape (n_dof,) or (m, n_dof)
+            Coordinates and their rates (rad/s and 1/s).
+
+        Returns
+        -------
+        ndarray, same shape as q
+            h, quadratic in qd (N m for the joints).
+        """
+        return self._bias(self._check("q", q), self._check("qd", qd))
+
+    @property
+    def input_matrix(self):
+        """[I; 0], shape (n_dof, 2): how the joint torques enter eq. (4)."""
+        b = np.zeros((self.n_dof, 2))
+        b[0, 0] = b[1, 1] = 1.0
+        return b
+
+    def accelerations(self, q, qd, tau):
+        """q'' from eq. (4): N(q) q'' = [I; 0] tau - h(q, q') - K q - D q'.
+
+        Parameters
+        ----------
+        q, qd : array_like, shape (n_dof,) or (m, n_dof)
+            Coordinates and rates; a leading axis evaluates m states in one call.
+        tau : array_like, shape (2,) or (m, 2)
+            Joint torques (N m).
+
+        Returns
+        -------
+        ndarray, same shape as q
+
+        Examples
+        --------
+        >>> arm = TLFM()
+        >>> qdd = arm.accelerations(np.zeros(6), np.zeros(6), [1.0, 0.0])
+        >>> bool(qdd[0] > 0)
+        True
+        """
+        q = self._check("q", q)
+        qd = self._check("qd", qd)
+        tau = self._check("tau", tau, size=2)
+        return self._accelerations(q, qd, tau)
+
+    def _accelerations(self, q, qd, tau):
+        """`accelerations` without argument checks, for integrators' inner loops."""
+        g = self._trig_terms(q)
+        rhs = -self._bias(q, qd, g) - self._k_diag * q - self._d_diag * qd
+        rhs[..., :2] += tau
+        if q.ndim == 1:
+            return np.linalg.solve(self._mass(q, g), rhs)
+        return np.linalg.solve(self._mass(q, g), rhs[..., None])[..., 0]
+
+    def energy(self, q, qd):
+        """Kinetic plus elastic energy q'^T N q' / 2 + q^T K q / 2 (J).
+
+        Parameters
+        ----------
+        q, qd : array_like, shape (n_dof,) or (m, n_dof)
+
+        Returns
+        -------
+        float or ndarray, shape (m,)
+        """
+        q = self._check("q", q)
+        qd = self._check("qd", qd)
+        kinetic = 0.5 * np.einsum("...i,...ij,...j->...", qd, self._mass(q), qd)
+        return kinetic + 0.5 * np.sum(self._k_diag * q**2, axis=-1)
+
+    def tip_deflections(self, q):
+        """Elastic tip deflection u_i(l_i) = sum_j phi_ij(l_i) delta_ij of each link (m).
+
+        Parameters
+        ----------
+        q : array_like, shape (n_dof,) or (m, n_dof)
+
+        Returns
+        -------
+        ndarray, shape (2,) or (m, 2)
+        """
+        q = self._check("q", q)
+        m1, m2 = self.modes
+        return np.stack([q[..., self._d1] @ m1.tip_value, q[..., self._d2] @ m2.tip_value],
+                        axis=-1)
+
+    def tip_position(self, q):
+        """Position (x, y) of the payload in the base frame (m), exact planar kinematics.
+
+        Parameters
+        ----------
+        q : array_like, shape (n_dof,) or (m, n_dof)
+
+        Returns
+        -------
+        ndarray, shape (2,) or (m, 2)
+
+        Examples
+        --------
+        >>> TLFM().tip_position(np.zeros(6)).round(3)
+        array([0.401, 0.   ])
+        """
+        q = self._check("q", q)
+        m1, m2 = self.modes
+        l1, l2 = self.params.link_length
+        w1 = q[..., self._d1] @ m1.tip_value
+        w2 = q[..., self._d2] @ m2.tip_value
+        a1 = q[..., self._d1] @ m1.tip_slope
+        th1 = q[..., 0]
+        th12 = th1 + q[..., 1] + a1
+        x = l1 * np.cos(th1) - w1 * np.sin(th1) + l2 * np.cos(th12) - w2 * np.sin(th12)
+        y = l1 * np.sin(th1) + w1 * np.cos(th1) + l2 * np.sin(th12) + w2 * np.cos(th12)
+        return np.stack([x, y], axis=-1)
+
+    def rest_state(self, theta2=0.0):
+        """The configuration q at rest with theta1 = 0, the given theta2 and no deflection."""
+        q = np.zeros(self.n_dof)
+        q[1] = theta2
+        return q
+
+    def natural_frequencies(self, theta2=0.0, joints="clamped"):
+        """Flexible natural frequencies of the arm linearised at rest (rad/s, ascending).
+
+        Parameters
+        ----------
+        theta2 : float
+            Elbow angle of the rest configuration (rad).
+        joints : {"clamped", "free"}
+            "clamped" holds both joint angles; "free" lets the joints turn with only the
+            hub inertias (no torque), so the two rigid-body modes at zero are dropped.
+
+        Returns
+        -------
+        ndarray, shape (n1 + n2,)
+            Undamped frequencies omega (rad/s).
+
+        Examples
+        --------
+        >>> (TLFM().natural_frequencies(joints="free")[:3] / (2 * np.pi)).round(2)
+        array([ 5.54,  9.31, 61.14])
+        """
+        if not np.isfinite(theta2):
+            raise ValueError(f"theta2 must be finite, got {theta2!r}")
+        if joints not in ("clamped", "free"):
+            raise ValueError(f"joints must be 'clamped' or 'free', got {joints!r}")
+        from scipy.linalg import eigh
+
+        mass = self._mass(self.rest_state(theta2))
+        k = self.stiffness_matrix
+        if joints == "clamped":
+            values = eigh(k[2:, 2:], mass[2:, 2:], eigvals_only=True)
+        else:
+            # Eliminate the unloaded joints: their rows of N q'' = -K q carry no stiffness.
+            schur = mass[2:, 2:] - mass[2:, :2] @ np.linalg.solve(mass[:2, :2], mass[:2, 2:])
+            values = eigh(k[2:, 2:], schur, eigvals_only=True)
+        return np.sqrt(np.clip(values, 0.0, None))

@@ -1,0 +1,220 @@
+"""Numbers and units of the two-link flexible arm, with their sources.
+
+This module is the only place in the package where a physical constant is written down.
+It holds `TLFMParams`, a frozen dataclass whose defaults are the Quanser 2-DOF Serial
+Flexible Link rig of the paper's Table 1, completed from Quanser's own configuration file
+(``config_2dslf.m``) and reference manual where the paper is silent, and its validation.
+Beam math, dynamics and control live in the modules below it (`tlfmctl.modes` first).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+__all__ = ["TLFMParams", "DE_LUCA_SICILIANO_EXAMPLE", "STEEL_YOUNGS_MODULUS"]
+
+INCH = 0.0254
+"""One inch in metres (exact)."""
+
+STEEL_YOUNGS_MODULUS = 2.068427e11
+"""Young's modulus of the links' spring steel (Pa), Quanser ``config_2dslf.m``."""
+
+_STRIP_WIDTH = (3.0 * INCH, 1.5 * INCH)
+"""Width of the steel strips (m), Quanser 2DSFL reference manual."""
+
+_STRIP_THICKNESS = (0.050 * INCH, 0.035 * INCH)
+"""Thickness of the steel strips (m), Quanser 2DSFL reference manual."""
+
+_MOTOR_ROTOR_INERTIA = (6.28e-6, 1.03e-6)
+"""Rotor inertia of each drive motor (kg m^2), Quanser ``config_2dslf.m``."""
+
+_FIXTURE_INERTIA = (7.36e-4, 4.45e-4)
+"""Inertia of the clamp fixture that holds each link on its gearhead (kg m^2), Quanser."""
+
+TABLE1_EQUIVALENT_INERTIA = (0.17043, 0.0064387)
+"""Table 1 "link moment of inertia" (kg m^2): Quanser's J12 / J22, the equivalent inertia of
+each link with what it carries about its joint. Not a flexural rigidity; a plausibility check
+only."""
+
+TABLE1_LINK_INERTIA = (0.00249, 0.0008416)
+"""Table 1 "inertia of link w.r.t. joints" (kg m^2): the bare beam about its joint,
+rho_i l_i^3 / 3 to 2-3 %. A check, not an input."""
+
+
+def _flexural_rigidity(width, thickness):
+    """EI = E w t^3 / 12 of a rectangular steel strip (N m^2)."""
+    return tuple(STEEL_YOUNGS_MODULUS * w * t**3 / 12.0 for w, t in zip(width, thickness))
+
+
+def _hub_inertia(gear_ratio, rotor, fixture):
+    """Reflected rotor plus fixture inertia, Kg^2 Jm + Jfix (kg m^2)."""
+    return tuple(g**2 * jm + jf for g, jm, jf in zip(gear_ratio, rotor, fixture))
+
+
+_GEAR_RATIO = (100.0, 50.0)
+
+# Which fields must be strictly positive; the others must be non-negative.
+_POSITIVE = {"link_length", "link_density", "flexural_rigidity", "gear_ratio",
+             "torque_constant", "joint_limit", "torque_limit"}
+_PAIRS = {"link_length", "link_density", "flexural_rigidity", "hub_inertia", "joint_damping",
+          "gear_ratio", "torque_constant", "joint_limit", "torque_limit"}
+
+
+@dataclass(frozen=True)
+class TLFMParams:
+    """Physical parameters of a planar two-link flexible arm.
+
+    Link-wise fields are 2-tuples ``(link 1, link 2)``. Defaults are the Quanser 2-DOF
+    Serial Flexible Link rig (the paper's Table 1, completed from Quanser's configuration
+    file; see ``docs/model.md``).
+
+    Parameters
+    ----------
+    link_length : tuple of float
+        l_i, length of each flexible link (m). Table 1: 0.201, 0.2.
+    link_density : tuple of float
+        rho_i, mass per unit length of each link (kg/m). Table 1: 0.9059, 0.3072.
+    flexural_rigidity : tuple of float
+        EI_i (N m^2). Steel strips 3.0 in x 0.050 in and 1.5 in x 0.035 in with
+        E = 2.068427e11 Pa: 2.690, 0.4614.
+    hub_inertia : tuple of float
+        J_h1 turns with theta1; J_h2 (the second drive, mounted at the tip of link 1) turns
+        with the base tangent of link 2 (kg m^2). Kg^2 Jm + Jfix: 0.0635, 0.00302.
+    elbow_mass : float
+        m_h2, point mass of the second drive stage at the tip of link 1 (kg). Quanser M12:
+        1.578.
+    payload_mass : float
+        M_p, point mass at the tip of link 2 (kg). Quanser M22 end-effector: 0.157.
+    payload_inertia : float
+        J_p, rotary inertia of the payload, turning with the tip tangent of link 2 (kg m^2).
+        Quanser: 3.25e-5.
+    modal_damping : float
+        Damping ratio zeta of every flexible mode (dimensionless). Not given by the paper or
+        Quanser; 0.02 sits in the 0.01-0.07 range typical of steel strips.
+    joint_damping : tuple of float
+        Viscous joint friction b_i, the paper's D_1 (N m s/rad). Not given anywhere; zero by
+        default.
+    gear_ratio : tuple of float
+        Gearhead ratio of each drive. Table 1: 100, 50.
+    torque_constant : tuple of float
+        Motor torque constant (N m/A). Table 1: 0.119, 0.0234.
+    joint_limit : tuple of float
+        Joint range, symmetric about zero (rad). Table 1: +-90 deg.
+    torque_limit : tuple of float
+        Continuous torque each drive can give at its joint (N m): amplifier current limit x
+        torque constant x gear ratio x efficiency, about 8.4 and 0.82.
+
+    Raises
+    ------
+    ValueError
+        If a field has the wrong length, is NaN or infinite, is non-positive where it must
+        be positive, or negative where it must be non-negative. The message names the field
+        and the value.
+
+    Examples
+    --------
+    >>> p = TLFMParams()
+    >>> p.link_length
+    (0.201, 0.2)
+    >>> heavy = p.replace(payload_mass=0.3)
+    >>> heavy.payload_mass
+    0.3
+    >>> TLFMParams(link_length=(0.2, -1.0))
+    Traceback (most recent call last):
+    ...
+    ValueError: link_length must be positive, got (0.2, -1.0)
+    """
+
+    link_length: tuple = (0.201, 0.2)
+    link_density: tuple = (0.9059, 0.3072)
+    flexural_rigidity: tuple = field(
+        default_factory=lambda: _flexural_rigidity(_STRIP_WIDTH, _STRIP_THICKNESS))
+    hub_inertia: tuple = field(
+        default_factory=lambda: _hub_inertia(_GEAR_RATIO, _MOTOR_ROTOR_INERTIA,
+                                             _FIXTURE_INERTIA))
+    elbow_mass: float = 1.578
+    payload_mass: float = 0.157
+    payload_inertia: float = 3.25e-5
+    modal_damping: float = 0.02
+    joint_damping: tuple = (0.0, 0.0)
+    gear_ratio: tuple = _GEAR_RATIO
+    torque_constant: tuple = (0.119, 0.0234)
+    joint_limit: tuple = (math.pi / 2, math.pi / 2)
+    torque_limit: tuple = (8.4, 0.82)
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in _PAIRS:
+                value = _as_pair(f.name, value)
+                object.__setattr__(self, f.name, value)
+                numbers = value
+            else:
+                value = _as_scalar(f.name, value)
+                object.__setattr__(self, f.name, value)
+                numbers = (value,)
+            if f.name in _POSITIVE and not all(v > 0 for v in numbers):
+                raise ValueError(f"{f.name} must be positive, got {value!r}")
+            if not all(v >= 0 for v in numbers):
+                raise ValueError(f"{f.name} must be non-negative, got {value!r}")
+
+    def replace(self, **changes):
+        """Return a copy with some fields changed (validated like the constructor).
+
+        Examples
+        --------
+        >>> TLFMParams().replace(modal_damping=0.05).modal_damping
+        0.05
+        """
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def link_mass(self):
+        """m_i = rho_i l_i, mass of each bare link (kg)."""
+        return tuple(r * l for r, l in zip(self.link_density, self.link_length))
+
+    def table(self):
+        """Rows ``(field, value, unit)`` of every parameter, for printing."""
+        units = {"link_length": "m", "link_density": "kg/m", "flexural_rigidity": "N m^2",
+                 "hub_inertia": "kg m^2", "elbow_mass": "kg", "payload_mass": "kg",
+                 "payload_inertia": "kg m^2", "modal_damping": "-",
+                 "joint_damping": "N m s/rad", "gear_ratio": "-",
+                 "torque_constant": "N m/A", "joint_limit": "rad", "torque_limit": "N m"}
+        return [(f.name, getattr(self, f.name), units[f.name])
+                for f in dataclasses.fields(self)]
+
+
+def _as_scalar(name, value):
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(number):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return number
+
+
+def _as_pair(name, value):
+    try:
+        items = tuple(value)
+    except TypeError:
+        raise ValueError(f"{name} must be a 2-tuple (link 1, link 2), got {value!r}") from None
+    if len(items) != 2:
+        raise ValueError(f"{name} must be a 2-tuple (link 1, link 2), got {value!r}")
+    try:
+        pair = tuple(float(v) for v in items)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must hold real numbers, got {value!r}") from None
+    if not all(math.isfinite(v) for v in pair):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return pair
+
+
+DE_LUCA_SICILIANO_EXAMPLE = TLFMParams(
+    link_length=(0.5, 0.5), link_density=(0.2, 0.2), flexural_rigidity=(1.0, 1.0),
+    hub_inertia=(0.1, 0.1), elbow_mass=1.0, payload_mass=0.1, payload_inertia=0.0005)
+"""The published two-link example used to check the mode computation (design notes
+section 2; De Luca & Siciliano 1991): rho = 0.2 kg/m, l = 0.5 m, EI = 1 N m^2,
+m_h2 = 1 kg, M_p = 0.1 kg, J_h = 0.1 kg m^2, J_p = 0.0005 kg m^2."""
