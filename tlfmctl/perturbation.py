@@ -1,0 +1,271 @@
+"""Slow and fast subsystems of the arm by singular perturbation (eqs. 5-15).
+
+With eta = epsilon delta and K_s = epsilon K_2 (eq. 9-10), setting epsilon = 0 leaves the
+slow (rigid) subsystem (eq. 14) and the quasi-steady deflection delta-bar (eq. 12); the
+boundary layer x_f = [delta - delta-bar; sqrt(epsilon) delta'] on the fast time scale
+gamma = t / sqrt(epsilon) is the fast subsystem (eq. 15). Every "barred" quantity is
+evaluated at eta = 0, eta' = 0 (Siciliano & Book 1988).
+
+This module builds those systems as python-control objects; it designs no controller
+(`tlfmctl.lmi`, `tlfmctl.controllers`) and analyses nothing (`tlfmctl.analysis`).
+"""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+
+from .model import TLFM
+
+__all__ = ["epsilon", "scaled_stiffness", "partition", "slow_mass_matrix",
+           "slow_bias_forces", "slow_system", "quasi_steady_deflection", "fast_matrices",
+           "fast_subsystem"]
+
+
+def _check_arm(arm):
+    if not isinstance(arm, TLFM):
+        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+
+
+def epsilon(arm):
+    """Perturbation parameter epsilon = 1 / (smallest modal stiffness) (1/(N/m)).
+
+    The paper takes 1/epsilon as "the smallest value of the stiffness constant matrix K",
+    which depends on the mode normalisation: here the clamped-mass modes are normalised to
+    the link mass m_i (`tlfmctl.modes`), so K_2 = diag(omega_ij^2 m_i) and
+    1/epsilon = min_ij omega_ij^2 m_i.
+
+    Parameters
+    ----------
+    arm : TLFM
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> round(1 / epsilon(TLFM()), 2)  # N/m: omega_11^2 m_1
+    61.33
+    """
+    _check_arm(arm)
+    return float(1.0 / np.diag(arm.stiffness_matrix)[2:].min())
+
+
+def scaled_stiffness(arm):
+    """K_s = epsilon K_2 (eq. 9), whose smallest entry is 1."""
+    return epsilon(arm) * arm.stiffness_matrix[2:, 2:]
+
+
+def partition(arm, theta2):
+    """Blocks B11, B12, B21, B22 of B = N^-1 at rest (eta = 0) and elbow angle theta2 (eq. 6).
+
+    Parameters
+    ----------
+    arm : TLFM
+    theta2 : float
+        Elbow angle (rad). N at eta = 0 depends on theta2 only.
+
+    Returns
+    -------
+    tuple of ndarray
+        (B11 (2x2), B12 (2xm), B21 (mx2), B22 (mxm)), m = n1 + n2.
+    """
+    _check_arm(arm)
+    theta2 = _check_scalar("theta2", theta2)
+    b = np.linalg.inv(arm.mass_matrix(arm.rest_state(theta2)))
+    return b[:2, :2], b[:2, 2:], b[2:, :2], b[2:, 2:]
+
+
+def _check_scalar(name, value):
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    if not np.isfinite(number):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return number
+
+
+def slow_mass_matrix(arm, theta2):
+    """M_s = (B11 - B12 B22^-1 B21)^-1 (eq. 6), the rigid arm's inertia N_theta,theta.
+
+    Computed as the Schur complement of eq. (6), not by taking the block of N, so that the
+    identity M_s = N_theta,theta is something the tests can check.
+    """
+    b11, b12, b21, b22 = partition(arm, theta2)
+    return np.linalg.inv(b11 - b12 @ np.linalg.solve(b22, b21))
+
+
+def slow_bias_forces(arm, theta, dtheta):
+    """h_s at eta = 0, eta' = 0: the Coriolis/centrifugal torques of the slow arm (N m)."""
+    q = np.zeros(arm.n_dof)
+    qd = np.zeros(arm.n_dof)
+    q[:2] = theta
+    qd[:2] = dtheta
+    return arm.bias_forces(q, qd)[:2]
+
+
+def slow_system(arm, name="slow"):
+    """The slow (rigid) subsystem of eq. (14) as a `control.NonlinearIOSystem`.
+
+    theta'' = M_s^-1 (-D_1 theta' - h_s + tau_s), with M_s and h_s at eta = 0.
+
+    Parameters
+    ----------
+    arm : TLFM
+    name : str
+        System name.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Inputs ``tau_s[0], tau_s[1]`` (N m); states and outputs ``theta[0], theta[1],
+        dtheta[0], dtheta[1]`` (rad, rad/s).
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> sys = slow_system(TLFM())
+    >>> sys.input_labels, sys.output_labels
+    (['tau_s[0]', 'tau_s[1]'], ['theta[0]', 'theta[1]', 'dtheta[0]', 'dtheta[1]'])
+    """
+    _check_arm(arm)
+    n = arm.n_dof
+    d1 = np.diag(arm.damping_matrix)[:2]
+
+    def update(t, x, u, params):
+        q = np.zeros(n)
+        qd = np.zeros(n)
+        q[:2] = x[:2]
+        qd[:2] = x[2:]
+        m_s = arm._mass(q)[:2, :2]
+        h_s = arm._bias(q, qd)[:2]
+        return np.concatenate([x[2:], np.linalg.solve(m_s, u - h_s - d1 * x[2:])])
+
+    labels = ["theta[0]", "theta[1]", "dtheta[0]", "dtheta[1]"]
+    return ct.nlsys(update, None, inputs=["tau_s[0]", "tau_s[1]"], states=labels,
+                    outputs=labels, name=name)
+
+
+def quasi_steady_deflection(arm, theta, dtheta, tau_s):
+    """delta-bar of eq. (12), the deflection the slow motion holds the links at.
+
+    delta-bar = -K_s^-1 B22^-1 (B21 D_1 theta' + B21 h_s + B22 h_f - B21 tau_s), all
+    evaluated at eta = 0, eta' = 0. The modal coordinates themselves are
+    eta-bar = epsilon delta-bar (m).
+
+    Parameters
+    ----------
+    arm : TLFM
+    theta, dtheta : array_like, shape (2,)
+        Joint angles (rad) and rates (rad/s).
+    tau_s : array_like, shape (2,)
+        Slow torque (N m).
+
+    Returns
+    -------
+    ndarray, shape (n1 + n2,)
+        delta-bar, in the scaled units of eq. (9).
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> arm = TLFM()
+    >>> d = quasi_steady_deflection(arm, [0, 0], [0, 0], [1.0, 0.0])
+    >>> b11, b12, b21, b22 = partition(arm, 0.0)
+    >>> bool(np.allclose(scaled_stiffness(arm) @ d, np.linalg.solve(b22, b21 @ [1.0, 0.0])))
+    True
+    """
+    _check_arm(arm)
+    theta = arm._check("theta", theta, size=2)
+    dtheta = arm._check("dtheta", dtheta, size=2)
+    tau_s = arm._check("tau_s", tau_s, size=2)
+    q = np.zeros(arm.n_dof)
+    qd = np.zeros(arm.n_dof)
+    q[:2] = theta
+    qd[:2] = dtheta
+    b = np.linalg.inv(arm._mass(q))
+    b21, b22 = b[2:, :2], b[2:, 2:]
+    h = arm._bias(q, qd)
+    d1 = np.diag(arm.damping_matrix)[:2]
+    inner = b21 @ (d1 * dtheta + h[:2] - tau_s) + b22 @ h[2:]
+    return -np.linalg.solve(scaled_stiffness(arm), np.linalg.solve(b22, inner))
+
+
+def fast_matrices(arm, theta2, timescale="fast", damping=False):
+    """A_f, B_f of the fast subsystem (eq. 15) frozen at elbow angle theta2.
+
+    A_f = [[0, I], [-B22 K_s, 0]], B_f = [[0], [B21]] on the fast time scale
+    gamma = t / sqrt(epsilon); on real time both are divided by sqrt(epsilon).
+
+    Parameters
+    ----------
+    arm : TLFM
+    theta2 : float
+        Elbow angle of the slow configuration (rad).
+    timescale : {"fast", "real"}
+    damping : bool
+        If True, keep the modal damping term -B22 D_2 sqrt(epsilon) x_2 that eq. (15) drops
+        (it is of the same order as the others when D_2 comes from a damping ratio).
+
+    Returns
+    -------
+    A, B : ndarray
+        Shapes (2m, 2m) and (2m, 2), m = n1 + n2.
+    """
+    if timescale not in ("fast", "real"):
+        raise ValueError(f"timescale must be 'fast' or 'real', got {timescale!r}")
+    _, _, b21, b22 = partition(arm, theta2)
+    m = b22.shape[0]
+    a = np.zeros((2 * m, 2 * m))
+    a[:m, m:] = np.eye(m)
+    a[m:, :m] = -b22 @ scaled_stiffness(arm)
+    if damping:
+        a[m:, m:] = -b22 @ arm.damping_matrix[2:, 2:] * np.sqrt(epsilon(arm))
+    b = np.zeros((2 * m, 2))
+    b[m:] = b21
+    if timescale == "real":
+        scale = 1.0 / np.sqrt(epsilon(arm))
+        a, b = a * scale, b * scale
+    return a, b
+
+
+def fast_subsystem(arm, theta2, timescale="fast", damping=False, name=None):
+    """The fast subsystem of eq. (15) as a `control.StateSpace` with named signals.
+
+    Parameters
+    ----------
+    arm : TLFM
+    theta2 : float
+        Elbow angle the slow configuration is frozen at (rad).
+    timescale : {"fast", "real"}
+        "fast" is the boundary-layer time gamma = t / sqrt(epsilon) of eq. (15); "real"
+        divides A_f and B_f by sqrt(epsilon), for comparison with the full arm in seconds.
+    damping : bool
+        Keep the modal damping that eq. (15) drops (see `fast_matrices`).
+    name : str, optional
+
+    Returns
+    -------
+    control.StateSpace
+        States and outputs ``x1[j]`` (delta - delta-bar) and ``x2[j]``
+        (sqrt(epsilon) delta'), j over all modes; inputs ``tau_f[0], tau_f[1]``.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> arm = TLFM()
+    >>> sys = fast_subsystem(arm, 0.0, timescale="real")
+    >>> wn = np.sort(np.abs(np.linalg.eigvals(sys.A)))[::2]
+    >>> bool(np.allclose(wn, arm.natural_frequencies(0.0, "free")))
+    True
+    """
+    a, b = fast_matrices(arm, theta2, timescale, damping)
+    m = a.shape[0] // 2
+    states = [f"x1[{j}]" for j in range(m)] + [f"x2[{j}]" for j in range(m)]
+    if name is None:  # python-control forbids '.' in names: theta2 in whole degrees
+        name = f"fast_{timescale}_{np.degrees(float(theta2)):+.0f}deg"
+    return ct.ss(a, b, np.eye(2 * m), np.zeros((2 * m, 2)), inputs=["tau_f[0]", "tau_f[1]"],
+                 states=states, outputs=states, name=name)
