@@ -62,9 +62,35 @@ def bench_model():
     return ratio
 
 
+def bench_lmi():
+    from tlfmctl import TLFM
+    from tlfmctl.analysis import workspace_sweep
+    from tlfmctl.lmi import robust_state_feedback, state_feedback
+    from tlfmctl.perturbation import fast_matrices
+
+    arm = TLFM()
+    a, b = fast_matrices(arm, 0.0)
+    design = dict(decay=0.1, gain_bound=100.0)
+    times = interleaved({
+        "clarabel": lambda: state_feedback(a, b, solver="clarabel", **design),
+        "cvxopt": lambda: state_feedback(a, b, solver="cvxopt", **design)},
+        number=3, repeat=9)
+    inner = state_feedback(a, b, **design).solve_time
+    print("LMI-SFC (8 states, 2 inputs, decay 0.1 + gain bound 100), posed in PICOS")
+    print(f"  through the Clarabel bridge   {times['clarabel'] * 1e3:8.1f} ms "
+          f"(Clarabel itself {inner * 1e3:.1f} ms)   (target < 50 ms)")
+    print(f"  through PICOS + CVXOPT        {times['cvxopt'] * 1e3:8.1f} ms")
+    print(f"  ratio cvxopt / clarabel       {times['cvxopt'] / times['clarabel']:8.2f}")
+    grid = np.radians(np.linspace(-90, 90, 19))
+    robust = robust_state_feedback([fast_matrices(arm, t) for t in grid], decay=0.05)
+    sweep_time = median_time(lambda: workspace_sweep(arm, robust), number=1, repeat=3)
+    print(f"  91-point theta2 sweep (poles, PBH, margins) {sweep_time:6.2f} s (target < 10 s)")
+
+
 def main():
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}")
     bench_model()
+    bench_lmi()
     return 0
 
 

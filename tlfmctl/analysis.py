@@ -1,0 +1,610 @@
+"""Linear analysis of the fast loop: controllability, poles, loop transfer, margins, sweeps.
+
+The objects analysed are state-space plants (A, B), typically the fast subsystem of eq.
+(15) from `tlfmctl.perturbation`, and a state-feedback gain k (eq. 37) from `tlfmctl.lmi`
+or a baseline. Functions named ``*_response`` or after the quantity compute and return a
+plain result object with array fields; ``*_plot`` functions (and each result's ``plot()``)
+draw it with matplotlib and return the figure and axes, never computing anything new.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+
+from .lmi import LMIResult, _check_matrix, _plant_matrices
+from .model import TLFM
+from .perturbation import epsilon, fast_matrices
+
+__all__ = ["ControllabilityResult", "controllability", "controllability_plot",
+           "PoleResult", "closed_loop_poles", "loop_transfer", "channel_loop",
+           "MarginResult", "stability_margins", "margins_plot", "SweepResult",
+           "workspace_sweep", "sweep_plot"]
+
+
+def _gain_matrix(k, m, n):
+    if isinstance(k, LMIResult):
+        k = k.gain
+    return _check_matrix("k", k, (m, n))
+
+
+# -- controllability ---------------------------------------------------------------------
+
+@dataclass
+class ControllabilityResult:
+    """Kalman rank and PBH test of (A, B).
+
+    Attributes
+    ----------
+    rank : int
+        Numerical rank of the Kalman matrix [B, AB, ..., A^(n-1) B], with A scaled by its
+        norm (rank-preserving) so the powers stay representable.
+    n_states : int
+    tolerance : float
+        Singular values of the Kalman matrix below this count as zero: ``tol`` if given,
+        else max(shape) * machine epsilon * largest singular value.
+    kalman_singular_values : ndarray
+        Descending, divided by the largest.
+    eigenvalues : ndarray
+        Eigenvalues of A, one per PBH test.
+    pbh : ndarray
+        sigma_min([A - lambda_i I, B]) / ||[A, B]||_2 for each eigenvalue: zero for an
+        uncontrollable mode, small for one the inputs barely reach.
+    modal_input : ndarray
+        ||w_i^H B|| / (||w_i|| ||B||) with w_i the left eigenvector: how well aligned the
+        inputs are with mode i (1 = fully, 0 = not at all).
+    """
+
+    rank: int
+    n_states: int
+    tolerance: float
+    kalman_singular_values: np.ndarray
+    eigenvalues: np.ndarray
+    pbh: np.ndarray
+    modal_input: np.ndarray
+
+    @property
+    def controllable(self):
+        """Full Kalman rank."""
+        return self.rank == self.n_states
+
+    @property
+    def weakest(self):
+        """Index of the mode with the smallest PBH value."""
+        return int(np.argmin(self.pbh))
+
+    def plot(self, ax=None):
+        """Draw with `controllability_plot`."""
+        return controllability_plot(self, ax=ax)
+
+
+def controllability(A, B, tol=None):
+    """Kalman rank and per-mode PBH test of (A, B).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m)
+    tol : float, optional
+        Rank tolerance on the singular values of the (scaled) Kalman matrix.
+
+    Returns
+    -------
+    ControllabilityResult
+
+    Examples
+    --------
+    >>> A = np.diag([-1.0, -2.0])
+    >>> res = controllability(A, np.array([[1.0], [0.0]]))
+    >>> res.rank, res.controllable, res.weakest
+    (1, False, 1)
+    """
+    a, b = _plant_matrices((A, B))
+    n = a.shape[0]
+    scale = max(np.linalg.norm(a, 2), 1e-300)
+    blocks = [b]
+    for _ in range(n - 1):
+        blocks.append((a / scale) @ blocks[-1])
+    kalman = np.hstack(blocks)
+    sv = np.linalg.svd(kalman, compute_uv=False)
+    if tol is None:
+        tol = max(kalman.shape) * np.finfo(float).eps * sv[0]
+    elif not np.isfinite(tol) or tol < 0:
+        raise ValueError(f"tol must be non-negative and finite, got {tol!r}")
+    rank = int(np.sum(sv > tol))
+    values, left = _left_eigenvectors(a)
+    norm_ab = np.linalg.norm(np.hstack([a, b]), 2)
+    pbh = np.array([np.linalg.svd(np.hstack([a - lam * np.eye(n), b]),
+                                  compute_uv=False)[-1] for lam in values]) / norm_ab
+    modal = (np.linalg.norm(left.conj().T @ b, axis=1)
+             / (np.linalg.norm(left, axis=0) * np.linalg.norm(b, 2)))
+    return ControllabilityResult(rank=rank, n_states=n, tolerance=float(tol),
+                                 kalman_singular_values=sv / sv[0], eigenvalues=values,
+                                 pbh=pbh, modal_input=modal)
+
+
+def _left_eigenvectors(a):
+    import scipy.linalg
+
+    values, left = scipy.linalg.eig(a, left=True, right=False)
+    return values, left
+
+
+def controllability_plot(result, ax=None):
+    """Bar chart of the PBH value of each mode against its frequency.
+
+    Returns
+    -------
+    fig, ax
+    """
+    import matplotlib.pyplot as plt
+
+    fig, ax = (plt.subplots(figsize=(6, 3.5)) if ax is None else (ax.figure, ax))
+    freq = np.abs(result.eigenvalues)
+    order = np.argsort(freq)
+    labels = [f"{freq[i]:.3g}" + ("+" if result.eigenvalues[i].imag >= 0 else "-")
+              for i in order]
+    ax.bar(range(len(order)), result.pbh[order], color="C0")
+    ax.set_xticks(range(len(order)), labels, rotation=45, fontsize=8)
+    ax.set_yscale("log")
+    ax.set_xlabel("mode |lambda| (rad per time unit), +/- imaginary part")
+    ax.set_ylabel("PBH sigma_min / ||[A B]||")
+    ax.set_title(f"Controllability: Kalman rank {result.rank}/{result.n_states}; "
+                 f"weakest mode |lambda| = {freq[result.weakest]:.3g}")
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    return fig, ax
+
+
+# -- poles -------------------------------------------------------------------------------
+
+@dataclass
+class PoleResult:
+    """Closed-loop poles of A - B k with damping ratios and natural frequencies."""
+
+    poles: np.ndarray
+    damping: np.ndarray
+    natural_frequency: np.ndarray
+
+    @property
+    def stable(self):
+        return bool(np.all(self.poles.real < 0))
+
+    @property
+    def min_damping(self):
+        return float(self.damping.min())
+
+
+def closed_loop_poles(A, B, k):
+    """Poles of the fast loop A - B k (eq. 39), sorted by natural frequency.
+
+    Parameters
+    ----------
+    A, B : array_like
+    k : array_like or LMIResult
+        Gain of tau_f = -k x_f.
+
+    Returns
+    -------
+    PoleResult
+
+    Examples
+    --------
+    >>> res = closed_loop_poles([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], [[1.0, 1.0]])
+    >>> res.damping.round(3)
+    array([0.5, 0.5])
+    """
+    a, b = _plant_matrices((A, B))
+    kk = _gain_matrix(k, b.shape[1], a.shape[0])
+    poles = np.linalg.eigvals(a - b @ kk)
+    wn = np.abs(poles)
+    order = np.lexsort((poles.imag, wn))
+    poles, wn = poles[order], wn[order]
+    damping = np.where(wn > 0, -poles.real / np.where(wn > 0, wn, 1.0), -np.sign(poles.real))
+    return PoleResult(poles=poles, damping=damping, natural_frequency=wn)
+
+
+# -- loop transfer and margins -----------------------------------------------------------
+
+def loop_transfer(system, k, name="L"):
+    """The fast loop broken at the plant input: L(s) = k (sI - A)^-1 B, as a StateSpace.
+
+    With u = -k x the loop closes as u = -L u; margins below are for that negative
+    feedback. Input and output names follow the plant's inputs (``tau_f[i]`` ->
+    ``k_x[i]``, the feedback torque before its sign).
+
+    Parameters
+    ----------
+    system : control.StateSpace or (A, B)
+    k : array_like or LMIResult
+
+    Returns
+    -------
+    control.StateSpace
+    """
+    a, b = _plant_matrices(system)
+    kk = _gain_matrix(k, b.shape[1], a.shape[0])
+    inputs = (system.input_labels if isinstance(system, ct.StateSpace)
+              else [f"u[{i}]" for i in range(b.shape[1])])
+    outputs = [f"k_x[{i}]" for i in range(b.shape[1])]
+    states = (system.state_labels if isinstance(system, ct.StateSpace) else None)
+    return ct.ss(a, b, kk, np.zeros((b.shape[1], b.shape[1])), inputs=inputs,
+                 outputs=outputs, states=states, name=name)
+
+
+def channel_loop(system, k, channel):
+    """Loop-at-a-time transfer of one input channel, the other channels closed.
+
+    L_i(s) = k_i (sI - A + B_j k_j)^-1 b_i for j != i: what the i-th actuator sees when
+    its own loop is opened.
+
+    Returns
+    -------
+    control.StateSpace
+        SISO.
+    """
+    a, b = _plant_matrices(system)
+    m = b.shape[1]
+    kk = _gain_matrix(k, m, a.shape[0])
+    if channel not in range(m):
+        raise ValueError(f"channel must be an integer in 0..{m - 1}, got {channel!r}")
+    others = [j for j in range(m) if j != channel]
+    a_i = a - b[:, others] @ kk[others]
+    return ct.ss(a_i, b[:, [channel]], kk[[channel]], [[0.0]], name=f"L{channel}")
+
+
+@dataclass
+class MarginResult:
+    """Loop-at-a-time stability margins of each input channel of a state-feedback loop.
+
+    Attributes
+    ----------
+    gain_margin : ndarray
+        Classical gain margin of each channel (factor; inf when the phase never crosses
+        -180 deg).
+    phase_margin : ndarray
+        Classical phase margin (deg; inf when |L| never crosses 1).
+    gain_crossover, phase_crossover : ndarray
+        Frequencies of those crossings (rad per time unit of the plant).
+    disk_margin : ndarray
+        Balanced disk margin alpha = 1 / max_w |S(jw) - 1/2| (Seiler, Packard & Gahinet
+        2020), evaluated on `frequencies` and refined at its peak; 0 if the loop is
+        unstable.
+    disk_gain_margin : ndarray, shape (m, 2)
+        The gain interval [(2 - a) / (2 + a), (2 + a) / (2 - a)] the disk guarantees.
+    disk_phase_margin : ndarray
+        2 arctan(alpha / 2) (deg).
+    frequencies : ndarray
+        The grid used (rad per time unit).
+    loops : list of control.StateSpace
+        The SISO channel loops.
+    closed_loop_stable : bool
+    """
+
+    gain_margin: np.ndarray
+    phase_margin: np.ndarray
+    gain_crossover: np.ndarray
+    phase_crossover: np.ndarray
+    disk_margin: np.ndarray
+    disk_gain_margin: np.ndarray
+    disk_phase_margin: np.ndarray
+    frequencies: np.ndarray
+    loops: list = field(default_factory=list)
+    closed_loop_stable: bool = True
+
+    def plot(self, axes=None):
+        """Draw with `margins_plot`."""
+        return margins_plot(self, axes=axes)
+
+
+def _frequency_grid(a, points):
+    wn = np.abs(np.linalg.eigvals(a))
+    wn = wn[wn > 0]
+    low = (wn.min() if wn.size else 1.0) / 100
+    high = (wn.max() if wn.size else 1.0) * 100
+    return np.unique(np.concatenate([np.geomspace(low, high, points), wn * (1 + 1e-3),
+                                     wn * (1 - 1e-3)]))
+
+
+def _siso_response(sys, omega):
+    """Frequency response of a SISO StateSpace on a grid, by one eigendecomposition."""
+    values, vectors = np.linalg.eig(sys.A)
+    cv = (sys.C @ vectors).ravel()
+    vb = np.linalg.solve(vectors, sys.B).ravel()
+    return (cv * vb) @ (1.0 / (1j * omega[None, :] - values[:, None])) + sys.D[0, 0]
+
+
+def stability_margins(system, k, points=2000):
+    """Gain, phase and disk margins of each input channel of the loop u = -k x.
+
+    Loop-at-a-time: channel i is opened with the other channels closed (`channel_loop`).
+    Classical margins come from `control.stability_margins`; the balanced disk margin is
+    computed from the sensitivity S_i = 1 / (1 + L_i) on a logarithmic grid spanning the
+    loop's modes (and just either side of each), refined at its peak. It is a
+    loop-at-a-time margin, not the simultaneous multi-loop disk margin.
+
+    Parameters
+    ----------
+    system : control.StateSpace or (A, B)
+    k : array_like or LMIResult
+    points : int
+        Grid points for the disk margin.
+
+    Returns
+    -------
+    MarginResult
+    """
+    import warnings
+
+    from scipy.optimize import minimize_scalar
+
+    a, b = _plant_matrices(system)
+    m = b.shape[1]
+    kk = _gain_matrix(k, m, a.shape[0])
+    stable = bool(np.all(np.linalg.eigvals(a - b @ kk).real < 0))
+    omega = _frequency_grid(a - b @ kk, points)
+    out = {name: np.zeros(m) for name in ("gm", "pm", "wg", "wp", "disk")}
+    loops = []
+    for i in range(m):
+        loop = channel_loop((a, b), kk, i)
+        loops.append(loop)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            gm, pm, _, wpc, wgc, _ = ct.stability_margins(loop)
+        out["gm"][i], out["pm"][i] = gm, pm
+        out["wp"][i], out["wg"][i] = wpc, wgc
+        if not stable:
+            out["disk"][i] = 0.0
+            continue
+        dist = np.abs(1.0 / (1.0 + _siso_response(loop, omega)) - 0.5)
+        j = int(np.argmax(dist))
+        lo, hi = np.log(omega[max(j - 1, 0)]), np.log(omega[min(j + 1, omega.size - 1)])
+        peak = dist[j]
+        if hi > lo:
+            refine = minimize_scalar(
+                lambda lw: -abs(1.0 / (1.0 + _siso_response(loop, np.exp([lw]))[0]) - 0.5),
+                bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
+            peak = max(peak, -refine.fun)
+        out["disk"][i] = 1.0 / peak
+    alpha = out["disk"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        low = np.where(alpha < 2, (2 - alpha) / (2 + alpha), 0.0)
+        high = np.where(alpha < 2, (2 + alpha) / (2 - alpha), np.inf)
+    return MarginResult(gain_margin=out["gm"], phase_margin=out["pm"],
+                        gain_crossover=out["wg"], phase_crossover=out["wp"],
+                        disk_margin=alpha, disk_gain_margin=np.stack([low, high], axis=1),
+                        disk_phase_margin=np.degrees(2 * np.arctan(alpha / 2)),
+                        frequencies=omega, loops=loops, closed_loop_stable=stable)
+
+
+def margins_plot(result, axes=None):
+    """Bode plot (magnitude and phase) of each channel loop with its margins marked.
+
+    Returns
+    -------
+    fig, axes
+        axes has shape (2, n_channels).
+    """
+    import matplotlib.pyplot as plt
+
+    m = len(result.loops)
+    if axes is None:
+        fig, axes = plt.subplots(2, m, figsize=(5 * m, 5.5), sharex=True, squeeze=False)
+    else:
+        axes = np.asarray(axes).reshape(2, m)
+        fig = axes[0, 0].figure
+    w = result.frequencies
+    for i, loop in enumerate(result.loops):
+        resp = _siso_response(loop, w)
+        mag_ax, ph_ax = axes[0, i], axes[1, i]
+        mag_ax.loglog(w, np.abs(resp), color="C0")
+        mag_ax.axhline(1.0, color="k", lw=0.8, ls=":")
+        ph_ax.semilogx(w, np.degrees(np.unwrap(np.angle(resp))), color="C0")
+        ph_ax.axhline(-180, color="k", lw=0.8, ls=":")
+        gm, pm, dm = result.gain_margin[i], result.phase_margin[i], result.disk_margin[i]
+        mag_ax.set_title(f"channel tau_f[{i}]: GM {20 * np.log10(gm):.1f} dB, "
+                         f"PM {pm:.1f} deg, disk {dm:.2f}", fontsize=9)
+        if np.isfinite(result.gain_crossover[i]):
+            ph_ax.axvline(result.gain_crossover[i], color="C1", lw=0.8, ls="--",
+                          label="gain crossover")
+        if np.isfinite(result.phase_crossover[i]):
+            mag_ax.axvline(result.phase_crossover[i], color="C3", lw=0.8, ls="--",
+                           label="phase crossover")
+        mag_ax.set_ylabel("|L| (abs)")
+        ph_ax.set_ylabel("phase L (deg)")
+        ph_ax.set_xlabel("frequency (rad per time unit)")
+        for ax in (mag_ax, ph_ax):
+            ax.grid(True, which="both", alpha=0.3)
+        if ph_ax.get_legend_handles_labels()[0]:
+            ph_ax.legend(fontsize=8)
+    fig.suptitle("Fast loop broken at each plant input (other channel closed)")
+    fig.tight_layout()
+    return fig, axes
+
+
+# -- sweeps over the workspace -----------------------------------------------------------
+
+@dataclass
+class SweepResult:
+    """A design evaluated over a grid of elbow angles and payload masses.
+
+    Arrays have leading shape (n_payload, n_theta2).
+
+    Attributes
+    ----------
+    theta2 : ndarray
+        Elbow angles (rad).
+    payload_mass : ndarray
+        Payload masses (kg).
+    rank : ndarray of int
+        Kalman rank of (A_f, B_f).
+    weakest_pbh : ndarray
+        Smallest PBH value over the modes.
+    poles : ndarray, complex
+        Closed-loop poles, last axis the modes.
+    max_real : ndarray
+        Largest real part of the closed-loop poles (negative = stable).
+    min_damping : ndarray
+    gain_margin, phase_margin, disk_margin : ndarray
+        Per channel, last axis the channel.
+    timescale : str
+        "fast" or "real", the time unit of poles and frequencies.
+    """
+
+    theta2: np.ndarray
+    payload_mass: np.ndarray
+    rank: np.ndarray
+    weakest_pbh: np.ndarray
+    poles: np.ndarray
+    max_real: np.ndarray
+    min_damping: np.ndarray
+    gain_margin: np.ndarray
+    phase_margin: np.ndarray
+    disk_margin: np.ndarray
+    timescale: str = "fast"
+
+    @property
+    def stable_everywhere(self):
+        return bool(np.all(self.max_real < 0))
+
+    def table(self):
+        """Rows of (theta2 deg, payload kg, rank, weakest PBH, max Re, min damping,
+        min gain margin, min phase margin, min disk margin) for printing."""
+        rows = []
+        for p in range(self.payload_mass.size):
+            for t in range(self.theta2.size):
+                rows.append((np.degrees(self.theta2[t]), self.payload_mass[p],
+                             int(self.rank[p, t]), self.weakest_pbh[p, t],
+                             self.max_real[p, t], self.min_damping[p, t],
+                             self.gain_margin[p, t].min(), self.phase_margin[p, t].min(),
+                             self.disk_margin[p, t].min()))
+        return rows
+
+    def plot(self, axes=None):
+        """Draw with `sweep_plot`."""
+        return sweep_plot(self, axes=axes)
+
+
+def _sweep_point(arm, theta2, gain, timescale, damping, margins):
+    a, b = fast_matrices(arm, theta2, timescale, damping)
+    k = gain(a, b) if callable(gain) else gain
+    if isinstance(k, LMIResult):
+        k = k.gain
+    ctrb = controllability(a, b)
+    poles = closed_loop_poles(a, b, k)
+    if margins:
+        mr = stability_margins((a, b), k, points=400)
+        gm, pm, dm = mr.gain_margin, mr.phase_margin, mr.disk_margin
+    else:
+        gm = pm = dm = np.full(b.shape[1], np.nan)
+    return ctrb.rank, ctrb.pbh.min(), poles.poles, poles.min_damping, gm, pm, dm
+
+
+def _sweep_payload(params, n_modes, grid, gain, timescale, damping, margins):
+    arm = TLFM(params, n_modes)
+    return [_sweep_point(arm, t, gain, timescale, damping, margins) for t in grid]
+
+
+def workspace_sweep(arm, gain, theta2=None, payload_mass=None, *, timescale="fast",
+                    damping=False, margins=True, executor=None):
+    """Evaluate a fast-loop design over the workspace.
+
+    For each elbow angle (and payload mass) the fast subsystem (eq. 15) is rebuilt and
+    its controllability, the closed-loop poles under the gain, and the loop-at-a-time
+    margins are computed.
+
+    Parameters
+    ----------
+    arm : TLFM
+        The arm; its payload is replaced by each entry of `payload_mass`.
+    gain : array_like, LMIResult or callable
+        One fixed gain k for every point (the usual case: does one design hold across the
+        workspace?), or a function ``(A, B) -> k`` to redesign at each point.
+    theta2 : array_like, optional
+        Elbow angles (rad); default 91 points over +-90 deg.
+    payload_mass : array_like, optional
+        Payload masses (kg); default the arm's own.
+    timescale : {"fast", "real"}
+    damping : bool
+        Keep the modal damping in A_f (see `tlfmctl.perturbation.fast_matrices`).
+    margins : bool
+        Compute the margins (most of the cost).
+    executor : concurrent.futures.Executor, optional
+        Runs one payload mass per task; serial when None.
+
+    Returns
+    -------
+    SweepResult
+    """
+    if not isinstance(arm, TLFM):
+        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    grid = (np.radians(np.linspace(-90, 90, 91)) if theta2 is None
+            else np.atleast_1d(np.asarray(theta2, dtype=float)))
+    if grid.ndim != 1 or not np.all(np.isfinite(grid)):
+        raise ValueError(f"theta2 must be a finite 1-D array, got {theta2!r}")
+    payloads = (np.array([arm.params.payload_mass]) if payload_mass is None
+                else np.atleast_1d(np.asarray(payload_mass, dtype=float)))
+    if payloads.ndim != 1 or not np.all(np.isfinite(payloads)) or np.any(payloads < 0):
+        raise ValueError(f"payload_mass must be non-negative and finite, got {payload_mass!r}")
+    jobs = [(arm.params.replace(payload_mass=float(p)), arm.n_modes, grid, gain, timescale,
+             damping, margins) for p in payloads]
+    if executor is None:
+        rows = [_sweep_payload(*job) for job in jobs]
+    else:
+        futures = [executor.submit(_sweep_payload, *job) for job in jobs]
+        rows = [f.result() for f in futures]
+    field_arrays = list(zip(*[list(zip(*row)) for row in rows]))
+    rank, pbh, poles, zeta, gm, pm, dm = (np.array(f) for f in field_arrays)
+    return SweepResult(theta2=grid, payload_mass=payloads, rank=rank, weakest_pbh=pbh,
+                       poles=poles, max_real=poles.real.max(axis=-1), min_damping=zeta,
+                       gain_margin=gm, phase_margin=pm, disk_margin=dm, timescale=timescale)
+
+
+def sweep_plot(result, axes=None):
+    """Plot a workspace sweep against theta2: controllability, poles, margins.
+
+    Returns
+    -------
+    fig, axes
+        Four axes: weakest PBH, largest real part and least damping, gain and phase
+        margins, disk margins; one line per payload mass.
+    """
+    import matplotlib.pyplot as plt
+
+    if axes is None:
+        fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    else:
+        fig = np.asarray(axes).ravel()[0].figure
+    axes = np.asarray(axes).reshape(2, 2)
+    deg = np.degrees(result.theta2)
+    unit = "1/time unit" if result.timescale == "fast" else "1/s"
+    for p, mass in enumerate(result.payload_mass):
+        tag = f"M_p = {mass:.3g} kg"
+        axes[0, 0].semilogy(deg, result.weakest_pbh[p], label=tag)
+        axes[0, 1].plot(deg, result.max_real[p], label=f"max Re, {tag}")
+        axes[1, 0].plot(deg, 20 * np.log10(result.gain_margin[p].min(axis=-1)),
+                        label=f"min GM, {tag}")
+        axes[1, 1].plot(deg, result.disk_margin[p].min(axis=-1), label=tag)
+    twin = axes[0, 1].twinx()
+    for p in range(result.payload_mass.size):
+        twin.plot(deg, result.min_damping[p], ls="--", color=f"C{p}")
+    twin.set_ylabel("least damping ratio (dashed)")
+    axes[0, 0].set_title("weakest mode's PBH value")
+    axes[0, 1].set_title("closed-loop poles")
+    axes[0, 1].axhline(0, color="k", lw=0.8)
+    axes[0, 1].set_ylabel(f"largest real part ({unit})")
+    axes[1, 0].set_title("least gain margin over channels")
+    axes[1, 0].set_ylabel("dB")
+    axes[1, 1].set_title("least disk margin over channels")
+    axes[1, 1].set_ylabel("alpha")
+    for ax in axes[1]:
+        ax.set_xlabel("theta2 (deg)")
+    for ax in axes.ravel():
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("Fast-loop design across the workspace")
+    fig.tight_layout()
+    return fig, axes
