@@ -161,3 +161,24 @@ def test_tikhonov_composite_poles_converge_as_links_stiffen():
 def test_bad_inputs(call, words):
     with pytest.raises(ValueError, match=words):
         call()
+
+
+def test_slow_terms_match_the_full_model_at_zero_deflection():
+    """The controller-side shortcut (block-inversion form of eq. 12) equals eq. (12)
+    written with B = N^-1, and its N and h are the model's at eta = 0."""
+    from tlfmctl.perturbation import SlowTerms
+
+    arm = TLFM(TLFMParams(joint_damping=(0.02, 0.01)), (2, 3))
+    terms = SlowTerms(arm)
+    rng = np.random.default_rng(12)
+    for _ in range(4):
+        theta, dtheta, tau = rng.normal(size=2), rng.normal(size=2), rng.normal(size=2)
+        q = np.concatenate([theta, np.zeros(5)])
+        qd = np.concatenate([dtheta, np.zeros(5)])
+        np.testing.assert_allclose(terms.joint_columns(theta[1]), arm.mass_matrix(q)[:, :2],
+                                   rtol=1e-13)
+        np.testing.assert_allclose(terms.bias(theta[1], dtheta), arm.bias_forces(q, qd),
+                                   atol=1e-13)
+        np.testing.assert_allclose(terms.quasi_steady(theta, dtheta, tau),
+                                   quasi_steady_deflection(arm, theta, dtheta, tau),
+                                   rtol=1e-9)

@@ -12,14 +12,16 @@ This module builds those systems as python-control objects; it designs no contro
 
 from __future__ import annotations
 
+import math
+
 import control as ct
 import numpy as np
 
 from .model import TLFM
 
 __all__ = ["epsilon", "scaled_stiffness", "partition", "slow_mass_matrix",
-           "slow_bias_forces", "slow_system", "quasi_steady_deflection", "fast_matrices",
-           "fast_subsystem"]
+           "slow_bias_forces", "SlowTerms", "slow_terms", "slow_system", "quasi_steady_deflection",
+           "fast_matrices", "fast_subsystem"]
 
 
 def _check_arm(arm):
@@ -107,6 +109,85 @@ def slow_bias_forces(arm, theta, dtheta):
     return arm.bias_forces(q, qd)[:2]
 
 
+class SlowTerms:
+    """The barred (eta = 0, eta' = 0) terms of eqs. (12)-(14), cheap enough for a
+    controller's inner loop.
+
+    At eta = 0 the mass matrix is N_0 + cos(theta2) P and the bias forces are
+    sin(theta2) T(q', q') with q' = [theta', 0] (see `tlfmctl.model`), so every barred
+    quantity is a handful of small products; only the two joint columns of N are needed.
+    Built once per arm.
+
+    Parameters
+    ----------
+    arm : TLFM
+    """
+
+    def __init__(self, arm):
+        _check_arm(arm)
+        n = arm.n_dof
+        self.n_dof = n
+        self._n0 = arm._n0[:, :2].copy()
+        self._p = arm._p[:, :2].copy()
+        # slot 1 of the Christoffel table multiplies sin(theta2); keep its joint-rate block
+        table = arm._h_table.T.reshape(-1, n, n, n)[1]
+        self._t = table[:, :2, :2].reshape(n, 4).copy()
+        self.joint_damping = np.diag(arm.damping_matrix)[:2].copy()
+        self._ks = np.diag(scaled_stiffness(arm)).copy()
+        # The slow and fast laws ask for the same terms at the same state in one
+        # evaluation of the loop: remember the last answer of each.
+        self._last_columns = (None, None)
+        self._last_bias = (None, None)
+
+    def joint_columns(self, theta2):
+        """The two joint columns of N at eta = 0, shape (n_dof, 2): M_s on top, then
+        N_eta,theta."""
+        theta2 = float(theta2)
+        if self._last_columns[0] != theta2:
+            self._last_columns = (theta2, self._n0 + math.cos(theta2) * self._p)
+        return self._last_columns[1]
+
+    def bias(self, theta2, dtheta):
+        """h at eta = 0, eta' = 0, shape (n_dof,): the joint rows are h_s, the others h_f."""
+        key = (float(theta2), float(dtheta[0]), float(dtheta[1]))
+        if self._last_bias[0] != key:
+            _, a, b = key
+            h = math.sin(key[0]) * (self._t @ np.array([a * a, a * b, a * b, b * b]))
+            self._last_bias = (key, h)
+        return self._last_bias[1]
+
+    def slow_accelerations(self, theta, dtheta, tau_s):
+        """theta'' of eq. (14)."""
+        cols = self.joint_columns(theta[1])
+        h = self.bias(theta[1], dtheta)
+        return _solve2(cols[:2], tau_s - h[:2] - self.joint_damping * dtheta)
+
+    def quasi_steady(self, theta, dtheta, tau_s):
+        """delta-bar of eq. (12), written with B22^-1 B21 = -N_eta,theta N_theta,theta^-1
+        (block inversion) so that no n x n inverse is needed:
+        delta-bar = K_s^-1 (N_eta,theta M_s^-1 (D_1 theta' + h_s - tau_s) - h_f)."""
+        cols = self.joint_columns(theta[1])
+        h = self.bias(theta[1], dtheta)
+        inner = _solve2(cols[:2], self.joint_damping * dtheta + h[:2] - tau_s)
+        return (cols[2:] @ inner - h[2:]) / self._ks
+
+
+def slow_terms(arm):
+    """The `SlowTerms` of an arm, built once and shared by every block made from it."""
+    terms = getattr(arm, "_slow_terms", None)
+    if terms is None:
+        terms = SlowTerms(arm)
+        arm._slow_terms = terms
+    return terms
+
+
+def _solve2(m, v):
+    """Solve a 2 x 2 system by Cramer's rule (M_s is well conditioned: it is the rigid
+    arm's inertia), several times cheaper than a LAPACK call at this size."""
+    det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+    return np.array([m[1, 1] * v[0] - m[0, 1] * v[1], m[0, 0] * v[1] - m[1, 0] * v[0]]) / det
+
+
 def slow_system(arm, name="slow"):
     """The slow (rigid) subsystem of eq. (14) as a `control.NonlinearIOSystem`.
 
@@ -131,18 +212,10 @@ def slow_system(arm, name="slow"):
     >>> sys.input_labels, sys.output_labels
     (['tau_s[0]', 'tau_s[1]'], ['theta[0]', 'theta[1]', 'dtheta[0]', 'dtheta[1]'])
     """
-    _check_arm(arm)
-    n = arm.n_dof
-    d1 = np.diag(arm.damping_matrix)[:2]
+    terms = slow_terms(arm)
 
     def update(t, x, u, params):
-        q = np.zeros(n)
-        qd = np.zeros(n)
-        q[:2] = x[:2]
-        qd[:2] = x[2:]
-        m_s = arm._mass(q)[:2, :2]
-        h_s = arm._bias(q, qd)[:2]
-        return np.concatenate([x[2:], np.linalg.solve(m_s, u - h_s - d1 * x[2:])])
+        return np.concatenate([x[2:], terms.slow_accelerations(x[:2], x[2:], u)])
 
     labels = ["theta[0]", "theta[1]", "dtheta[0]", "dtheta[1]"]
     return ct.nlsys(update, None, inputs=["tau_s[0]", "tau_s[1]"], states=labels,

@@ -1,0 +1,147 @@
+"""The closed loop: wiring, agreement of the two evaluation paths, runs, accuracy, energy."""
+
+import numpy as np
+import pytest
+from scipy.integrate import simpson
+
+from tlfmctl import TLFM, TLFMParams
+from tlfmctl.closedloop import (CONTROLLERS, FusedClosedLoop, Gains, SimulationDiverged,
+                                closed_loop, design_gains, linearize, simulate)
+
+ARM = TLFM()
+
+
+@pytest.fixture(scope="module")
+def gains():
+    return {c: design_gains(ARM, c) for c in CONTROLLERS}
+
+
+@pytest.fixture(scope="module")
+def paper_runs(gains):
+    """The paper's scenario, 10 s at 1 kHz, for the composite law and rigid-only."""
+    return {c: simulate(c, gains=gains[c]) for c in ("composite", "rigid_only")}
+
+
+def _signal(response, name):
+    return response.outputs[response.output_labels.index(name)]
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_ordered_and_plain_interconnections_and_fused_rhs_agree(controller, gains):
+    plain = closed_loop(ARM, gains[controller], controller=controller, ordered=False)
+    ordered = closed_loop(ARM, gains[controller], controller=controller)
+    fused = FusedClosedLoop(ARM, gains[controller], controller=controller)
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        t = rng.uniform(0, 3)
+        x = np.concatenate([rng.normal(size=2), 1e-3 * rng.normal(size=4),
+                            rng.normal(size=2), 1e-2 * rng.normal(size=4)])
+        np.testing.assert_allclose(ordered._rhs(t, x, []), plain._rhs(t, x, []), rtol=1e-13)
+        np.testing.assert_allclose(ordered._out(t, x, []), plain._out(t, x, []), rtol=1e-13)
+        np.testing.assert_allclose(fused(t, x), plain._rhs(t, x, []), rtol=1e-13)
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_each_controller_runs_end_to_end(controller, gains):
+    r = simulate(controller, T=0.3, gains=gains[controller])
+    for name in ("theta[0]", "dtheta[1]", "theta_d[0]", "eta[3]", "tip[1]", "s[0]",
+                 "tau_s[1]", "tau_f[0]", "tau[1]", "d[0]"):
+        assert name in r.output_labels
+    assert r.outputs.shape == (len(r.output_labels), 301)
+    np.testing.assert_allclose(_signal(r, "tau[0]"), _signal(r, "tau_s[0]")
+                               + _signal(r, "tau_f[0]"), atol=1e-12)
+    if controller in ("rigid_only", "computed_torque"):
+        assert np.all(_signal(r, "tau_f[0]") == 0)
+
+
+def test_tracking_converges_on_the_full_model(paper_runs):
+    r = paper_runs["composite"]
+    t = r.time
+    for i in range(2):
+        e = _signal(r, f"theta[{i}]") - _signal(r, f"theta_d[{i}]")
+        assert np.abs(e[t >= 2.0]).max() < 0.01        # the paper: tracked within 2 s
+        assert np.abs(e[t >= 8.0]).max() < 1e-4
+
+
+def test_composite_suppresses_tip_vibration_against_rigid_only(paper_runs):
+    after = paper_runs["composite"].time >= 2.0
+    for i in range(2):
+        comp = np.abs(_signal(paper_runs["composite"], f"tip[{i}]")[after]).max()
+        rigid = np.abs(_signal(paper_runs["rigid_only"], f"tip[{i}]")[after]).max()
+        assert comp < 0.25 * rigid, (i, comp, rigid)
+
+
+@pytest.mark.slow
+def test_default_run_matches_a_tight_reference(paper_runs, gains):
+    """The default integrator settings against Radau at rtol 1e-8, atol 1e-11 (which agrees
+    with rtol 1e-9 to 1e-12 rad): within 1e-6 rad and 1e-7 m at every output point."""
+    ref = simulate(gains=gains["composite"], rtol=1e-8, atol=1e-11)
+    run = paper_runs["composite"]
+    for i in range(2):
+        assert np.abs(_signal(run, f"theta[{i}]") - _signal(ref, f"theta[{i}]")).max() < 1e-6
+        assert np.abs(_signal(run, f"tip[{i}]") - _signal(ref, f"tip[{i}]")).max() < 1e-7
+
+
+def test_energy_bookkeeping_on_a_closed_loop_run():
+    """Work of the joint torques (control + disturbance) minus the dissipated energy equals
+    the arm's energy change, integrated from the run's own signals (Simpson, 5 kHz).
+
+    The window starts at 50 ms: the first milliseconds hold the closed loop's ~5 us stiff
+    transient and the fast law's initial torque spike, which no sampled quadrature
+    resolves; afterwards the balance closes to round-off of the integrator."""
+    params = TLFMParams(joint_damping=(0.01, 0.004))
+    arm = TLFM(params)
+    r = simulate(T=1.0, dt=2e-4, params=params, gains=design_gains(arm))
+    n = arm.n_dof
+    q, qd = r.states[:n].T, r.states[n:].T
+    energy = arm.energy(q, qd)
+    torque = np.stack([_signal(r, "tau[0]") + _signal(r, "d[0]"),
+                       _signal(r, "tau[1]") + _signal(r, "d[1]")], axis=1)
+    power = np.sum(qd[:, :2] * torque, axis=1) - np.einsum("ti,ij,tj->t", qd,
+                                                            arm.damping_matrix, qd)
+    window = r.time >= 0.05
+    work = simpson(power[window], x=r.time[window])
+    change = energy[window][-1] - energy[window][0]
+    assert abs(work) > 5e-3  # the run does real work (about 15 mJ)
+    assert change == pytest.approx(work, rel=1e-6)
+
+
+def test_divergence_stops_with_time_and_signal(gains):
+    bad = Gains(lam=gains["composite"].lam, rho=10.0, k=-50 * gains["composite"].k)
+    with pytest.raises(SimulationDiverged, match=r"diverged at t = \d+\.\d+ s: \w+\[\d\]") as info:
+        simulate(T=5.0, gains=bad)
+    assert info.value.time < 5.0
+    assert info.value.signal in ("theta[0]", "theta[1]", "dtheta[0]", "dtheta[1]",
+                                 "tip[0]", "tip[1]")
+
+
+def test_saturated_torques_stay_within_the_rig_limits(gains):
+    r = simulate(T=0.5, gains=gains["composite"], saturate=True)
+    limits = TLFMParams().torque_limit
+    for i in range(2):
+        assert np.abs(_signal(r, f"tau[{i}]")).max() <= limits[i] + 1e-12
+
+
+def test_linearised_composite_loop_is_stable_and_computed_torque_with_sfc_is_not(gains):
+    final = (np.pi / 4, np.pi / 6)
+    lin = linearize(ARM, gains["composite"], final)
+    assert np.all(lin.poles().real < 0)
+    # the measured fact behind the computed_torque baseline having no fast loop: the
+    # computed-torque slow law with the LMI-SFC gain is unstable on this arm
+    mixed = Gains(lam=gains["computed_torque"].lam, rho=10.0, k=gains["composite"].k,
+                  kp=gains["computed_torque"].kp, kd=gains["computed_torque"].kd)
+    fused = FusedClosedLoop(ARM, mixed, controller="computed_torque")
+    fused.blocks["sfc"] = closed_loop(ARM, gains["composite"]).syslist[3]  # the LMI-SFC
+    x = np.zeros(12)
+    x[:2] = final
+    assert np.linalg.eigvals(fused.jacobian(20.0, x)).real.max() > 1.0
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(controller="pid"), "controller must be one of"),
+    (dict(T=-1.0), "T must be positive"),
+    (dict(T=1.0, dt=2.0), "dt must be positive and at most T"),
+])
+def test_bad_arguments(kwargs, words):
+    with pytest.raises(ValueError, match=words):
+        simulate(**kwargs)

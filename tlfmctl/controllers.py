@@ -1,0 +1,348 @@
+"""The arm and its controllers as python-control IO systems (eqs. 11, 24, 34, 37, 42-43).
+
+Each factory returns a `control.NonlinearIOSystem` with named signals, so that
+`tlfmctl.closedloop` can wire them by name:
+
+- `plant_system`: the full assumed-modes arm (eq. 4), torque and disturbance inputs.
+- `reference_system`: the desired joint trajectories of eqs. (42)-(43) and derivatives.
+- `disturbance_system`: the torque disturbance read from the paper's d(t).
+- `smc_system`: the LMI sliding-mode law of eq. (34) on the slow subsystem.
+- `computed_torque_system`: the computed-torque PD baseline for the slow subsystem.
+- `fast_controller_system`: the state feedback tau_f = -k x_f of eq. (37).
+- `saturation_system`: the rig's joint torque limits.
+
+Static blocks remember their last input and output: python-control re-evaluates every
+block's output function on each pass of its static-loop solve (up to n_blocks + 1 passes
+per right-hand-side call), and a block whose input has not changed need not recompute.
+Gains come from `tlfmctl.lmi`; wiring and simulation are in `tlfmctl.closedloop`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+
+from .model import TLFM
+from .perturbation import epsilon, slow_terms
+
+__all__ = ["paper_reference", "plant_system", "reference_system", "disturbance_system",
+           "smc_system", "computed_torque_system", "fast_controller_system",
+           "saturation_system", "plant_labels"]
+
+
+def _vector(name, n):
+    return [f"{name}[{i}]" for i in range(n)]
+
+
+class _LastValue:
+    """Output function wrapper that skips recomputation when the input repeats."""
+
+    def __init__(self, func, key_on_time=False):
+        self.func = func
+        self.key_on_time = key_on_time
+        self.key = None
+        self.value = None
+
+    def __call__(self, t, x, u, params):
+        key = t if self.key_on_time else u.tobytes()
+        if key != self.key:
+            self.value = self.func(t, x, u, params)
+            self.key = key
+        return self.value
+
+
+def plant_labels(arm):
+    """State labels of the plant: q then q' (``theta[i], eta[j], dtheta[i], deta[j]``)."""
+    m = arm.n_dof - 2
+    return _vector("theta", 2) + _vector("eta", m) + _vector("dtheta", 2) + _vector("deta", m)
+
+
+def plant_system(arm, name="arm"):
+    """The full arm of eq. (4) as a `control.NonlinearIOSystem`.
+
+    The disturbance enters as a joint torque: N q'' + h + K q + D q' = [I; 0] (tau + d).
+
+    Parameters
+    ----------
+    arm : TLFM
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Inputs ``tau[0..1]``, ``d[0..1]`` (N m). States ``theta[i], eta[j], dtheta[i],
+        deta[j]`` (rad, m, rad/s, m/s). Outputs the same signals and ``tip[0..1]``, the
+        elastic tip deflection of each link (m).
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> sys = plant_system(TLFM())
+    >>> sys.input_labels
+    ['tau[0]', 'tau[1]', 'd[0]', 'd[1]']
+    >>> sys.output_labels[-2:]
+    ['tip[0]', 'tip[1]']
+    """
+    if not isinstance(arm, TLFM):
+        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    n = arm.n_dof
+    labels = plant_labels(arm)
+    out = np.zeros((2 * n + 2, 2 * n))
+    out[:2 * n] = np.eye(2 * n)
+    m1, m2 = arm.modes
+    out[2 * n, 2:2 + m1.n_modes] = m1.tip_value
+    out[2 * n + 1, 2 + m1.n_modes:n] = m2.tip_value
+
+    def update(t, x, u, params):
+        return np.concatenate([x[n:], arm._accelerations(x[:n], x[n:], u[:2] + u[2:])])
+
+    def output(t, x, u, params):
+        return out @ x
+
+    return ct.nlsys(update, output, inputs=_vector("tau", 2) + _vector("d", 2),
+                    states=labels, outputs=labels + _vector("tip", 2), name=name)
+
+
+def paper_reference(t):
+    """Desired joint angles of eqs. (42)-(43) and their first two derivatives.
+
+    theta_1d = pi/4 - 7/6 e^{-1.5 t} + 7/19 e^{-2 t},
+    theta_2d = pi/6 - 7/5 e^{-1.5 t} + 7/11 e^{-2 t}.
+
+    Parameters
+    ----------
+    t : float or ndarray
+        Time (s).
+
+    Returns
+    -------
+    theta_d, dtheta_d, ddtheta_d : ndarray, shape (2,) + shape(t)
+        rad, rad/s, rad/s^2.
+
+    Examples
+    --------
+    >>> np.round(paper_reference(0.0)[0], 4)
+    array([-0.0128, -0.24  ])
+    """
+    if np.ndim(t) == 0:  # the simulation's path: plain floats are several times faster
+        e1, e2 = math.exp(-1.5 * t), math.exp(-2.0 * t)
+        (a1, a2), (b1, b2), (f1, f2) = _REF_A, _REF_B, _REF_FINAL
+        return (np.array([f1 - a1 * e1 + b1 * e2, f2 - a2 * e1 + b2 * e2]),
+                np.array([1.5 * a1 * e1 - 2.0 * b1 * e2, 1.5 * a2 * e1 - 2.0 * b2 * e2]),
+                np.array([-2.25 * a1 * e1 + 4.0 * b1 * e2, -2.25 * a2 * e1 + 4.0 * b2 * e2]))
+    t = np.asarray(t, dtype=float)
+    shape = (2,) + (1,) * t.ndim
+    a, b, final = (np.array(c).reshape(shape) for c in (_REF_A, _REF_B, _REF_FINAL))
+    e1, e2 = np.exp(-1.5 * t), np.exp(-2.0 * t)
+    return (final - a * e1 + b * e2, 1.5 * a * e1 - 2.0 * b * e2, -2.25 * a * e1 + 4.0 * b * e2)
+
+
+_REF_A = (7 / 6, 7 / 5)
+_REF_B = (7 / 19, 7 / 11)
+_REF_FINAL = (math.pi / 4, math.pi / 6)
+
+
+def reference_system(trajectory=paper_reference, name="reference"):
+    """A reference trajectory as a static IO block of time.
+
+    Parameters
+    ----------
+    trajectory : callable
+        ``t -> (theta_d, dtheta_d, ddtheta_d)``, each of shape (2,); default eqs. (42)-(43).
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        No inputs; outputs ``theta_d[i], dtheta_d[i], ddtheta_d[i]``.
+    """
+    def output(t, x, u, params):
+        return np.concatenate([np.asarray(v, dtype=float).ravel() for v in trajectory(t)])
+
+    return ct.nlsys(None, _LastValue(output, key_on_time=True), inputs=[],
+                    outputs=_vector("theta_d", 2) + _vector("dtheta_d", 2)
+                    + _vector("ddtheta_d", 2), name=name)
+
+
+def disturbance_system(amplitude=0.1, name="disturbance"):
+    """The paper's disturbance d(t) = [0.1 sin(pi q) sin(pi q')], read per joint.
+
+    d_i = amplitude sin(pi theta_i) sin(pi theta_i') (N m), a torque at joint i (design
+    notes section 3). Replace the block to study other disturbances.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Inputs ``theta[i], dtheta[i]``; outputs ``d[i]``.
+    """
+    if not np.isfinite(amplitude):
+        raise ValueError(f"amplitude must be finite, got {amplitude!r}")
+
+    def output(t, x, u, params):
+        return amplitude * np.sin(np.pi * u[:2]) * np.sin(np.pi * u[2:])
+
+    return ct.nlsys(None, _LastValue(output), inputs=_vector("theta", 2) + _vector("dtheta", 2),
+                    outputs=_vector("d", 2), name=name)
+
+
+_SLOW_INPUTS = (_vector("theta", 2) + _vector("dtheta", 2) + _vector("theta_d", 2)
+                + _vector("dtheta_d", 2) + _vector("ddtheta_d", 2))
+
+
+def _check_gain(name, value, shape):
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 0 and shape == (2, 2):
+        array = float(array) * np.eye(2)
+    if array.shape != shape or not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be a finite array of shape {shape}, got {value!r}")
+    return array
+
+
+def smc_system(arm, lam, rho=10.0, phi=1.0, name="smc"):
+    """The LMI sliding-mode controller of eq. (34) for the slow subsystem.
+
+    s = e' + lambda e (eq. 24), e = theta - theta_d, and
+    tau_s = M_s P_s + h_s + D_1 theta' - rho tanh(s / phi),
+    P_s = theta_d'' - lambda e'. This reads the paper's undefined c_s as lambda (design
+    notes section 3): on the slow model (14) it gives s' = -M_s^-1 rho tanh(s / phi), the
+    intended reaching law. M_s and h_s are evaluated at the measured theta, eta = 0.
+
+    Parameters
+    ----------
+    arm : TLFM
+    lam : array_like, shape (2, 2), or float
+        Sliding-surface gain lambda (1/s), e.g. ``tlfmctl.lmi.sliding_surface(...).gain``.
+    rho : float or array_like, shape (2,)
+        Switching gain rho (N m), 10 in the paper.
+    phi : float
+        Boundary-layer width of tanh(s / phi) (rad/s), 1 in the paper.
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Inputs ``theta, dtheta, theta_d, dtheta_d, ddtheta_d`` (each ``[i]``); outputs
+        ``tau_s[i]`` (N m) and ``s[i]`` (rad/s).
+    """
+    terms = slow_terms(arm)
+    lam = _check_gain("lam", lam, (2, 2))
+    rho = np.broadcast_to(np.asarray(rho, dtype=float), (2,)).copy()
+    if not np.all(np.isfinite(rho)) or np.any(rho < 0):
+        raise ValueError(f"rho must be non-negative and finite, got {rho!r}")
+    if not np.isfinite(phi) or phi <= 0:
+        raise ValueError(f"phi must be positive and finite, got {phi!r}")
+    d1 = terms.joint_damping
+
+    def output(t, x, u, params):
+        theta, dtheta = u[0:2], u[2:4]
+        e, de = theta - u[4:6], dtheta - u[6:8]
+        s = de + lam @ e
+        m = terms.joint_columns(theta[1])[:2]
+        h_s = terms.bias(theta[1], dtheta)[:2]
+        tau = m @ (u[8:10] - lam @ de) + h_s + d1 * dtheta - rho * np.tanh(s / phi)
+        return np.concatenate([tau, s])
+
+    return ct.nlsys(None, _LastValue(output), inputs=_SLOW_INPUTS,
+                    outputs=_vector("tau_s", 2) + _vector("s", 2), name=name)
+
+
+def computed_torque_system(arm, kp, kd, lam=None, name="smc"):
+    """Computed-torque PD baseline for the slow subsystem.
+
+    tau_s = M_s (theta_d'' - kd e' - kp e) + h_s + D_1 theta' (the references' [17, 18]
+    kind of slow law). It outputs s = e' + lam e too, for comparison with the SMC.
+
+    Parameters
+    ----------
+    arm : TLFM
+    kp, kd : array_like, shape (2, 2), or float
+        Stiffness (1/s^2) and damping (1/s) gains of the error dynamics
+        e'' + kd e' + kp e = 0.
+    lam : array_like, optional
+        Gain of the reported s; default kp kd^-1.
+    name : str
+        Default "smc", so it drops into the SMC's place in the closed loop.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        The same signals as `smc_system`.
+    """
+    terms = slow_terms(arm)
+    kp = _check_gain("kp", kp, (2, 2))
+    kd = _check_gain("kd", kd, (2, 2))
+    lam = kp @ np.linalg.inv(kd) if lam is None else _check_gain("lam", lam, (2, 2))
+    d1 = terms.joint_damping
+
+    def output(t, x, u, params):
+        theta, dtheta = u[0:2], u[2:4]
+        e, de = theta - u[4:6], dtheta - u[6:8]
+        m = terms.joint_columns(theta[1])[:2]
+        h_s = terms.bias(theta[1], dtheta)[:2]
+        tau = m @ (u[8:10] - kd @ de - kp @ e) + h_s + d1 * dtheta
+        return np.concatenate([tau, de + lam @ e])
+
+    return ct.nlsys(None, _LastValue(output), inputs=_SLOW_INPUTS,
+                    outputs=_vector("tau_s", 2) + _vector("s", 2), name=name)
+
+
+def fast_controller_system(arm, k, name="sfc"):
+    """The fast state feedback tau_f = -k x_f of eq. (37).
+
+    x_f = [delta - delta-bar; sqrt(epsilon) delta'] with delta = eta / epsilon measured and
+    delta-bar (eq. 12) computed from the measured theta, theta' and the slow torque.
+
+    Parameters
+    ----------
+    arm : TLFM
+    k : array_like, shape (2, 2 m)
+        Gain on the fast time scale (from `tlfmctl.lmi` on `fast_subsystem(arm, ...)`).
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Inputs ``theta[i], dtheta[i], eta[j], deta[j], tau_s[i]``; outputs ``tau_f[i]``.
+    """
+    terms = slow_terms(arm)
+    m = arm.n_dof - 2
+    k = _check_gain("k", getattr(k, "gain", k), (2, 2 * m))
+    eps = epsilon(arm)
+    # -k x_f = -k1 (eta / eps - delta-bar) - k2 deta / sqrt(eps): scale once, not per call
+    k_measured = np.hstack([k[:, :m] / eps, k[:, m:] / np.sqrt(eps)])
+    k1 = k[:, :m].copy()
+
+    def output(t, x, u, params):
+        dbar = terms.quasi_steady(u[0:2], u[2:4], u[4 + 2 * m:])
+        return k1 @ dbar - k_measured @ u[4:4 + 2 * m]
+
+    inputs = (_vector("theta", 2) + _vector("dtheta", 2) + _vector("eta", m)
+              + _vector("deta", m) + _vector("tau_s", 2))
+    return ct.nlsys(None, _LastValue(output), inputs=inputs, outputs=_vector("tau_f", 2),
+                    name=name)
+
+
+def saturation_system(limits, name="saturation"):
+    """Joint torque limits: tau = clip(tau_cmd, -limit, limit).
+
+    Parameters
+    ----------
+    limits : array_like, shape (2,)
+        Torque limit of each joint (N m), e.g. ``TLFMParams().torque_limit``.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Inputs ``tau_cmd[i]``; outputs ``tau[i]``.
+    """
+    limits = np.asarray(limits, dtype=float)
+    if limits.shape != (2,) or not np.all(np.isfinite(limits)) or np.any(limits <= 0):
+        raise ValueError(f"limits must be two positive numbers, got {limits!r}")
+
+    def output(t, x, u, params):
+        return np.clip(u, -limits, limits)
+
+    return ct.nlsys(None, _LastValue(output), inputs=_vector("tau_cmd", 2),
+                    outputs=_vector("tau", 2), name=name)
