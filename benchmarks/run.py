@@ -87,10 +87,55 @@ def bench_lmi():
     print(f"  91-point theta2 sweep (poles, PBH, margins) {sweep_time:6.2f} s (target < 10 s)")
 
 
+def bench_simulation():
+    from scipy.integrate import solve_ivp
+
+    from tlfmctl import TLFM
+    from tlfmctl.closedloop import FusedClosedLoop, design_gains, simulate
+
+    arm = TLFM()
+    gains = design_gains(arm)
+    fused = FusedClosedLoop(arm, gains)
+    probe = simulate(T=0.01, gains=gains)  # settings as simulate uses them
+    x0 = probe.states[:, 0]
+    atol = np.full(12, 1e-9)
+    atol[[0, 1, 6, 7]] = 1e-7
+    timepts = np.linspace(0.0, 10.0, 10001)
+    state = {}
+
+    def io_path():
+        state["io"] = simulate(gains=gains)
+
+    def fused_path():
+        state["fused"] = solve_ivp(fused, (0.0, 10.0), x0, method="Radau", rtol=2e-4,
+                                   atol=atol, jac=fused.jacobian, t_eval=timepts)
+
+    def fused_with_outputs():
+        sol = solve_ivp(fused, (0.0, 10.0), x0, method="Radau", rtol=2e-4, atol=atol,
+                        jac=fused.jacobian, t_eval=timepts)
+        state["signals"] = np.array([fused.signals(t, x) for t, x in zip(sol.t, sol.y.T)]).T
+
+    times = interleaved({"io": io_path, "fused": fused_path, "fused+outputs": fused_with_outputs},
+                        number=1, repeat=5)
+    plain = median_time(lambda: simulate(gains=gains, ordered=False), number=1, repeat=3)
+    agree_states = np.abs(state["io"].states - state["fused"].y).max()
+    agree_outputs = np.abs(state["io"].outputs - state["signals"]).max()
+    print("paper scenario, composite, 10 s at 1 kHz output (Radau, rtol 2e-4, fused Jacobian)")
+    print(f"  input_output_response (OrderedInterconnect) {times['io']:6.2f} s   (target < 2 s)")
+    print(f"  input_output_response (python-control's own interconnect) {plain:6.2f} s")
+    print(f"  solve_ivp on the fused right-hand side      {times['fused']:6.2f} s")
+    print(f"  ... plus the same output signals at 10,001 points {times['fused+outputs']:6.2f} s")
+    print(f"  ratio io / fused integration                {times['io'] / times['fused']:6.2f}")
+    print(f"  ratio io / fused with outputs               "
+          f"{times['io'] / times['fused+outputs']:6.2f}   (target <= 1.5)")
+    print(f"  agreement: states {agree_states:.1e}, outputs {agree_outputs:.1e}")
+
+
 def main():
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}")
     bench_model()
     bench_lmi()
+    bench_simulation()
     return 0
 
 

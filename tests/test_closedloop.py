@@ -145,3 +145,11 @@ def test_linearised_composite_loop_is_stable_and_computed_torque_with_sfc_is_not
 def test_bad_arguments(kwargs, words):
     with pytest.raises(ValueError, match=words):
         simulate(**kwargs)
+
+
+def test_fused_signals_equal_the_interconnection_outputs(gains):
+    for disturbance in (True, False):
+        system = closed_loop(ARM, gains["composite"], disturbance=disturbance)
+        fused = FusedClosedLoop(ARM, gains["composite"], disturbance=disturbance)
+        x = np.concatenate([[0.3, -0.2], 1e-3 * np.ones(4), [0.5, 0.1], 1e-2 * np.ones(4)])
+        np.testing.assert_allclose(fused.signals(0.7, x), system._out(0.7, x, []), rtol=1e-13)

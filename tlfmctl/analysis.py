@@ -22,7 +22,7 @@ from .perturbation import epsilon, fast_matrices
 __all__ = ["ControllabilityResult", "controllability", "controllability_plot",
            "PoleResult", "closed_loop_poles", "loop_transfer", "channel_loop",
            "MarginResult", "stability_margins", "margins_plot", "SweepResult",
-           "workspace_sweep", "sweep_plot"]
+           "workspace_sweep", "sweep_plot", "METRIC_FIELDS", "run_metrics"]
 
 
 def _gain_matrix(k, m, n):
@@ -608,3 +608,71 @@ def sweep_plot(result, axes=None):
     fig.suptitle("Fast-loop design across the workspace")
     fig.tight_layout()
     return fig, axes
+
+
+# -- metrics of a closed-loop run --------------------------------------------------------
+
+METRIC_FIELDS = {
+    "settling_time_s": "last time |theta_i - theta_di| >= band (s), per joint; 0 if never",
+    "max_abs_error_after_2s_rad": "max |theta_i - theta_di| for t >= 2 s (rad), per joint",
+    "torque_min_Nm": "min of the applied joint torque tau_i (N m), per joint",
+    "torque_max_Nm": "max of tau_i (N m), per joint",
+    "rms_torque_Nm": "RMS of tau_i over the run (N m), per joint",
+    "max_abs_torque_after_20ms_Nm": "max |tau_i| for t >= 20 ms, past the initial spike "
+                                    "(N m), per joint",
+    "torque_limit_Nm": "the rig's continuous torque at the joint (N m), per joint",
+    "time_over_torque_limit_s": "time with |tau_i| above the rig's limit (s), per joint",
+    "max_abs_tip_deflection_after_2s_m": "max |u_i(l_i)| for t >= 2 s (m), per link",
+    "rms_tip_deflection_m": "RMS of u_i(l_i) over the run (m), per link",
+}
+"""Per-run metrics of `run_metrics`, each a list of two numbers, and what they mean."""
+
+
+def run_metrics(response, params=None, band=0.01, after=2.0):
+    """Tracking, torque and vibration metrics of a closed-loop run.
+
+    Parameters
+    ----------
+    response : control.TimeResponseData
+        From `tlfmctl.simulate`, with outputs ``theta, theta_d, tau, tip``.
+    params : TLFMParams, optional
+        For the torque limits; default the rig's.
+    band : float
+        Settling band on the joint error (rad).
+    after : float
+        Start of the "after" window (s).
+
+    Returns
+    -------
+    dict
+        The fields of `METRIC_FIELDS`, each a list of two floats.
+    """
+    from .params import TLFMParams
+
+    params = TLFMParams() if params is None else params
+    labels = list(response.output_labels)
+
+    def signal(name):
+        return np.asarray(response.outputs[labels.index(name)])
+
+    t = np.asarray(response.time)
+    dt = np.diff(t, prepend=t[0])
+    late = t >= after
+    out = {key: [] for key in METRIC_FIELDS}
+    for i in range(2):
+        e = signal(f"theta[{i}]") - signal(f"theta_d[{i}]")
+        outside = np.nonzero(np.abs(e) >= band)[0]
+        out["settling_time_s"].append(float(t[outside[-1]]) if outside.size else 0.0)
+        out["max_abs_error_after_2s_rad"].append(float(np.abs(e[late]).max()))
+        tau = signal(f"tau[{i}]")
+        out["torque_min_Nm"].append(float(tau.min()))
+        out["torque_max_Nm"].append(float(tau.max()))
+        out["rms_torque_Nm"].append(float(np.sqrt(np.mean(tau**2))))
+        out["max_abs_torque_after_20ms_Nm"].append(float(np.abs(tau[t >= 0.02]).max()))
+        limit = params.torque_limit[i]
+        out["torque_limit_Nm"].append(float(limit))
+        out["time_over_torque_limit_s"].append(float(np.sum(dt[np.abs(tau) > limit])))
+        tip = signal(f"tip[{i}]")
+        out["max_abs_tip_deflection_after_2s_m"].append(float(np.abs(tip[late]).max()))
+        out["rms_tip_deflection_m"].append(float(np.sqrt(np.mean(tip**2))))
+    return out

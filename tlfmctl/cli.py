@@ -1,7 +1,8 @@
 """The ``tlfmctl`` command line: what people type.
 
-``tlfmctl info`` prints the arm's parameters and natural frequencies. The command only
-formats what the library computes; it holds no physics of its own.
+``tlfmctl info`` prints the arm's parameters and natural frequencies; ``tlfmctl reproduce
+--out DIR`` runs the paper's scenario (`tlfmctl.reproduction`). The command only formats
+what the library computes; it holds no physics of its own.
 """
 
 from __future__ import annotations
@@ -64,12 +65,21 @@ def main(argv=None):
     sub = parser.add_subparsers(dest="command", required=True)
     info = sub.add_parser("info", help="print the arm's parameters and natural frequencies")
     info.add_argument("--modes", type=int, default=2, help="modes per link (default 2)")
+    rep = sub.add_parser("reproduce", help="run the paper's scenario and write metrics.json, "
+                                           "Figures 2-8 and report.md")
+    rep.add_argument("--out", required=True, help="output folder")
+    rep.add_argument("--markdown", default=None,
+                     help="also write the report here, image links relative to it")
     args = parser.parse_args(argv)
     if args.command == "info":
         try:
             print(info_text(n_modes=args.modes))
         except ValueError as error:
             parser.error(str(error))
+    elif args.command == "reproduce":
+        from .reproduction import reproduce
+
+        reproduce(args.out, markdown=args.markdown)
     return 0
 
 

@@ -333,9 +333,10 @@ def closed_loop(arm, gains, *, controller="composite", disturbance=True, saturat
                         ["disturbance.dtheta", "arm.dtheta"], ["arm.d", "disturbance.d"]]
         outlist.append("disturbance.d")
         outputs += _names("d", 2)
+    unused = [] if "disturbance" in blocks else ["arm.d[0]", "arm.d[1]"]
     system = ct.interconnect(list(blocks.values()), connections=connections, inplist=[],
                              outlist=outlist, outputs=outputs, states=plant_labels(arm),
-                             name=name)
+                             ignore_inputs=unused, name=name)
     return OrderedInterconnect.from_interconnect(system, ["arm"]) if ordered else system
 
 
@@ -364,22 +365,35 @@ class FusedClosedLoop:
         self._saturate = saturate
         self._empty = np.zeros(0)
 
-    def __call__(self, t, x):
+    def _pass(self, t, x):
+        """Every block's output once, in signal-flow order; returns the plant input too."""
         b = self.blocks
         n = self.n
         y = b["arm"].outfcn(t, x, self._empty, None)
-        theta, dtheta = y[0:2], y[n:n + 2]
-        joint = np.concatenate([theta, dtheta])
+        joint = np.concatenate([y[0:2], y[n:n + 2]])
         ref = b["reference"].outfcn(t, self._empty, self._empty, None)
         slow = b["smc"].outfcn(t, self._empty, np.concatenate([joint, ref]), None)
-        tau_s = slow[:2]
-        fast_in = np.concatenate([joint, y[2:n], y[n + 2:2 * n], tau_s])
-        tau = tau_s + b["sfc"].outfcn(t, self._empty, fast_in, None)
+        fast_in = np.concatenate([joint, y[2:n], y[n + 2:2 * n], slow[:2]])
+        tau_f = b["sfc"].outfcn(t, self._empty, fast_in, None)
+        tau = slow[:2] + tau_f
         if self._saturate:
             tau = b["saturation"].outfcn(t, self._empty, tau, None)
         d = (b["disturbance"].outfcn(t, self._empty, joint, None) if "disturbance" in b
-             else np.zeros(2))
-        return b["arm"].updfcn(t, x, np.concatenate([tau, d]), None)
+             else None)
+        return y, ref, slow, tau_f, tau, d
+
+    def __call__(self, t, x):
+        y, ref, slow, tau_f, tau, d = self._pass(t, x)
+        u = np.concatenate([tau, np.zeros(2) if d is None else d])
+        return self.blocks["arm"].updfcn(t, x, u, None)
+
+    def signals(self, t, x):
+        """The outputs of `closed_loop` at (t, x), in the same order, from one pass."""
+        y, ref, slow, tau_f, tau, d = self._pass(t, x)
+        n = self.n
+        parts = [y[0:2], y[n:n + 2], ref[:2], y[2:n], y[n + 2:2 * n], y[2 * n:], slow[2:],
+                 slow[:2], tau_f, tau]
+        return np.concatenate(parts if d is None else parts + [d])
 
     def jacobian(self, t, x):
         """d(x')/dx by central differences (step sqrt(machine eps) x scale)."""

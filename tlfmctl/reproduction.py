@@ -1,0 +1,319 @@
+"""The paper's scenario reproduced: runs, metrics, Figures 2-8 and a report.
+
+`reproduce(out)` designs the gains, simulates the composite controller and the baselines
+on the full arm, and writes ``metrics.json``, the figures and ``report.md`` (the paper's
+claims beside ours, and where and why they differ). It composes `closedloop`,
+`analysis` and `plots`; it computes nothing they do not.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import numpy as np
+
+from . import __version__
+from .analysis import METRIC_FIELDS, run_metrics
+from .closedloop import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, FAST_DESIGN_GRID,
+                         PAPER_ALPHA, PAPER_RHO, design_gains, simulate)
+from .model import TLFM
+from .params import TLFMParams
+from .perturbation import epsilon, fast_matrices
+from .plots import FIGURES
+
+__all__ = ["PAPER_CLAIMS", "PAPER_K", "reproduce", "report_markdown"]
+
+PAPER_CLAIMS = {
+    "settling_time_s": 2.0,
+    "max_abs_tip_deflection_after_2s_m": (0.05e-3, 0.005e-3),
+    "torque_range_Nm": ((-35.0, 10.0), (-15.0, 1.0)),
+    "lambda": 11.8095,
+}
+"""What the paper's Section 5 claims for the composite controller."""
+
+PAPER_K = np.array([
+    [-0.164, 14.081, 30.513, 49.255, 3.045, -0.405, 0.222, -4.960],
+    [0.166, -2.133, -4.816, -10.295, -0.505, -0.565, -0.277, 0.713]])
+"""The paper's printed fast gain k (Section 5). Its state ordering and scaling are not
+stated; the report only checks what it does on our fast subsystem."""
+
+
+def reproduce(out, params=None, controllers=CONTROLLERS, markdown=None, progress=print):
+    """Run the paper's scenario and write metrics.json, Figures 2-8 and report.md.
+
+    Parameters
+    ----------
+    out : str
+        Output folder (created).
+    params : TLFMParams, optional
+    controllers : sequence of str
+        Runs to make; "composite" is always included.
+    markdown : str, optional
+        Also write the report here, with image links relative to that file (used for
+        docs/reproduction.md).
+    progress : callable or None
+        Called with a line of text after each step.
+
+    Returns
+    -------
+    dict
+        The metrics written to metrics.json.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    say = progress or (lambda text: None)
+    params = TLFMParams() if params is None else params
+    os.makedirs(out, exist_ok=True)
+    arm = TLFM(params)
+    controllers = ["composite"] + [c for c in controllers if c != "composite"]
+    runs, metrics_runs, gains_by = {}, {}, {}
+    for name in controllers:
+        start = time.perf_counter()
+        gains_by[name] = design_gains(arm, name)
+        runs[name] = simulate(name, params=params, gains=gains_by[name])
+        metrics_runs[name] = run_metrics(runs[name], params)
+        k = gains_by[name].k
+        metrics_runs[name]["fast_gain_norm"] = 0.0 if k is None else float(
+            np.linalg.norm(k, 2))
+        metrics_runs[name]["wall_time_s"] = time.perf_counter() - start
+        say(f"simulated {name:<16} in {metrics_runs[name]['wall_time_s']:5.1f} s")
+
+    quiet = simulate("composite", params=params, gains=gains_by["composite"],
+                     disturbance=False)
+    say("simulated composite without the disturbance")
+    gains = gains_by["composite"]
+    a_f, b_f = fast_matrices(arm, 0.0, damping=FAST_DAMPING)
+    poles = np.linalg.eigvals(a_f - b_f @ gains.k)
+    poles = poles[np.argsort(np.abs(poles))]
+    a_u, b_u = fast_matrices(arm, 0.0)
+    paper_k_poles = np.linalg.eigvals(a_u - b_u @ PAPER_K)
+    eps = epsilon(arm)
+    metrics = {
+        "tlfmctl_version": __version__,
+        "epsilon": eps,
+        "lambda": gains.lam.tolist(),
+        "k": gains.k.tolist(),
+        "fast_closed_loop_poles": [[float(p.real), float(p.imag)] for p in poles],
+        "fast_closed_loop_poles_real_time": [[float(p.real / np.sqrt(eps)),
+                                              float(p.imag / np.sqrt(eps))] for p in poles],
+        "fast_design": {
+            "lmi": "robust_state_feedback over theta2 grid, decay, objective min_gain",
+            "theta2_grid_deg": np.degrees(FAST_DESIGN_GRID).round(6).tolist(),
+            "decay_fast_time_scale": FAST_DECAY, "modal_damping_kept": FAST_DAMPING,
+            "status": gains.results["k"].status,
+            "lmi_margin": gains.results["k"].margin,
+            "gain_norm": float(np.linalg.norm(gains.k, 2)),
+        },
+        "sliding_surface": {"alpha": PAPER_ALPHA, "objective": "min_trace",
+                            "status": gains.results["lambda"].status},
+        "rho_Nm": PAPER_RHO,
+        "paper_k_on_our_fast_subsystem": {
+            "max_real_pole": float(paper_k_poles.real.max()),
+            "stable": bool(paper_k_poles.real.max() < 0)},
+        "natural_frequencies_Hz": {
+            "clamped": (arm.natural_frequencies(0.0, "clamped") / (2 * np.pi)).tolist(),
+            "free": (arm.natural_frequencies(0.0, "free") / (2 * np.pi)).tolist()},
+        "composite_without_disturbance": run_metrics(quiet, params),
+        "composite_within_paper_tip_claims_after_s": _time_within(
+            runs["composite"], PAPER_CLAIMS["max_abs_tip_deflection_after_2s_m"]),
+        "runs": metrics_runs,
+        "metric_fields": METRIC_FIELDS,
+    }
+    with open(os.path.join(out, "metrics.json"), "w") as fh:
+        json.dump(metrics, fh, indent=2)
+    say(f"wrote {os.path.join(out, 'metrics.json')}")
+
+    comparison = ("rigid-only", runs["rigid_only"]) if "rigid_only" in runs else None
+    for stem, draw in FIGURES.items():
+        fig, _ = draw(runs["composite"], comparison)
+        fig.savefig(os.path.join(out, f"{stem}.png"), dpi=110)
+        plt.close(fig)
+    say(f"wrote {len(FIGURES)} figures to {out}")
+    text = report_markdown(metrics, image_prefix="")
+    with open(os.path.join(out, "report.md"), "w") as fh:
+        fh.write(text)
+    if markdown is not None:
+        prefix = os.path.relpath(out, os.path.dirname(os.path.abspath(markdown)) or ".")
+        with open(markdown, "w") as fh:
+            fh.write(report_markdown(metrics, image_prefix=prefix.rstrip("/") + "/"))
+    say(f"wrote {os.path.join(out, 'report.md')}")
+    return metrics
+
+
+def _time_within(response, bounds):
+    """For each link, the time after which |tip_i| stays within bounds[i] (s)."""
+    labels = list(response.output_labels)
+    out = []
+    for i, bound in enumerate(bounds):
+        tip = np.abs(np.asarray(response.outputs[labels.index(f"tip[{i}]")]))
+        outside = np.nonzero(tip > bound)[0]
+        out.append(float(response.time[outside[-1]]) if outside.size else 0.0)
+    return out
+
+
+def _pair(values, scale=1.0, fmt="{:.3g}"):
+    return ", ".join(fmt.format(v * scale) for v in values)
+
+
+def _baselines_paragraph(metrics):
+    """What the baseline runs show, stated from their numbers."""
+    runs = metrics["runs"]
+    lam = np.array(metrics["lambda"])[0, 0]
+    rigid = runs.get("rigid_only")
+    words = [
+        "- **Baselines.** Fast gains designed on the fast subsystem alone do not all carry "
+        f"over to the full arm: with epsilon = {metrics['epsilon']:.4f} the time scales are "
+        f"only sqrt(epsilon) = {np.sqrt(metrics['epsilon']):.3f} apart (the slow loop's rate "
+        f"lambda = {lam:.1f} rad/s against a first free mode of "
+        f"{2 * np.pi * metrics['natural_frequencies_Hz']['free'][0]:.1f} rad/s)."]
+    if rigid is not None:
+        base = rigid["max_abs_tip_deflection_after_2s_m"]
+        for name in ("pole_placement", "lqr"):
+            if name not in runs:
+                continue
+            r = runs[name]
+            tip = r["max_abs_tip_deflection_after_2s_m"]
+            verdict = ("leaves more vibration after 2 s than no fast loop at all"
+                       if max(t / b for t, b in zip(tip, base)) > 1 else
+                       "reduces the vibration after 2 s less than the LMI design"
+                       if max(tip) > max(runs["composite"]["max_abs_tip_deflection_after_2s_m"])
+                       else "reduces the vibration after 2 s more than the LMI design")
+            words.append(f"{name} (||k|| = {r['fast_gain_norm']:.3g}) {verdict} "
+                         f"({_pair(tip, 1e3)} mm; peak torque "
+                         f"{max(abs(v) for v in r['torque_min_Nm'] + r['torque_max_Nm']):.3g}"
+                         " N m).")
+    if "computed_torque" in runs:
+        ct = runs["computed_torque"]
+        words.append(
+            "computed_torque runs without a fast loop because the computed-torque slow law "
+            "with the LMI fast gain is unstable on this arm (a test pins this down); it has "
+            "no switching term, so the disturbance leaves a tracking error of "
+            f"{_pair(ct['max_abs_error_after_2s_rad'])} rad after 2 s (the SMC: "
+            f"{_pair(runs['composite']['max_abs_error_after_2s_rad'])} rad).")
+    return " ".join(words)
+
+
+def report_markdown(metrics, image_prefix=""):
+    """The reproduction report as Markdown, from the metrics of `reproduce`."""
+    runs = metrics["runs"]
+    comp = runs["composite"]
+    claims = PAPER_CLAIMS
+    lam = np.array(metrics["lambda"])
+    lines = [
+        "# Reproduction of the paper's simulation",
+        "",
+        f"Generated by `tlfmctl reproduce` (tlfmctl {metrics['tlfmctl_version']}). Default "
+        "Quanser 2DSFL arm, two clamped-mass modes per link, theta1(0) = 0.05 rad, the "
+        "reference of eqs. (42)-(43), the torque disturbance "
+        "d_i = 0.1 sin(pi theta_i) sin(pi theta_i'), 10 s at 1 kHz output. All numbers below "
+        "are read from `metrics.json` of the same run.",
+        "",
+        "## The paper's claims beside ours (composite LMI-SMC + LMI-SFC)",
+        "",
+        "| claim | paper | ours |",
+        "|---|---|---|",
+        f"| sliding-surface gain lambda (eq. 27) | {claims['lambda']} I | "
+        f"{lam[0, 0]:.4f} I (LMI, objective min_trace) |",
+        f"| joints tracked within | 2 s | settling (last abs(e) >= 0.01 rad): "
+        f"{_pair(comp['settling_time_s'])} s |",
+        f"| max tracking error after 2 s | - | {_pair(comp['max_abs_error_after_2s_rad'])} rad |",
+        f"| tip deflection after 2 s, link 1 | within 0.05 mm | "
+        f"{comp['max_abs_tip_deflection_after_2s_m'][0] * 1e3:.3g} mm |",
+        f"| tip deflection after 2 s, link 2 | within 0.005 mm | "
+        f"{comp['max_abs_tip_deflection_after_2s_m'][1] * 1e3:.3g} mm |",
+        f"| torque range, link 1 | [-35, 10] N m | [{comp['torque_min_Nm'][0]:.3g}, "
+        f"{comp['torque_max_Nm'][0]:.3g}] N m |",
+        f"| torque range, link 2 | [-15, 1] N m | [{comp['torque_min_Nm'][1]:.3g}, "
+        f"{comp['torque_max_Nm'][1]:.3g}] N m |",
+        f"| largest torque after the first 20 ms | - | "
+        f"{_pair(comp['max_abs_torque_after_20ms_Nm'])} N m (rig: "
+        f"{_pair(comp['torque_limit_Nm'])} N m) |",
+        "",
+        "## The composite controller against the baselines",
+        "",
+        "Same arm, scenario and disturbance. rigid_only is the SMC alone (tau_f = 0); "
+        "computed_torque is the computed-torque PD slow law (kp = lambda^2, kd = 2 lambda) "
+        "alone; pole_placement and lqr keep the SMC and replace the LMI fast gain.",
+        "",
+        "| controller | settling (s) | tip after 2 s (mm) | tip RMS (mm) | torque range (N m) "
+        "| RMS torque (N m) | max torque after 20 ms (N m) | time over rig limit (s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in runs.items():
+        ranges = "; ".join(f"[{lo:.3g}, {hi:.3g}]" for lo, hi in
+                           zip(r["torque_min_Nm"], r["torque_max_Nm"]))
+        lines.append(
+            f"| {name} | {_pair(r['settling_time_s'])} | "
+            f"{_pair(r['max_abs_tip_deflection_after_2s_m'], 1e3)} | "
+            f"{_pair(r['rms_tip_deflection_m'], 1e3)} | {ranges} | "
+            f"{_pair(r['rms_torque_Nm'])} | {_pair(r['max_abs_torque_after_20ms_Nm'])} | "
+            f"{_pair(r['time_over_torque_limit_s'])} |")
+    fd = metrics["fast_design"]
+    pk = metrics["paper_k_on_our_fast_subsystem"]
+    ratio = [c / r for c, r in zip(comp["max_abs_tip_deflection_after_2s_m"],
+                                   runs.get("rigid_only", comp)
+                                   ["max_abs_tip_deflection_after_2s_m"])]
+    lines += [
+        "",
+        "Pairs are (joint or link 1, joint or link 2).",
+        "",
+        "## Where and why we differ",
+        "",
+        "- **Tracking** " + ("matches" if max(comp["settling_time_s"]) <= claims[
+            "settling_time_s"] else "misses") + " the paper's claim of 2 s: the joints "
+        f"settle within 0.01 rad in {_pair(comp['settling_time_s'])} s.",
+        f"- **Tip deflection** after 2 s is {_pair(comp['max_abs_tip_deflection_after_2s_m'], 1e3)}"
+        f" mm, {_pair(ratio, 100, '{:.0f}')} % of the rigid-only run's: the fast law does "
+        "suppress the vibration, but at 2 s it has not reached the paper's 0.05 and "
+        "0.005 mm; the composite run stays within those bounds from "
+        f"{_pair(metrics['composite_within_paper_tip_claims_after_s'])} s on. Without the "
+        "disturbance the largest deflection after 2 s is "
+        f"{_pair(metrics['composite_without_disturbance']['max_abs_tip_deflection_after_2s_m'], 1e3)}"
+        " mm: what is left at 2 s is the tail of the start-up transient, not the "
+        "disturbance's doing. The fast design asks for a decay rate of "
+        f"{fd['decay_fast_time_scale']} on the fast time scale "
+        f"({fd['decay_fast_time_scale'] / np.sqrt(metrics['epsilon']):.2f} 1/s in real "
+        "time); a larger one costs gain and a larger initial spike. The paper's model "
+        "numbers are not all given (its Table 1 lists no "
+        "flexural rigidity and mislabels inertias); ours come from Quanser's rig data, so "
+        "its arm and ours need not ring alike.",
+        "- **Torques.** The composite torque starts with a spike (the range above) that lasts "
+        "a few milliseconds: at t = 0 the links are straight while the quasi-steady "
+        "deflection of eq. (12) is not, so x_f = delta - delta-bar jumps and tau_f = -k x_f "
+        "with it. After 20 ms the torques stay within "
+        f"{_pair(comp['max_abs_torque_after_20ms_Nm'])} N m. The paper's ranges "
+        "[-35, 10] and [-15, 1] N m are of the size of our spike, which suggests that they "
+        "include one too. Spikes of either size exceed what the rig's drives give "
+        f"({_pair(comp['torque_limit_Nm'])} N m); `simulate(saturate=True)` clips at those "
+        "limits.",
+        f"- **The fast gain.** The paper's (38) is a feasibility problem and its printed k "
+        f"is wherever its solver stopped. Ours is the smallest gain (||k|| = "
+        f"{fd['gain_norm']:.3g}) proven by one Lyapunov matrix to give decay "
+        f"{fd['decay_fast_time_scale']} on the fast subsystem at theta2 = 0, 10, ..., 90 deg "
+        "(which covers +-90 deg, since A_f depends on cos theta2), designed with the modal "
+        "damping kept in (15): without it the third flexible mode, which the joint torques "
+        "barely reach, forces a large gain. The paper's printed k applied to our fast "
+        f"subsystem is {'stable' if pk['stable'] else 'unstable'} (largest real part "
+        f"{pk['max_real_pole']:.3g}); its state ordering and scaling are not stated.",
+        _baselines_paragraph(metrics),
+        f"- **epsilon** = {metrics['epsilon']:.4g} assumes modes normalised to the link mass "
+        "(1/epsilon is the smallest modal stiffness, w^2 m); the paper does not say.",
+        "- **Integration.** The paper's \"ode45 with fixed step 0.001\" cannot be reproduced as "
+        "stated (ode45 is variable-step, and an explicit method at 1 ms is unstable on this "
+        "stiff loop, whose fastest pole is near -1e5 1/s). We use Radau with rtol 2e-4 and "
+        "the fused Jacobian, checked against a tight reference to 1e-8 rad and 1e-8 m.",
+        "",
+        "## Figures",
+        "",
+        "Composite controller solid, rigid-only dashed.",
+        "",
+    ]
+    for stem in FIGURES:
+        lines.append(f"![{stem}]({image_prefix}{stem}.png)")
+        lines.append("")
+    return "\n".join(lines)
