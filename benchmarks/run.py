@@ -1,4 +1,5 @@
-"""Benchmarks of tlfmctl's hot paths: run with ``python benchmarks/run.py``.
+"""Benchmarks of tlfmctl's hot paths: run with ``python benchmarks/run.py``
+(``--quick`` skips the minute-long Monte-Carlo study).
 
 Shared, noisy machines: each figure is a median over repeats, and every speed target is a
 ratio against a reference measured side by side in the same run.
@@ -89,6 +90,7 @@ def bench_lmi():
 
 def bench_simulation():
     from scipy.integrate import solve_ivp
+    from threadpoolctl import threadpool_limits
 
     from tlfmctl import TLFM
     from tlfmctl.closedloop import FusedClosedLoop, design_gains, simulate
@@ -106,14 +108,17 @@ def bench_simulation():
     def io_path():
         state["io"] = simulate(gains=gains)
 
-    def fused_path():
-        state["fused"] = solve_ivp(fused, (0.0, 10.0), x0, method="Radau", rtol=2e-4,
-                                   atol=atol, jac=fused.jacobian, t_eval=timepts)
+    def fused_path():  # with one BLAS thread, as simulate() runs
+        with threadpool_limits(limits=1, user_api="blas"):
+            state["fused"] = solve_ivp(fused, (0.0, 10.0), x0, method="Radau", rtol=2e-4,
+                                       atol=atol, jac=fused.jacobian, t_eval=timepts)
 
     def fused_with_outputs():
-        sol = solve_ivp(fused, (0.0, 10.0), x0, method="Radau", rtol=2e-4, atol=atol,
-                        jac=fused.jacobian, t_eval=timepts)
-        state["signals"] = np.array([fused.signals(t, x) for t, x in zip(sol.t, sol.y.T)]).T
+        with threadpool_limits(limits=1, user_api="blas"):
+            sol = solve_ivp(fused, (0.0, 10.0), x0, method="Radau", rtol=2e-4, atol=atol,
+                            jac=fused.jacobian, t_eval=timepts)
+            state["signals"] = np.array([fused.signals(t, x)
+                                         for t, x in zip(sol.t, sol.y.T)]).T
 
     times = interleaved({"io": io_path, "fused": fused_path, "fused+outputs": fused_with_outputs},
                         number=1, repeat=5)
@@ -131,11 +136,33 @@ def bench_simulation():
     print(f"  agreement: states {agree_states:.1e}, outputs {agree_outputs:.1e}")
 
 
+def bench_monte_carlo():
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tlfmctl.analysis import monte_carlo
+
+    start = time.perf_counter()
+    serial = monte_carlo(16, seed=0)
+    serial_time = time.perf_counter() - start
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        start = time.perf_counter()
+        parallel = monte_carlo(16, seed=0, executor=pool)
+        pool_time = time.perf_counter() - start
+    same = all(str(a) == str(b) for a, b in zip(serial.metrics, parallel.metrics))
+    print("Monte Carlo, 16 draws of the paper scenario (10 s each, composite)")
+    print(f"  serial                        {serial_time:8.1f} s")
+    print(f"  ProcessPoolExecutor(2)        {pool_time:8.1f} s")
+    print(f"  speed-up                      {serial_time / pool_time:8.2f}   "
+          f"(same numbers: {same})")
+
+
 def main():
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}")
     bench_model()
     bench_lmi()
     bench_simulation()
+    if "--quick" not in sys.argv:
+        bench_monte_carlo()
     return 0
 
 

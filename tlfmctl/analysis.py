@@ -9,11 +9,11 @@ draw it with matplotlib and return the figure and axes, never computing anything
 
 from __future__ import annotations
 
-import concurrent.futures
 from dataclasses import dataclass, field
 
 import control as ct
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .lmi import LMIResult, _check_matrix, _plant_matrices
 from .model import TLFM
@@ -22,7 +22,8 @@ from .perturbation import epsilon, fast_matrices
 __all__ = ["ControllabilityResult", "controllability", "controllability_plot",
            "PoleResult", "closed_loop_poles", "loop_transfer", "channel_loop",
            "MarginResult", "stability_margins", "margins_plot", "SweepResult",
-           "workspace_sweep", "sweep_plot", "METRIC_FIELDS", "run_metrics"]
+           "workspace_sweep", "sweep_plot", "METRIC_FIELDS", "run_metrics",
+           "MONTE_CARLO_RANGES", "MonteCarloResult", "monte_carlo", "monte_carlo_plot"]
 
 
 def _gain_matrix(k, m, n):
@@ -504,8 +505,10 @@ def _sweep_point(arm, theta2, gain, timescale, damping, margins):
 
 
 def _sweep_payload(params, n_modes, grid, gain, timescale, damping, margins):
-    arm = TLFM(params, n_modes)
-    return [_sweep_point(arm, t, gain, timescale, damping, margins) for t in grid]
+    # one BLAS thread, as in `tlfmctl.simulate`: identical numbers on every executor
+    with threadpool_limits(limits=1, user_api="blas"):
+        arm = TLFM(params, n_modes)
+        return [_sweep_point(arm, t, gain, timescale, damping, margins) for t in grid]
 
 
 def workspace_sweep(arm, gain, theta2=None, payload_mass=None, *, timescale="fast",
@@ -628,6 +631,11 @@ METRIC_FIELDS = {
 """Per-run metrics of `run_metrics`, each a list of two numbers, and what they mean."""
 
 
+def _max_abs(values):
+    """max |values|, NaN for an empty window (a run shorter than the window's start)."""
+    return float(np.abs(values).max()) if values.size else float("nan")
+
+
 def run_metrics(response, params=None, band=0.01, after=2.0):
     """Tracking, torque and vibration metrics of a closed-loop run.
 
@@ -645,7 +653,8 @@ def run_metrics(response, params=None, band=0.01, after=2.0):
     Returns
     -------
     dict
-        The fields of `METRIC_FIELDS`, each a list of two floats.
+        The fields of `METRIC_FIELDS`, each a list of two floats (NaN for a window the
+        run does not reach).
     """
     from .params import TLFMParams
 
@@ -663,16 +672,170 @@ def run_metrics(response, params=None, band=0.01, after=2.0):
         e = signal(f"theta[{i}]") - signal(f"theta_d[{i}]")
         outside = np.nonzero(np.abs(e) >= band)[0]
         out["settling_time_s"].append(float(t[outside[-1]]) if outside.size else 0.0)
-        out["max_abs_error_after_2s_rad"].append(float(np.abs(e[late]).max()))
+        out["max_abs_error_after_2s_rad"].append(_max_abs(e[late]))
         tau = signal(f"tau[{i}]")
         out["torque_min_Nm"].append(float(tau.min()))
         out["torque_max_Nm"].append(float(tau.max()))
         out["rms_torque_Nm"].append(float(np.sqrt(np.mean(tau**2))))
-        out["max_abs_torque_after_20ms_Nm"].append(float(np.abs(tau[t >= 0.02]).max()))
+        out["max_abs_torque_after_20ms_Nm"].append(_max_abs(tau[t >= 0.02]))
         limit = params.torque_limit[i]
         out["torque_limit_Nm"].append(float(limit))
         out["time_over_torque_limit_s"].append(float(np.sum(dt[np.abs(tau) > limit])))
         tip = signal(f"tip[{i}]")
-        out["max_abs_tip_deflection_after_2s_m"].append(float(np.abs(tip[late]).max()))
+        out["max_abs_tip_deflection_after_2s_m"].append(_max_abs(tip[late]))
         out["rms_tip_deflection_m"].append(float(np.sqrt(np.mean(tip**2))))
     return out
+
+
+# -- Monte-Carlo robustness of the closed loop -------------------------------------------
+
+@dataclass
+class MonteCarloResult:
+    """Metrics of the closed loop over random arms, one row per draw.
+
+    Attributes
+    ----------
+    draws : list of dict
+        The drawn ``payload_mass`` (kg), ``stiffness_scale`` (x EI) and
+        ``modal_damping`` of each draw.
+    metrics : list of dict
+        `run_metrics` of each draw's run (empty dict for a run that diverged).
+    diverged : list of str or None
+        The `SimulationDiverged` message of each draw, or None.
+    controller : str
+    seed : int
+    """
+
+    draws: list
+    metrics: list
+    diverged: list
+    controller: str
+    seed: int
+
+    def column(self, name, index):
+        """One metric of one joint/link over the draws (NaN where the run diverged)."""
+        return np.array([m[name][index] if m else np.nan for m in self.metrics])
+
+    def plot(self, axes=None):
+        """Draw with `monte_carlo_plot`."""
+        return monte_carlo_plot(self, axes=axes)
+
+
+MONTE_CARLO_RANGES = {"payload_mass": (0.05, 0.5), "stiffness_scale": (0.8, 1.2),
+                      "modal_damping": (0.01, 0.07)}
+"""Default uniform ranges of a Monte-Carlo draw: payload mass (kg), a factor on both
+flexural rigidities, and the modal damping ratio (design notes section 1's 0.01-0.07)."""
+
+
+def _monte_carlo_draw(params, n_modes, draw, gains, controller, T):
+    from .closedloop import SimulationDiverged, simulate
+
+    p = params.replace(payload_mass=draw["payload_mass"],
+                       flexural_rigidity=tuple(draw["stiffness_scale"] * v
+                                               for v in params.flexural_rigidity),
+                       modal_damping=draw["modal_damping"])
+    try:
+        response = simulate(controller, T=T, params=p, n_modes=n_modes, gains=gains)
+    except SimulationDiverged as error:
+        return {}, str(error)
+    return run_metrics(response, p), None
+
+
+def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10.0,
+                params=None, n_modes=2, gains=None, executor=None):
+    """Robustness of a closed loop designed on the nominal arm, over random arms.
+
+    The gains are designed once on the nominal arm (`closedloop.design_gains`) and kept;
+    each draw changes the payload mass, scales both flexural rigidities and sets the modal
+    damping, all uniform within `ranges`, and runs the paper's scenario on that arm. All
+    draws come from one seeded generator in the caller, so the numbers are the same
+    whichever executor runs the draws.
+
+    Parameters
+    ----------
+    n_draws : int
+    seed : int
+    ranges : dict, optional
+        Keys of `MONTE_CARLO_RANGES` to (low, high); missing keys keep the defaults.
+    controller : str
+        One of `tlfmctl.closedloop.CONTROLLERS`.
+    T : float
+        Length of each run (s).
+    params : TLFMParams, optional
+        The nominal arm.
+    n_modes : int
+    gains : Gains, optional
+        Default: designed on the nominal arm.
+    executor : concurrent.futures.Executor, optional
+        Serial when None; a `ProcessPoolExecutor`, or a Dask client's
+        ``client.get_executor()``, runs draws in parallel.
+
+    Returns
+    -------
+    MonteCarloResult
+
+    Examples
+    --------
+    >>> mc = monte_carlo(2, T=0.2, seed=1)
+    >>> len(mc.metrics), mc.diverged
+    (2, [None, None])
+    """
+    from .closedloop import design_gains
+    from .params import TLFMParams
+
+    if isinstance(n_draws, bool) or not isinstance(n_draws, (int, np.integer)) or n_draws < 1:
+        raise ValueError(f"n_draws must be a positive integer, got {n_draws!r}")
+    bounds = dict(MONTE_CARLO_RANGES)
+    for key, value in (ranges or {}).items():
+        if key not in bounds:
+            raise ValueError(f"ranges has unknown key {key!r}; known: {sorted(bounds)}")
+        low, high = value
+        if not (np.isfinite(low) and np.isfinite(high) and low <= high):
+            raise ValueError(f"ranges[{key!r}] must be finite (low, high), got {value!r}")
+        bounds[key] = (float(low), float(high))
+    params = TLFMParams() if params is None else params
+    if gains is None:
+        gains = design_gains(TLFM(params, n_modes), controller)
+    rng = np.random.default_rng(seed)
+    draws = [{key: float(rng.uniform(*bounds[key])) for key in sorted(bounds)}
+             for _ in range(int(n_draws))]
+    jobs = [(params, n_modes, draw, gains, controller, T) for draw in draws]
+    if executor is None:
+        results = [_monte_carlo_draw(*job) for job in jobs]
+    else:
+        futures = [executor.submit(_monte_carlo_draw, *job) for job in jobs]
+        results = [f.result() for f in futures]
+    return MonteCarloResult(draws=draws, metrics=[r[0] for r in results],
+                            diverged=[r[1] for r in results], controller=controller,
+                            seed=seed)
+
+
+def monte_carlo_plot(result, axes=None):
+    """Scatter of the tip deflection after 2 s against each drawn parameter.
+
+    Returns
+    -------
+    fig, axes
+    """
+    import matplotlib.pyplot as plt
+
+    keys = sorted(result.draws[0]) if result.draws else []
+    if axes is None:
+        fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 3.4), squeeze=False)
+        axes = axes[0]
+    else:
+        fig = np.asarray(axes).ravel()[0].figure
+    units = {"payload_mass": "kg", "stiffness_scale": "x EI", "modal_damping": "-"}
+    for ax, key in zip(axes, keys):
+        x = np.array([d[key] for d in result.draws])
+        for i in range(2):
+            ax.semilogy(x, 1e3 * result.column("max_abs_tip_deflection_after_2s_m", i), "o",
+                        label=f"link {i + 1}")
+        ax.set_xlabel(f"{key} ({units.get(key, '')})")
+        ax.set_ylabel("max |tip| after 2 s (mm)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"Monte Carlo, {len(result.draws)} draws, controller {result.controller!r}, "
+                 f"seed {result.seed}")
+    fig.tight_layout()
+    return fig, axes

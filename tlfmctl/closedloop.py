@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import control as ct
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from . import lmi
 from .controllers import (computed_torque_system, disturbance_system, fast_controller_system,
@@ -542,9 +543,14 @@ def simulate(controller="composite", T=10.0, params=None, *, n_modes=2, dt=1e-3,
     try:
         # The loop has no external input: a two-point input grid spares python-control's
         # input interpolation a search over the 10,001 output times on every call.
-        response = ct.input_output_response(system, [0.0, timepts[-1]], 0, x0,
-                                            evaluation_times=timepts,
-                                            solve_ivp_kwargs=kwargs)
+        # BLAS is held to one thread: the run's matrices are far too small to gain from
+        # threads, and a thread count changes round-off, which the adaptive step control
+        # turns into differences of ~1e-5 between otherwise identical runs (say, on a
+        # process pool and on a Dask worker, which sets its own thread count).
+        with threadpool_limits(limits=1, user_api="blas"):
+            response = ct.input_output_response(system, [0.0, timepts[-1]], 0, x0,
+                                                evaluation_times=timepts,
+                                                solve_ivp_kwargs=kwargs)
     except RuntimeError as error:
         raise SimulationDiverged(
             f"the integrator failed near t = {watch.last_time:.4f} s: {error}",

@@ -1,0 +1,71 @@
+"""Sweeps and Monte-Carlo studies give the same numbers serially, on a process pool and on
+a dask.distributed cluster."""
+
+from concurrent.futures import ProcessPoolExecutor
+
+import matplotlib
+import numpy as np
+import pytest
+
+from tlfmctl import TLFM
+from tlfmctl.analysis import MONTE_CARLO_RANGES, monte_carlo, workspace_sweep
+from tlfmctl.closedloop import design_gains
+
+matplotlib.use("Agg")
+
+
+def _same(a, b):
+    assert a.draws == b.draws
+    assert a.diverged == b.diverged
+    for ma, mb in zip(a.metrics, b.metrics):
+        assert ma.keys() == mb.keys()
+        for key in ma:
+            np.testing.assert_array_equal(np.array(ma[key]), np.array(mb[key]))
+
+
+@pytest.fixture(scope="module")
+def serial():
+    return monte_carlo(4, T=2.5, seed=7)
+
+
+def test_draws_stay_in_their_ranges_and_depend_on_the_seed(serial):
+    for draw in serial.draws:
+        for key, (low, high) in MONTE_CARLO_RANGES.items():
+            assert low <= draw[key] <= high
+    assert monte_carlo(1, T=0.1, seed=8).draws[0] != serial.draws[0]
+    assert all(m for m in serial.metrics)  # no run diverged
+    fig, axes = serial.plot()
+    assert len(axes) == 3
+
+
+@pytest.mark.slow
+def test_monte_carlo_same_on_a_process_pool(serial):
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        _same(serial, monte_carlo(4, T=2.5, seed=7, executor=pool))
+
+
+@pytest.mark.slow
+def test_monte_carlo_and_sweep_same_on_a_dask_cluster(serial):
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        executor = client.get_executor()
+        _same(serial, monte_carlo(4, T=2.5, seed=7, executor=executor))
+        arm = TLFM()
+        gain = design_gains(arm).k
+        grid = np.radians([-60.0, 0.0, 30.0, 90.0])
+        local = workspace_sweep(arm, gain, grid, payload_mass=[0.1, 0.3])
+        remote = workspace_sweep(arm, gain, grid, payload_mass=[0.1, 0.3], executor=executor)
+        for field in ("rank", "weakest_pbh", "poles", "gain_margin", "disk_margin"):
+            np.testing.assert_array_equal(getattr(local, field), getattr(remote, field))
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(n_draws=0), "n_draws must be a positive integer"),
+    (dict(ranges={"mass": (0, 1)}), "ranges has unknown key 'mass'"),
+    (dict(ranges={"payload_mass": (1.0, 0.5)}), "must be finite \\(low, high\\)"),
+])
+def test_bad_arguments(kwargs, words):
+    with pytest.raises(ValueError, match=words):
+        monte_carlo(**kwargs)
