@@ -133,3 +133,18 @@ def test_sweep_with_redesign_and_plots():
 def test_bad_inputs(call, words):
     with pytest.raises(ValueError, match=words):
         call()
+
+
+def test_whole_loop_sweep_is_stable_and_symmetric():
+    from tlfmctl.analysis import closed_loop_sweep
+    from tlfmctl.closedloop import design_gains
+
+    gains = design_gains(ARM)
+    grid = np.radians([-90.0, -30.0, 0.0, 30.0, 90.0])
+    sweep = closed_loop_sweep(ARM, gains, grid, payload_mass=[0.157, 0.5])
+    assert sweep.stable_everywhere
+    assert np.all(sweep.disk_margin > 0)
+    # symmetric in theta2 up to python-control's forward-difference linearisation (~1e-5)
+    np.testing.assert_allclose(sweep.max_real, sweep.max_real[:, ::-1], rtol=1e-4)
+    # the heavier payload decays more slowly
+    assert sweep.max_real[1].max() > sweep.max_real[0].max()

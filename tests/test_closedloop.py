@@ -1,5 +1,6 @@
 """The closed loop: wiring, agreement of the two evaluation paths, runs, accuracy, energy."""
 
+import control as ct
 import numpy as np
 import pytest
 from scipy.integrate import simpson
@@ -153,3 +154,20 @@ def test_fused_signals_equal_the_interconnection_outputs(gains):
         fused = FusedClosedLoop(ARM, gains["composite"], disturbance=disturbance)
         x = np.concatenate([[0.3, -0.2], 1e-3 * np.ones(4), [0.5, 0.1], 1e-2 * np.ones(4)])
         np.testing.assert_allclose(fused.signals(0.7, x), system._out(0.7, x, []), rtol=1e-13)
+
+
+@pytest.mark.parametrize("controller", ["composite", "lqr"])
+def test_loop_broken_at_plant_input_closes_to_the_linearised_loop(controller, gains):
+    from tlfmctl.analysis import loop_margins
+    from tlfmctl.closedloop import loop_at_plant_input
+
+    final = (np.pi / 4, np.pi / 6)
+    loop = loop_at_plant_input(ARM, gains[controller], final, controller=controller)
+    closed = ct.feedback(loop, np.eye(2)).poles()
+    direct = linearize(ARM, gains[controller], final, controller=controller).poles()
+    closed, direct = (p[np.argsort(np.abs(p))] for p in (closed, direct))
+    # all but the stiff ~-2e5 pole, whose finite-difference linearisation is coarse
+    np.testing.assert_allclose(closed[:-1], direct[:-1], rtol=1e-4)
+    margins = loop_margins(loop)
+    assert margins.closed_loop_stable
+    assert np.all(margins.disk_margin > 0)

@@ -21,7 +21,8 @@ from .perturbation import epsilon, fast_matrices
 
 __all__ = ["ControllabilityResult", "controllability", "controllability_plot",
            "PoleResult", "closed_loop_poles", "loop_transfer", "channel_loop",
-           "MarginResult", "stability_margins", "margins_plot", "SweepResult",
+           "MarginResult", "stability_margins", "loop_margins", "margins_plot",
+           "SweepResult", "closed_loop_sweep",
            "workspace_sweep", "sweep_plot", "METRIC_FIELDS", "run_metrics",
            "MONTE_CARLO_RANGES", "MonteCarloResult", "monte_carlo", "monte_carlo_plot"]
 
@@ -318,6 +319,43 @@ def _siso_response(sys, omega):
     return (cv * vb) @ (1.0 / (1j * omega[None, :] - values[:, None])) + sys.D[0, 0]
 
 
+def _siso_margins(loop, omega, stable):
+    """Classical margins and the balanced disk margin of one SISO loop (negative
+    feedback) on a frequency grid, refined at the disk margin's peak."""
+    import warnings
+
+    from scipy.optimize import minimize_scalar
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gm, pm, _, wpc, wgc, _ = ct.stability_margins(loop)
+    if not stable:
+        return gm, pm, wgc, wpc, 0.0
+    dist = np.abs(1.0 / (1.0 + _siso_response(loop, omega)) - 0.5)
+    j = int(np.argmax(dist))
+    lo, hi = np.log(omega[max(j - 1, 0)]), np.log(omega[min(j + 1, omega.size - 1)])
+    peak = dist[j]
+    if hi > lo:
+        refine = minimize_scalar(
+            lambda lw: -abs(1.0 / (1.0 + _siso_response(loop, np.exp([lw]))[0]) - 0.5),
+            bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
+        peak = max(peak, -refine.fun)
+    return gm, pm, wgc, wpc, 1.0 / peak
+
+
+def _margin_result(loops, omega, stable):
+    rows = np.array([_siso_margins(loop, omega, stable) for loop in loops], dtype=float)
+    gm, pm, wg, wp, alpha = rows.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        low = np.where(alpha < 2, (2 - alpha) / (2 + alpha), 0.0)
+        high = np.where(alpha < 2, (2 + alpha) / (2 - alpha), np.inf)
+    return MarginResult(gain_margin=gm, phase_margin=pm, gain_crossover=wg,
+                        phase_crossover=wp, disk_margin=alpha,
+                        disk_gain_margin=np.stack([low, high], axis=1),
+                        disk_phase_margin=np.degrees(2 * np.arctan(alpha / 2)),
+                        frequencies=omega, loops=list(loops), closed_loop_stable=stable)
+
+
 def stability_margins(system, k, points=2000):
     """Gain, phase and disk margins of each input channel of the loop u = -k x.
 
@@ -337,48 +375,58 @@ def stability_margins(system, k, points=2000):
     Returns
     -------
     MarginResult
+
+    Examples
+    --------
+    >>> res = stability_margins(([[-1.0]], [[1.0]]), [[3.0]])
+    >>> float(res.disk_margin[0].round(3)), bool(res.gain_margin[0] == np.inf)
+    (2.0, True)
     """
-    import warnings
-
-    from scipy.optimize import minimize_scalar
-
     a, b = _plant_matrices(system)
     m = b.shape[1]
     kk = _gain_matrix(k, m, a.shape[0])
     stable = bool(np.all(np.linalg.eigvals(a - b @ kk).real < 0))
     omega = _frequency_grid(a - b @ kk, points)
-    out = {name: np.zeros(m) for name in ("gm", "pm", "wg", "wp", "disk")}
-    loops = []
+    return _margin_result([channel_loop((a, b), kk, i) for i in range(m)], omega, stable)
+
+
+def loop_margins(loop, points=2000):
+    """Loop-at-a-time margins of any square MIMO loop transfer L (negative feedback).
+
+    Channel i's loop is L with the other channels closed through unit negative feedback,
+    its (i, i) entry; margins as in `stability_margins`. Use it on the composite loop
+    broken at the plant input (`tlfmctl.closedloop.loop_at_plant_input`).
+
+    Parameters
+    ----------
+    loop : control.StateSpace
+        Square, m inputs and m outputs.
+    points : int
+
+    Returns
+    -------
+    MarginResult
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> res = loop_margins(ct.ss([[-1.0]], [[1.0]], [[3.0]], [[0.0]]))
+    >>> float(res.disk_margin[0].round(3))
+    2.0
+    """
+    if not isinstance(loop, ct.StateSpace) or loop.ninputs != loop.noutputs:
+        raise ValueError(f"loop must be a square StateSpace, got {loop!r}")
+    m = loop.ninputs
+    closed = ct.feedback(loop, np.eye(m))
+    stable = bool(np.all(np.real(closed.poles()) < 0))
+    channels = []
     for i in range(m):
-        loop = channel_loop((a, b), kk, i)
-        loops.append(loop)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            gm, pm, _, wpc, wgc, _ = ct.stability_margins(loop)
-        out["gm"][i], out["pm"][i] = gm, pm
-        out["wp"][i], out["wg"][i] = wpc, wgc
-        if not stable:
-            out["disk"][i] = 0.0
-            continue
-        dist = np.abs(1.0 / (1.0 + _siso_response(loop, omega)) - 0.5)
-        j = int(np.argmax(dist))
-        lo, hi = np.log(omega[max(j - 1, 0)]), np.log(omega[min(j + 1, omega.size - 1)])
-        peak = dist[j]
-        if hi > lo:
-            refine = minimize_scalar(
-                lambda lw: -abs(1.0 / (1.0 + _siso_response(loop, np.exp([lw]))[0]) - 0.5),
-                bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
-            peak = max(peak, -refine.fun)
-        out["disk"][i] = 1.0 / peak
-    alpha = out["disk"]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        low = np.where(alpha < 2, (2 - alpha) / (2 + alpha), 0.0)
-        high = np.where(alpha < 2, (2 + alpha) / (2 - alpha), np.inf)
-    return MarginResult(gain_margin=out["gm"], phase_margin=out["pm"],
-                        gain_crossover=out["wg"], phase_crossover=out["wp"],
-                        disk_margin=alpha, disk_gain_margin=np.stack([low, high], axis=1),
-                        disk_phase_margin=np.degrees(2 * np.arctan(alpha / 2)),
-                        frequencies=omega, loops=loops, closed_loop_stable=stable)
+        others = np.diag([0.0 if j == i else 1.0 for j in range(m)])
+        with_others = ct.feedback(loop, others)
+        channels.append(ct.ss(with_others.A, with_others.B[:, [i]], with_others.C[[i]],
+                              with_others.D[[i]][:, [i]], name=f"L{i}"))
+    omega = _frequency_grid(closed.A, points)
+    return _margin_result(channels, omega, stable)
 
 
 def margins_plot(result, axes=None):
@@ -564,6 +612,77 @@ def workspace_sweep(arm, gain, theta2=None, payload_mass=None, *, timescale="fas
     return SweepResult(theta2=grid, payload_mass=payloads, rank=rank, weakest_pbh=pbh,
                        poles=poles, max_real=poles.real.max(axis=-1), min_damping=zeta,
                        gain_margin=gm, phase_margin=pm, disk_margin=dm, timescale=timescale)
+
+
+def _loop_sweep_payload(params, n_modes, grid, gains, controller, theta1):
+    from .closedloop import linearize, loop_at_plant_input
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        arm = TLFM(params, n_modes)
+        rows = []
+        for t in grid:
+            a, b = fast_matrices(arm, t, "real", damping=True)
+            ctrb = controllability(a, b)
+            lin = linearize(arm, gains, (theta1, t), controller=controller)
+            poles = lin.poles()
+            wn = np.abs(poles)
+            zeta = np.where(wn > 0, -poles.real / np.where(wn > 0, wn, 1), 1.0).min()
+            mr = loop_margins(loop_at_plant_input(arm, gains, (theta1, t),
+                                                  controller=controller), points=400)
+            rows.append((ctrb.rank, ctrb.pbh.min(), poles[np.argsort(np.abs(poles))], zeta,
+                         mr.gain_margin, mr.phase_margin, mr.disk_margin))
+        return rows
+
+
+def closed_loop_sweep(arm, gains, theta2=None, payload_mass=None, *,
+                      controller="composite", theta1=np.pi / 4, executor=None):
+    """The full composite loop, linearised, over the workspace and payload masses.
+
+    Where `workspace_sweep` judges a fast gain on the fast subsystem (15) alone, this
+    linearises the whole interconnected loop (`tlfmctl.closedloop.linearize`) at rest at
+    (theta1, theta2) and breaks it at the plant input for the margins
+    (`tlfmctl.closedloop.loop_at_plant_input`, `loop_margins`). The gains stay those
+    given (designed on the nominal arm); the model-based terms of the controllers follow
+    each arm. Rank and PBH columns are those of the real-time fast subsystem.
+
+    Parameters
+    ----------
+    arm : TLFM
+    gains : tlfmctl.closedloop.Gains
+    theta2 : array_like, optional
+        Default 19 points over +-90 deg.
+    payload_mass : array_like, optional
+    controller : str
+    theta1 : float
+        Shoulder angle of the rest configurations (rad); the loop does not depend on it.
+    executor : concurrent.futures.Executor, optional
+        One payload mass per task.
+
+    Returns
+    -------
+    SweepResult
+        With ``timescale="real"``: poles in 1/s.
+    """
+    if not isinstance(arm, TLFM):
+        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    grid = (np.radians(np.linspace(-90, 90, 19)) if theta2 is None
+            else np.atleast_1d(np.asarray(theta2, dtype=float)))
+    payloads = (np.array([arm.params.payload_mass]) if payload_mass is None
+                else np.atleast_1d(np.asarray(payload_mass, dtype=float)))
+    if payloads.ndim != 1 or not np.all(np.isfinite(payloads)) or np.any(payloads < 0):
+        raise ValueError(f"payload_mass must be non-negative and finite, got {payload_mass!r}")
+    jobs = [(arm.params.replace(payload_mass=float(p)), arm.n_modes, grid, gains, controller,
+             float(theta1)) for p in payloads]
+    if executor is None:
+        rows = [_loop_sweep_payload(*job) for job in jobs]
+    else:
+        rows = [f.result() for f in [executor.submit(_loop_sweep_payload, *job)
+                                     for job in jobs]]
+    rank, pbh, poles, zeta, gm, pm, dm = (np.array(f) for f in
+                                          zip(*[list(zip(*row)) for row in rows]))
+    return SweepResult(theta2=grid, payload_mass=payloads, rank=rank, weakest_pbh=pbh,
+                       poles=poles, max_real=poles.real.max(axis=-1), min_damping=zeta,
+                       gain_margin=gm, phase_margin=pm, disk_margin=dm, timescale="real")
 
 
 def sweep_plot(result, axes=None):

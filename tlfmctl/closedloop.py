@@ -23,16 +23,16 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from . import lmi
-from .controllers import (computed_torque_system, disturbance_system, fast_controller_system,
-                          paper_reference, plant_labels, plant_system, reference_system,
-                          saturation_system, smc_system)
+from .controllers import (ConstantReference, computed_torque_system, disturbance_system,
+                          fast_controller_system, paper_reference, plant_labels,
+                          plant_system, reference_system, saturation_system, smc_system)
 from .model import TLFM
 from .params import TLFMParams
 from .perturbation import SlowTerms, epsilon, fast_matrices
 
 __all__ = ["CONTROLLERS", "PAPER_ALPHA", "PAPER_RHO", "PAPER_INITIAL_ANGLE", "Gains",
            "design_gains", "OrderedInterconnect", "closed_loop", "FusedClosedLoop",
-           "SimulationDiverged", "simulate", "linearize"]
+           "SimulationDiverged", "simulate", "linearize", "loop_at_plant_input"]
 
 CONTROLLERS = ("composite", "rigid_only", "computed_torque", "pole_placement", "lqr")
 """Controllers `simulate` knows by name."""
@@ -564,21 +564,86 @@ def simulate(controller="composite", T=10.0, params=None, *, n_modes=2, dt=1e-3,
     return response
 
 
-def linearize(arm, gains, theta=(0.0, 0.0), *, controller="composite", t=None, **options):
-    """Linearise the full interconnected closed loop at a configuration.
+def linearize(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller="composite",
+              disturbance=False, **options):
+    """Linearise the full interconnected closed loop at rest at a configuration.
 
-    Uses python-control's `linearize` on `closed_loop` at the state with the given joint
-    angles at rest (no deflection). With a time-varying reference, pick the time `t`
-    (default: late enough that the reference has settled, 20 s) and note that the
-    equilibrium is then approximate; the reference can be replaced by a constant one
-    through ``trajectory=``.
+    Uses python-control's `linearize` on `closed_loop` with a reference held at `theta`
+    (`ConstantReference`), at the state with those joint angles, no deflection and no
+    motion: an equilibrium of the loop, whatever the configuration. The disturbance is
+    left out by default: the paper's d depends on the state (d_i ~ 0.1 pi sin(pi theta_i)
+    theta_i' at rest), so including it changes the linearised loop.
+
+    Parameters
+    ----------
+    arm : TLFM
+    gains : Gains
+    theta : array_like, shape (2,)
+        Joint angles (rad); default the paper's final configuration.
+    controller : str
+    disturbance : bool
+    **options
+        Passed to `closed_loop` (not ``trajectory``).
 
     Returns
     -------
     control.StateSpace
         States q, q'; outputs those of `closed_loop`.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> arm = TLFM()
+    >>> lin = linearize(arm, design_gains(arm))
+    >>> bool(np.all(lin.poles().real < 0))
+    True
     """
-    system = closed_loop(arm, gains, controller=controller, **options)
+    system = closed_loop(arm, gains, controller=controller, disturbance=disturbance,
+                         trajectory=ConstantReference(theta), **options)
     x0 = np.zeros(2 * arm.n_dof)
     x0[:2] = theta
-    return system.linearize(x0, [], t=20.0 if t is None else t)
+    return system.linearize(x0, [], t=0.0)
+
+
+def loop_at_plant_input(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller="composite",
+                        phi=1.0):
+    """The composite loop broken at the plant input and linearised at rest at theta.
+
+    The connection tau <- tau_s + tau_f is cut: the plant takes an external torque
+    ``tau_in[i]`` and the controllers' sum is an output. Linearised with python-control's
+    `linearize` at joint angles theta, no deflection, the reference held there
+    (`ConstantReference`), the transfer from tau_in to the controllers' torque is -L(s):
+    L in the negative-feedback convention of `tlfmctl.analysis.loop_margins`. Without
+    the disturbance, as in `linearize`.
+
+    Returns
+    -------
+    control.StateSpace
+        L(s), inputs ``tau_in[i]``, outputs ``tau_c[i]``.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> arm = TLFM()
+    >>> L = loop_at_plant_input(arm, design_gains(arm))
+    >>> L.input_labels, L.nstates
+    (['tau_in[0]', 'tau_in[1]'], 12)
+    """
+    blocks = _blocks(arm, gains, controller, False, False, ConstantReference(theta), phi)
+    connections = [[f"smc.{s}", f"arm.{s}"] for s in ("theta", "dtheta")]
+    connections += [[f"smc.{s}", f"reference.{s}"] for s in ("theta_d", "dtheta_d",
+                                                             "ddtheta_d")]
+    connections += [[f"sfc.{s}", f"arm.{s}"] for s in ("theta", "dtheta", "eta", "deta")]
+    connections.append(["sfc.tau_s", "smc.tau_s"])
+    system = ct.interconnect(list(blocks.values()), connections=connections,
+                             inplist=["arm.tau"], inputs=_names("tau_in", 2),
+                             outlist=[[f"smc.tau_s[{i}]", f"sfc.tau_f[{i}]"]
+                                      for i in range(2)],
+                             outputs=_names("tau_c", 2), ignore_inputs=["arm.d[0]", "arm.d[1]"],
+                             ignore_outputs=["arm.tip[0]", "arm.tip[1]", "smc.s[0]", "smc.s[1]"],
+                             states=plant_labels(arm), name="open_loop")
+    x0 = np.zeros(2 * arm.n_dof)
+    x0[:2] = theta
+    lin = system.linearize(x0, np.zeros(2), t=0.0)
+    return ct.ss(lin.A, lin.B, -lin.C, -lin.D, inputs=_names("tau_in", 2),
+                 outputs=_names("tau_c", 2), states=plant_labels(arm), name="L")

@@ -27,7 +27,7 @@ import numpy as np
 from .model import TLFM
 from .perturbation import epsilon, slow_terms
 
-__all__ = ["paper_reference", "plant_system", "reference_system", "disturbance_system",
+__all__ = ["paper_reference", "ConstantReference", "plant_system", "reference_system", "disturbance_system",
            "smc_system", "computed_torque_system", "fast_controller_system",
            "saturation_system", "plant_labels"]
 
@@ -142,6 +142,23 @@ def paper_reference(t):
 _REF_A = (7 / 6, 7 / 5)
 _REF_B = (7 / 19, 7 / 11)
 _REF_FINAL = (math.pi / 4, math.pi / 6)
+
+
+class ConstantReference:
+    """A reference that holds the joints at `theta` (rad): for linearising at rest.
+
+    Examples
+    --------
+    >>> ConstantReference([0.5, -0.2])(3.0)[0]
+    array([ 0.5, -0.2])
+    """
+
+    def __init__(self, theta):
+        self.theta = np.asarray(theta, dtype=float).reshape(2)
+        self._zero = np.zeros(2)
+
+    def __call__(self, t):
+        return self.theta, self._zero, self._zero
 
 
 def reference_system(trajectory=paper_reference, name="reference"):

@@ -1,0 +1,379 @@
+"""Build the notebooks from the cells below and execute them, saving their outputs.
+
+    python notebooks/build.py            # all notebooks
+    python notebooks/build.py 02         # the ones whose name starts with 02
+
+The notebooks are committed with the outputs of this fresh run; the test suite executes
+them again (tests/test_notebooks.py).
+"""
+
+import sys
+from pathlib import Path
+
+import nbformat
+from nbclient import NotebookClient
+
+HERE = Path(__file__).parent
+
+
+def md(text):
+    return nbformat.v4.new_markdown_cell(text.strip())
+
+
+def code(text):
+    return nbformat.v4.new_code_cell(text.strip())
+
+
+SETUP = code("""
+%matplotlib inline
+import numpy as np
+import matplotlib.pyplot as plt
+import control as ct
+import tlfmctl
+from tlfmctl import TLFM, TLFMParams, lmi, perturbation, analysis, closedloop, plots
+""")
+
+NB01 = [
+    md("""
+# 01 - Reproducing the paper
+
+This notebook walks through the paper *Tracking Control with Vibration Suppression of a
+Two-link Flexible Manipulator using Singular Perturbation with Composite Control Design*
+with tlfmctl: the model of the Quanser rig, its slow/fast split, the two LMI designs, the
+composite simulation, Figures 2-8 and the claims table. Equation numbers are the paper's;
+`docs/model.md` maps each to the code.
+"""),
+    SETUP,
+    md("## The arm\n\nThe parameters, with their sources, and the natural frequencies at rest."),
+    code("""
+from tlfmctl.cli import info_text
+print(info_text())
+"""),
+    md("Mode shapes of each link (clamped-mass modes, normalised to the link mass)."),
+    code("""
+arm = TLFM()
+fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
+for i, (ax, m) in enumerate(zip(axes, arm.modes)):
+    x = np.linspace(0, m.length, 200)
+    for j, phi in enumerate(m.shape(x)):
+        ax.plot(100 * x, phi, label=f"mode {j + 1}, {m.omega[j] / (2 * np.pi):.2f} Hz")
+    ax.set_title(f"link {i + 1}: tip load {m.tip_mass:.3f} kg, {m.tip_inertia:.2e} kg m^2")
+    ax.set_xlabel("x (cm)"); ax.set_ylabel("phi (-)"); ax.grid(alpha=0.3); ax.legend()
+fig.tight_layout()
+"""),
+    md("## Singular perturbation (eqs. 5-15)"),
+    code("""
+eps = perturbation.epsilon(arm)
+print(f"epsilon = {eps:.5f}, sqrt(epsilon) = {np.sqrt(eps):.4f}")
+slow = perturbation.slow_system(arm)
+fast = perturbation.fast_subsystem(arm, 0.0, damping=True)
+print(slow)
+print("fast subsystem poles (fast time scale):", np.round(np.linalg.eigvals(fast.A), 3))
+"""),
+    md("## The LMI designs (eqs. 27 and 38)"),
+    code("""
+surface = lmi.sliding_surface(closedloop.PAPER_ALPHA)
+print(surface)
+print("lambda =", surface.gain.round(4).tolist())
+gains = closedloop.design_gains(arm)
+k_result = gains.results["k"]
+print(k_result)
+print("||k|| =", np.linalg.norm(gains.k, 2).round(3))
+"""),
+    md("## The composite simulation, with rigid-only for comparison"),
+    code("""
+composite = tlfmctl.simulate("composite", T=10.0)
+rigid = tlfmctl.simulate("rigid_only", T=10.0)
+print(composite.output_labels)
+"""),
+    md("## Figures 2-8"),
+    code("""
+for name, draw in plots.FIGURES.items():
+    draw(composite, ("rigid-only", rigid))
+"""),
+    md("## The paper's claims beside ours"),
+    code("""
+m_c = analysis.run_metrics(composite)
+m_r = analysis.run_metrics(rigid)
+rows = [("settling time (s)", "2 s", m_c["settling_time_s"]),
+        ("tip after 2 s (mm)", "0.05, 0.005", [1e3 * v for v in m_c["max_abs_tip_deflection_after_2s_m"]]),
+        ("torque min (N m)", "-35, -15", m_c["torque_min_Nm"]),
+        ("torque max (N m)", "10, 1", m_c["torque_max_Nm"]),
+        ("rigid-only tip after 2 s (mm)", "-", [1e3 * v for v in m_r["max_abs_tip_deflection_after_2s_m"]])]
+print(f"{'quantity':<32}{'paper':<14}ours (link 1, link 2)")
+for name, paper, ours in rows:
+    print(f"{name:<32}{paper:<14}{ours[0]:.4g}, {ours[1]:.4g}")
+"""),
+    md("""
+The joints track within 2 s, and the composite law leaves much less vibration than the SMC
+alone, but not the paper's 0.05 / 0.005 mm at 2 s; `docs/reproduction.md` discusses why.
+"""),
+]
+
+NB02 = [
+    md("""
+# 02 - Stability margins of the fast loop and of the composite loop
+
+For engineers: the fast loop's Bode plot and margins, the composite loop's own poles and
+margins from the full linearisation, and maps over the +-90 deg workspace and over payload
+mass. Margins are loop-at-a-time (one channel opened, the other closed); the disk margin
+is the balanced one, alpha = 1 / max |S - 1/2|.
+"""),
+    SETUP,
+    code("""
+arm = TLFM()
+gains = closedloop.design_gains(arm)
+fast = perturbation.fast_subsystem(arm, 0.0, damping=True)
+res = analysis.stability_margins(fast, gains.k)
+print("gain margins:", res.gain_margin, "phase margins (deg):", res.phase_margin)
+print("disk margins:", res.disk_margin, "-> gain intervals", res.disk_gain_margin.round(3).tolist())
+res.plot();
+"""),
+    md("""
+## The composite loop, linearised
+
+The fast-subsystem margins assume the slow loop stays out of the way. The composite loop
+broken at the plant input, linearised at the reference's end point, says what the whole
+loop tolerates.
+"""),
+    code("""
+final = (np.pi / 4, np.pi / 6)
+lin = closedloop.linearize(arm, gains, final)
+poles = lin.poles()
+print("slowest composite-loop poles:", np.round(sorted(poles, key=abs)[:6], 3))
+L = closedloop.loop_at_plant_input(arm, gains, final)
+full = analysis.loop_margins(L)
+print("composite loop: gain margins", full.gain_margin.round(3), "phase margins", full.phase_margin.round(1),
+      "disk margins", full.disk_margin.round(3))
+full.plot();
+"""),
+    md("""
+How to read these: each channel's loop is opened with the other closed. Its open loop
+contains the arm's free rigid-body motion, so the loop needs a *minimum* gain: a classical
+gain margin below 1 is a downward margin (0.065 means the gain may fall to 6.5 % before
+the loop goes unstable), above 1 an upward one. The disk margin alpha covers gain and
+phase changes together: alpha = 1.8 tolerates any simultaneous gain change within
+[0.053, 19] and phase change within +-84 deg in that channel.
+"""),
+    md("## Controllability across the workspace\n\nHow weakly the joint torques reach each flexible mode, by the PBH test."),
+    code("""
+a, b = perturbation.fast_matrices(arm, 0.0, damping=True)
+ctrb = analysis.controllability(a, b)
+print("Kalman rank", ctrb.rank, "of", ctrb.n_states, "(tolerance", f"{ctrb.tolerance:.2e})")
+ctrb.plot();
+"""),
+    md("""
+## One gain over the workspace and over payload mass: the fast subsystem's view
+
+The gain was proven (one Lyapunov matrix) for the nominal payload over +-90 deg. On the
+fast subsystem (15) alone, what happens when the payload changes?
+"""),
+    code("""
+payloads = [0.05, 0.157, 0.3, 0.5]
+sweep = analysis.workspace_sweep(arm, gains.k, payload_mass=payloads, damping=True)
+for p, mass in enumerate(payloads):
+    print(f"payload {mass:5.3f} kg: fast subsystem stable at every theta2: {bool(np.all(sweep.max_real[p] < 0))}, "
+          f"largest real part {sweep.max_real[p].max():8.3f}")
+sweep.plot();
+"""),
+    md("""
+## The same question asked of the whole loop
+
+(15) assumes the slow law leaves the fast dynamics alone. The SMC's switching term,
+rho tanh(s / phi) with rho / phi = 10 N m s/rad on the joint rates, does not: it holds the
+joints much stiffer than "free" at the flexible frequencies. Linearising the whole loop
+(fixed gains, each arm's own model terms) answers the question directly.
+"""),
+    code("""
+full_sweep = analysis.closed_loop_sweep(arm, gains, np.radians(np.linspace(-90, 90, 13)), payload_mass=payloads)
+print("whole loop stable everywhere:", full_sweep.stable_everywhere)
+weak = np.unravel_index(np.argmax(full_sweep.max_real), full_sweep.max_real.shape)
+print(f"slowest decay {full_sweep.max_real.max():.3f} 1/s at theta2 = {np.degrees(full_sweep.theta2[weak[1]]):.0f} deg, "
+      f"payload {full_sweep.payload_mass[weak[0]]} kg; least damping ratio {full_sweep.min_damping.min():.4f}; "
+      f"smallest disk margin {full_sweep.disk_margin.min():.3f}")
+full_sweep.plot();
+"""),
+    md("""
+The fast subsystem alone calls the light-payload arms unstable; the whole loop is stable
+on all of them, with disk margins near 1.6-1.9. Where the design is weakest is the heavy
+payload at the ends of the workspace: the slowest closed-loop decay, about 0.9 1/s.
+The least-damped mode everywhere, with damping near 0.02, is the third flexible mode,
+the one the joint torques barely reach: it keeps its structural damping and nothing more.
+"""),
+    code("""
+for row in full_sweep.table()[::6]:
+    print("theta2 %6.1f deg  M_p %.3f kg  rank %d  PBH %.1e  max Re %.3f  zeta %.4f  GM %.3g  PM %.1f  disk %.3f" % row)
+"""),
+]
+
+NB03 = [
+    md("""
+# 03 - LMI-SFC against pole placement, LQR and rigid-only
+
+For researchers: the same scenario, the same slow law (the SMC), four fast laws. Poles,
+margins, time responses and the metrics table.
+"""),
+    SETUP,
+    code("""
+arm = TLFM()
+names = ["composite", "pole_placement", "lqr", "rigid_only"]
+gains = {n: closedloop.design_gains(arm, n) for n in names}
+a, b = perturbation.fast_matrices(arm, 0.0, damping=True)
+for n in names[:3]:
+    p = analysis.closed_loop_poles(a, b, gains[n].k)
+    print(f"{n:<15} ||k|| = {np.linalg.norm(gains[n].k, 2):8.3f}  least damping {p.min_damping:.4f}  "
+          f"slowest Re {p.poles.real.max():.3f}")
+"""),
+    md("## Fast-loop margins"),
+    code("""
+for n in names[:3]:
+    m = analysis.stability_margins((a, b), gains[n].k)
+    print(f"{n:<15} GM {np.round(m.gain_margin, 3)}  PM {np.round(m.phase_margin, 1)}  disk {np.round(m.disk_margin, 3)}")
+"""),
+    md("## Time responses on the full arm"),
+    code("""
+runs = {n: tlfmctl.simulate(n, T=10.0, gains=gains[n]) for n in names}
+fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
+for n, r in runs.items():
+    for i, ax in enumerate(axes):
+        ax.semilogy(r.time, 1e3 * np.abs(r.outputs[r.output_labels.index(f"tip[{i}]")]) + 1e-9, label=n, lw=1)
+for i, ax in enumerate(axes):
+    ax.set_title(f"tip deflection, link {i + 1}"); ax.set_xlabel("time (s)"); ax.set_ylabel("|u| (mm)")
+    ax.set_ylim(1e-6, None); ax.grid(alpha=0.3); ax.legend(fontsize=8)
+fig.tight_layout()
+"""),
+    md("## Metrics"),
+    code("""
+fields = ["settling_time_s", "max_abs_tip_deflection_after_2s_m", "rms_tip_deflection_m",
+          "max_abs_torque_after_20ms_Nm", "torque_min_Nm"]
+print(f"{'controller':<16}" + "".join(f"{f[:24]:>26}" for f in fields))
+for n, r in runs.items():
+    m = analysis.run_metrics(r)
+    print(f"{n:<16}" + "".join(f"{m[f][0]:>12.4g},{m[f][1]:>12.4g} " for f in fields))
+"""),
+    md("""
+Fast gains designed on the fast subsystem alone carry over to the full arm unevenly: the
+time scales are only sqrt(epsilon) = 0.13 apart on this rig.
+"""),
+]
+
+_EXERCISES = [
+    ("""
+## Exercise 1 - epsilon
+
+The paper takes 1/epsilon as the smallest entry of the stiffness matrix K_2. With our
+mode normalisation K_2 = diag(omega_ij^2 m_i), m_i = rho_i l_i. Compute epsilon for the
+default arm from `arm.modes[i].omega` and `arm.modes[i].link_mass`.
+""", "eps_answer = None  # your code here", """
+eps_answer = 1 / min(min(m.omega**2 * m.link_mass) for m in arm.modes)
+""", "coursework.check_epsilon(arm, eps_answer)"),
+    ("""
+## Exercise 2 - controllability
+
+Build the fast subsystem on real time, `perturbation.fast_matrices(arm, 0.0,
+timescale="real")`, and find its least controllable mode with the PBH test
+(sigma_min of [A - lambda I, B] for each eigenvalue lambda). Give its frequency in Hz.
+""", "weakest_hz = None  # your code here", """
+a, b = perturbation.fast_matrices(arm, 0.0, timescale="real")
+values = np.linalg.eigvals(a)
+pbh = [np.linalg.svd(np.hstack([a - lam * np.eye(8), b]), compute_uv=False)[-1] for lam in values]
+weakest_hz = abs(values[int(np.argmin(pbh))]) / (2 * np.pi)
+""", "coursework.check_weakest_mode(arm, 0.0, weakest_hz)"),
+    ("""
+## Exercise 3 - place the fast poles
+
+On the (damped) fast subsystem at theta2 = 0 (fast time scale), keep each mode's frequency
+and move every pole's real part to -0.5. Compute the gain with `ct.place`.
+""", "k_place = None  # your code here", """
+poles = np.linalg.eigvals(A)
+targets = -0.5 + 1j * poles.imag
+k_place = ct.place(A, B, targets)
+""", "coursework.check_pole_placement(A, B, k_place, -0.5 + 1j * np.linalg.eigvals(A).imag)"),
+    ("""
+## Exercise 4 - pose the LMI with a decay rate
+
+Pose eq. (38) with a decay rate of 0.3 yourself in PICOS: find P >= I and S with
+A P - B S + P A^T - S^T B^T + 2 (0.3) P < 0, solve it with `lmi.solve` (the Clarabel
+bridge), and return k = S P^-1. (`lmi.state_feedback(A, B, decay=0.3)` does the same.)
+""", "k_lmi = None  # your code here", """
+import picos
+P = picos.SymmetricVariable("P", 8)
+S = picos.RealVariable("S", (2, 8))
+problem = picos.Problem()
+problem.add_constraint(P >> np.eye(8))
+problem.add_constraint(A * P - B * S + P * A.T - S.T * B.T + 2 * 0.3 * P << -1e-6 * np.eye(8))
+lmi.solve(problem)
+k_lmi = np.array(S.value) @ np.linalg.inv(np.array(P.value))
+""", "coursework.check_decay_design(A, B, k_lmi, 0.3)"),
+    ("""
+## Exercise 5 - read a Bode plot
+
+The Bode plot below is the loop of channel 0 (joint 1 torque) of the fast loop under the
+LQR gain, the other channel closed. Read the classical phase margin in degrees: 180 plus
+the phase where |L| crosses 1 (the dashed line marks the crossover).
+""", """
+res = analysis.stability_margins((A, B), k_lqr)
+res.plot();
+pm_answer = None  # your reading, in degrees
+""", """
+res = analysis.stability_margins((A, B), k_lqr)
+res.plot();
+pm_answer = res.phase_margin[0]
+""", "coursework.check_phase_margin((A, B), k_lqr, 0, pm_answer)"),
+]
+
+
+def _coursework(solutions):
+    cells = [
+        md("""
+# 04 - Coursework: the fast subsystem of a flexible arm
+""" + ("""
+**Solutions.** The same exercises with worked answers; every check should say *correct*.
+""" if solutions else """
+Five short exercises on the paper's fast subsystem. Replace each `None` with your answer
+and run the check cell below it: it says whether the answer is right, and what is off if
+not. Solutions are in `04_coursework_solutions.ipynb`.
+""")),
+        SETUP,
+        code("""
+from tlfmctl import coursework
+arm = TLFM()
+A, B = perturbation.fast_matrices(arm, 0.0, damping=True)
+k_lqr = lmi.lqr(A, B).gain
+print("fast subsystem:", A.shape, B.shape)
+"""),
+    ]
+    results = []
+    for i, (text, blank, answer, check) in enumerate(_EXERCISES):
+        cells += [md(text), code(answer if solutions else blank),
+                  code(f"result_{i + 1} = {check}")]
+        results.append(f"result_{i + 1}")
+    if solutions:
+        cells.append(code("assert all([" + ", ".join(results) + "]), 'a solution failed its check'"))
+    return cells
+
+
+NOTEBOOKS = {
+    "01_reproduce_paper.ipynb": NB01,
+    "02_stability_margins.ipynb": NB02,
+    "03_pole_placement_baseline.ipynb": NB03,
+    "04_coursework.ipynb": _coursework(False),
+    "04_coursework_solutions.ipynb": _coursework(True),
+}
+
+
+def build(name, cells):
+    nb = nbformat.v4.new_notebook(cells=cells)
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    NotebookClient(nb, timeout=600, kernel_name="python3",
+                   resources={"metadata": {"path": str(HERE)}}).execute()
+    nbformat.write(nb, HERE / name)
+    print("built", name)
+
+
+if __name__ == "__main__":
+    wanted = sys.argv[1:]
+    for name, cells in NOTEBOOKS.items():
+        if not wanted or any(name.startswith(w) for w in wanted):
+            build(name, cells)

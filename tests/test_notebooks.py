@@ -1,0 +1,41 @@
+"""Every notebook runs top to bottom from a fresh kernel, headless, within two minutes."""
+
+from pathlib import Path
+
+import pytest
+
+nbformat = pytest.importorskip("nbformat")
+nbclient = pytest.importorskip("nbclient")
+
+NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
+
+
+def test_all_notebooks_are_here():
+    names = {p.name for p in NOTEBOOKS}
+    assert {"01_reproduce_paper.ipynb", "02_stability_margins.ipynb",
+            "03_pole_placement_baseline.ipynb", "04_coursework.ipynb",
+            "04_coursework_solutions.ipynb"} <= names
+
+
+def _run(path):
+    nb = nbformat.read(path, as_version=4)
+    client = nbclient.NotebookClient(nb, timeout=120, kernel_name="python3",
+                                     resources={"metadata": {"path": str(path.parent)}})
+    client.execute()
+    return nb
+
+
+def _stream(nb):
+    return "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
+                   for o in c.get("outputs", []) if o.get("output_type") == "stream")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_executes(path):
+    nb = _run(path)   # nbclient raises CellExecutionError on any failing cell
+    text = _stream(nb)
+    if path.name == "04_coursework_solutions.ipynb":
+        assert text.count("correct:") == 5 and "not yet" not in text
+    if path.name == "04_coursework.ipynb":
+        assert text.count("not answered yet") == 5   # runs unfilled, no errors
