@@ -141,6 +141,13 @@ def controllability_plot(result, ax=None):
     Returns
     -------
     fig, ax
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> fig, ax = controllability_plot(controllability(np.diag([-1.0, -2.0]), [[1.0], [1.0]]))
+    >>> ax.get_yscale()
+    'log'
     """
     import matplotlib.pyplot as plt
 
@@ -226,6 +233,12 @@ def loop_transfer(system, k, name="L"):
     Returns
     -------
     control.StateSpace
+
+    Examples
+    --------
+    >>> L = loop_transfer(([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]]), [[1.0, 2.0]])
+    >>> L.input_labels, L.output_labels
+    (['u[0]'], ['k_x[0]'])
     """
     a, b = _plant_matrices(system)
     kk = _gain_matrix(k, b.shape[1], a.shape[0])
@@ -247,6 +260,12 @@ def channel_loop(system, k, channel):
     -------
     control.StateSpace
         SISO.
+
+    Examples
+    --------
+    >>> L0 = channel_loop((np.eye(2) * -1.0, np.eye(2)), np.eye(2), 0)
+    >>> L0.ninputs, L0.noutputs
+    (1, 1)
     """
     a, b = _plant_matrices(system)
     m = b.shape[1]
@@ -436,6 +455,13 @@ def margins_plot(result, axes=None):
     -------
     fig, axes
         axes has shape (2, n_channels).
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> fig, axes = margins_plot(stability_margins(([[-1.0]], [[1.0]]), [[3.0]]))
+    >>> axes.shape
+    (2, 1)
     """
     import matplotlib.pyplot as plt
 
@@ -589,6 +615,15 @@ def workspace_sweep(arm, gain, theta2=None, payload_mass=None, *, timescale="fas
     Returns
     -------
     SweepResult
+
+    Examples
+    --------
+    >>> arm = TLFM()
+    >>> a, b = fast_matrices(arm, 0.0)
+    >>> from tlfmctl.lmi import lqr
+    >>> sweep = workspace_sweep(arm, lqr(a, b), theta2=[0.0, 0.5], margins=False)
+    >>> sweep.stable_everywhere
+    True
     """
     if not isinstance(arm, TLFM):
         raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
@@ -662,6 +697,14 @@ def closed_loop_sweep(arm, gains, theta2=None, payload_mass=None, *,
     -------
     SweepResult
         With ``timescale="real"``: poles in 1/s.
+
+    Examples
+    --------
+    >>> from tlfmctl.closedloop import design_gains
+    >>> arm = TLFM()
+    >>> sweep = closed_loop_sweep(arm, design_gains(arm), theta2=[0.0, 1.0])
+    >>> sweep.stable_everywhere, sweep.max_real.shape
+    (True, (1, 2))
     """
     if not isinstance(arm, TLFM):
         raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
@@ -693,6 +736,15 @@ def sweep_plot(result, axes=None):
     fig, axes
         Four axes: weakest PBH, largest real part and least damping, gain and phase
         margins, disk margins; one line per payload mass.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> arm = TLFM()
+    >>> sweep = workspace_sweep(arm, np.zeros((2, 8)), theta2=[0.0], damping=True, margins=False)
+    >>> fig, axes = sweep_plot(sweep)
+    >>> axes.shape
+    (2, 2)
     """
     import matplotlib.pyplot as plt
 
@@ -774,6 +826,13 @@ def run_metrics(response, params=None, band=0.01, after=2.0):
     dict
         The fields of `METRIC_FIELDS`, each a list of two floats (NaN for a window the
         run does not reach).
+
+    Examples
+    --------
+    >>> from tlfmctl import simulate
+    >>> m = run_metrics(simulate(T=2.5))
+    >>> sorted(m)[:2], len(m["settling_time_s"])
+    (['max_abs_error_after_2s_rad', 'max_abs_tip_deflection_after_2s_m'], 2)
     """
     from .params import TLFMParams
 
@@ -935,6 +994,13 @@ def monte_carlo_plot(result, axes=None):
     Returns
     -------
     fig, axes
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> fig, axes = monte_carlo_plot(monte_carlo(2, T=2.1, seed=3))
+    >>> len(axes)
+    3
     """
     import matplotlib.pyplot as plt
 

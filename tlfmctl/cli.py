@@ -60,7 +60,15 @@ def info_text(params=None, n_modes=2):
 
 
 def main(argv=None):
-    """Entry point of the ``tlfmctl`` console script."""
+    """Entry point of the ``tlfmctl`` console script.
+
+    Examples
+    --------
+    >>> main(["info", "--modes", "1"])  # doctest: +ELLIPSIS
+    tlfmctl: two-link flexible arm (Quanser 2DSFL defaults), 1 modes per link
+    ...
+    0
+    """
     parser = argparse.ArgumentParser(prog="tlfmctl", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     info = sub.add_parser("info", help="print the arm's parameters and natural frequencies")

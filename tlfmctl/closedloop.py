@@ -122,6 +122,14 @@ def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RH
     Returns
     -------
     Gains
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> g = design_gains(TLFM(), "rigid_only")
+    >>> g.lam.round(4), g.k
+    (array([[11.8095,  0.    ],
+           [ 0.    , 11.8095]]), None)
     """
     if controller not in CONTROLLERS:
         raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
@@ -309,6 +317,14 @@ def closed_loop(arm, gains, *, controller="composite", disturbance=True, saturat
     control.InterconnectedSystem
         No external inputs. Outputs ``theta[i], dtheta[i], theta_d[i], eta[j], deta[j],
         tip[i], s[i], tau_s[i], tau_f[i], tau[i]`` and ``d[i]`` when disturbed.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> arm = TLFM()
+    >>> sys = closed_loop(arm, design_gains(arm))
+    >>> sys.ninputs, sys.nstates, sys.output_labels[-4:]
+    (0, 12, ['tau[0]', 'tau[1]', 'd[0]', 'd[1]'])
     """
     blocks = _blocks(arm, gains, controller, disturbance, saturate, trajectory, phi)
     m = arm.n_dof - 2
@@ -389,7 +405,16 @@ class FusedClosedLoop:
         return self.blocks["arm"].updfcn(t, x, u, None)
 
     def signals(self, t, x):
-        """The outputs of `closed_loop` at (t, x), in the same order, from one pass."""
+        """The outputs of `closed_loop` at (t, x), in the same order, from one pass.
+
+        Examples
+        --------
+        >>> from tlfmctl import TLFM
+        >>> arm = TLFM()
+        >>> fused = FusedClosedLoop(arm, design_gains(arm))
+        >>> fused.signals(0.0, np.zeros(12)).shape
+        (26,)
+        """
         y, ref, slow, tau_f, tau, d = self._pass(t, x)
         n = self.n
         parts = [y[0:2], y[n:n + 2], ref[:2], y[2:n], y[n + 2:2 * n], y[2 * n:], slow[2:],
@@ -397,7 +422,16 @@ class FusedClosedLoop:
         return np.concatenate(parts if d is None else parts + [d])
 
     def jacobian(self, t, x):
-        """d(x')/dx by central differences (step sqrt(machine eps) x scale)."""
+        """d(x')/dx by central differences (step sqrt(machine eps) x scale).
+
+        Examples
+        --------
+        >>> from tlfmctl import TLFM
+        >>> arm = TLFM()
+        >>> fused = FusedClosedLoop(arm, design_gains(arm))
+        >>> fused.jacobian(0.0, np.zeros(12)).shape
+        (12, 12)
+        """
         x = np.asarray(x, dtype=float)
         step = 6e-6 * np.maximum(np.abs(x), 1e-3)
         jac = np.empty((x.size, x.size))
@@ -493,9 +527,9 @@ def simulate(controller="composite", T=10.0, params=None, *, n_modes=2, dt=1e-3,
     rtol : float
     atol : float or array, optional
         Default: 1e-7 on the joint angles (rad) and rates (rad/s), 1e-9 on the modal
-        coordinates (m) and rates (m/s). With rtol = 2e-4 this keeps the default run
-        within about 1e-8 rad and 1e-8 m of a Radau solution at rtol = 1e-11 (tested;
-        required: 1e-6 rad, 1e-7 m).
+        coordinates (m) and rates (m/s). With rtol = 2e-4 the default run stays within
+        1.1e-8 rad and 7.4e-9 m of Radau at rtol = 1e-9, atol = 1e-12 (measured; the
+        tests hold it to 1e-6 rad and 1e-7 m against rtol = 1e-8, atol = 1e-11).
     ordered : bool
         Use `OrderedInterconnect` (same signals, fewer evaluations).
 

@@ -54,7 +54,14 @@ class _LastValue:
 
 
 def plant_labels(arm):
-    """State labels of the plant: q then q' (``theta[i], eta[j], dtheta[i], deta[j]``)."""
+    """State labels of the plant: q then q' (``theta[i], eta[j], dtheta[i], deta[j]``).
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> plant_labels(TLFM())[:3]
+    ['theta[0]', 'theta[1]', 'eta[0]']
+    """
     m = arm.n_dof - 2
     return _vector("theta", 2) + _vector("eta", m) + _vector("dtheta", 2) + _vector("deta", m)
 
@@ -174,6 +181,12 @@ def reference_system(trajectory=paper_reference, name="reference"):
     -------
     control.NonlinearIOSystem
         No inputs; outputs ``theta_d[i], dtheta_d[i], ddtheta_d[i]``.
+
+    Examples
+    --------
+    >>> sys = reference_system()
+    >>> sys.output_labels[:2], sys.ninputs
+    (['theta_d[0]', 'theta_d[1]'], 0)
     """
     def output(t, x, u, params):
         return np.concatenate([np.asarray(v, dtype=float).ravel() for v in trajectory(t)])
@@ -193,6 +206,12 @@ def disturbance_system(amplitude=0.1, name="disturbance"):
     -------
     control.NonlinearIOSystem
         Inputs ``theta[i], dtheta[i]``; outputs ``d[i]``.
+
+    Examples
+    --------
+    >>> sys = disturbance_system()
+    >>> sys.output(0.0, [], [0.5, 0.0, 0.5, 0.0]).round(4)
+    array([0.1, 0. ])
     """
     if not np.isfinite(amplitude):
         raise ValueError(f"amplitude must be finite, got {amplitude!r}")
@@ -242,6 +261,15 @@ def smc_system(arm, lam, rho=10.0, phi=1.0, name="smc"):
     control.NonlinearIOSystem
         Inputs ``theta, dtheta, theta_d, dtheta_d, ddtheta_d`` (each ``[i]``); outputs
         ``tau_s[i]`` (N m) and ``s[i]`` (rad/s).
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> sys = smc_system(TLFM(), 11.8095)
+    >>> sys.output_labels
+    ['tau_s[0]', 'tau_s[1]', 's[0]', 's[1]']
+    >>> sys.output(0.0, [], np.zeros(10))  # on the reference, at rest: no torque
+    array([0., 0., 0., 0.])
     """
     terms = slow_terms(arm)
     lam = _check_gain("lam", lam, (2, 2))
@@ -286,6 +314,13 @@ def computed_torque_system(arm, kp, kd, lam=None, name="smc"):
     -------
     control.NonlinearIOSystem
         The same signals as `smc_system`.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> sys = computed_torque_system(TLFM(), kp=25.0, kd=10.0)
+    >>> sys.output(0.0, [], np.zeros(10))
+    array([0., 0., 0., 0.])
     """
     terms = slow_terms(arm)
     kp = _check_gain("kp", kp, (2, 2))
@@ -322,6 +357,13 @@ def fast_controller_system(arm, k, name="sfc"):
     -------
     control.NonlinearIOSystem
         Inputs ``theta[i], dtheta[i], eta[j], deta[j], tau_s[i]``; outputs ``tau_f[i]``.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> sys = fast_controller_system(TLFM(), np.zeros((2, 8)))
+    >>> sys.input_labels[-2:], sys.output_labels
+    (['tau_s[0]', 'tau_s[1]'], ['tau_f[0]', 'tau_f[1]'])
     """
     terms = slow_terms(arm)
     m = arm.n_dof - 2
@@ -353,6 +395,11 @@ def saturation_system(limits, name="saturation"):
     -------
     control.NonlinearIOSystem
         Inputs ``tau_cmd[i]``; outputs ``tau[i]``.
+
+    Examples
+    --------
+    >>> saturation_system((8.4, 0.82)).output(0.0, [], [10.0, -0.5])
+    array([ 8.4, -0.5])
     """
     limits = np.asarray(limits, dtype=float)
     if limits.shape != (2,) or not np.all(np.isfinite(limits)) or np.any(limits <= 0):

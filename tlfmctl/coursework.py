@@ -49,7 +49,15 @@ def check_epsilon(arm, answer):
 
 def check_weakest_mode(arm, theta2, answer_hz):
     """Is `answer_hz` the frequency (Hz, real time) of the fast subsystem's least
-    controllable mode by the PBH test (to 0.5 %)?"""
+    controllable mode by the PBH test (to 0.5 %)?
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> check_weakest_mode(TLFM(), 0.0, 61.14)
+    correct: the weakest mode is at 61.14 Hz
+    True
+    """
     if _missing(answer_hz):
         return False
     a, b = fast_matrices(arm, theta2, timescale="real")
@@ -61,7 +69,14 @@ def check_weakest_mode(arm, theta2, answer_hz):
 
 
 def check_pole_placement(A, B, k, target_poles):
-    """Does u = -k x put the poles of A - B k at `target_poles` (to 1e-6 relative)?"""
+    """Does u = -k x put the poles of A - B k at `target_poles` (to 1e-6 relative)?
+
+    Examples
+    --------
+    >>> check_pole_placement([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], [[2.0, 3.0]], [-1, -2])
+    correct: the closed-loop poles are where you asked
+    True
+    """
     if _missing(k):
         return False
     k = np.asarray(k, dtype=float)
@@ -76,7 +91,14 @@ def check_pole_placement(A, B, k, target_poles):
 
 
 def check_decay_design(A, B, k, decay):
-    """Do all poles of A - B k have real part below -decay?"""
+    """Do all poles of A - B k have real part below -decay?
+
+    Examples
+    --------
+    >>> check_decay_design([[0.0]], [[1.0]], [[0.1]], 0.5)
+    not yet: the slowest pole has real part -0.1, not below -0.5
+    False
+    """
     if _missing(k):
         return False
     poles = np.linalg.eigvals(np.asarray(A) - np.asarray(B) @ np.asarray(k, dtype=float))
@@ -87,7 +109,14 @@ def check_decay_design(A, B, k, decay):
 
 def check_phase_margin(system, k, channel, answer_deg):
     """Is `answer_deg` the classical phase margin (deg) of `channel` of the loop u = -k x
-    (to 2 deg)?"""
+    (to 2 deg)?
+
+    Examples
+    --------
+    >>> check_phase_margin(([[-1.0]], [[1.0]]), [[3.0]], 0, 109.5)
+    correct: phase margin 109.5 deg
+    True
+    """
     if _missing(answer_deg):
         return False
     true = stability_margins(system, k).phase_margin[channel]

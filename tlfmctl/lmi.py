@@ -246,6 +246,17 @@ def solve(problem, solver="clarabel", *, max_iterations=DEFAULT_MAX_ITERATIONS,
         Any other status than solved (iteration cap, numerical trouble, unbounded).
     ValueError
         For an unknown solver name.
+
+    Examples
+    --------
+    >>> import picos
+    >>> x = picos.RealVariable("x")
+    >>> P = picos.Problem()
+    >>> _ = P.add_constraint(x >= 1); _ = P.add_constraint(x <= 0)
+    >>> solve(P)
+    Traceback (most recent call last):
+    ...
+    tlfmctl.lmi.LMIInfeasibleError: the LMIs are infeasible: clarabel status 'PrimalInfeasible' after ... iterations
     """
     if solver == "clarabel":
         result = solve_clarabel(problem, max_iterations=max_iterations,
@@ -569,6 +580,15 @@ def robust_state_feedback(systems, *, decay=None, gain_bound=None, region=None,
     ValueError
         For malformed plants or options.
     LMIInfeasibleError, LMISolverError
+
+    Examples
+    --------
+    >>> A1 = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    >>> A2 = np.array([[0.0, 1.0], [-2.0, 0.0]])
+    >>> B = np.array([[0.0], [1.0]])
+    >>> res = robust_state_feedback([(A1, B), (A2, B)], decay=0.2)
+    >>> bool(np.all(res.closed_loop_poles.real < -0.2))
+    True
     """
     if objective not in (None, "min_gain"):
         raise ValueError(f"objective must be None or 'min_gain', got {objective!r}")
@@ -704,6 +724,13 @@ def lqr(A, B, Q=None, R=None):
     -------
     LMIResult
         ``objective`` is None; the Riccati solution is in ``variables["X"]``.
+
+    Examples
+    --------
+    >>> A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    >>> B = np.array([[0.0], [1.0]])
+    >>> lqr(A, B).gain.round(3)  # k = [1, sqrt(3)] for identity weights
+    array([[1.   , 1.732]])
     """
     a, b = _plant_matrices((A, B))
     q = np.eye(a.shape[0]) if Q is None else _check_matrix("Q", Q, a.shape)

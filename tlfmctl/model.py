@@ -275,6 +275,12 @@ class TLFM:
         -------
         ndarray, same shape as q
             h, quadratic in qd (N m for the joints).
+
+        Examples
+        --------
+        >>> arm = TLFM()
+        >>> arm.bias_forces(np.zeros(6), np.zeros(6))  # quadratic in the rates
+        array([0., 0., 0., 0., 0., 0.])
         """
         return self._bias(self._check("q", q), self._check("qd", qd))
 
@@ -330,6 +336,13 @@ class TLFM:
         Returns
         -------
         float or ndarray, shape (m,)
+
+        Examples
+        --------
+        >>> arm = TLFM()
+        >>> qd = np.zeros(6); qd[0] = 1.0
+        >>> bool(np.isclose(arm.energy(np.zeros(6), qd), arm.mass_matrix(np.zeros(6))[0, 0] / 2))
+        True
         """
         q = self._check("q", q)
         qd = self._check("qd", qd)
@@ -346,6 +359,13 @@ class TLFM:
         Returns
         -------
         ndarray, shape (2,) or (m, 2)
+
+        Examples
+        --------
+        >>> arm = TLFM()
+        >>> q = np.zeros(6); q[2] = 1e-3
+        >>> arm.tip_deflections(q).round(6)
+        array([0.00027, 0.     ])
         """
         q = self._check("q", q)
         m1, m2 = self.modes
@@ -381,7 +401,13 @@ class TLFM:
         return np.stack([x, y], axis=-1)
 
     def rest_state(self, theta2=0.0):
-        """The configuration q at rest with theta1 = 0, the given theta2 and no deflection."""
+        """The configuration q at rest with theta1 = 0, the given theta2 and no deflection.
+
+        Examples
+        --------
+        >>> TLFM().rest_state(0.5)
+        array([0. , 0.5, 0. , 0. , 0. , 0. ])
+        """
         q = np.zeros(self.n_dof)
         q[1] = theta2
         return q

@@ -100,6 +100,12 @@ class LinkModes:
         -------
         ndarray, shape (n_modes,) + shape(x)
             d^k phi_j / dx^k at x.
+
+        Examples
+        --------
+        >>> m = clamped_mass_modes(1.0, 1.0, 1.0, 0.0, 0.0, 2)
+        >>> m.shape([0.0, 1.0]).shape
+        (2, 2)
         """
         return _shapes(self.beta, self.coefficients, np.asarray(x, dtype=float), derivative)
 
@@ -297,6 +303,13 @@ def tip_loads(params):
     -------
     tuple of (float, float)
         ((M_L1, J_L1), (M_L2, J_L2)) in kg and kg m^2.
+
+    Examples
+    --------
+    >>> from tlfmctl.params import DE_LUCA_SICILIANO_EXAMPLE
+    >>> (m1, j1), (m2, j2) = tip_loads(DE_LUCA_SICILIANO_EXAMPLE)
+    >>> round(m1, 3), round(j1, 6), m2
+    (1.2, 0.133833, 0.1)
     """
     l2 = params.link_length[1]
     m2 = params.link_mass[1]

@@ -176,7 +176,13 @@ class TLFMParams:
         return tuple(r * l for r, l in zip(self.link_density, self.link_length))
 
     def table(self):
-        """Rows ``(field, value, unit)`` of every parameter, for printing."""
+        """Rows ``(field, value, unit)`` of every parameter, for printing.
+
+        Examples
+        --------
+        >>> TLFMParams().table()[0]
+        ('link_length', (0.201, 0.2), 'm')
+        """
         units = {"link_length": "m", "link_density": "kg/m", "flexural_rigidity": "N m^2",
                  "hub_inertia": "kg m^2", "elbow_mass": "kg", "payload_mass": "kg",
                  "payload_inertia": "kg m^2", "modal_damping": "-",

@@ -56,7 +56,14 @@ def epsilon(arm):
 
 
 def scaled_stiffness(arm):
-    """K_s = epsilon K_2 (eq. 9), whose smallest entry is 1."""
+    """K_s = epsilon K_2 (eq. 9), whose smallest entry is 1.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> float(np.diag(scaled_stiffness(TLFM())).min())
+    1.0
+    """
     return epsilon(arm) * arm.stiffness_matrix[2:, 2:]
 
 
@@ -73,6 +80,12 @@ def partition(arm, theta2):
     -------
     tuple of ndarray
         (B11 (2x2), B12 (2xm), B21 (mx2), B22 (mxm)), m = n1 + n2.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> [b.shape for b in partition(TLFM(), 0.0)]
+    [(2, 2), (2, 4), (4, 2), (4, 4)]
     """
     _check_arm(arm)
     theta2 = _check_scalar("theta2", theta2)
@@ -95,13 +108,27 @@ def slow_mass_matrix(arm, theta2):
 
     Computed as the Schur complement of eq. (6), not by taking the block of N, so that the
     identity M_s = N_theta,theta is something the tests can check.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> arm = TLFM()
+    >>> bool(np.allclose(slow_mass_matrix(arm, 0.3), arm.mass_matrix(arm.rest_state(0.3))[:2, :2]))
+    True
     """
     b11, b12, b21, b22 = partition(arm, theta2)
     return np.linalg.inv(b11 - b12 @ np.linalg.solve(b22, b21))
 
 
 def slow_bias_forces(arm, theta, dtheta):
-    """h_s at eta = 0, eta' = 0: the Coriolis/centrifugal torques of the slow arm (N m)."""
+    """h_s at eta = 0, eta' = 0: the Coriolis/centrifugal torques of the slow arm (N m).
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> slow_bias_forces(TLFM(), [0.0, 0.0], [0.0, 0.0])
+    array([0., 0.])
+    """
     q = np.zeros(arm.n_dof)
     qd = np.zeros(arm.n_dof)
     q[:2] = theta
@@ -173,7 +200,15 @@ class SlowTerms:
 
 
 def slow_terms(arm):
-    """The `SlowTerms` of an arm, built once and shared by every block made from it."""
+    """The `SlowTerms` of an arm, built once and shared by every block made from it.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> arm = TLFM()
+    >>> slow_terms(arm) is slow_terms(arm)
+    True
+    """
     terms = getattr(arm, "_slow_terms", None)
     if terms is None:
         terms = SlowTerms(arm)
@@ -287,6 +322,13 @@ def fast_matrices(arm, theta2, timescale="fast", damping=False):
     -------
     A, B : ndarray
         Shapes (2m, 2m) and (2m, 2), m = n1 + n2.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> a, b = fast_matrices(TLFM(), 0.0)
+    >>> a.shape, b.shape
+    ((8, 8), (8, 2))
     """
     if timescale not in ("fast", "real"):
         raise ValueError(f"timescale must be 'fast' or 'real', got {timescale!r}")

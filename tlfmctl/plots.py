@@ -67,7 +67,16 @@ def _named(response, other):
 
 
 def joint_tracking_plot(response, other=None):
-    """Figure 2: joint angles against the reference of eqs. (42)-(43)."""
+    """Figure 2: joint angles against the reference of eqs. (42)-(43).
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> from tlfmctl import simulate
+    >>> fig, axes = joint_tracking_plot(simulate(T=0.05))
+    >>> bool(fig.get_suptitle().startswith("Fig."))
+    True
+    """
     fig, axes = _axes(2, "Fig. 2 - joint trajectory tracking")
     runs = _named(response, other)
     for i, ax in enumerate(axes):
@@ -80,7 +89,16 @@ def joint_tracking_plot(response, other=None):
 
 
 def modes_plot(response, other=None):
-    """Figure 3: the modal coordinates eta_ij (m) of each link."""
+    """Figure 3: the modal coordinates eta_ij (m) of each link.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> from tlfmctl import simulate
+    >>> fig, axes = modes_plot(simulate(T=0.05))
+    >>> bool(fig.get_suptitle().startswith("Fig."))
+    True
+    """
     m = sum(1 for label in response.output_labels if label.startswith("eta["))
     n1 = m // 2
     fig, axes = _axes(m, "Fig. 3 - modal coordinates", figsize=(10, 3.2))
@@ -95,7 +113,16 @@ def modes_plot(response, other=None):
 
 def tip_deflection_plot(response, other=None, claims=(0.05e-3, 0.005e-3)):
     """Figure 4: elastic tip deflection of each link (mm), and its magnitude on a log
-    scale against the paper's claimed bounds after 2 s."""
+    scale against the paper's claimed bounds after 2 s.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> from tlfmctl import simulate
+    >>> fig, axes = tip_deflection_plot(simulate(T=0.05))
+    >>> bool(fig.get_suptitle().startswith("Fig."))
+    True
+    """
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.4), sharex=True)
@@ -122,7 +149,16 @@ def tip_deflection_plot(response, other=None, claims=(0.05e-3, 0.005e-3)):
 
 
 def sliding_surface_plot(response, other=None):
-    """Figure 5: the sliding variables s_i = e_i' + lambda e_i (eq. 24)."""
+    """Figure 5: the sliding variables s_i = e_i' + lambda e_i (eq. 24).
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> from tlfmctl import simulate
+    >>> fig, axes = sliding_surface_plot(simulate(T=0.05))
+    >>> bool(fig.get_suptitle().startswith("Fig."))
+    True
+    """
     fig, axes = _axes(2, "Fig. 5 - sliding surfaces of the slow subsystem")
     _series(axes, _named(response, other), ["s[0]", "s[1]"])
     for i, ax in enumerate(axes):
@@ -148,18 +184,45 @@ def _torque_figure(response, other, base, title, limits=None):
 
 
 def slow_torque_plot(response, other=None):
-    """Figure 6: the slow (SMC) torque tau_s of eq. (34)."""
+    """Figure 6: the slow (SMC) torque tau_s of eq. (34).
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> from tlfmctl import simulate
+    >>> fig, axes = slow_torque_plot(simulate(T=0.05))
+    >>> bool(fig.get_suptitle().startswith("Fig."))
+    True
+    """
     return _torque_figure(response, other, "tau_s", "Fig. 6 - torque of the slow subsystem")
 
 
 def fast_torque_plot(response, other=None):
-    """Figure 7: the fast (state-feedback) torque tau_f of eq. (37)."""
+    """Figure 7: the fast (state-feedback) torque tau_f of eq. (37).
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> from tlfmctl import simulate
+    >>> fig, axes = fast_torque_plot(simulate(T=0.05))
+    >>> bool(fig.get_suptitle().startswith("Fig."))
+    True
+    """
     return _torque_figure(response, other, "tau_f", "Fig. 7 - torque of the fast subsystem")
 
 
 def composite_torque_plot(response, other=None, limits=None):
     """Figure 8: the composite torque tau = tau_s + tau_f (eq. 11), with the rig's limits
-    (default `TLFMParams().torque_limit`)."""
+    (default `TLFMParams().torque_limit`).
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> from tlfmctl import simulate
+    >>> fig, axes = composite_torque_plot(simulate(T=0.05))
+    >>> bool(fig.get_suptitle().startswith("Fig."))
+    True
+    """
     limits = TLFMParams().torque_limit if limits is None else limits
     return _torque_figure(response, other, "tau", "Fig. 8 - composite control torque",
                           limits=limits)

@@ -60,6 +60,14 @@ def reproduce(out, params=None, controllers=CONTROLLERS, markdown=None, progress
     -------
     dict
         The metrics written to metrics.json.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> out = tempfile.mkdtemp()
+    >>> metrics = reproduce(out, controllers=("composite",), progress=None)
+    >>> sorted(f for f in os.listdir(out) if not f.endswith(".png"))
+    ['metrics.json', 'report.md']
     """
     import matplotlib
 
@@ -199,7 +207,24 @@ def _baselines_paragraph(metrics):
 
 
 def report_markdown(metrics, image_prefix=""):
-    """The reproduction report as Markdown, from the metrics of `reproduce`."""
+    """The reproduction report as Markdown, from the metrics of `reproduce`.
+
+    Examples
+    --------
+    >>> import json, os
+    >>> from tlfmctl.analysis import run_metrics
+    >>> from tlfmctl.closedloop import simulate
+    >>> r = simulate(T=2.5)
+    >>> metrics = {"tlfmctl_version": "0", "epsilon": 0.0163, "lambda": [[11.8, 0], [0, 11.8]],
+    ...     "fast_design": {"decay_fast_time_scale": 0.2, "gain_norm": 6.1},
+    ...     "paper_k_on_our_fast_subsystem": {"stable": False, "max_real_pole": 1.0},
+    ...     "natural_frequencies_Hz": {"free": [5.54]},
+    ...     "composite_without_disturbance": run_metrics(r),
+    ...     "composite_within_paper_tip_claims_after_s": [2.2, 3.8],
+    ...     "runs": {"composite": run_metrics(r)}}
+    >>> print(report_markdown(metrics).splitlines()[0])
+    # Reproduction of the paper's simulation
+    """
     runs = metrics["runs"]
     comp = runs["composite"]
     claims = PAPER_CLAIMS
