@@ -9,8 +9,6 @@ the parameter set: it shares no code with `tlfmctl.modes` or `tlfmctl.model`.
 import numpy as np
 from scipy.linalg import eigh
 
-from tlfmctl.params import STEEL_YOUNGS_MODULUS
-
 
 def _element(length, density, rigidity, axial):
     L = length
@@ -47,8 +45,8 @@ def arm_frequencies(params, theta2, joints, elements=24, axial_rigidity=None):
     """
     p = params
     if axial_rigidity is None:
-        # E w t from EI = E w t^3 / 12 would need the strip sizes; any EA >> EI / l^2
-        # makes the links inextensible, which is what the assumed-modes model assumes.
+        # Any EA >> EI / l^2 makes the links inextensible, as the assumed-modes model
+        # assumes; 1e6 EI / l^2 keeps the axial modes far above the bending ones.
         axial_rigidity = tuple(1e6 * ei / l**2 for ei, l in zip(p.flexural_rigidity,
                                                                p.link_length))
     # Degrees of freedom: node-wise (ux, uy, rot); the base translations are fixed.
@@ -102,4 +100,4 @@ def arm_frequencies(params, theta2, joints, elements=24, axial_rigidity=None):
     return omega[2:] if joints == "free" else omega
 
 
-__all__ = ["arm_frequencies", "STEEL_YOUNGS_MODULUS"]
+__all__ = ["arm_frequencies"]

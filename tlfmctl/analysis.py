@@ -11,13 +11,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import warnings
+
 import control as ct
 import numpy as np
+import scipy.linalg
+from scipy.optimize import minimize_scalar
 from threadpoolctl import threadpool_limits
 
+from .closedloop import SimulationDiverged, design_gains, linearize, loop_at_plant_input, simulate
 from .lmi import LMIResult, _check_matrix, _plant_matrices
 from .model import TLFM
-from .perturbation import epsilon, fast_matrices
+from .params import TLFMParams
+from .perturbation import fast_matrices
 
 __all__ = ["ControllabilityResult", "controllability", "controllability_plot",
            "PoleResult", "closed_loop_poles", "loop_transfer", "channel_loop",
@@ -129,8 +135,6 @@ def controllability(A, B, tol=None):
 
 
 def _left_eigenvectors(a):
-    import scipy.linalg
-
     values, left = scipy.linalg.eig(a, left=True, right=False)
     return values, left
 
@@ -341,10 +345,6 @@ def _siso_response(sys, omega):
 def _siso_margins(loop, omega, stable):
     """Classical margins and the balanced disk margin of one SISO loop (negative
     feedback) on a frequency grid, refined at the disk margin's peak."""
-    import warnings
-
-    from scipy.optimize import minimize_scalar
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         gm, pm, _, wpc, wgc, _ = ct.stability_margins(loop)
@@ -563,6 +563,15 @@ class SweepResult:
         return sweep_plot(self, axes=axes)
 
 
+def _payloads(arm, payload_mass):
+    """Payload masses of a sweep (kg): the arm's own by default, validated."""
+    payloads = (np.array([arm.params.payload_mass]) if payload_mass is None
+                else np.atleast_1d(np.asarray(payload_mass, dtype=float)))
+    if payloads.ndim != 1 or not np.all(np.isfinite(payloads)) or np.any(payloads < 0):
+        raise ValueError(f"payload_mass must be non-negative and finite, got {payload_mass!r}")
+    return payloads
+
+
 def _sweep_point(arm, theta2, gain, timescale, damping, margins):
     a, b = fast_matrices(arm, theta2, timescale, damping)
     k = gain(a, b) if callable(gain) else gain
@@ -631,27 +640,30 @@ def workspace_sweep(arm, gain, theta2=None, payload_mass=None, *, timescale="fas
             else np.atleast_1d(np.asarray(theta2, dtype=float)))
     if grid.ndim != 1 or not np.all(np.isfinite(grid)):
         raise ValueError(f"theta2 must be a finite 1-D array, got {theta2!r}")
-    payloads = (np.array([arm.params.payload_mass]) if payload_mass is None
-                else np.atleast_1d(np.asarray(payload_mass, dtype=float)))
-    if payloads.ndim != 1 or not np.all(np.isfinite(payloads)) or np.any(payloads < 0):
-        raise ValueError(f"payload_mass must be non-negative and finite, got {payload_mass!r}")
+    payloads = _payloads(arm, payload_mass)
     jobs = [(arm.params.replace(payload_mass=float(p)), arm.n_modes, grid, gain, timescale,
              damping, margins) for p in payloads]
+    return _sweep_result(grid, payloads, _run_jobs(_sweep_payload, jobs, executor), timescale)
+
+
+def _run_jobs(func, jobs, executor):
+    """func(*job) for every job, in order: serially, or submitted to an executor."""
     if executor is None:
-        rows = [_sweep_payload(*job) for job in jobs]
-    else:
-        futures = [executor.submit(_sweep_payload, *job) for job in jobs]
-        rows = [f.result() for f in futures]
-    field_arrays = list(zip(*[list(zip(*row)) for row in rows]))
-    rank, pbh, poles, zeta, gm, pm, dm = (np.array(f) for f in field_arrays)
+        return [func(*job) for job in jobs]
+    return [future.result() for future in [executor.submit(func, *job) for job in jobs]]
+
+
+def _sweep_result(grid, payloads, rows, timescale):
+    """A SweepResult from per-payload lists of per-theta2 rows
+    (rank, weakest PBH, poles, least damping, GM, PM, disk margin)."""
+    rank, pbh, poles, zeta, gm, pm, dm = (np.array(f) for f in
+                                          zip(*[list(zip(*row)) for row in rows]))
     return SweepResult(theta2=grid, payload_mass=payloads, rank=rank, weakest_pbh=pbh,
                        poles=poles, max_real=poles.real.max(axis=-1), min_damping=zeta,
                        gain_margin=gm, phase_margin=pm, disk_margin=dm, timescale=timescale)
 
 
 def _loop_sweep_payload(params, n_modes, grid, gains, controller, theta1):
-    from .closedloop import linearize, loop_at_plant_input
-
     with threadpool_limits(limits=1, user_api="blas"):
         arm = TLFM(params, n_modes)
         rows = []
@@ -710,22 +722,11 @@ def closed_loop_sweep(arm, gains, theta2=None, payload_mass=None, *,
         raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
     grid = (np.radians(np.linspace(-90, 90, 19)) if theta2 is None
             else np.atleast_1d(np.asarray(theta2, dtype=float)))
-    payloads = (np.array([arm.params.payload_mass]) if payload_mass is None
-                else np.atleast_1d(np.asarray(payload_mass, dtype=float)))
-    if payloads.ndim != 1 or not np.all(np.isfinite(payloads)) or np.any(payloads < 0):
-        raise ValueError(f"payload_mass must be non-negative and finite, got {payload_mass!r}")
+    payloads = _payloads(arm, payload_mass)
     jobs = [(arm.params.replace(payload_mass=float(p)), arm.n_modes, grid, gains, controller,
              float(theta1)) for p in payloads]
-    if executor is None:
-        rows = [_loop_sweep_payload(*job) for job in jobs]
-    else:
-        rows = [f.result() for f in [executor.submit(_loop_sweep_payload, *job)
-                                     for job in jobs]]
-    rank, pbh, poles, zeta, gm, pm, dm = (np.array(f) for f in
-                                          zip(*[list(zip(*row)) for row in rows]))
-    return SweepResult(theta2=grid, payload_mass=payloads, rank=rank, weakest_pbh=pbh,
-                       poles=poles, max_real=poles.real.max(axis=-1), min_damping=zeta,
-                       gain_margin=gm, phase_margin=pm, disk_margin=dm, timescale="real")
+    return _sweep_result(grid, payloads, _run_jobs(_loop_sweep_payload, jobs, executor),
+                         "real")
 
 
 def sweep_plot(result, axes=None):
@@ -834,8 +835,6 @@ def run_metrics(response, params=None, band=0.01, after=2.0):
     >>> sorted(m)[:2], len(m["settling_time_s"])
     (['max_abs_error_after_2s_rad', 'max_abs_tip_deflection_after_2s_m'], 2)
     """
-    from .params import TLFMParams
-
     params = TLFMParams() if params is None else params
     labels = list(response.output_labels)
 
@@ -906,8 +905,6 @@ flexural rigidities, and the modal damping ratio (design notes section 1's 0.01-
 
 
 def _monte_carlo_draw(params, n_modes, draw, gains, controller, T):
-    from .closedloop import SimulationDiverged, simulate
-
     p = params.replace(payload_mass=draw["payload_mass"],
                        flexural_rigidity=tuple(draw["stiffness_scale"] * v
                                                for v in params.flexural_rigidity),
@@ -958,9 +955,6 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
     >>> len(mc.metrics), mc.diverged
     (2, [None, None])
     """
-    from .closedloop import design_gains
-    from .params import TLFMParams
-
     if isinstance(n_draws, bool) or not isinstance(n_draws, (int, np.integer)) or n_draws < 1:
         raise ValueError(f"n_draws must be a positive integer, got {n_draws!r}")
     bounds = dict(MONTE_CARLO_RANGES)
@@ -978,11 +972,7 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
     draws = [{key: float(rng.uniform(*bounds[key])) for key in sorted(bounds)}
              for _ in range(int(n_draws))]
     jobs = [(params, n_modes, draw, gains, controller, T) for draw in draws]
-    if executor is None:
-        results = [_monte_carlo_draw(*job) for job in jobs]
-    else:
-        futures = [executor.submit(_monte_carlo_draw, *job) for job in jobs]
-        results = [f.result() for f in futures]
+    results = _run_jobs(_monte_carlo_draw, jobs, executor)
     return MonteCarloResult(draws=draws, metrics=[r[0] for r in results],
                             diverged=[r[1] for r in results], controller=controller,
                             seed=seed)

@@ -328,11 +328,7 @@ def closed_loop(arm, gains, *, controller="composite", disturbance=True, saturat
     """
     blocks = _blocks(arm, gains, controller, disturbance, saturate, trajectory, phi)
     m = arm.n_dof - 2
-    connections = [[f"smc.{s}", f"arm.{s}"] for s in ("theta", "dtheta")]
-    connections += [[f"smc.{s}", f"reference.{s}"] for s in ("theta_d", "dtheta_d",
-                                                             "ddtheta_d")]
-    connections += [[f"sfc.{s}", f"arm.{s}"] for s in ("theta", "dtheta", "eta", "deta")]
-    connections.append(["sfc.tau_s", "smc.tau_s"])
+    connections = _controller_connections()
     if saturate:
         connections.append(["saturation.tau_cmd", "smc.tau_s", "sfc.tau_f"])
         connections.append(["arm.tau", "saturation.tau"])
@@ -355,6 +351,16 @@ def closed_loop(arm, gains, *, controller="composite", disturbance=True, saturat
                              outlist=outlist, outputs=outputs, states=plant_labels(arm),
                              ignore_inputs=unused, name=name)
     return OrderedInterconnect.from_interconnect(system, ["arm"]) if ordered else system
+
+
+def _controller_connections():
+    """The wiring of the slow and fast laws to the plant and the reference, by name."""
+    connections = [[f"smc.{s}", f"arm.{s}"] for s in ("theta", "dtheta")]
+    connections += [[f"smc.{s}", f"reference.{s}"] for s in ("theta_d", "dtheta_d",
+                                                             "ddtheta_d")]
+    connections += [[f"sfc.{s}", f"arm.{s}"] for s in ("theta", "dtheta", "eta", "deta")]
+    connections.append(["sfc.tau_s", "smc.tau_s"])
+    return connections
 
 
 def _names(base, n):
@@ -664,11 +670,7 @@ def loop_at_plant_input(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller=
     (['tau_in[0]', 'tau_in[1]'], 12)
     """
     blocks = _blocks(arm, gains, controller, False, False, ConstantReference(theta), phi)
-    connections = [[f"smc.{s}", f"arm.{s}"] for s in ("theta", "dtheta")]
-    connections += [[f"smc.{s}", f"reference.{s}"] for s in ("theta_d", "dtheta_d",
-                                                             "ddtheta_d")]
-    connections += [[f"sfc.{s}", f"arm.{s}"] for s in ("theta", "dtheta", "eta", "deta")]
-    connections.append(["sfc.tau_s", "smc.tau_s"])
+    connections = _controller_connections()
     system = ct.interconnect(list(blocks.values()), connections=connections,
                              inplist=["arm.tau"], inputs=_names("tau_in", 2),
                              outlist=[[f"smc.tau_s[{i}]", f"sfc.tau_f[{i}]"]

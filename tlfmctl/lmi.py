@@ -19,6 +19,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import clarabel
 import control as ct
 import numpy as np
 import picos
@@ -117,8 +118,6 @@ def _conic_form(problem):
                 f"constraint {con} is a {type(con).__name__}; the Clarabel bridge takes "
                 "affine equalities, affine inequalities and LMIs")
     rows_a, rows_b, cones = [], [], []
-    import clarabel
-
     for kind, cone in (("zero", clarabel.ZeroConeT), ("nonneg", clarabel.NonnegativeConeT),
                        ("psd", clarabel.PSDTriangleConeT)):
         for a, b, dim in blocks[kind]:
@@ -180,8 +179,6 @@ def solve_clarabel(problem, *, max_iterations=DEFAULT_MAX_ITERATIONS, tolerance=
     >>> np.round(np.array(x.value).ravel(), 6)
     array([1., 1.])
     """
-    import clarabel
-
     q, a, b, cones, offsets, constant = _conic_form(problem)
     settings = clarabel.DefaultSettings()
     settings.verbose = verbose
@@ -351,6 +348,18 @@ def _verify(strict, result_name, bounds=None, tolerance=1e-7):
     return eigenvalues
 
 
+def _solve_and_verify(problem, strict, bounds, margin, solver, max_iterations, name):
+    """Pose strict LMIs F < 0 as F <= -margin I and bounds G <= 0, solve, and re-check
+    them at the returned point (`_verify`). Returns the solve and the strict LMIs'
+    largest eigenvalues."""
+    for expr in strict.values():
+        problem.add_constraint(expr << -margin * np.eye(expr.shape[0]))
+    for expr in bounds.values():
+        problem.add_constraint(expr << 0)
+    sol = solve(problem, solver, max_iterations=max_iterations)
+    return sol, _verify(strict, name, bounds)
+
+
 def _check_matrix(name, value, shape=None):
     array = np.asarray(value, dtype=float)
     if array.ndim != 2 or (shape is not None and array.shape != shape):
@@ -436,12 +445,8 @@ def sliding_surface(alpha, objective="min_trace", solver="clarabel", *, margin=1
         problem.set_objective("min", picos.trace(y))
     else:
         strict["X > 0"] = -x
-    for expr in strict.values():
-        problem.add_constraint(expr << -margin * np.eye(expr.shape[0]))
-    for expr in bounds.values():
-        problem.add_constraint(expr << 0)
-    sol = solve(problem, solver, max_iterations=max_iterations)
-    eigenvalues = _verify(strict, "sliding_surface", bounds)
+    sol, eigenvalues = _solve_and_verify(problem, strict, bounds, margin, solver,
+                                         max_iterations, "sliding_surface")
     xv = np.array(x.value, dtype=float)
     yv = np.array(y.value, dtype=float)
     lam = yv @ np.linalg.inv(xv)
@@ -626,12 +631,8 @@ def robust_state_feedback(systems, *, decay=None, gain_bound=None, region=None,
             problem.set_objective("min", kappa)
             if gain_bound is not None:
                 problem.add_constraint(kappa <= float(gain_bound))
-    for expr in strict.values():
-        problem.add_constraint(expr << -margin * np.eye(expr.shape[0]))
-    for expr in bounds.values():
-        problem.add_constraint(expr << 0)
-    sol = solve(problem, solver, max_iterations=max_iterations)
-    eigenvalues = _verify(strict, "state_feedback", bounds)
+    sol, eigenvalues = _solve_and_verify(problem, strict, bounds, margin, solver,
+                                         max_iterations, "state_feedback")
     pv = np.array(p.value, dtype=float)
     sv = np.atleast_2d(np.array(s.value, dtype=float)).reshape(m, n)
     k = np.linalg.solve(pv.T, sv.T).T
@@ -639,11 +640,11 @@ def robust_state_feedback(systems, *, decay=None, gain_bound=None, region=None,
     variables = {"P": pv, "S": sv}
     if objective == "min_gain":
         variables["kappa"] = float(kappa.value)
-    words = ", ".join(w for w in [
-        f"decay {decay}" if decay is not None else "",
-        f"gain bound {gain_bound}" if gain_bound is not None else "",
-        f"regions {[r for r in regions if not isinstance(r, HalfPlane) or decay is None]}"
-        if region is not None else "", f"objective {objective}" if objective else ""] if w)
+    options = [f"decay {decay}" if decay is not None else "",
+               f"gain bound {gain_bound}" if gain_bound is not None else "",
+               f"region {region}" if region is not None else "",
+               f"objective {objective}" if objective else ""]
+    words = ", ".join(w for w in options if w)
     return LMIResult(gain=k, status=sol.status, solver=sol.solver, iterations=sol.iterations,
                      solve_time=sol.solve_time, objective=sol.objective, variables=variables,
                      lmi_max_eigenvalues=eigenvalues, closed_loop_poles=poles,

@@ -23,6 +23,7 @@ and everything about control live downstream (`tlfmctl.perturbation` onwards).
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import eigh
 
 from .modes import arm_modes
 from .params import TLFMParams
@@ -437,7 +438,6 @@ class TLFM:
             raise ValueError(f"theta2 must be finite, got {theta2!r}")
         if joints not in ("clamped", "free"):
             raise ValueError(f"joints must be 'clamped' or 'free', got {joints!r}")
-        from scipy.linalg import eigh
 
         mass = self._mass(self.rest_state(theta2))
         k = self.stiffness_matrix

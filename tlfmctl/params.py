@@ -13,7 +13,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-__all__ = ["TLFMParams", "DE_LUCA_SICILIANO_EXAMPLE", "STEEL_YOUNGS_MODULUS"]
+__all__ = ["TLFMParams", "DE_LUCA_SICILIANO_EXAMPLE", "STEEL_YOUNGS_MODULUS", "check_real"]
 
 INCH = 0.0254
 """One inch in metres (exact)."""
@@ -152,7 +152,7 @@ class TLFMParams:
                 object.__setattr__(self, f.name, value)
                 numbers = value
             else:
-                value = _as_scalar(f.name, value)
+                value = check_real(f.name, value)
                 object.__setattr__(self, f.name, value)
                 numbers = (value,)
             if f.name in _POSITIVE and not all(v > 0 for v in numbers):
@@ -192,7 +192,18 @@ class TLFMParams:
                 for f in dataclasses.fields(self)]
 
 
-def _as_scalar(name, value):
+def check_real(name, value):
+    """`value` as a finite float, or a ValueError naming `name` and the value.
+
+    Examples
+    --------
+    >>> check_real("theta2", "0.5")
+    0.5
+    >>> check_real("theta2", float("nan"))
+    Traceback (most recent call last):
+    ...
+    ValueError: theta2 must be finite, got nan
+    """
     try:
         number = float(value)
     except (TypeError, ValueError):

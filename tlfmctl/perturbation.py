@@ -18,6 +18,7 @@ import control as ct
 import numpy as np
 
 from .model import TLFM
+from .params import check_real
 
 __all__ = ["epsilon", "scaled_stiffness", "partition", "slow_mass_matrix",
            "slow_bias_forces", "SlowTerms", "slow_terms", "slow_system", "quasi_steady_deflection",
@@ -88,19 +89,9 @@ def partition(arm, theta2):
     [(2, 2), (2, 4), (4, 2), (4, 4)]
     """
     _check_arm(arm)
-    theta2 = _check_scalar("theta2", theta2)
+    theta2 = check_real("theta2", theta2)
     b = np.linalg.inv(arm.mass_matrix(arm.rest_state(theta2)))
     return b[:2, :2], b[:2, 2:], b[2:, :2], b[2:, 2:]
-
-
-def _check_scalar(name, value):
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-    if not np.isfinite(number):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return number
 
 
 def slow_mass_matrix(arm, theta2):
