@@ -50,7 +50,6 @@ def arm_frequencies(params, theta2, joints, elements=24, axial_rigidity=None):
         axial_rigidity = tuple(1e6 * ei / l**2 for ei, l in zip(p.flexural_rigidity,
                                                                p.link_length))
     # Degrees of freedom: node-wise (ux, uy, rot); the base translations are fixed.
-    dof = {}
     count = 0
 
     def new():

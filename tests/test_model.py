@@ -208,7 +208,7 @@ def test_stiff_links_move_like_the_rigid_arm():
         q0 = arm.rest_state(0.4)
         sol = _integrate(arm, q0, np.zeros(arm.n_dof), torque, 0.5, "LSODA", 1e-10)
 
-        def rigid(t, x):
+        def rigid(t, x, params=params):
             m = _rigid_arm_mass(params, x[1])
             c = params.link_length[0] * (params.link_mass[1] * params.link_length[1] / 2
                                          + params.payload_mass * params.link_length[1])

@@ -28,7 +28,7 @@ from .controllers import (ConstantReference, computed_torque_system, disturbance
                           plant_system, reference_system, saturation_system, smc_system)
 from .model import TLFM
 from .params import TLFMParams
-from .perturbation import SlowTerms, epsilon, fast_matrices
+from .perturbation import fast_matrices
 
 __all__ = ["CONTROLLERS", "PAPER_ALPHA", "PAPER_RHO", "PAPER_INITIAL_ANGLE", "Gains",
            "design_gains", "OrderedInterconnect", "closed_loop", "FusedClosedLoop",

@@ -27,7 +27,8 @@ import numpy as np
 from .model import TLFM
 from .perturbation import epsilon, slow_terms
 
-__all__ = ["paper_reference", "ConstantReference", "plant_system", "reference_system", "disturbance_system",
+__all__ = ["paper_reference", "ConstantReference", "plant_system", "reference_system",
+           "disturbance_system",
            "smc_system", "computed_torque_system", "fast_controller_system",
            "saturation_system", "plant_labels"]
 

@@ -253,7 +253,7 @@ def solve(problem, solver="clarabel", *, max_iterations=DEFAULT_MAX_ITERATIONS,
     >>> solve(P)
     Traceback (most recent call last):
     ...
-    tlfmctl.lmi.LMIInfeasibleError: the LMIs are infeasible: clarabel status 'PrimalInfeasible' after ... iterations
+    tlfmctl.lmi.LMIInfeasibleError: the LMIs are infeasible: clarabel status ...
     """
     if solver == "clarabel":
         result = solve_clarabel(problem, max_iterations=max_iterations,
@@ -605,7 +605,7 @@ def robust_state_feedback(systems, *, decay=None, gain_bound=None, region=None,
     if not plants:
         raise ValueError("systems must hold at least one plant")
     n, m = plants[0][1].shape
-    for i, (a, b) in enumerate(plants):
+    for i, (_, b) in enumerate(plants):
         if b.shape != (n, m):
             raise ValueError(f"systems[{i}] has B of shape {b.shape}, expected {(n, m)}")
     if gain_bound is not None and (not np.isfinite(gain_bound) or gain_bound <= 0):

@@ -298,7 +298,8 @@ def report_markdown(metrics, image_prefix=""):
         "0.005 mm; the composite run stays within those bounds from "
         f"{_pair(metrics['composite_within_paper_tip_claims_after_s'])} s on. Without the "
         "disturbance the largest deflection after 2 s is "
-        f"{_pair(metrics['composite_without_disturbance']['max_abs_tip_deflection_after_2s_m'], 1e3)}"
+        + _pair(metrics["composite_without_disturbance"]
+                ["max_abs_tip_deflection_after_2s_m"], 1e3) +
         " mm: what is left at 2 s is the tail of the start-up transient, not the "
         "disturbance's doing. The fast design asks for a decay rate of "
         f"{fd['decay_fast_time_scale']} on the fast time scale "
