@@ -69,3 +69,22 @@ def test_monte_carlo_and_sweep_same_on_a_dask_cluster(serial):
 def test_bad_arguments(kwargs, words):
     with pytest.raises(ValueError, match=words):
         monte_carlo(**kwargs)
+
+
+def test_threads_sharing_one_arm_get_the_same_numbers():
+    """Blocks and slow terms remember their last evaluation; threads that share them
+    must still get each state's own answer."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from tlfmctl.closedloop import FusedClosedLoop
+
+    arm = TLFM()
+    fused = FusedClosedLoop(arm, design_gains(arm))
+    rng = np.random.default_rng(0)
+    states = [np.concatenate([rng.normal(size=2), 1e-3 * rng.normal(size=4),
+                              rng.normal(size=6)]) for _ in range(200)]
+    serial = [fused(0.1 * i, x) for i, x in enumerate(states)]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        threaded = list(pool.map(lambda ix: fused(0.1 * ix[0], ix[1]), enumerate(states)))
+    for a, b in zip(serial, threaded):
+        np.testing.assert_array_equal(a, b)

@@ -38,20 +38,25 @@ def _vector(name, n):
 
 
 class _LastValue:
-    """Output function wrapper that skips recomputation when the input repeats."""
+    """Output function wrapper that skips recomputation when the input repeats.
+
+    The last (key, value) pair is kept as one tuple and read once per call, so a block
+    shared between threads never pairs one input with another's output.
+    """
 
     def __init__(self, func, key_on_time=False):
         self.func = func
         self.key_on_time = key_on_time
-        self.key = None
-        self.value = None
+        self._last = (None, None)
 
     def __call__(self, t, x, u, params):
         key = t if self.key_on_time else u.tobytes()
-        if key != self.key:
-            self.value = self.func(t, x, u, params)
-            self.key = key
-        return self.value
+        last = self._last
+        if last[0] == key:
+            return last[1]
+        value = self.func(t, x, u, params)
+        self._last = (key, value)
+        return value
 
 
 def plant_labels(arm):

@@ -161,18 +161,23 @@ class SlowTerms:
         """The two joint columns of N at eta = 0, shape (n_dof, 2): M_s on top, then
         N_eta,theta."""
         theta2 = float(theta2)
-        if self._last_columns[0] != theta2:
-            self._last_columns = (theta2, self._n0 + math.cos(theta2) * self._p)
-        return self._last_columns[1]
+        last = self._last_columns  # one read: safe when threads share the arm
+        if last[0] == theta2:
+            return last[1]
+        columns = self._n0 + math.cos(theta2) * self._p
+        self._last_columns = (theta2, columns)
+        return columns
 
     def bias(self, theta2, dtheta):
         """h at eta = 0, eta' = 0, shape (n_dof,): the joint rows are h_s, the others h_f."""
         key = (float(theta2), float(dtheta[0]), float(dtheta[1]))
-        if self._last_bias[0] != key:
-            _, a, b = key
-            h = math.sin(key[0]) * (self._t @ np.array([a * a, a * b, a * b, b * b]))
-            self._last_bias = (key, h)
-        return self._last_bias[1]
+        last = self._last_bias
+        if last[0] == key:
+            return last[1]
+        _, a, b = key
+        h = math.sin(key[0]) * (self._t @ np.array([a * a, a * b, a * b, b * b]))
+        self._last_bias = (key, h)
+        return h
 
     def slow_accelerations(self, theta, dtheta, tau_s):
         """theta'' of eq. (14)."""
