@@ -224,6 +224,13 @@ for n in names[:3]:
     print(f"{n:<15} ||k|| = {np.linalg.norm(gains[n].k, 2):8.3f}  least damping {p.min_damping:.4f}  "
           f"slowest Re {p.poles.real.max():.3f}")
 """),
+    code("""
+fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+for ax, n in zip(axes, names[:3]):
+    analysis.closed_loop_poles(a, b, gains[n].k).plot(ax=ax)
+    ax.set_title(f"{n}: " + ax.get_title(), fontsize=9)
+fig.tight_layout()
+"""),
     md("## Fast-loop margins"),
     code("""
 for n in names[:3]:

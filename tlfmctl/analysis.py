@@ -26,7 +26,7 @@ from .params import TLFMParams
 from .perturbation import fast_matrices
 
 __all__ = ["ControllabilityResult", "controllability", "controllability_plot",
-           "PoleResult", "closed_loop_poles", "loop_transfer", "channel_loop",
+           "PoleResult", "closed_loop_poles", "poles_plot", "loop_transfer", "channel_loop",
            "MarginResult", "stability_margins", "loop_margins", "margins_plot",
            "SweepResult", "closed_loop_sweep",
            "workspace_sweep", "sweep_plot", "METRIC_FIELDS", "run_metrics",
@@ -189,6 +189,49 @@ class PoleResult:
     @property
     def min_damping(self):
         return float(self.damping.min())
+
+    def plot(self, ax=None):
+        """Draw with `poles_plot`."""
+        return poles_plot(self, ax=ax)
+
+
+def poles_plot(result, ax=None, damping_lines=(0.02, 0.1, 0.3)):
+    """Pole map of a `PoleResult` with rays of constant damping ratio.
+
+    Returns
+    -------
+    fig, ax
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> res = closed_loop_poles([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], [[1.0, 1.0]])
+    >>> fig, ax = res.plot()
+    >>> ax.get_xlabel()
+    'real part'
+    """
+    import matplotlib.pyplot as plt
+
+    fig, ax = (plt.subplots(figsize=(5, 4.5)) if ax is None else (ax.figure, ax))
+    p = result.poles
+    reach = max(np.abs(p).max(), 1e-12) * 1.1
+    for zeta in damping_lines:
+        angle = np.arccos(zeta)
+        for sign in (1, -1):
+            ax.plot([0, -reach * np.cos(angle)], [0, sign * reach * np.sin(angle)], ":",
+                    color="0.6", lw=0.8)
+        ax.text(-reach * np.cos(angle), reach * np.sin(angle), f"zeta {zeta:g}", fontsize=7,
+                color="0.4")
+    ax.plot(p.real, p.imag, "x", color="C3", ms=8, label="closed-loop poles")
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_xlabel("real part")
+    ax.set_ylabel("imaginary part")
+    ax.set_title(f"Poles: least damping {result.min_damping:.3g}, "
+                 f"slowest real part {p.real.max():.3g}")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig, ax
 
 
 def closed_loop_poles(A, B, k):
@@ -527,6 +570,9 @@ class SweepResult:
         Per channel, last axis the channel.
     timescale : str
         "fast" or "real", the time unit of poles and frequencies.
+    kind : str
+        What was linearised: "fast subsystem" (`workspace_sweep`) or "whole loop"
+        (`closed_loop_sweep`).
     """
 
     theta2: np.ndarray
@@ -540,6 +586,7 @@ class SweepResult:
     phase_margin: np.ndarray
     disk_margin: np.ndarray
     timescale: str = "fast"
+    kind: str = "fast subsystem"
 
     @property
     def stable_everywhere(self):
@@ -653,14 +700,15 @@ def _run_jobs(func, jobs, executor):
     return [future.result() for future in [executor.submit(func, *job) for job in jobs]]
 
 
-def _sweep_result(grid, payloads, rows, timescale):
+def _sweep_result(grid, payloads, rows, timescale, kind="fast subsystem"):
     """A SweepResult from per-payload lists of per-theta2 rows
     (rank, weakest PBH, poles, least damping, GM, PM, disk margin)."""
     rank, pbh, poles, zeta, gm, pm, dm = (np.array(f) for f in
                                           zip(*[list(zip(*row)) for row in rows]))
     return SweepResult(theta2=grid, payload_mass=payloads, rank=rank, weakest_pbh=pbh,
                        poles=poles, max_real=poles.real.max(axis=-1), min_damping=zeta,
-                       gain_margin=gm, phase_margin=pm, disk_margin=dm, timescale=timescale)
+                       gain_margin=gm, phase_margin=pm, disk_margin=dm, timescale=timescale,
+                       kind=kind)
 
 
 def _loop_sweep_payload(params, n_modes, grid, gains, controller, theta1):
@@ -726,7 +774,7 @@ def closed_loop_sweep(arm, gains, theta2=None, payload_mass=None, *,
     jobs = [(arm.params.replace(payload_mass=float(p)), arm.n_modes, grid, gains, controller,
              float(theta1)) for p in payloads]
     return _sweep_result(grid, payloads, _run_jobs(_loop_sweep_payload, jobs, executor),
-                         "real")
+                         "real", kind="whole loop")
 
 
 def sweep_plot(result, axes=None):
@@ -735,8 +783,9 @@ def sweep_plot(result, axes=None):
     Returns
     -------
     fig, axes
-        Four axes: weakest PBH, largest real part and least damping, gain and phase
-        margins, disk margins; one line per payload mass.
+        Four axes: weakest PBH, largest real part and least damping, least phase margin,
+        least disk margin; one line per payload mass. (Gain margins are in `table()`:
+        on the whole loop they are mostly downward margins, better read as numbers.)
 
     Examples
     --------
@@ -760,8 +809,7 @@ def sweep_plot(result, axes=None):
         tag = f"M_p = {mass:.3g} kg"
         axes[0, 0].semilogy(deg, result.weakest_pbh[p], label=tag)
         axes[0, 1].plot(deg, result.max_real[p], label=f"max Re, {tag}")
-        axes[1, 0].plot(deg, 20 * np.log10(result.gain_margin[p].min(axis=-1)),
-                        label=f"min GM, {tag}")
+        axes[1, 0].plot(deg, result.phase_margin[p].min(axis=-1), label=tag)
         axes[1, 1].plot(deg, result.disk_margin[p].min(axis=-1), label=tag)
     twin = axes[0, 1].twinx()
     for p in range(result.payload_mass.size):
@@ -771,8 +819,8 @@ def sweep_plot(result, axes=None):
     axes[0, 1].set_title("closed-loop poles")
     axes[0, 1].axhline(0, color="k", lw=0.8)
     axes[0, 1].set_ylabel(f"largest real part ({unit})")
-    axes[1, 0].set_title("least gain margin over channels")
-    axes[1, 0].set_ylabel("dB")
+    axes[1, 0].set_title("least phase margin over channels")
+    axes[1, 0].set_ylabel("deg")
     axes[1, 1].set_title("least disk margin over channels")
     axes[1, 1].set_ylabel("alpha")
     for ax in axes[1]:
@@ -780,7 +828,8 @@ def sweep_plot(result, axes=None):
     for ax in axes.ravel():
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle("Fast-loop design across the workspace")
+    fig.suptitle(f"One design across the workspace: {result.kind}"
+                 + (", fast time scale" if result.timescale == "fast" else ", real time"))
     fig.tight_layout()
     return fig, axes
 
