@@ -123,7 +123,7 @@ def controllability(A, B, tol=None):
     elif not np.isfinite(tol) or tol < 0:
         raise ValueError(f"tol must be non-negative and finite, got {tol!r}")
     rank = int(np.sum(sv > tol))
-    values, left = _left_eigenvectors(a)
+    values, left = scipy.linalg.eig(a, left=True, right=False)
     norm_ab = np.linalg.norm(np.hstack([a, b]), 2)
     pbh = np.array([np.linalg.svd(np.hstack([a - lam * np.eye(n), b]),
                                   compute_uv=False)[-1] for lam in values]) / norm_ab
@@ -132,11 +132,6 @@ def controllability(A, B, tol=None):
     return ControllabilityResult(rank=rank, n_states=n, tolerance=float(tol),
                                  kalman_singular_values=sv / sv[0], eigenvalues=values,
                                  pbh=pbh, modal_input=modal)
-
-
-def _left_eigenvectors(a):
-    values, left = scipy.linalg.eig(a, left=True, right=False)
-    return values, left
 
 
 def controllability_plot(result, ax=None):
