@@ -384,7 +384,6 @@ class FusedClosedLoop:
                  saturate=False, trajectory=paper_reference, phi=1.0):
         self.blocks = _blocks(arm, gains, controller, disturbance, saturate, trajectory, phi)
         self.n = arm.n_dof
-        self.n_states = 2 * arm.n_dof
         self._saturate = saturate
         self._empty = np.zeros(0)
 
