@@ -8,8 +8,8 @@ import pytest
 
 from tlfmctl import TLFM
 from tlfmctl.analysis import (channel_loop, closed_loop_poles, controllability,
-                              loop_transfer, stability_margins, workspace_sweep)
-from tlfmctl.lmi import lqr, robust_state_feedback, state_feedback
+                              loop_transfer, state_feedback_margins)
+from tlfmctl.lmi import lqr_gain
 from tlfmctl.perturbation import fast_matrices, fast_subsystem
 
 matplotlib.use("Agg")
@@ -59,7 +59,7 @@ def test_closed_loop_poles_damping_and_frequency():
 
 def test_loop_transfer_closes_to_the_state_feedback_loop():
     sys = fast_subsystem(ARM, 0.4)
-    k = lqr(sys.A, sys.B).gain
+    k = lqr_gain(sys.A, sys.B).gain
     loop = loop_transfer(sys, k)
     assert loop.input_labels == ["tau_f[0]", "tau_f[1]"]
     closed = ct.feedback(loop, np.eye(2))  # u = -L u: poles of A - B k
@@ -72,7 +72,7 @@ def test_margins_of_a_first_order_loop():
     """L = 3 / (s + 1): the phase never reaches -180 deg (GM inf), |L| = 1 at w = sqrt(8)
     so PM = 180 - atan(sqrt 8); S = 1 / (1 + L) goes from 1/4 at w = 0 to 1 at w -> inf,
     so max |S - 1/2| = 1/2 and the balanced disk margin is alpha = 2."""
-    res = stability_margins(([[-1.0]], [[1.0]]), [[3.0]])
+    res = state_feedback_margins(([[-1.0]], [[1.0]]), [[3.0]])
     assert res.gain_margin[0] == np.inf
     assert res.phase_margin[0] == pytest.approx(180 - np.degrees(np.arctan(np.sqrt(8))),
                                                 abs=1e-6)
@@ -83,7 +83,7 @@ def test_disk_margin_of_a_resonant_loop_matches_dense_evaluation():
     a = np.array([[0.0, 1.0], [-1.0, -0.05]])
     b = np.array([[0.0], [1.0]])
     k = np.array([[0.5, 0.2]])
-    res = stability_margins((a, b), k)
+    res = state_feedback_margins((a, b), k)
     w = np.geomspace(1e-3, 1e3, 400001)
     loop = channel_loop((a, b), k, 0)
     s = 1 / (1 + np.array(loop(1j * w)).ravel())
@@ -93,58 +93,17 @@ def test_disk_margin_of_a_resonant_loop_matches_dense_evaluation():
 
 
 def test_margins_zero_disk_for_unstable_loop():
-    res = stability_margins(([[1.0]], [[1.0]]), [[0.5]])
+    res = state_feedback_margins(([[1.0]], [[1.0]]), [[0.5]])
     assert not res.closed_loop_stable
     assert res.disk_margin[0] == 0.0
 
 
-def test_workspace_sweep_of_robust_gain_is_stable_everywhere():
-    grid = np.radians(np.linspace(-90, 90, 7))
-    design = robust_state_feedback([fast_matrices(ARM, t) for t in grid], decay=0.05)
-    fine = np.radians(np.linspace(-90, 90, 37))
-    sweep = workspace_sweep(ARM, design, fine, payload_mass=[0.157, 0.3], margins=False)
-    assert sweep.max_real.shape == (2, 37)
-    assert np.all(sweep.max_real[0] < 0)
-    # the fast subsystem depends on theta2 through cos(theta2) only: symmetric sweep
-    np.testing.assert_allclose(sweep.max_real[:, :18], sweep.max_real[:, :-19:-1], rtol=1e-6)
-
-
-def test_sweep_with_redesign_and_plots():
-    sweep = workspace_sweep(ARM, lambda a, b: state_feedback(a, b, decay=0.05),
-                            np.radians([-45, 0, 45]))
-    assert np.all(sweep.max_real < -0.05)
-    assert len(sweep.table()) == 3
-    fig, axes = sweep.plot()
-    assert axes.shape == (2, 2)
-    res = stability_margins(fast_subsystem(ARM, 0.0), lqr(*fast_matrices(ARM, 0.0)))
-    fig, axes = res.plot()
-    assert axes.shape == (2, 2)
-    fig, ax = controllability(*fast_matrices(ARM, 0.0)).plot()
-    assert ax.get_ylabel().startswith("PBH")
-
-
 @pytest.mark.parametrize("call, words", [
-    (lambda: closed_loop_poles(np.eye(2), np.ones((2, 1)), np.ones((2, 2))), r"k must be shape"),
+    (lambda: closed_loop_poles(np.eye(2), np.ones((2, 1)), np.ones((2, 2))), r"k must be a gain of shape"),
     (lambda: channel_loop((np.eye(2), np.ones((2, 1))), np.ones((1, 2)), 3), "channel must be"),
-    (lambda: workspace_sweep("arm", np.zeros((2, 8))), "arm must be a TLFM"),
-    (lambda: workspace_sweep(ARM, np.zeros((2, 8)), [np.nan]), "theta2 must be a finite"),
-    (lambda: workspace_sweep(ARM, np.zeros((2, 8)), payload_mass=[-1]), "payload_mass must"),
 ])
 def test_bad_inputs(call, words):
     with pytest.raises(ValueError, match=words):
         call()
 
 
-def test_whole_loop_sweep_is_stable_and_symmetric():
-    from tlfmctl.analysis import closed_loop_sweep
-    from tlfmctl.closedloop import design_gains
-
-    gains = design_gains(ARM)
-    grid = np.radians([-90.0, -30.0, 0.0, 30.0, 90.0])
-    sweep = closed_loop_sweep(ARM, gains, grid, payload_mass=[0.157, 0.5])
-    assert sweep.stable_everywhere
-    assert np.all(sweep.disk_margin > 0)
-    # symmetric in theta2 up to python-control's forward-difference linearisation (~1e-5)
-    np.testing.assert_allclose(sweep.max_real, sweep.max_real[:, ::-1], rtol=1e-4)
-    # the heavier payload decays more slowly
-    assert sweep.max_real[1].max() > sweep.max_real[0].max()

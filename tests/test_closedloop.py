@@ -7,7 +7,7 @@ from scipy.integrate import simpson
 
 from tlfmctl import TLFM, TLFMParams
 from tlfmctl.closedloop import (CONTROLLERS, FusedClosedLoop, Gains, SimulationDiverged,
-                                closed_loop, design_gains, linearize, simulate)
+                                closed_loop, design_gains, linearize_loop, simulate)
 
 ARM = TLFM()
 
@@ -92,7 +92,7 @@ def test_energy_bookkeeping_on_a_closed_loop_run():
     resolves; afterwards the balance closes to round-off of the integrator."""
     params = TLFMParams(joint_damping=(0.01, 0.004))
     arm = TLFM(params)
-    r = simulate(T=1.0, dt=2e-4, params=params, gains=design_gains(arm))
+    r = simulate(T=1.0, output_dt=2e-4, arm=params, gains=design_gains(arm))
     n = arm.n_dof
     q, qd = r.states[:n].T, r.states[n:].T
     energy = arm.energy(q, qd)
@@ -125,14 +125,14 @@ def test_saturated_torques_stay_within_the_rig_limits(gains):
 
 def test_linearised_composite_loop_is_stable_and_computed_torque_with_sfc_is_not(gains):
     final = (np.pi / 4, np.pi / 6)
-    lin = linearize(ARM, gains["composite"], final)
+    lin = linearize_loop(ARM, gains["composite"], final)
     assert np.all(lin.poles().real < 0)
     # the measured fact behind the computed_torque baseline having no fast loop: the
     # computed-torque slow law with the LMI-SFC gain is unstable on this arm
     mixed = Gains(lam=gains["computed_torque"].lam, rho=10.0, k=gains["composite"].k,
                   kp=gains["computed_torque"].kp, kd=gains["computed_torque"].kd)
     fused = FusedClosedLoop(ARM, mixed, controller="computed_torque")
-    fused.blocks["sfc"] = closed_loop(ARM, gains["composite"]).syslist[3]  # the LMI-SFC
+    fused.blocks["fast_law"] = closed_loop(ARM, gains["composite"]).syslist[3]  # the LMI-SFC
     x = np.zeros(12)
     x[:2] = final
     assert np.linalg.eigvals(fused.jacobian(20.0, x)).real.max() > 1.0
@@ -141,7 +141,7 @@ def test_linearised_composite_loop_is_stable_and_computed_torque_with_sfc_is_not
 @pytest.mark.parametrize("kwargs, words", [
     (dict(controller="pid"), "controller must be one of"),
     (dict(T=-1.0), "T must be positive"),
-    (dict(T=1.0, dt=2.0), "dt must be positive and at most T"),
+    (dict(T=1.0, output_dt=2.0), "output_dt must be positive and at most T"),
 ])
 def test_bad_arguments(kwargs, words):
     with pytest.raises(ValueError, match=words):
@@ -164,7 +164,7 @@ def test_loop_broken_at_plant_input_closes_to_the_linearised_loop(controller, ga
     final = (np.pi / 4, np.pi / 6)
     loop = loop_at_plant_input(ARM, gains[controller], final, controller=controller)
     closed = ct.feedback(loop, np.eye(2)).poles()
-    direct = linearize(ARM, gains[controller], final, controller=controller).poles()
+    direct = linearize_loop(ARM, gains[controller], final, controller=controller).poles()
     closed, direct = (p[np.argsort(np.abs(p))] for p in (closed, direct))
     # all but the stiff ~-2e5 pole, whose finite-difference linearisation is coarse
     np.testing.assert_allclose(closed[:-1], direct[:-1], rtol=1e-4)

@@ -51,7 +51,7 @@ def test_disturbance_reads_design_notes():
 def _slow_loop(controller):
     """Slow subsystem (14) under a slow law, the reference from its block."""
     return ct.interconnect(
-        [slow_system(ARM), controller, reference_system()],
+        [slow_system(ARM), controller.copy(name="smc"), reference_system()],
         connections=[["slow.tau_s", "smc.tau_s"], ["smc.theta", "slow.theta"],
                      ["smc.dtheta", "slow.dtheta"], ["smc.theta_d", "reference.theta_d"],
                      ["smc.dtheta_d", "reference.dtheta_d"],

@@ -6,7 +6,7 @@ import pytest
 
 from tlfmctl import TLFM
 from tlfmctl.lmi import (Disk, HalfPlane, LMIInfeasibleError, LMISolverError, Sector,
-                         UnsupportedProblemError, _verify, lqr, pole_placement,
+                         UnsupportedProblemError, _verify, lqr_gain, place_gain,
                          robust_state_feedback, sliding_surface, solve, solve_clarabel,
                          state_feedback)
 from tlfmctl.perturbation import fast_matrices
@@ -188,11 +188,11 @@ def test_robust_gain_stabilises_every_configuration_of_the_grid():
 
 def test_baselines_have_the_same_shape():
     poles = np.concatenate([-0.5 + 1j * np.arange(1, 5), -0.5 - 1j * np.arange(1, 5)])
-    pp = pole_placement(A_F, B_F, poles)
+    pp = place_gain(A_F, B_F, poles)
     by_frequency = lambda z: z[np.argsort(z.imag)]
     np.testing.assert_allclose(by_frequency(pp.closed_loop_poles), by_frequency(poles),
                                atol=1e-6)
-    lq = lqr(A_F, B_F)
+    lq = lqr_gain(A_F, B_F)
     assert lq.gain.shape == pp.gain.shape == (2, 8)
     assert np.all(lq.closed_loop_poles.real < 0)
 
@@ -208,7 +208,7 @@ def test_baselines_have_the_same_shape():
     (lambda: state_feedback(A_F * np.nan, B_F), "A must be finite, it holds NaN"),
     (lambda: robust_state_feedback([]), "at least one plant"),
     (lambda: robust_state_feedback([(A_F, B_F), "x"]), r"systems\[1\] must be"),
-    (lambda: pole_placement(A_F, B_F, [-1, -2]), "poles must have 8 entries"),
+    (lambda: place_gain(A_F, B_F, [-1, -2]), "poles must have 8 entries"),
 ])
 def test_bad_inputs(call, words):
     with pytest.raises(ValueError, match=words):

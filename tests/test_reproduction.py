@@ -7,7 +7,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from tlfmctl.analysis import METRIC_FIELDS, run_metrics
+from tlfmctl.studies import METRIC_FIELDS, run_metrics
 from tlfmctl.cli import main
 from tlfmctl.reproduction import reproduce
 

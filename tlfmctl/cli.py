@@ -78,6 +78,8 @@ def main(argv=None):
     rep.add_argument("--out", required=True, help="output folder")
     rep.add_argument("--markdown", default=None,
                      help="also write the report here, image links relative to it")
+    rep.add_argument("--force", action="store_true",
+                     help="overwrite files in the output folder that reproduce did not write")
     args = parser.parse_args(argv)
     if args.command == "info":
         try:
@@ -87,7 +89,10 @@ def main(argv=None):
     elif args.command == "reproduce":
         from .reproduction import reproduce
 
-        reproduce(args.out, markdown=args.markdown)
+        try:
+            reproduce(args.out, markdown=args.markdown, force=args.force)
+        except OSError as error:  # the output locations, checked before any work
+            parser.exit(2, f"tlfmctl reproduce: error: {error}\n")
     return 0
 
 

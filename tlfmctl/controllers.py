@@ -30,11 +30,18 @@ from .perturbation import epsilon, slow_terms
 __all__ = ["paper_reference", "ConstantReference", "plant_system", "reference_system",
            "disturbance_system",
            "smc_system", "computed_torque_system", "fast_controller_system",
-           "saturation_system", "plant_labels"]
+           "saturation_system", "plant_labels", "signal_labels"]
 
 
-def _vector(name, n):
-    return [f"{name}[{i}]" for i in range(n)]
+def signal_labels(base, n):
+    """python-control's indexed signal names ``base[0] .. base[n-1]``.
+
+    Examples
+    --------
+    >>> signal_labels("tau", 2)
+    ['tau[0]', 'tau[1]']
+    """
+    return [f"{base}[{i}]" for i in range(n)]
 
 
 class _LastValue:
@@ -69,7 +76,7 @@ def plant_labels(arm):
     ['theta[0]', 'theta[1]', 'eta[0]']
     """
     m = arm.n_dof - 2
-    return _vector("theta", 2) + _vector("eta", m) + _vector("dtheta", 2) + _vector("deta", m)
+    return signal_labels("theta", 2) + signal_labels("eta", m) + signal_labels("dtheta", 2) + signal_labels("deta", m)
 
 
 def plant_system(arm, name="arm"):
@@ -109,13 +116,13 @@ def plant_system(arm, name="arm"):
     out[2 * n + 1, 2 + m1.n_modes:n] = m2.tip_value
 
     def update(t, x, u, params):
-        return np.concatenate([x[n:], arm._accelerations(x[:n], x[n:], u[:2] + u[2:])])
+        return np.concatenate([x[n:], arm.accelerations(x[:n], x[n:], u[:2] + u[2:], check=False)])
 
     def output(t, x, u, params):
         return out @ x
 
-    return ct.nlsys(update, output, inputs=_vector("tau", 2) + _vector("d", 2),
-                    states=labels, outputs=labels + _vector("tip", 2), name=name)
+    return ct.nlsys(update, output, inputs=signal_labels("tau", 2) + signal_labels("d", 2),
+                    states=labels, outputs=labels + signal_labels("tip", 2), name=name)
 
 
 def paper_reference(t):
@@ -198,15 +205,15 @@ def reference_system(trajectory=paper_reference, name="reference"):
         return np.concatenate([np.asarray(v, dtype=float).ravel() for v in trajectory(t)])
 
     return ct.nlsys(None, _LastValue(output, key_on_time=True), inputs=[],
-                    outputs=_vector("theta_d", 2) + _vector("dtheta_d", 2)
-                    + _vector("ddtheta_d", 2), name=name)
+                    outputs=signal_labels("theta_d", 2) + signal_labels("dtheta_d", 2)
+                    + signal_labels("ddtheta_d", 2), name=name)
 
 
 def disturbance_system(amplitude=0.1, name="disturbance"):
     """The paper's disturbance d(t) = [0.1 sin(pi q) sin(pi q')], read per joint.
 
-    d_i = amplitude sin(pi theta_i) sin(pi theta_i') (N m), a torque at joint i (design
-    notes section 3). Replace the block to study other disturbances.
+    d_i = amplitude sin(pi theta_i) sin(pi theta_i') (N m), a torque at joint i (the
+    reading recorded in docs/model.md). Replace the block to study other disturbances.
 
     Returns
     -------
@@ -225,12 +232,12 @@ def disturbance_system(amplitude=0.1, name="disturbance"):
     def output(t, x, u, params):
         return amplitude * np.sin(np.pi * u[:2]) * np.sin(np.pi * u[2:])
 
-    return ct.nlsys(None, _LastValue(output), inputs=_vector("theta", 2) + _vector("dtheta", 2),
-                    outputs=_vector("d", 2), name=name)
+    return ct.nlsys(None, _LastValue(output), inputs=signal_labels("theta", 2) + signal_labels("dtheta", 2),
+                    outputs=signal_labels("d", 2), name=name)
 
 
-_SLOW_INPUTS = (_vector("theta", 2) + _vector("dtheta", 2) + _vector("theta_d", 2)
-                + _vector("dtheta_d", 2) + _vector("ddtheta_d", 2))
+_SLOW_INPUTS = (signal_labels("theta", 2) + signal_labels("dtheta", 2) + signal_labels("theta_d", 2)
+                + signal_labels("dtheta_d", 2) + signal_labels("ddtheta_d", 2))
 
 
 def _check_gain(name, value, shape):
@@ -247,8 +254,8 @@ def smc_system(arm, lam, rho=10.0, phi=1.0, name="smc"):
 
     s = e' + lambda e (eq. 24), e = theta - theta_d, and
     tau_s = M_s P_s + h_s + D_1 theta' - rho tanh(s / phi),
-    P_s = theta_d'' - lambda e'. This reads the paper's undefined c_s as lambda (design
-    notes section 3): on the slow model (14) it gives s' = -M_s^-1 rho tanh(s / phi), the
+    P_s = theta_d'' - lambda e'. This reads the paper's undefined c_s as lambda (docs/model.md):
+    on the slow model (14) it gives s' = -M_s^-1 rho tanh(s / phi), the
     intended reaching law. M_s and h_s are evaluated at the measured theta, eta = 0.
 
     Parameters
@@ -296,10 +303,10 @@ def smc_system(arm, lam, rho=10.0, phi=1.0, name="smc"):
         return np.concatenate([tau, s])
 
     return ct.nlsys(None, _LastValue(output), inputs=_SLOW_INPUTS,
-                    outputs=_vector("tau_s", 2) + _vector("s", 2), name=name)
+                    outputs=signal_labels("tau_s", 2) + signal_labels("s", 2), name=name)
 
 
-def computed_torque_system(arm, kp, kd, lam=None, name="smc"):
+def computed_torque_system(arm, kp, kd, lam=None, name="computed_torque"):
     """Computed-torque PD baseline for the slow subsystem.
 
     tau_s = M_s (theta_d'' - kd e' - kp e) + h_s + D_1 theta' (the references' [17, 18]
@@ -314,7 +321,6 @@ def computed_torque_system(arm, kp, kd, lam=None, name="smc"):
     lam : array_like, optional
         Gain of the reported s; default kp kd^-1.
     name : str
-        Default "smc", so it drops into the SMC's place in the closed loop.
 
     Returns
     -------
@@ -343,7 +349,7 @@ def computed_torque_system(arm, kp, kd, lam=None, name="smc"):
         return np.concatenate([tau, de + lam @ e])
 
     return ct.nlsys(None, _LastValue(output), inputs=_SLOW_INPUTS,
-                    outputs=_vector("tau_s", 2) + _vector("s", 2), name=name)
+                    outputs=signal_labels("tau_s", 2) + signal_labels("s", 2), name=name)
 
 
 def fast_controller_system(arm, k, name="sfc"):
@@ -383,9 +389,9 @@ def fast_controller_system(arm, k, name="sfc"):
         dbar = terms.quasi_steady(u[0:2], u[2:4], u[4 + 2 * m:])
         return k1 @ dbar - k_measured @ u[4:4 + 2 * m]
 
-    inputs = (_vector("theta", 2) + _vector("dtheta", 2) + _vector("eta", m)
-              + _vector("deta", m) + _vector("tau_s", 2))
-    return ct.nlsys(None, _LastValue(output), inputs=inputs, outputs=_vector("tau_f", 2),
+    inputs = (signal_labels("theta", 2) + signal_labels("dtheta", 2) + signal_labels("eta", m)
+              + signal_labels("deta", m) + signal_labels("tau_s", 2))
+    return ct.nlsys(None, _LastValue(output), inputs=inputs, outputs=signal_labels("tau_f", 2),
                     name=name)
 
 
@@ -414,5 +420,5 @@ def saturation_system(limits, name="saturation"):
     def output(t, x, u, params):
         return np.clip(u, -limits, limits)
 
-    return ct.nlsys(None, _LastValue(output), inputs=_vector("tau_cmd", 2),
-                    outputs=_vector("tau", 2), name=name)
+    return ct.nlsys(None, _LastValue(output), inputs=signal_labels("tau_cmd", 2),
+                    outputs=signal_labels("tau", 2), name=name)

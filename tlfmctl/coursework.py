@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .analysis import controllability, stability_margins
+from .analysis import controllability, state_feedback_margins
 from .perturbation import epsilon, fast_matrices
 
 __all__ = ["check_epsilon", "check_weakest_mode", "check_pole_placement",
@@ -119,7 +119,7 @@ def check_phase_margin(system, k, channel, answer_deg):
     """
     if _missing(answer_deg):
         return False
-    true = stability_margins(system, k).phase_margin[channel]
+    true = state_feedback_margins(system, k).phase_margin[channel]
     ok = np.isclose(float(answer_deg), true, atol=2.0)
     return _verdict(ok, f"phase margin {true:.1f} deg",
                     f"{float(answer_deg):.4g} deg; read 180 + the phase where |L| crosses 1")

@@ -17,6 +17,7 @@ the gains are in `tlfmctl.controllers`.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import clarabel
@@ -26,9 +27,10 @@ import picos
 import scipy.sparse as sp
 
 __all__ = ["LMIError", "LMIInfeasibleError", "LMISolverError", "UnsupportedProblemError",
-           "LMIResult", "BridgeSolution", "solve_clarabel", "solve",
-           "HalfPlane", "Disk", "Sector", "sliding_surface", "state_feedback",
-           "robust_state_feedback", "pole_placement", "lqr"]
+           "GainResult", "LMIResult", "BridgeSolution", "solve_clarabel", "solve",
+           "plant_matrices", "HalfPlane", "Disk", "Sector", "sliding_surface",
+           "state_feedback", "robust_state_feedback", "place_gain", "lqr_gain",
+           "pole_placement", "lqr"]
 
 DEFAULT_MAX_ITERATIONS = 200
 """Iteration cap for every solver: an interior-point method that has not converged in 200
@@ -275,8 +277,39 @@ def solve(problem, solver="clarabel", *, max_iterations=DEFAULT_MAX_ITERATIONS,
 
 # -- results ------------------------------------------------------------------------------
 
-@dataclass
-class LMIResult:
+@dataclass(kw_only=True)
+class GainResult:
+    """A state-feedback gain u = -gain x and what is known about it.
+
+    Attributes
+    ----------
+    gain : ndarray
+    solver : str
+        What computed it ("control.place", "control.lqr", "clarabel", ...).
+    solve_time : float
+        Wall time of the computation (s).
+    closed_loop_poles : ndarray
+        Poles of A - B gain, recomputed here.
+    variables : dict of str to ndarray
+        Other matrices of the design (a Riccati solution, LMI variables, ...).
+    design : str
+        What was asked, in words.
+    """
+
+    gain: np.ndarray
+    solver: str
+    solve_time: float
+    closed_loop_poles: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    variables: dict = field(default_factory=dict)
+    design: str = ""
+
+    def __repr__(self):
+        return (f"{type(self).__name__}({self.design}: solver={self.solver!r}, "
+                f"solve_time={self.solve_time * 1e3:.1f} ms, gain shape={self.gain.shape})")
+
+
+@dataclass(kw_only=True)
+class LMIResult(GainResult):
     """A gain from an LMI design, with what was checked about it.
 
     Attributes
@@ -284,7 +317,7 @@ class LMIResult:
     gain : ndarray
         lambda of eq. (27) or k of eq. (38).
     status : str
-        The solver's status ("Solved", "AlmostSolved", "optimal"; "n/a" for baselines).
+        The solver's status ("Solved", "AlmostSolved", "optimal").
     solver : str
     iterations : int
     solve_time : float
@@ -302,16 +335,10 @@ class LMIResult:
         What was asked, in words.
     """
 
-    gain: np.ndarray
     status: str
-    solver: str
     iterations: int
-    solve_time: float
     objective: float | None
-    variables: dict = field(default_factory=dict)
     lmi_max_eigenvalues: dict = field(default_factory=dict)
-    closed_loop_poles: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    design: str = ""
 
     @property
     def margin(self):
@@ -528,7 +555,16 @@ def _regions(decay, region):
     return regions
 
 
-def _plant_matrices(system, index=None):
+def plant_matrices(system, index=None):
+    """(A, B) of a `control.StateSpace` or an (A, B) pair, checked: finite, A square, B
+    with as many rows as A. `index` names the plant in a list in the messages.
+
+    Examples
+    --------
+    >>> a, b = plant_matrices(([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]]))
+    >>> a.shape, b.shape
+    ((2, 2), (2, 1))
+    """
     where = "" if index is None else f"[{index}]"
     if isinstance(system, ct.StateSpace):
         a, b = system.A, system.B
@@ -601,7 +637,7 @@ def robust_state_feedback(systems, *, decay=None, gain_bound=None, region=None,
                                               and np.ndim(systems[0]) == 2):
         raise ValueError("systems must be a sequence of plants; use state_feedback(A, B) "
                          "for one")
-    plants = [_plant_matrices(s, i) for i, s in enumerate(systems)]
+    plants = [plant_matrices(s, i) for i, s in enumerate(systems)]
     if not plants:
         raise ValueError("systems must hold at least one plant")
     n, m = plants[0][1].shape
@@ -681,7 +717,7 @@ def state_feedback(A, B, *, decay=None, gain_bound=None, region=None, objective=
     >>> bool(np.all(res.closed_loop_poles.real < -0.5))
     True
     """
-    result = robust_state_feedback([_plant_matrices((A, B))], decay=decay, gain_bound=gain_bound,
+    result = robust_state_feedback([plant_matrices((A, B))], decay=decay, gain_bound=gain_bound,
                                    region=region, objective=objective, solver=solver,
                                    margin=margin, max_iterations=max_iterations)
     result.closed_loop_poles = result.closed_loop_poles[0]
@@ -690,56 +726,87 @@ def state_feedback(A, B, *, decay=None, gain_bound=None, region=None, objective=
 
 # -- baselines with the same call shape ----------------------------------------------------
 
-def pole_placement(A, B, poles):
+def place_gain(A, B, poles):
     """Fast-subsystem baseline: k from `control.place`, so that eig(A - B k) = poles.
 
     Returns
     -------
-    LMIResult
-        With status "n/a" and no LMI checks; ``closed_loop_poles`` recomputed.
+    GainResult
+        ``closed_loop_poles`` recomputed.
 
     Examples
     --------
     >>> A = np.array([[0.0, 1.0], [-1.0, 0.0]])
     >>> B = np.array([[0.0], [1.0]])
-    >>> np.sort(pole_placement(A, B, [-1, -2]).closed_loop_poles.real).round(6)
+    >>> np.sort(place_gain(A, B, [-1, -2]).closed_loop_poles.real).round(6)
     array([-2., -1.])
     """
-    a, b = _plant_matrices((A, B))
+    a, b = plant_matrices((A, B))
     poles = np.asarray(poles, dtype=complex).ravel()
     if poles.size != a.shape[0]:
         raise ValueError(f"poles must have {a.shape[0]} entries, got {poles.size}")
     start = time.perf_counter()
     k = np.asarray(ct.place(a, b, poles))
     elapsed = time.perf_counter() - start
-    return LMIResult(gain=k, status="n/a", solver="control.place", iterations=0,
-                     solve_time=elapsed, objective=None,
-                     closed_loop_poles=np.linalg.eigvals(a - b @ k),
-                     design="pole placement")
+    return GainResult(gain=k, solver="control.place", solve_time=elapsed,
+                      closed_loop_poles=np.linalg.eigvals(a - b @ k), design="pole placement")
 
 
-def lqr(A, B, Q=None, R=None):
+def lqr_gain(A, B, Q=None, R=None):
     """Fast-subsystem baseline: k from `control.lqr` (identity weights by default).
 
     Returns
     -------
-    LMIResult
-        ``objective`` is None; the Riccati solution is in ``variables["X"]``.
+    GainResult
+        The Riccati solution is in ``variables["X"]``.
 
     Examples
     --------
     >>> A = np.array([[0.0, 1.0], [0.0, 0.0]])
     >>> B = np.array([[0.0], [1.0]])
-    >>> lqr(A, B).gain.round(3)  # k = [1, sqrt(3)] for identity weights
+    >>> lqr_gain(A, B).gain.round(3)  # k = [1, sqrt(3)] for identity weights
     array([[1.   , 1.732]])
     """
-    a, b = _plant_matrices((A, B))
+    a, b = plant_matrices((A, B))
     q = np.eye(a.shape[0]) if Q is None else _check_matrix("Q", Q, a.shape)
     r = np.eye(b.shape[1]) if R is None else _check_matrix("R", R, (b.shape[1],) * 2)
     start = time.perf_counter()
     k, x, poles = ct.lqr(a, b, q, r)
     elapsed = time.perf_counter() - start
-    return LMIResult(gain=np.asarray(k), status="n/a", solver="control.lqr", iterations=0,
-                     solve_time=elapsed, objective=None, variables={"X": np.asarray(x)},
-                     closed_loop_poles=np.linalg.eigvals(a - b @ np.asarray(k)),
-                     design="LQR")
+    return GainResult(gain=np.asarray(k), solver="control.lqr", solve_time=elapsed,
+                      variables={"X": np.asarray(x)},
+                      closed_loop_poles=np.linalg.eigvals(a - b @ np.asarray(k)), design="LQR")
+
+
+def pole_placement(A, B, poles):
+    """Deprecated alias of `place_gain` (0.1 name; removed in 0.3).
+
+    Examples
+    --------
+    >>> import warnings
+    >>> with warnings.catch_warnings(record=True):
+    ...     res = pole_placement([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], [-1, -2])
+    >>> res.solver
+    'control.place'
+    """
+    warnings.warn("tlfmctl.lmi.pole_placement is deprecated: use tlfmctl.lmi.place_gain",
+                  DeprecationWarning, stacklevel=2)
+    return place_gain(A, B, poles)
+
+
+def lqr(A, B, Q=None, R=None):
+    """Deprecated alias of `lqr_gain` (0.1 name, which shadowed `control.lqr` with another
+    signature and return; removed in 0.3).
+
+    Examples
+    --------
+    >>> import warnings
+    >>> with warnings.catch_warnings(record=True):
+    ...     res = lqr([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]])
+    >>> res.solver
+    'control.lqr'
+    """
+    warnings.warn("tlfmctl.lmi.lqr is deprecated: use tlfmctl.lmi.lqr_gain (control.lqr "
+                  "returns (K, S, E); this returns a GainResult)", DeprecationWarning,
+                  stacklevel=2)
+    return lqr_gain(A, B, Q, R)

@@ -1,6 +1,8 @@
 """The arm's dynamics: the De Luca-Siciliano closed-form assumed-modes model (eqs. 1-4).
 
-q = [theta1, theta2, delta_11..delta_1n1, delta_21..delta_2n2] (the paper's eta), and
+q = [theta1, theta2, eta_11..eta_1n1, eta_21..eta_2n2], the joint angles and the modal
+coordinates (m, the paper's eta; `tlfmctl.perturbation` scales them to delta = eta / epsilon),
+and
 
     N(q) q'' + h(q, q') + K q + D q' = [I; 0] tau                              (eq. 4)
 
@@ -12,7 +14,7 @@ of link 2.
 The kinetic energy is kept to first order in the deflections, as in the closed form
 (De Luca & Siciliano 1991), which makes the mass matrix
 
-    N(q) = N_0 + cos(theta2) P + sin(theta2) sum_k delta_k Q_k,
+    N(q) = N_0 + cos(theta2) P + sin(theta2) sum_k eta_k Q_k,
 
 with constant N_0, P, Q_k built once. The Coriolis/centrifugal vector h is then derived
 from N by the Christoffel symbols, evaluated in closed form from the same matrices, so that
@@ -22,13 +24,21 @@ and everything about control live downstream (`tlfmctl.perturbation` onwards).
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.linalg import eigh
 
 from .modes import arm_modes
-from .params import TLFMParams
+from .params import TLFMParams, check_array, check_real
 
-__all__ = ["TLFM"]
+__all__ = ["TLFM", "SMALL_DEFLECTION_RANGE"]
+
+SMALL_DEFLECTION_RANGE = 0.2
+"""Largest tip deflection, as a fraction of the link length, at which the first-order
+assumed-modes model is used without a warning. The closed form keeps the kinetic energy to
+first order in the deflections; far beyond this the mass matrix can lose definiteness
+(it does at about 1.35 m tip deflection on the default arm)."""
 
 
 def _sym(a, b):
@@ -164,7 +174,7 @@ class TLFM:
         for j in range(m2.n_modes):
             q[m1.n_modes + j] = -integral2[j] * rw
         self._q = q
-        # Both N and h are linear in g = [cos, sin, cos delta, sin delta] (theta2 in the
+        # Both N and h are linear in g = [cos, sin, cos eta, sin eta] (theta2 in the
         # trigonometric terms), so each is one matmul against a constant table.
         nd = q.shape[0]
         n_table = np.zeros((2 + 2 * nd, n, n))
@@ -172,16 +182,17 @@ class TLFM:
         n_table[2 + nd:] = q
         h_table = np.zeros((2 + 2 * nd, n, n, n))
         christoffel = self._christoffel_tensors()
+        self._rest_bias = christoffel[0]
         h_table[1] = christoffel[0]
         h_table[2:2 + nd] = christoffel[1:]
         self._n_table = n_table.reshape(2 + 2 * nd, n * n)
         self._h_table = h_table.reshape(-1, n * n).T.copy()
 
     def _christoffel_tensors(self):
-        """Constant tensors of h(q, q') = sin th2 T(q', q') + cos th2 sum_k delta_k U_k(q', q').
+        """Constant tensors of h(q, q') = sin th2 T(q', q') + cos th2 sum_k eta_k U_k(q', q').
 
         From h = N' q' - (1/2) [q'^T (dN/dq_i) q']_i with dN/dtheta1 = 0,
-        dN/dtheta2 = -sin P + cos Q(delta) and dN/ddelta_k = sin Q_k, where
+        dN/dtheta2 = -sin P + cos Q(eta) and dN/deta_k = sin Q_k, where
         Q(v) = sum_k v_k Q_k. Slot 0 holds T, slot 1 + k holds U_k; entry [., i] is the
         matrix of the quadratic form giving h_i.
         """
@@ -194,7 +205,7 @@ class TLFM:
         for i in range(n):
             t[i] -= np.outer(e2, p[i])                       # -theta2' (P q')_i
             for k in range(q.shape[0]):
-                t[i, 2 + k] += q[k, i]                       # (Q(delta') q')_i
+                t[i, 2 + k] += q[k, i]                       # (Q(eta') q')_i
         t[1] += 0.5 * p
         for k in range(q.shape[0]):
             t[2 + k] -= 0.5 * q[k]
@@ -208,21 +219,33 @@ class TLFM:
 
     def _check(self, name, value, size=None):
         size = self.n_dof if size is None else size
-        array = np.asarray(value, dtype=float)
-        if array.ndim not in (1, 2) or array.shape[-1] != size:
-            raise ValueError(f"{name} must have shape ({size},) or (m, {size}), "
-                             f"got shape {array.shape}")
-        # One dot product screens for NaN and inf cheaply; only a hit pays the full test
-        # (finite values above ~1e154 overflow the screen but pass the test).
-        if not np.isfinite(np.sum(array * array)) and not np.all(np.isfinite(array)):
-            raise ValueError(f"{name} must be finite, got {value!r}")
-        return array
+        return check_array(name, value, (size,), allow_batch=True)
+
+    def _check_state(self, q, qd=None):
+        """q (and qd) checked, with one batch shape between them, and a warning when a
+        tip leaves the small-deflection range."""
+        q = self._check("q", q)
+        if qd is not None:
+            qd = self._check("qd", qd)
+            if qd.shape != q.shape:
+                raise ValueError(f"q and qd must have the same shape, got {q.shape} and "
+                                 f"{qd.shape}")
+        m1, m2 = self.modes
+        tips = np.abs(np.stack([q[..., self._d1] @ m1.tip_value,
+                                q[..., self._d2] @ m2.tip_value], axis=-1))
+        limit = SMALL_DEFLECTION_RANGE * np.asarray(self.params.link_length)
+        if np.any(tips > limit):
+            warnings.warn(f"q holds a tip deflection of {tips.max():.3g} m, beyond "
+                          f"{SMALL_DEFLECTION_RANGE:g} x the link length: the "
+                          "first-order assumed-modes model does not hold there",
+                          RuntimeWarning, stacklevel=3)
+        return q, qd
 
     # -- dynamics ----------------------------------------------------------------------
 
     @staticmethod
     def _trig_terms(q):
-        """g = [cos th2, sin th2, cos th2 delta, sin th2 delta], the only q-dependence."""
+        """g = [cos th2, sin th2, cos th2 eta, sin th2 eta], the only q-dependence."""
         c = np.cos(q[..., 1:2])
         s = np.sin(q[..., 1:2])
         return np.concatenate([c, s, c * q[..., 2:], s * q[..., 2:]], axis=-1)
@@ -262,7 +285,7 @@ class TLFM:
         >>> bool(np.allclose(N, N.T))
         True
         """
-        return self._mass(self._check("q", q))
+        return self._mass(self._check_state(q)[0])
 
     def bias_forces(self, q, qd):
         """Coriolis and centrifugal forces h(q, q') of eq. (4), from Christoffel symbols.
@@ -283,7 +306,7 @@ class TLFM:
         >>> arm.bias_forces(np.zeros(6), np.zeros(6))  # quadratic in the rates
         array([0., 0., 0., 0., 0., 0.])
         """
-        return self._bias(self._check("q", q), self._check("qd", qd))
+        return self._bias(*self._check_state(q, qd))
 
     @property
     def input_matrix(self):
@@ -292,7 +315,7 @@ class TLFM:
         b[0, 0] = b[1, 1] = 1.0
         return b
 
-    def accelerations(self, q, qd, tau):
+    def accelerations(self, q, qd, tau, *, check=True):
         """q'' from eq. (4): N(q) q'' = [I; 0] tau - h(q, q') - K q - D q'.
 
         Parameters
@@ -301,6 +324,9 @@ class TLFM:
             Coordinates and rates; a leading axis evaluates m states in one call.
         tau : array_like, shape (2,) or (m, 2)
             Joint torques (N m).
+        check : bool
+            Validate the arguments (shapes, finiteness, deflection range). False is for
+            integrators' inner loops, which pass float arrays of the right shapes.
 
         Returns
         -------
@@ -313,13 +339,12 @@ class TLFM:
         >>> bool(qdd[0] > 0)
         True
         """
-        q = self._check("q", q)
-        qd = self._check("qd", qd)
-        tau = self._check("tau", tau, size=2)
-        return self._accelerations(q, qd, tau)
-
-    def _accelerations(self, q, qd, tau):
-        """`accelerations` without argument checks, for integrators' inner loops."""
+        if check:
+            q, qd = self._check_state(q, qd)
+            tau = self._check("tau", tau, size=2)
+            if tau.shape[:-1] != q.shape[:-1]:
+                raise ValueError(f"tau must have shape {q.shape[:-1] + (2,)} to match q, "
+                                 f"got {tau.shape}")
         g = self._trig_terms(q)
         rhs = -self._bias(q, qd, g) - self._k_diag * q - self._d_diag * qd
         rhs[..., :2] += tau
@@ -345,13 +370,12 @@ class TLFM:
         >>> bool(np.isclose(arm.energy(np.zeros(6), qd), arm.mass_matrix(np.zeros(6))[0, 0] / 2))
         True
         """
-        q = self._check("q", q)
-        qd = self._check("qd", qd)
+        q, qd = self._check_state(q, qd)
         kinetic = 0.5 * np.einsum("...i,...ij,...j->...", qd, self._mass(q), qd)
         return kinetic + 0.5 * np.sum(self._k_diag * q**2, axis=-1)
 
     def tip_deflections(self, q):
-        """Elastic tip deflection u_i(l_i) = sum_j phi_ij(l_i) delta_ij of each link (m).
+        """Elastic tip deflection u_i(l_i) = sum_j phi_ij(l_i) eta_ij of each link (m).
 
         Parameters
         ----------
@@ -368,7 +392,7 @@ class TLFM:
         >>> arm.tip_deflections(q).round(6)
         array([0.00027, 0.     ])
         """
-        q = self._check("q", q)
+        q = self._check_state(q)[0]
         m1, m2 = self.modes
         return np.stack([q[..., self._d1] @ m1.tip_value, q[..., self._d2] @ m2.tip_value],
                         axis=-1)
@@ -389,7 +413,7 @@ class TLFM:
         >>> TLFM().tip_position(np.zeros(6)).round(3)
         array([0.401, 0.   ])
         """
-        q = self._check("q", q)
+        q = self._check_state(q)[0]
         m1, m2 = self.modes
         l1, l2 = self.params.link_length
         w1 = q[..., self._d1] @ m1.tip_value
@@ -410,8 +434,48 @@ class TLFM:
         array([0. , 0.5, 0. , 0. , 0. , 0. ])
         """
         q = np.zeros(self.n_dof)
-        q[1] = theta2
+        q[1] = check_real("theta2", theta2)
         return q
+
+    def mass_matrix_terms(self):
+        """The constant matrices of N(q) = N_0 + cos(theta2) P + sin(theta2) sum_k eta_k Q_k.
+
+        Returns
+        -------
+        N0, P : ndarray, shape (n_dof, n_dof)
+        Q : ndarray, shape (n1 + n2, n_dof, n_dof)
+            Copies: changing them does not change the arm.
+
+        Examples
+        --------
+        >>> arm = TLFM()
+        >>> n0, p, q = arm.mass_matrix_terms()
+        >>> bool(np.allclose(n0 + p, arm.mass_matrix(arm.rest_state(0.0))))
+        True
+        """
+        return self._n0.copy(), self._p.copy(), self._q.copy()
+
+    def rest_bias_tensor(self):
+        """T with h(q, q') = sin(theta2) [q'^T T_i q']_i at zero deflection (eta = 0).
+
+        The Coriolis/centrifugal forces of the undeflected arm, which the slow subsystem
+        (eq. 14) and the quasi-steady deflection (eq. 12) need.
+
+        Returns
+        -------
+        ndarray, shape (n_dof, n_dof, n_dof)
+            Entry [i] is the matrix of the quadratic form giving h_i (a copy).
+
+        Examples
+        --------
+        >>> arm = TLFM()
+        >>> q = arm.rest_state(0.4); qd = np.r_[1.0, -0.5, np.zeros(4)]
+        >>> t = arm.rest_bias_tensor()
+        >>> bool(np.allclose(np.sin(0.4) * np.einsum("j,ijk,k->i", qd, t, qd),
+        ...                  arm.bias_forces(q, qd)))
+        True
+        """
+        return self._rest_bias.copy()
 
     def natural_frequencies(self, theta2=0.0, joints="clamped"):
         """Flexible natural frequencies of the arm linearised at rest (rad/s, ascending).
@@ -434,8 +498,7 @@ class TLFM:
         >>> (TLFM().natural_frequencies(joints="free")[:3] / (2 * np.pi)).round(2)
         array([ 5.54,  9.31, 61.14])
         """
-        if not np.isfinite(theta2):
-            raise ValueError(f"theta2 must be finite, got {theta2!r}")
+        theta2 = check_real("theta2", theta2)
         if joints not in ("clamped", "free"):
             raise ValueError(f"joints must be 'clamped' or 'free', got {joints!r}")
 

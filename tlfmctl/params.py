@@ -11,9 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-__all__ = ["TLFMParams", "DE_LUCA_SICILIANO_EXAMPLE", "STEEL_YOUNGS_MODULUS", "check_real"]
+import numpy as np
+
+__all__ = ["TLFMParams", "DE_LUCA_SICILIANO_EXAMPLE", "STEEL_YOUNGS_MODULUS", "check_real",
+           "check_bool", "check_array", "hub_inertia"]
 
 INCH = 0.0254
 """One inch in metres (exact)."""
@@ -48,12 +51,22 @@ def _flexural_rigidity(width, thickness):
     return tuple(STEEL_YOUNGS_MODULUS * w * t**3 / 12.0 for w, t in zip(width, thickness))
 
 
-def _hub_inertia(gear_ratio, rotor, fixture):
-    """Reflected rotor plus fixture inertia, Kg^2 Jm + Jfix (kg m^2)."""
+def hub_inertia(gear_ratio, rotor=_MOTOR_ROTOR_INERTIA, fixture=_FIXTURE_INERTIA):
+    """Reflected rotor plus fixture inertia of each drive, Kg^2 Jm + Jfix (kg m^2).
+
+    Parameters
+    ----------
+    gear_ratio : tuple of float
+        Kg of each drive.
+    rotor, fixture : tuple of float
+        Motor rotor inertia Jm and clamp fixture inertia Jfix (kg m^2); default Quanser's.
+
+    Examples
+    --------
+    >>> [round(j, 5) for j in hub_inertia((100.0, 50.0))]
+    [0.06354, 0.00302]
+    """
     return tuple(g**2 * jm + jf for g, jm, jf in zip(gear_ratio, rotor, fixture))
-
-
-_GEAR_RATIO = (100.0, 50.0)
 
 # Which fields must be strictly positive; the others must be non-negative.
 _POSITIVE = {"link_length", "link_density", "flexural_rigidity", "gear_ratio",
@@ -79,9 +92,11 @@ class TLFMParams:
     flexural_rigidity : tuple of float
         EI_i (N m^2). Steel strips 3.0 in x 0.050 in and 1.5 in x 0.035 in with
         E = 2.068427e11 Pa: 2.690, 0.4614.
-    hub_inertia : tuple of float
+    hub_inertia : tuple of float, optional
         J_h1 turns with theta1; J_h2 (the second drive, mounted at the tip of link 1) turns
-        with the base tangent of link 2 (kg m^2). Kg^2 Jm + Jfix: 0.0635, 0.00302.
+        with the base tangent of link 2 (kg m^2). Default None: Kg^2 Jm + Jfix from this
+        instance's `gear_ratio` and Quanser's rotor and fixture inertias (`hub_inertia`),
+        0.0635 and 0.00302 at the rig's gear ratios.
     elbow_mass : float
         m_h2, point mass of the second drive stage at the tip of link 1 (kg). Quanser M12:
         1.578.
@@ -129,22 +144,22 @@ class TLFMParams:
 
     link_length: tuple = (0.201, 0.2)
     link_density: tuple = (0.9059, 0.3072)
-    flexural_rigidity: tuple = field(
-        default_factory=lambda: _flexural_rigidity(_STRIP_WIDTH, _STRIP_THICKNESS))
-    hub_inertia: tuple = field(
-        default_factory=lambda: _hub_inertia(_GEAR_RATIO, _MOTOR_ROTOR_INERTIA,
-                                             _FIXTURE_INERTIA))
+    flexural_rigidity: tuple = _flexural_rigidity(_STRIP_WIDTH, _STRIP_THICKNESS)
+    hub_inertia: tuple | None = None
     elbow_mass: float = 1.578
     payload_mass: float = 0.157
     payload_inertia: float = 3.25e-5
     modal_damping: float = 0.02
     joint_damping: tuple = (0.0, 0.0)
-    gear_ratio: tuple = _GEAR_RATIO
+    gear_ratio: tuple = (100.0, 50.0)
     torque_constant: tuple = (0.119, 0.0234)
     joint_limit: tuple = (math.pi / 2, math.pi / 2)
     torque_limit: tuple = (8.4, 0.82)
 
     def __post_init__(self):
+        if self.hub_inertia is None:
+            object.__setattr__(self, "hub_inertia",
+                               hub_inertia(_as_pair("gear_ratio", self.gear_ratio)))
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if f.name in _PAIRS:
@@ -163,11 +178,19 @@ class TLFMParams:
     def replace(self, **changes):
         """Return a copy with some fields changed (validated like the constructor).
 
+        A hub inertia that was derived from the gear ratio (the default) is derived again
+        when only `gear_ratio` changes; one that was set explicitly is kept.
+
         Examples
         --------
         >>> TLFMParams().replace(modal_damping=0.05).modal_damping
         0.05
+        >>> [round(j, 5) for j in TLFMParams().replace(gear_ratio=(50, 50)).hub_inertia]
+        [0.01644, 0.00302]
         """
+        if ("gear_ratio" in changes and "hub_inertia" not in changes
+                and self.hub_inertia == hub_inertia(self.gear_ratio)):
+            changes["hub_inertia"] = None
         return dataclasses.replace(self, **changes)
 
     @property
@@ -195,6 +218,9 @@ class TLFMParams:
 def check_real(name, value):
     """`value` as a finite float, or a ValueError naming `name` and the value.
 
+    Numbers and numeric strings are accepted; booleans are not (``True`` is a flag, not
+    the number 1).
+
     Examples
     --------
     >>> check_real("theta2", "0.5")
@@ -203,7 +229,13 @@ def check_real(name, value):
     Traceback (most recent call last):
     ...
     ValueError: theta2 must be finite, got nan
+    >>> check_real("T", True)
+    Traceback (most recent call last):
+    ...
+    ValueError: T must be a real number, got True
     """
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -213,13 +245,79 @@ def check_real(name, value):
     return number
 
 
+def check_bool(name, value):
+    """`value` if it is a boolean, or a ValueError naming `name` and the value.
+
+    Strings such as ``"no"`` are truthy in Python; a flag that silently turns a feature
+    on is worse than an error.
+
+    Examples
+    --------
+    >>> check_bool("saturate", False)
+    False
+    >>> check_bool("saturate", "no")
+    Traceback (most recent call last):
+    ...
+    ValueError: saturate must be True or False, got 'no'
+    """
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def check_array(name, value, shape=None, *, allow_batch=False):
+    """`value` as a finite float array of the given shape, or a ValueError naming `name`.
+
+    Parameters
+    ----------
+    name : str
+    value : array_like
+    shape : tuple of int, optional
+        Required shape; with `allow_batch`, ``(m,) + shape`` is accepted too.
+    allow_batch : bool
+
+    Examples
+    --------
+    >>> check_array("theta0", [0.1, 0.0], (2,))
+    array([0.1, 0. ])
+    >>> check_array("theta0", [0, 0, 0], (2,))
+    Traceback (most recent call last):
+    ...
+    ValueError: theta0 must have shape (2,), got shape (3,)
+    >>> check_array("q", "abc", (6,))
+    Traceback (most recent call last):
+    ...
+    ValueError: q must be an array of real numbers, got 'abc'
+    """
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ValueError(f"{name} must be an array of real numbers, got {value!r}")
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of real numbers, got {value!r}") from None
+    if shape is not None:
+        shape = tuple(shape)
+        ok = array.shape == shape or (allow_batch and array.ndim == len(shape) + 1
+                                      and array.shape[1:] == shape)
+        if not ok:
+            want = f"{shape} or (m,) + {shape}" if allow_batch else f"{shape}"
+            raise ValueError(f"{name} must have shape {want}, got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return array
+
+
 def _as_pair(name, value):
+    if isinstance(value, (str, bytes)):
+        raise ValueError(f"{name} must be a 2-tuple (link 1, link 2), got {value!r}")
     try:
         items = tuple(value)
     except TypeError:
         raise ValueError(f"{name} must be a 2-tuple (link 1, link 2), got {value!r}") from None
     if len(items) != 2:
         raise ValueError(f"{name} must be a 2-tuple (link 1, link 2), got {value!r}")
+    if any(isinstance(v, (bool, np.bool_)) for v in items):
+        raise ValueError(f"{name} must hold real numbers, got {value!r}")
     try:
         pair = tuple(float(v) for v in items)
     except (TypeError, ValueError):

@@ -13,12 +13,14 @@ This module builds those systems as python-control objects; it designs no contro
 from __future__ import annotations
 
 import math
+import threading
+import weakref
 
 import control as ct
 import numpy as np
 
 from .model import TLFM
-from .params import check_real
+from .params import check_array, check_bool, check_real
 
 __all__ = ["epsilon", "scaled_stiffness", "partition", "slow_mass_matrix",
            "slow_bias_forces", "SlowTerms", "slow_terms", "slow_system", "quasi_steady_deflection",
@@ -65,6 +67,7 @@ def scaled_stiffness(arm):
     >>> float(np.diag(scaled_stiffness(TLFM())).min())
     1.0
     """
+    _check_arm(arm)
     return epsilon(arm) * arm.stiffness_matrix[2:, 2:]
 
 
@@ -120,10 +123,11 @@ def slow_bias_forces(arm, theta, dtheta):
     >>> slow_bias_forces(TLFM(), [0.0, 0.0], [0.0, 0.0])
     array([0., 0.])
     """
+    _check_arm(arm)
     q = np.zeros(arm.n_dof)
     qd = np.zeros(arm.n_dof)
-    q[:2] = theta
-    qd[:2] = dtheta
+    q[:2] = check_array("theta", theta, (2,))
+    qd[:2] = check_array("dtheta", dtheta, (2,))
     return arm.bias_forces(q, qd)[:2]
 
 
@@ -145,11 +149,11 @@ class SlowTerms:
         _check_arm(arm)
         n = arm.n_dof
         self.n_dof = n
-        self._n0 = arm._n0[:, :2].copy()
-        self._p = arm._p[:, :2].copy()
-        # slot 1 of the Christoffel table multiplies sin(theta2); keep its joint-rate block
-        table = arm._h_table.T.reshape(-1, n, n, n)[1]
-        self._t = table[:, :2, :2].reshape(n, 4).copy()
+        n0, p, _ = arm.mass_matrix_terms()
+        self._n0 = n0[:, :2].copy()
+        self._p = p[:, :2].copy()
+        # at eta = 0 only the joint rates move: keep the joint-rate block of the tensor
+        self._t = arm.rest_bias_tensor()[:, :2, :2].reshape(n, 4).copy()
         self.joint_damping = np.diag(arm.damping_matrix)[:2].copy()
         self._ks = np.diag(scaled_stiffness(arm)).copy()
         # The slow and fast laws ask for the same terms at the same state in one
@@ -195,8 +199,15 @@ class SlowTerms:
         return (cols[2:] @ inner - h[2:]) / self._ks
 
 
+_SLOW_TERMS = weakref.WeakKeyDictionary()
+_SLOW_TERMS_LOCK = threading.Lock()
+
+
 def slow_terms(arm):
     """The `SlowTerms` of an arm, built once and shared by every block made from it.
+
+    The memo is keyed weakly by the arm object, so it neither writes into the arm nor
+    keeps it alive.
 
     Examples
     --------
@@ -205,10 +216,11 @@ def slow_terms(arm):
     >>> slow_terms(arm) is slow_terms(arm)
     True
     """
-    terms = getattr(arm, "_slow_terms", None)
-    if terms is None:
-        terms = SlowTerms(arm)
-        arm._slow_terms = terms
+    _check_arm(arm)
+    with _SLOW_TERMS_LOCK:
+        terms = _SLOW_TERMS.get(arm)
+        if terms is None:
+            terms = _SLOW_TERMS[arm] = SlowTerms(arm)
     return terms
 
 
@@ -283,16 +295,16 @@ def quasi_steady_deflection(arm, theta, dtheta, tau_s):
     True
     """
     _check_arm(arm)
-    theta = arm._check("theta", theta, size=2)
-    dtheta = arm._check("dtheta", dtheta, size=2)
-    tau_s = arm._check("tau_s", tau_s, size=2)
+    theta = check_array("theta", theta, (2,))
+    dtheta = check_array("dtheta", dtheta, (2,))
+    tau_s = check_array("tau_s", tau_s, (2,))
     q = np.zeros(arm.n_dof)
     qd = np.zeros(arm.n_dof)
     q[:2] = theta
     qd[:2] = dtheta
-    b = np.linalg.inv(arm._mass(q))
+    b = np.linalg.inv(arm.mass_matrix(q))
     b21, b22 = b[2:, :2], b[2:, 2:]
-    h = arm._bias(q, qd)
+    h = arm.bias_forces(q, qd)
     d1 = np.diag(arm.damping_matrix)[:2]
     inner = b21 @ (d1 * dtheta + h[:2] - tau_s) + b22 @ h[2:]
     return -np.linalg.solve(scaled_stiffness(arm), np.linalg.solve(b22, inner))
@@ -328,6 +340,7 @@ def fast_matrices(arm, theta2, timescale="fast", damping=False):
     """
     if timescale not in ("fast", "real"):
         raise ValueError(f"timescale must be 'fast' or 'real', got {timescale!r}")
+    damping = check_bool("damping", damping)
     _, _, b21, b22 = partition(arm, theta2)
     m = b22.shape[0]
     a = np.zeros((2 * m, 2 * m))

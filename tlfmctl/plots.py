@@ -1,15 +1,18 @@
 """Figures of closed-loop runs: the paper's Figures 2-8, each readable on its own.
 
-Every function takes `control.TimeResponseData` from `tlfmctl.simulate` (the composite
-run, and optionally a comparison run drawn dashed), draws, and returns the figure and
-axes. Nothing here computes a result; the linear-analysis plots live with their results
-in `tlfmctl.analysis`.
+Every function takes `control.TimeResponseData` from `tlfmctl.simulate` (a run, and
+optionally a comparison run drawn dashed), draws, and returns a `control.ControlPlot`, as
+python-control's plots do; each takes ``ax=`` to draw into axes of the caller's. A run is
+labelled with `label`, else with its ``sysname`` (the controller's name, for runs of
+`tlfmctl.simulate`). Nothing here computes a result; the linear-analysis plots live with
+their results in `tlfmctl.analysis` and `tlfmctl.studies`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .analysis import _axes_grid, _control_plot
 from .params import TLFMParams
 
 __all__ = ["FIGURES", "joint_tracking_plot", "modes_plot", "tip_deflection_plot",
@@ -18,28 +21,31 @@ __all__ = ["FIGURES", "joint_tracking_plot", "modes_plot", "tip_deflection_plot"
 
 
 def _signal(response, name):
-    return np.asarray(response.outputs[list(response.output_labels).index(name)])
+    return np.asarray(response.outputs[name])
 
 
-def _axes(n, title, figsize=(10, 3.6)):
-    import matplotlib.pyplot as plt
-
+def _axes(n, title, ax=None, figsize=(10, 3.6)):
     rows = 1 if n <= 2 else 2
     cols = n if n <= 2 else (n + 1) // 2
-    fig, axes = plt.subplots(rows, cols, figsize=(figsize[0], figsize[1] * rows),
-                             squeeze=False)
+    fig, grid = _axes_grid(ax, (rows, cols), (figsize[0], figsize[1] * rows))
     fig.suptitle(title)
-    return fig, axes.ravel()
+    return fig, grid
 
 
-def _finish(fig, axes, xlabel="time (s)"):
-    for ax in axes:
-        ax.set_xlabel(xlabel)
-        ax.grid(True, alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=8)
+def _finish(fig, grid, used=None, xlabel="time (s)"):
+    """Label, grid and legend the axes in use (the first `used`), hide the rest, and
+    return the ControlPlot."""
+    flat = grid.ravel()
+    used = flat.size if used is None else used
+    for a in flat[:used]:
+        a.set_xlabel(xlabel)
+        a.grid(True, alpha=0.3)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=8)
+    for a in flat[used:]:
+        a.set_visible(False)
     fig.tight_layout()
-    return fig, axes
+    return _control_plot(grid, fig)
 
 
 def _series(axes, runs, names, scale=1.0):
@@ -59,75 +65,127 @@ def _clip_spike(ax, runs, names, scale=1.0, after=0.02, floor=0.0):
                 transform=ax.transAxes, ha="right", fontsize=8, color="0.3")
 
 
-def _named(response, other):
-    runs = [("composite" if other is not None else "run", response)]
+def _named(response, other, label):
+    """[(label, run)] for the run and the comparison. `other` is a response or a
+    (label, response) pair."""
+    runs = [(label or getattr(response, "sysname", None) or "run", response)]
     if other is not None:
-        runs.append(other)
+        if isinstance(other, tuple):
+            runs.append(other)
+        else:
+            runs.append((getattr(other, "sysname", None) or "comparison", other))
     return runs
 
 
-def joint_tracking_plot(response, other=None):
+_COMMON = """
+    response : control.TimeResponseData
+        A run of `tlfmctl.simulate`.
+    other : TimeResponseData or (str, TimeResponseData), optional
+        A comparison run, drawn dashed.
+    label : str, optional
+        Legend entry of `response`; default its ``sysname``.
+    ax : array of matplotlib.axes.Axes, optional
+        Axes to draw into."""
+
+
+def joint_tracking_plot(response, other=None, *, label=None, ax=None):
     """Figure 2: joint angles against the reference of eqs. (42)-(43).
+
+    Parameters
+    ----------{common}
+
+    Returns
+    -------
+    control.ControlPlot
 
     Examples
     --------
     >>> import matplotlib; matplotlib.use("Agg")
     >>> from tlfmctl import simulate
-    >>> fig, axes = joint_tracking_plot(simulate(T=0.05))
-    >>> bool(fig.get_suptitle().startswith("Fig."))
+    >>> cplt = joint_tracking_plot(simulate(T=0.05))
+    >>> bool(cplt.figure.get_suptitle().startswith("Fig."))
     True
     """
-    fig, axes = _axes(2, "Fig. 2 - joint trajectory tracking")
-    runs = _named(response, other)
+    fig, grid = _axes(2, "Fig. 2 - joint trajectory tracking", ax)
+    axes = grid.ravel()
+    runs = _named(response, other, label)
     for i, ax in enumerate(axes):
         ax.plot(response.time, _signal(response, f"theta_d[{i}]"), "k:", lw=1.5,
                 label="reference theta_d")
         ax.set_title(f"link {i + 1}")
         ax.set_ylabel(f"theta_{i + 1} (rad)")
     _series(axes, runs, [f"theta[{i}]" for i in range(2)])
-    return _finish(fig, axes)
+    return _finish(fig, grid)
 
 
-def modes_plot(response, other=None):
+def modes_plot(response, other=None, *, n_modes=None, label=None, ax=None):
     """Figure 3: the modal coordinates eta_ij (m) of each link.
+
+    Parameters
+    ----------{common}
+    n_modes : tuple of int, optional
+        Modes of (link 1, link 2) behind ``eta[j]``; default the response's ``n_modes``
+        (set by `tlfmctl.simulate`), else an even split.
+
+    Returns
+    -------
+    control.ControlPlot
 
     Examples
     --------
     >>> import matplotlib; matplotlib.use("Agg")
     >>> from tlfmctl import simulate
-    >>> fig, axes = modes_plot(simulate(T=0.05))
-    >>> bool(fig.get_suptitle().startswith("Fig."))
-    True
+    >>> cplt = modes_plot(simulate(T=0.05, n_modes=(2, 1)))
+    >>> [a.get_title() for a in cplt.axes.ravel()[:3]]
+    ['mode 1 of link 1', 'mode 2 of link 1', 'mode 1 of link 2']
     """
-    m = sum(1 for label in response.output_labels if label.startswith("eta["))
-    n1 = m // 2
-    fig, axes = _axes(m, "Fig. 3 - modal coordinates", figsize=(10, 3.2))
-    runs = _named(response, other)
+    m = sum(1 for name in response.output_labels if name.startswith("eta["))
+    n_modes = getattr(response, "n_modes", None) if n_modes is None else n_modes
+    if n_modes is None:
+        if m % 2:
+            raise ValueError(f"the response has {m} modal coordinates: pass n_modes=(n1, n2)")
+        n_modes = (m // 2, m // 2)
+    n_modes = tuple(int(n) for n in np.broadcast_to(n_modes, (2,)))
+    if sum(n_modes) != m:
+        raise ValueError(f"n_modes={n_modes} does not add up to the response's {m} modal "
+                         "coordinates")
+    n1 = n_modes[0]
+    fig, grid = _axes(m, "Fig. 3 - modal coordinates", ax, figsize=(10, 3.2))
+    axes = grid.ravel()
+    runs = _named(response, other, label)
     _series(axes, runs, [f"eta[{j}]" for j in range(m)], scale=1e3)
     for j, ax in enumerate(axes[:m]):
         link, mode = (1, j + 1) if j < n1 else (2, j - n1 + 1)
         ax.set_title(f"mode {mode} of link {link}")
         ax.set_ylabel(f"eta_{link}{mode} (mm)")
-    return _finish(fig, axes[:m])
+    return _finish(fig, grid, used=m)
 
 
-def tip_deflection_plot(response, other=None, claims=(0.05e-3, 0.005e-3)):
+def tip_deflection_plot(response, other=None, claims=(0.05e-3, 0.005e-3), *, label=None,
+                        ax=None):
     """Figure 4: elastic tip deflection of each link (mm), and its magnitude on a log
     scale against the paper's claimed bounds after 2 s.
+
+    Parameters
+    ----------{common}
+    claims : (float, float)
+        The bounds drawn (m), default the paper's 0.05 and 0.005 mm.
+
+    Returns
+    -------
+    control.ControlPlot
 
     Examples
     --------
     >>> import matplotlib; matplotlib.use("Agg")
     >>> from tlfmctl import simulate
-    >>> fig, axes = tip_deflection_plot(simulate(T=0.05))
-    >>> bool(fig.get_suptitle().startswith("Fig."))
-    True
+    >>> cplt = tip_deflection_plot(simulate(T=0.05))
+    >>> cplt.axes.shape
+    (2, 2)
     """
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.4), sharex=True)
+    fig, axes = _axes_grid(ax, (2, 2), (10, 6.4))
     fig.suptitle("Fig. 4 - tip deflection of the links")
-    runs = _named(response, other)
+    runs = _named(response, other, label)
     _series(axes[0], runs, ["tip[0]", "tip[1]"], scale=1e3)
     for (label, run), style in zip(runs, ("-", "--")):
         for i, ax in enumerate(axes[1]):
@@ -141,35 +199,44 @@ def tip_deflection_plot(response, other=None, claims=(0.05e-3, 0.005e-3)):
         axes[1, i].axvline(2.0, color="0.5", lw=0.8, ls=":")
         axes[1, i].set_ylim(1e-6, None)
         axes[1, i].set_ylabel(f"|u_{i + 1}(l_{i + 1})| (mm, log)")
-    _finish(fig, axes.ravel())
-    for ax in axes[0]:
-        ax.set_xlabel("")
+    cplt = _finish(fig, axes)
+    for a in axes[0]:
+        a.set_xlabel("")
     fig.tight_layout()
-    return fig, axes
+    return cplt
 
 
-def sliding_surface_plot(response, other=None):
+def sliding_surface_plot(response, other=None, *, label=None, ax=None):
     """Figure 5: the sliding variables s_i = e_i' + lambda e_i (eq. 24).
+
+    Parameters
+    ----------{common}
+
+    Returns
+    -------
+    control.ControlPlot
 
     Examples
     --------
     >>> import matplotlib; matplotlib.use("Agg")
     >>> from tlfmctl import simulate
-    >>> fig, axes = sliding_surface_plot(simulate(T=0.05))
-    >>> bool(fig.get_suptitle().startswith("Fig."))
+    >>> cplt = sliding_surface_plot(simulate(T=0.05))
+    >>> bool(cplt.figure.get_suptitle().startswith("Fig."))
     True
     """
-    fig, axes = _axes(2, "Fig. 5 - sliding surfaces of the slow subsystem")
-    _series(axes, _named(response, other), ["s[0]", "s[1]"])
+    fig, grid = _axes(2, "Fig. 5 - sliding surfaces of the slow subsystem", ax)
+    axes = grid.ravel()
+    _series(axes, _named(response, other, label), ["s[0]", "s[1]"])
     for i, ax in enumerate(axes):
         ax.set_title(f"link {i + 1}")
         ax.set_ylabel(f"s_{i + 1} (rad/s)")
-    return _finish(fig, axes)
+    return _finish(fig, grid)
 
 
-def _torque_figure(response, other, base, title, limits=None):
-    fig, axes = _axes(2, title)
-    runs = _named(response, other)
+def _torque_figure(response, other, base, title, limits, label, ax):
+    fig, grid = _axes(2, title, ax)
+    axes = grid.ravel()
+    runs = _named(response, other, label)
     names = [f"{base}[{i}]" for i in range(2)]
     _series(axes, runs, names)
     for i, ax in enumerate(axes):
@@ -180,52 +247,76 @@ def _torque_figure(response, other, base, title, limits=None):
                 ax.axhline(sign * limits[i], color="C3", lw=0.8, ls="--",
                            label="rig's continuous torque" if sign == 1 else None)
         _clip_spike(ax, runs, [names[i]], floor=0.0 if limits is None else limits[i])
-    return _finish(fig, axes)
+    return _finish(fig, grid)
 
 
-def slow_torque_plot(response, other=None):
+def slow_torque_plot(response, other=None, *, label=None, ax=None):
     """Figure 6: the slow (SMC) torque tau_s of eq. (34).
 
+    Parameters
+    ----------{common}
+
+    Returns
+    -------
+    control.ControlPlot
+
     Examples
     --------
     >>> import matplotlib; matplotlib.use("Agg")
     >>> from tlfmctl import simulate
-    >>> fig, axes = slow_torque_plot(simulate(T=0.05))
-    >>> bool(fig.get_suptitle().startswith("Fig."))
+    >>> cplt = slow_torque_plot(simulate(T=0.05))
+    >>> bool(cplt.figure.get_suptitle().startswith("Fig."))
     True
     """
-    return _torque_figure(response, other, "tau_s", "Fig. 6 - torque of the slow subsystem")
+    return _torque_figure(response, other, "tau_s", "Fig. 6 - torque of the slow subsystem",
+                          None, label, ax)
 
 
-def fast_torque_plot(response, other=None):
+def fast_torque_plot(response, other=None, *, label=None, ax=None):
     """Figure 7: the fast (state-feedback) torque tau_f of eq. (37).
 
+    Parameters
+    ----------{common}
+
+    Returns
+    -------
+    control.ControlPlot
+
     Examples
     --------
     >>> import matplotlib; matplotlib.use("Agg")
     >>> from tlfmctl import simulate
-    >>> fig, axes = fast_torque_plot(simulate(T=0.05))
-    >>> bool(fig.get_suptitle().startswith("Fig."))
+    >>> cplt = fast_torque_plot(simulate(T=0.05))
+    >>> bool(cplt.figure.get_suptitle().startswith("Fig."))
     True
     """
-    return _torque_figure(response, other, "tau_f", "Fig. 7 - torque of the fast subsystem")
+    return _torque_figure(response, other, "tau_f", "Fig. 7 - torque of the fast subsystem",
+                          None, label, ax)
 
 
-def composite_torque_plot(response, other=None, limits=None):
-    """Figure 8: the composite torque tau = tau_s + tau_f (eq. 11), with the rig's limits
-    (default `TLFMParams().torque_limit`).
+def composite_torque_plot(response, other=None, limits=None, *, label=None, ax=None):
+    """Figure 8: the composite torque tau = tau_s + tau_f (eq. 11), with the rig's limits.
+
+    Parameters
+    ----------{common}
+    limits : (float, float), optional
+        Torque limits drawn (N m); default `TLFMParams().torque_limit`.
+
+    Returns
+    -------
+    control.ControlPlot
 
     Examples
     --------
     >>> import matplotlib; matplotlib.use("Agg")
     >>> from tlfmctl import simulate
-    >>> fig, axes = composite_torque_plot(simulate(T=0.05))
-    >>> bool(fig.get_suptitle().startswith("Fig."))
+    >>> cplt = composite_torque_plot(simulate(T=0.05))
+    >>> bool(cplt.figure.get_suptitle().startswith("Fig."))
     True
     """
     limits = TLFMParams().torque_limit if limits is None else limits
     return _torque_figure(response, other, "tau", "Fig. 8 - composite control torque",
-                          limits=limits)
+                          limits, label, ax)
 
 
 FIGURES = {
@@ -238,3 +329,7 @@ FIGURES = {
     "fig8_composite_torque": composite_torque_plot,
 }
 """The paper's Figures 2-8 by file stem."""
+
+
+for _draw in FIGURES.values():
+    _draw.__doc__ = _draw.__doc__.replace("{common}", _COMMON)

@@ -3,11 +3,17 @@
 `reproduce(out)` designs the gains, simulates the composite controller and the baselines
 on the full arm, and writes ``metrics.json``, the figures and ``report.md`` (the paper's
 claims beside ours, and where and why they differ). It composes `closedloop`,
-`analysis` and `plots`; it computes nothing they do not.
+`studies` and `plots`; it computes nothing they do not.
+
+A user's files are never overwritten unasked: `reproduce` keeps a manifest
+(``.tlfmctl-reproduce.json``) of what it wrote, with each file's SHA-256, and refuses to
+replace a file that it did not write or that has changed since, unless ``force=True``. It
+checks this, and that it can write there, before any simulation.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import time
@@ -15,15 +21,23 @@ import time
 import numpy as np
 
 from . import __version__
-from .analysis import METRIC_FIELDS, run_metrics
-from .closedloop import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, FAST_DESIGN_GRID,
-                         PAPER_ALPHA, PAPER_RHO, design_gains, simulate)
+from .closedloop import design_gains, linearize_loop, simulate
 from .model import TLFM
 from .params import TLFMParams
 from .perturbation import epsilon, fast_matrices
 from .plots import FIGURES
+from .registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER_RHO,
+                       fast_design_grid)
+from .studies import METRIC_FIELDS, run_metrics
 
-__all__ = ["PAPER_CLAIMS", "PAPER_K", "reproduce", "report_markdown"]
+__all__ = ["PAPER_CLAIMS", "PAPER_K", "MANIFEST", "INTEGRATION_CHECK", "reproduce",
+           "report_markdown"]
+
+MANIFEST = ".tlfmctl-reproduce.json"
+"""File in the output folder listing what `reproduce` wrote there, with SHA-256 hashes."""
+
+INTEGRATION_CHECK = {"rtol": 1e-7, "atol": 1e-11}
+"""Tolerances of the reference run the default composite run is checked against."""
 
 PAPER_CLAIMS = {
     "settling_time_s": 2.0,
@@ -40,7 +54,63 @@ PAPER_K = np.array([
 stated; the report only checks what it does on our fast subsystem."""
 
 
-def reproduce(out, params=None, controllers=CONTROLLERS, markdown=None, progress=print):
+def _sha256(path):
+    with open(path, "rb") as fh:
+        return hashlib.sha256(fh.read()).hexdigest()
+
+
+class _Outputs:
+    """The files `reproduce` may write, checked before any work and recorded after."""
+
+    def __init__(self, out, markdown, force):
+        self.out = os.path.abspath(out)
+        if os.path.exists(self.out) and not os.path.isdir(self.out):
+            raise NotADirectoryError(f"out={out!r} exists and is not a folder")
+        os.makedirs(self.out, exist_ok=True)
+        if not os.access(self.out, os.W_OK):
+            raise PermissionError(f"out={out!r} is not writable")
+        self.manifest_path = os.path.join(self.out, MANIFEST)
+        self.written = {}
+        try:
+            with open(self.manifest_path) as fh:
+                self.known = json.load(fh).get("files", {})
+        except (OSError, ValueError, AttributeError):
+            self.known = {}
+        targets = ["metrics.json", "report.md"] + [f"{stem}.png" for stem in FIGURES]
+        self.targets = [os.path.join(self.out, name) for name in targets]
+        if markdown is not None:
+            folder = os.path.dirname(os.path.abspath(markdown))
+            if not os.path.isdir(folder):
+                raise FileNotFoundError(f"markdown={markdown!r}: folder {folder!r} does "
+                                        "not exist")
+            self.targets.append(os.path.abspath(markdown))
+        if not force:
+            foreign = [path for path in self.targets if os.path.exists(path)
+                       and self.known.get(self._key(path)) != _sha256(path)]
+            if foreign:
+                raise FileExistsError(
+                    f"reproduce would overwrite {', '.join(foreign)}, which it did not "
+                    "write (or which changed since): choose another folder, or pass "
+                    "force=True (tlfmctl reproduce --force)")
+
+    def _key(self, path):
+        return os.path.relpath(path, self.out)
+
+    def path(self, name):
+        return os.path.join(self.out, name)
+
+    def wrote(self, path):
+        self.written[self._key(os.path.abspath(path))] = _sha256(path)
+
+    def close(self):
+        files = dict(self.known)
+        files.update(self.written)
+        with open(self.manifest_path, "w") as fh:
+            json.dump({"tlfmctl_version": __version__, "files": files}, fh, indent=1)
+
+
+def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
+              progress=print, force=False):
     """Run the paper's scenario and write metrics.json, Figures 2-8 and report.md.
 
     Parameters
@@ -55,11 +125,18 @@ def reproduce(out, params=None, controllers=CONTROLLERS, markdown=None, progress
         docs/reproduction.md).
     progress : callable or None
         Called with a line of text after each step.
+    force : bool
+        Overwrite files in `out` (and `markdown`) that `reproduce` did not write.
 
     Returns
     -------
     dict
         The metrics written to metrics.json.
+
+    Raises
+    ------
+    FileExistsError
+        Before any work, if a file would be overwritten that `reproduce` did not write.
 
     Examples
     --------
@@ -67,7 +144,14 @@ def reproduce(out, params=None, controllers=CONTROLLERS, markdown=None, progress
     >>> out = tempfile.mkdtemp()
     >>> metrics = reproduce(out, controllers=("composite",), progress=None)
     >>> sorted(f for f in os.listdir(out) if not f.endswith(".png"))
-    ['metrics.json', 'report.md']
+    ['.tlfmctl-reproduce.json', 'metrics.json', 'report.md']
+    >>> _ = reproduce(out, controllers=("composite",), progress=None)  # its own files: fine
+    >>> with open(os.path.join(out, "report.md"), "a") as fh:
+    ...     _ = fh.write("my notes")
+    >>> reproduce(out, controllers=("composite",), progress=None)
+    Traceback (most recent call last):
+    ...
+    FileExistsError: reproduce would overwrite ...report.md, which it did not write (or which changed since): choose another folder, or pass force=True (tlfmctl reproduce --force)
     """
     import matplotlib
 
@@ -76,14 +160,17 @@ def reproduce(out, params=None, controllers=CONTROLLERS, markdown=None, progress
 
     say = progress or (lambda text: None)
     params = TLFMParams() if params is None else params
-    os.makedirs(out, exist_ok=True)
     arm = TLFM(params)
     controllers = ["composite"] + [c for c in controllers if c != "composite"]
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown:
+        raise ValueError(f"controllers must be names of {list(CONTROLLERS)}, got {unknown}")
+    outputs = _Outputs(out, markdown, force)
     runs, metrics_runs, gains_by = {}, {}, {}
     for name in controllers:
         start = time.perf_counter()
         gains_by[name] = design_gains(arm, name)
-        runs[name] = simulate(name, params=params, gains=gains_by[name])
+        runs[name] = simulate(name, arm=arm, gains=gains_by[name])
         metrics_runs[name] = run_metrics(runs[name], params)
         k = gains_by[name].k
         metrics_runs[name]["fast_gain_norm"] = 0.0 if k is None else float(
@@ -91,10 +178,22 @@ def reproduce(out, params=None, controllers=CONTROLLERS, markdown=None, progress
         metrics_runs[name]["wall_time_s"] = time.perf_counter() - start
         say(f"simulated {name:<16} in {metrics_runs[name]['wall_time_s']:5.1f} s")
 
-    quiet = simulate("composite", params=params, gains=gains_by["composite"],
-                     disturbance=False)
+    quiet = simulate("composite", arm=arm, gains=gains_by["composite"], disturbance=False)
     say("simulated composite without the disturbance")
     gains = gains_by["composite"]
+    reference = simulate("composite", arm=arm, gains=gains, **INTEGRATION_CHECK)
+    integration = {
+        "reference_rtol": INTEGRATION_CHECK["rtol"],
+        "reference_atol": INTEGRATION_CHECK["atol"],
+        "max_abs_joint_difference_rad": max(
+            float(np.abs(runs["composite"].outputs[f"theta[{i}]"]
+                         - reference.outputs[f"theta[{i}]"]).max()) for i in range(2)),
+        "max_abs_tip_difference_m": max(
+            float(np.abs(runs["composite"].outputs[f"tip[{i}]"]
+                         - reference.outputs[f"tip[{i}]"]).max()) for i in range(2))}
+    say("checked the composite run against a tight-tolerance reference")
+    final = (np.pi / 4, np.pi / 6)
+    loop_poles = linearize_loop(arm, gains, final).poles()
     a_f, b_f = fast_matrices(arm, 0.0, damping=FAST_DAMPING)
     poles = np.linalg.eigvals(a_f - b_f @ gains.k)
     poles = poles[np.argsort(np.abs(poles))]
@@ -111,7 +210,7 @@ def reproduce(out, params=None, controllers=CONTROLLERS, markdown=None, progress
                                               float(p.imag / np.sqrt(eps))] for p in poles],
         "fast_design": {
             "lmi": "robust_state_feedback over theta2 grid, decay, objective min_gain",
-            "theta2_grid_deg": np.degrees(FAST_DESIGN_GRID).round(6).tolist(),
+            "theta2_grid_deg": np.degrees(fast_design_grid(arm)).round(6).tolist(),
             "decay_fast_time_scale": FAST_DECAY, "modal_damping_kept": FAST_DAMPING,
             "status": gains.results["k"].status,
             "lmi_margin": gains.results["k"].margin,
@@ -127,38 +226,47 @@ def reproduce(out, params=None, controllers=CONTROLLERS, markdown=None, progress
             "clamped": (arm.natural_frequencies(0.0, "clamped") / (2 * np.pi)).tolist(),
             "free": (arm.natural_frequencies(0.0, "free") / (2 * np.pi)).tolist()},
         "composite_without_disturbance": run_metrics(quiet, params),
+        "composite_loop_fastest_pole_real_time": float(loop_poles.real.min()),
+        "composite_loop_slowest_pole_real_time": float(loop_poles.real.max()),
+        "integration_check": integration,
         "composite_within_paper_tip_claims_after_s": _time_within(
             runs["composite"], PAPER_CLAIMS["max_abs_tip_deflection_after_2s_m"]),
         "runs": metrics_runs,
         "metric_fields": METRIC_FIELDS,
     }
-    with open(os.path.join(out, "metrics.json"), "w") as fh:
+    path = outputs.path("metrics.json")
+    with open(path, "w") as fh:
         json.dump(metrics, fh, indent=2)
-    say(f"wrote {os.path.join(out, 'metrics.json')}")
+    outputs.wrote(path)
+    say(f"wrote {path}")
 
-    comparison = ("rigid-only", runs["rigid_only"]) if "rigid_only" in runs else None
+    comparison = ("rigid_only", runs["rigid_only"]) if "rigid_only" in runs else None
     for stem, draw in FIGURES.items():
-        fig, _ = draw(runs["composite"], comparison)
-        fig.savefig(os.path.join(out, f"{stem}.png"), dpi=110)
-        plt.close(fig)
+        cplt = draw(runs["composite"], comparison)
+        path = outputs.path(f"{stem}.png")
+        cplt.figure.savefig(path, dpi=110)
+        outputs.wrote(path)
+        plt.close(cplt.figure)
     say(f"wrote {len(FIGURES)} figures to {out}")
-    text = report_markdown(metrics, image_prefix="")
-    with open(os.path.join(out, "report.md"), "w") as fh:
-        fh.write(text)
+    path = outputs.path("report.md")
+    with open(path, "w") as fh:
+        fh.write(report_markdown(metrics, image_prefix=""))
+    outputs.wrote(path)
     if markdown is not None:
-        prefix = os.path.relpath(out, os.path.dirname(os.path.abspath(markdown)) or ".")
+        prefix = os.path.relpath(outputs.out, os.path.dirname(os.path.abspath(markdown)))
         with open(markdown, "w") as fh:
             fh.write(report_markdown(metrics, image_prefix=prefix.rstrip("/") + "/"))
-    say(f"wrote {os.path.join(out, 'report.md')}")
+        outputs.wrote(markdown)
+    outputs.close()
+    say(f"wrote {path}")
     return metrics
 
 
 def _time_within(response, bounds):
     """For each link, the time after which |tip_i| stays within bounds[i] (s)."""
-    labels = list(response.output_labels)
     out = []
     for i, bound in enumerate(bounds):
-        tip = np.abs(np.asarray(response.outputs[labels.index(f"tip[{i}]")]))
+        tip = np.abs(np.asarray(response.outputs[f"tip[{i}]"]))
         outside = np.nonzero(tip > bound)[0]
         out.append(float(response.time[outside[-1]]) if outside.size else 0.0)
     return out
@@ -206,13 +314,32 @@ def _baselines_paragraph(metrics):
     return " ".join(words)
 
 
+def _integration_paragraph(metrics):
+    """How the run was integrated and how accurate it is, from the metrics."""
+    fastest = metrics.get("composite_loop_fastest_pole_real_time")
+    check = metrics.get("integration_check")
+    words = ["- **Integration.** The paper's \"ode45 with fixed step 0.001\" cannot be "
+             "reproduced as stated (ode45 is variable-step, and an explicit method at 1 ms "
+             "is unstable on this stiff loop"]
+    if fastest is not None:
+        words.append(f", whose linearisation at the final configuration has its fastest "
+                     f"pole at {fastest:.3g} 1/s")
+    words.append("). We use Radau with rtol 2e-4 and the fused Jacobian")
+    if check is not None:
+        words.append(f"; against a reference run at rtol {check['reference_rtol']:g}, atol "
+                     f"{check['reference_atol']:g} the joints differ by at most "
+                     f"{check['max_abs_joint_difference_rad']:.2g} rad and the tips by "
+                     f"{check['max_abs_tip_difference_m']:.2g} m")
+    return "".join(words) + "."
+
+
 def report_markdown(metrics, image_prefix=""):
     """The reproduction report as Markdown, from the metrics of `reproduce`.
 
     Examples
     --------
     >>> import json, os
-    >>> from tlfmctl.analysis import run_metrics
+    >>> from tlfmctl.studies import run_metrics
     >>> from tlfmctl.closedloop import simulate
     >>> r = simulate(T=2.5)
     >>> metrics = {"tlfmctl_version": "0", "epsilon": 0.0163, "lambda": [[11.8, 0], [0, 11.8]],
@@ -329,14 +456,11 @@ def report_markdown(metrics, image_prefix=""):
         _baselines_paragraph(metrics),
         f"- **epsilon** = {metrics['epsilon']:.4g} assumes modes normalised to the link mass "
         "(1/epsilon is the smallest modal stiffness, w^2 m); the paper does not say.",
-        "- **Integration.** The paper's \"ode45 with fixed step 0.001\" cannot be reproduced as "
-        "stated (ode45 is variable-step, and an explicit method at 1 ms is unstable on this "
-        "stiff loop, whose fastest pole is near -1e5 1/s). We use Radau with rtol 2e-4 and "
-        "the fused Jacobian, checked against a tight reference to 1e-8 rad and 1e-8 m.",
+        _integration_paragraph(metrics),
         "",
         "## Figures",
         "",
-        "Composite controller solid, rigid-only dashed.",
+        "Composite controller solid, rigid_only dashed.",
         "",
     ]
     for stem in FIGURES:

@@ -8,10 +8,15 @@ import numpy as np
 import pytest
 
 from tlfmctl import TLFM
-from tlfmctl.analysis import MONTE_CARLO_RANGES, monte_carlo, workspace_sweep
+from tlfmctl.analysis import controllability, state_feedback_margins
 from tlfmctl.closedloop import design_gains
+from tlfmctl.lmi import lqr_gain, robust_state_feedback, state_feedback
+from tlfmctl.perturbation import fast_matrices, fast_subsystem
+from tlfmctl.studies import (MONTE_CARLO_RANGES, closed_loop_sweep, monte_carlo,
+                             workspace_sweep)
 
 matplotlib.use("Agg")
+ARM = TLFM()
 
 
 def _same(a, b):
@@ -34,8 +39,7 @@ def test_draws_stay_in_their_ranges_and_depend_on_the_seed(serial):
             assert low <= draw[key] <= high
     assert monte_carlo(1, T=0.1, seed=8).draws[0] != serial.draws[0]
     assert all(m for m in serial.metrics)  # no run diverged
-    fig, axes = serial.plot()
-    assert len(axes) == 3
+    assert serial.plot().axes.shape == (1, 3)
 
 
 @pytest.mark.slow
@@ -64,7 +68,7 @@ def test_monte_carlo_and_sweep_same_on_a_dask_cluster(serial):
 @pytest.mark.parametrize("kwargs, words", [
     (dict(n_draws=0), "n_draws must be a positive integer"),
     (dict(ranges={"mass": (0, 1)}), "ranges has unknown key 'mass'"),
-    (dict(ranges={"payload_mass": (1.0, 0.5)}), "must be finite \\(low, high\\)"),
+    (dict(ranges={"payload_mass": (1.0, 0.5)}), "must have low <= high"),
 ])
 def test_bad_arguments(kwargs, words):
     with pytest.raises(ValueError, match=words):
@@ -88,3 +92,41 @@ def test_threads_sharing_one_arm_get_the_same_numbers():
         threaded = list(pool.map(lambda ix: fused(0.1 * ix[0], ix[1]), enumerate(states)))
     for a, b in zip(serial, threaded):
         np.testing.assert_array_equal(a, b)
+
+
+def test_workspace_sweep_of_robust_gain_is_stable_everywhere():
+    grid = np.radians(np.linspace(-90, 90, 7))
+    design = robust_state_feedback([fast_matrices(ARM, t) for t in grid], decay=0.05)
+    fine = np.radians(np.linspace(-90, 90, 37))
+    sweep = workspace_sweep(ARM, design, fine, payload_mass=[0.157, 0.3], damping=False,
+                            margins=False)
+    assert sweep.max_real.shape == (2, 37)
+    assert np.all(sweep.max_real[0] < 0)
+    # the fast subsystem depends on theta2 through cos(theta2) only: symmetric sweep
+    np.testing.assert_allclose(sweep.max_real[:, :18], sweep.max_real[:, :-19:-1], rtol=1e-6)
+
+
+def test_sweep_with_redesign_and_plots():
+    sweep = workspace_sweep(ARM, lambda a, b: state_feedback(a, b, decay=0.05),
+                            np.radians([-45, 0, 45]))
+    assert np.all(sweep.max_real < -0.05)
+    assert len(sweep.table()) == 3
+    assert sweep.plot().axes.shape == (2, 2)
+    res = state_feedback_margins(fast_subsystem(ARM, 0.0), lqr_gain(*fast_matrices(ARM, 0.0)))
+    cplt = res.plot()
+    assert cplt.axes.shape == (2, 2)
+    assert cplt.axes[0, 0].get_title().startswith("loop at tau_f[0]")
+    cplt = controllability(*fast_matrices(ARM, 0.0)).plot()
+    assert cplt.axes[0, 0].get_ylabel().startswith("PBH")
+
+
+def test_whole_loop_sweep_is_stable_and_symmetric():
+    gains = design_gains(ARM)
+    grid = np.radians([-90.0, -30.0, 0.0, 30.0, 90.0])
+    sweep = closed_loop_sweep(ARM, gains, grid, payload_mass=[0.157, 0.5])
+    assert sweep.stable_everywhere
+    assert np.all(sweep.disk_margin > 0)
+    # symmetric in theta2 up to python-control's forward-difference linearisation (~1e-5)
+    np.testing.assert_allclose(sweep.max_real, sweep.max_real[:, ::-1], rtol=1e-4)
+    # the heavier payload decays more slowly
+    assert sweep.max_real[1].max() > sweep.max_real[0].max()

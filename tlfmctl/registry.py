@@ -1,0 +1,295 @@
+"""The controllers by name: how each one's gains are designed and which blocks it puts in
+the loop.
+
+Every controller of the toolbox is a `ControllerSpec` in `CONTROLLERS`: a gain design
+(arm -> `Gains`, from `tlfmctl.lmi` on the subsystems of `tlfmctl.perturbation`), a slow
+block (the law on the joints) and a fast block (the law on the flexible modes, or none).
+`design_gains`, `tlfmctl.closedloop.closed_loop` and `tlfmctl.closedloop.simulate` look
+controllers up here and nowhere else, so a new controller is one `register_controller`
+call. Wiring and simulation are downstream, in `tlfmctl.closedloop`.
+
+The constants of the paper's design (alpha of eq. 27, rho of eq. 34) and of the default
+fast design (decay rate, design grid, modal damping kept) live here too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from . import lmi
+from .controllers import computed_torque_system, fast_controller_system, smc_system
+from .model import TLFM
+from .params import check_real
+from .perturbation import fast_matrices
+
+__all__ = ["PAPER_ALPHA", "PAPER_RHO", "FAST_DECAY", "FAST_DAMPING", "FAST_DESIGN_POINTS",
+           "fast_design_grid", "Gains", "ControllerSpec", "CONTROLLERS", "controller_spec",
+           "register_controller", "design_gains"]
+
+PAPER_ALPHA = 1 / (2 * 11.8095)
+"""alpha of eq. (27) for which the default objective gives the paper's lambda = 11.8095 I."""
+
+PAPER_RHO = 10.0
+"""Switching gain rho_1 = rho_2 = 10 N m of the paper's simulation."""
+
+FAST_DECAY = 0.2
+"""Decay rate of the default LMI-SFC design, on the fast time scale (real time:
+0.2 / sqrt(epsilon) = 1.6 1/s on the default arm)."""
+
+FAST_DAMPING = True
+"""Design the fast gains on (15) with the arm's modal damping kept. Without it the third
+flexible mode, which the joint torques barely reach (PBH ~ 7e-7), sits on the imaginary
+axis and any decay rate must be bought from it with a large gain."""
+
+FAST_DESIGN_POINTS = 10
+"""Elbow angles of the robust fast design, evenly spaced over [0, joint limit]."""
+
+
+def fast_design_grid(arm, points=FAST_DESIGN_POINTS):
+    """Elbow angles (rad) of the robust fast design: [0, theta2 limit] of the arm.
+
+    A_f and B_f depend on cos(theta2) only, so [0, limit] covers [-limit, limit].
+
+    Examples
+    --------
+    >>> np.degrees(fast_design_grid(TLFM(), 4)).round(1)
+    array([ 0., 30., 60., 90.])
+    """
+    if not isinstance(arm, TLFM):
+        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    return np.linspace(0.0, arm.params.joint_limit[1], int(points))
+
+
+@dataclass
+class Gains:
+    """The gains a controller uses.
+
+    Attributes
+    ----------
+    lam : ndarray, shape (2, 2)
+        Sliding-surface gain (eq. 27), 1/s.
+    rho : float
+        Switching gain (N m).
+    k : ndarray or None
+        Fast gain of eq. (37) on the fast time scale, None without a fast loop.
+    kp, kd : ndarray or None
+        Computed-torque gains (computed_torque only).
+    results : dict
+        The `tlfmctl.lmi.GainResult` of each design, by name ("lambda", "k").
+    controller : str
+        The controller they were designed for ("" when built by hand).
+    """
+
+    lam: np.ndarray
+    rho: float
+    k: np.ndarray | None = None
+    kp: np.ndarray | None = None
+    kd: np.ndarray | None = None
+    results: dict = field(default_factory=dict)
+    controller: str = ""
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A controller by name: its gain design and the blocks it puts in the loop.
+
+    Attributes
+    ----------
+    name : str
+    description : str
+        One line, for tables and error messages.
+    design : callable
+        ``design(arm, gains, solver) -> Gains``: completes `gains` (which holds lambda
+        and rho, designed for every controller) with what this controller needs, solving
+        any LMI with `solver`.
+    slow_block : callable
+        ``slow_block(arm, gains, phi, name) -> NonlinearIOSystem`` with the inputs of
+        `tlfmctl.controllers.smc_system` and outputs ``tau_s[i]``, ``s[i]``.
+    fast_block : callable or None
+        ``fast_block(arm, gains, name) -> NonlinearIOSystem`` with the inputs of
+        `tlfmctl.controllers.fast_controller_system` and outputs ``tau_f[i]``; None for
+        a controller without a fast loop (the loop then carries tau_f = 0).
+    """
+
+    name: str
+    description: str
+    design: Callable
+    slow_block: Callable
+    fast_block: Callable | None
+
+
+def _no_fast_design(arm, gains, solver):
+    return gains
+
+
+def _composite_design(arm, gains, solver):
+    plants = [fast_matrices(arm, t, damping=FAST_DAMPING) for t in fast_design_grid(arm)]
+    res = lmi.robust_state_feedback(plants, decay=FAST_DECAY, objective="min_gain",
+                                    solver=solver)
+    gains.k, gains.results["k"] = res.gain, res
+    return gains
+
+
+def _fast_poles_baseline(arm):
+    """Target poles of the pole-placement baseline: each open-loop fast pole pair keeps
+    its frequency and has its real part moved to at most -FAST_DECAY (the LMI design's
+    half-plane), so the two fast designs ask for the same decay."""
+    a, _ = fast_matrices(arm, 0.0, damping=FAST_DAMPING)
+    poles = np.linalg.eigvals(a)
+    poles = poles[poles.imag >= 0]
+    wn = np.abs(poles)
+    real = np.minimum(poles.real, -FAST_DECAY)
+    imag = np.sqrt(np.maximum(wn**2 - real**2, 0.0))
+    return np.concatenate([real + 1j * imag, real - 1j * imag])
+
+
+def _pole_placement_design(arm, gains, solver):
+    a, b = fast_matrices(arm, 0.0, damping=FAST_DAMPING)
+    res = lmi.place_gain(a, b, _fast_poles_baseline(arm))
+    gains.k, gains.results["k"] = res.gain, res
+    return gains
+
+
+def _lqr_design(arm, gains, solver):
+    res = lmi.lqr_gain(*fast_matrices(arm, 0.0, damping=FAST_DAMPING))
+    gains.k, gains.results["k"] = res.gain, res
+    return gains
+
+
+def _computed_torque_design(arm, gains, solver):
+    gains.kp = gains.lam @ gains.lam
+    gains.kd = 2 * gains.lam
+    return gains
+
+
+def _smc_block(arm, gains, phi, name):
+    return smc_system(arm, gains.lam, gains.rho, phi, name=name)
+
+
+def _computed_torque_block(arm, gains, phi, name):
+    return computed_torque_system(arm, gains.kp, gains.kd, lam=gains.lam, name=name)
+
+
+def _sfc_block(arm, gains, name):
+    if gains.k is None:
+        raise ValueError(f"this controller needs a fast gain, but gains.k is None (gains "
+                         f"designed for {gains.controller or 'another controller'!r})")
+    return fast_controller_system(arm, gains.k, name=name)
+
+
+CONTROLLERS: dict = {}
+"""Every controller the toolbox knows, name -> `ControllerSpec` (iterating gives names)."""
+
+
+def register_controller(spec, *, replace=False):
+    """Add a controller to `CONTROLLERS`, so that `design_gains`, `closed_loop` and
+    `simulate` know it by name.
+
+    Parameters
+    ----------
+    spec : ControllerSpec
+    replace : bool
+        Allow replacing a controller of the same name.
+
+    Examples
+    --------
+    >>> spec = controller_spec("rigid_only")
+    >>> register_controller(spec, replace=True) is spec
+    True
+    """
+    if not isinstance(spec, ControllerSpec):
+        raise ValueError(f"spec must be a ControllerSpec, got {type(spec).__name__}")
+    if not isinstance(spec.name, str) or not spec.name.isidentifier():
+        raise ValueError(f"spec.name must be an identifier, got {spec.name!r}")
+    if spec.name in CONTROLLERS and not replace:
+        raise ValueError(f"controller {spec.name!r} is already registered; pass "
+                         "replace=True to replace it")
+    CONTROLLERS[spec.name] = spec
+    return spec
+
+
+def controller_spec(controller):
+    """The `ControllerSpec` of a controller name, or a ValueError listing the known ones.
+
+    Examples
+    --------
+    >>> controller_spec("composite").fast_block is not None
+    True
+    >>> controller_spec("pid")
+    Traceback (most recent call last):
+    ...
+    ValueError: controller must be one of ['composite', 'rigid_only', 'computed_torque', 'pole_placement', 'lqr'], got 'pid'
+    """
+    spec = CONTROLLERS.get(controller) if isinstance(controller, str) else None
+    if spec is None:
+        raise ValueError(f"controller must be one of {list(CONTROLLERS)}, got {controller!r}")
+    return spec
+
+
+for _spec in (
+        ControllerSpec("composite", "LMI-SMC (34) + robust LMI-SFC (38), the paper's design",
+                       _composite_design, _smc_block, _sfc_block),
+        ControllerSpec("rigid_only", "LMI-SMC (34) alone, tau_f = 0",
+                       _no_fast_design, _smc_block, None),
+        ControllerSpec("computed_torque", "computed-torque PD on the slow subsystem, "
+                       "kp = lambda^2, kd = 2 lambda, tau_f = 0",
+                       _computed_torque_design, _computed_torque_block, None),
+        ControllerSpec("pole_placement", "LMI-SMC + fast gain by pole placement at theta2 = 0",
+                       _pole_placement_design, _smc_block, _sfc_block),
+        ControllerSpec("lqr", "LMI-SMC + fast gain by LQR at theta2 = 0 (identity weights)",
+                       _lqr_design, _smc_block, _sfc_block)):
+    register_controller(_spec)
+
+
+def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RHO,
+                 solver="clarabel"):
+    """Gains of a controller by name, designed on `arm`.
+
+    - lambda from `lmi.sliding_surface(alpha)` (default objective) for every controller.
+    - composite: k from `lmi.robust_state_feedback` over `fast_design_grid(arm)` with
+      decay `FAST_DECAY` and minimum gain, on the fast subsystem with its modal damping
+      (`FAST_DAMPING`): one gain proven to stabilise the fast subsystem over the
+      workspace, no larger than it must be.
+    - pole_placement: `lmi.place_gain` at theta2 = 0 to the poles that keep the
+      open-loop frequencies and reach the same decay; lqr: `lmi.lqr_gain` at theta2 = 0
+      with identity weights.
+    - computed_torque: kp = lambda^2, kd = 2 lambda (critically damped at the sliding
+      surface's rate), no fast gain.
+    - rigid_only: lambda only (the SMC alone).
+
+    Parameters
+    ----------
+    arm : TLFM
+        The controller's design model.
+    controller : str
+        A name of `CONTROLLERS`.
+    alpha : float
+        alpha of eq. (27).
+    rho : float
+        Switching gain (N m).
+    solver : {"clarabel", "cvxopt"}
+
+    Returns
+    -------
+    Gains
+
+    Examples
+    --------
+    >>> g = design_gains(TLFM(), "rigid_only")
+    >>> g.lam.round(4), g.k
+    (array([[11.8095,  0.    ],
+           [ 0.    , 11.8095]]), None)
+    """
+    spec = controller_spec(controller)
+    if not isinstance(arm, TLFM):
+        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    rho = check_real("rho", rho)
+    if rho < 0:
+        raise ValueError(f"rho must be non-negative, got {rho!r}")
+    surface = lmi.sliding_surface(alpha, solver=solver)
+    gains = Gains(lam=surface.gain, rho=rho, results={"lambda": surface},
+                  controller=spec.name)
+    return spec.design(arm, gains, solver)
