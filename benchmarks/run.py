@@ -65,7 +65,7 @@ def bench_model():
 
 def bench_lmi():
     from tlfmctl import TLFM
-    from tlfmctl.analysis import workspace_sweep
+    from tlfmctl.studies import workspace_sweep
     from tlfmctl.lmi import robust_state_feedback, state_feedback
     from tlfmctl.perturbation import fast_matrices
 
@@ -84,7 +84,8 @@ def bench_lmi():
     print(f"  ratio cvxopt / clarabel       {times['cvxopt'] / times['clarabel']:8.2f}")
     grid = np.radians(np.linspace(-90, 90, 19))
     robust = robust_state_feedback([fast_matrices(arm, t) for t in grid], decay=0.05)
-    sweep_time = median_time(lambda: workspace_sweep(arm, robust), number=1, repeat=3)
+    sweep_time = median_time(lambda: workspace_sweep(arm, robust, damping=False), number=1,
+                             repeat=3)
     print(f"  91-point theta2 sweep (poles, PBH, margins) {sweep_time:6.2f} s (target < 10 s)")
 
 
@@ -139,7 +140,7 @@ def bench_simulation():
 def bench_monte_carlo():
     from concurrent.futures import ProcessPoolExecutor
 
-    from tlfmctl.analysis import monte_carlo
+    from tlfmctl.studies import monte_carlo
 
     start = time.perf_counter()
     serial = monte_carlo(16, seed=0)

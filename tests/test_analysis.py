@@ -107,3 +107,55 @@ def test_bad_inputs(call, words):
         call()
 
 
+
+
+# -- regressions of the 0.1 API probe (issue 8) -------------------------------------------
+
+def test_controllability_without_inputs_is_rank_zero_not_nan():
+    res = controllability(np.diag([-1.0, -2.0]), np.zeros((2, 1)))
+    assert res.rank == 0 and not res.controllable
+    assert np.all(np.isfinite(res.pbh)) and np.all(np.isfinite(res.kalman_singular_values))
+    np.testing.assert_array_equal(res.pbh, 0.0)
+
+
+@pytest.mark.parametrize("channel", [0.0, True, -1, "0"])
+def test_channel_must_be_an_integer_index(channel):
+    with pytest.raises(ValueError, match="channel must be an integer in 0..1"):
+        channel_loop((np.eye(2) * -1.0, np.eye(2)), np.eye(2), channel)
+
+
+def test_disk_margin_of_a_defective_plant_agrees_with_python_control():
+    """A double integrator has a defective A; 0.1's eigendecomposition returned |L| = 0
+    and a disk margin of 2.0 here. python-control's disk_margins gives 0.894."""
+    a, b, k = [[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], [[1.0, 1.0]]
+    res = state_feedback_margins((a, b), k)
+    loop = channel_loop((a, b), k, 0)
+    w = np.geomspace(1e-3, 1e3, 200001)
+    assert res.disk_margin[0] == pytest.approx(ct.disk_margins(loop, w)[0], rel=1e-5)
+    assert res.disk_margin[0] == pytest.approx(0.8944, abs=1e-4)
+
+
+def test_margin_plots_name_the_channels_of_the_loop_they_draw():
+    """0.1 titled every channel 'tau_f[i]' and every figure 'Fast loop', also for the
+    whole composite loop broken at tau_in."""
+    from tlfmctl.analysis import loop_margins
+
+    loop = ct.ss([[-1.0, 0], [0, -2.0]], np.eye(2), np.eye(2), np.zeros((2, 2)),
+                 inputs=["tau_in[0]", "tau_in[1]"], name="L")
+    cplt = loop_margins(loop).plot()
+    assert isinstance(cplt, ct.ControlPlot)
+    assert cplt.axes[0, 1].get_title().startswith("loop at tau_in[1]")
+    assert "'L'" in cplt.figure.get_suptitle()
+
+
+def test_plots_draw_into_the_axes_they_are_given():
+    import matplotlib.pyplot as plt
+
+    res = closed_loop_poles([[0, 1], [0, 0]], [[0], [1]], [[4.0, 1.2]])
+    fig, (left, right) = plt.subplots(1, 2)
+    cplt = res.plot(ax=right)
+    assert cplt.axes[0, 0] is right and cplt.figure is fig
+    assert len(right.get_lines()) > 0 and len(left.get_lines()) == 0
+    with pytest.raises(ValueError, match="ax must hold 2 axes"):
+        state_feedback_margins(([[-1.0]], [[1.0]]), [[3.0]]).plot(ax=right)
+    plt.close(fig)

@@ -24,7 +24,7 @@ def paper_runs(gains):
 
 
 def _signal(response, name):
-    return response.outputs[response.output_labels.index(name)]
+    return response.outputs[name]
 
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
@@ -142,10 +142,57 @@ def test_linearised_composite_loop_is_stable_and_computed_torque_with_sfc_is_not
     (dict(controller="pid"), "controller must be one of"),
     (dict(T=-1.0), "T must be positive"),
     (dict(T=1.0, output_dt=2.0), "output_dt must be positive and at most T"),
+    # regressions of the 0.1 API probe (issue 8): each of these hung, ran with a feature
+    # switched on, or failed deep inside numpy/scipy
+    (dict(T=0.1, rtol=0), "rtol must be in"),
+    (dict(T="0.2"), None),
+    (dict(T="abc"), "T must be a real number, got 'abc'"),
+    (dict(T=True), "T must be a real number, got True"),
+    (dict(T=0.1, theta0=[0, 0, 0]), r"theta0 must have shape \(2,\)"),
+    (dict(T=0.1, saturate="no"), "saturate must be True or False, got 'no'"),
+    (dict(T=0.1, disturbance="no"), "disturbance must be True, False or a NonlinearIOSystem"),
+    (dict(T=0.1, ordered="yes"), "ordered must be True or False"),
+    (dict(T=0.1, method="Euler"), "method must be one of"),
+    (dict(T=0.1, atol=-1.0), "atol must be positive"),
+    (dict(T=0.1, arm="rig"), "arm must be a TLFM, a TLFMParams or None"),
+    (dict(T=0.1, arm=TLFM(n_modes=1), n_modes=2), "n_modes=2 contradicts the arm given"),
 ])
 def test_bad_arguments(kwargs, words):
+    if words is None:  # a numeric string is a number, as everywhere in the package
+        assert simulate(**kwargs).time[-1] == pytest.approx(0.2)
+        return
     with pytest.raises(ValueError, match=words):
         simulate(**kwargs)
+
+
+def test_a_nan_from_a_block_mid_run_names_the_block_and_the_time():
+    """0.1 reported 'algebraic loop detected' for a disturbance that turned NaN."""
+    def out(t, x, u, params):
+        return np.full(2, np.nan) if t > 0.05 else np.zeros(2)
+
+    labels = ["theta[0]", "theta[1]", "dtheta[0]", "dtheta[1]"]
+    dist = ct.nlsys(None, out, inputs=labels, outputs=["d[0]", "d[1]"], name="mine")
+    with pytest.raises(SimulationDiverged, match="block 'disturbance' produced a non-finite"
+                                                  " d\\[0\\]") as caught:
+        simulate(T=0.2, disturbance=dist)
+    assert caught.value.signal == "disturbance"
+    assert 0.05 < caught.value.time < 0.06
+
+
+def test_old_keyword_names_warn_and_give_the_same_run(gains):
+    new = simulate("rigid_only", T=0.1, arm=TLFMParams(), output_dt=1e-2,
+                   gains=gains["rigid_only"])
+    with pytest.warns(DeprecationWarning, match="params=.*deprecated: use arm="):
+        old = simulate("rigid_only", T=0.1, params=TLFMParams(), gains=gains["rigid_only"],
+                       output_dt=1e-2)
+    with pytest.warns(DeprecationWarning, match="dt=.*deprecated: use output_dt="):
+        old_dt = simulate("rigid_only", T=0.1, dt=1e-2, gains=gains["rigid_only"])
+    np.testing.assert_array_equal(new.outputs, old.outputs)
+    np.testing.assert_array_equal(new.outputs, old_dt.outputs)
+    assert new.sysname == "rigid_only" and new.n_modes == (2, 2)
+    with pytest.warns(DeprecationWarning, match="use linearize_loop"):
+        from tlfmctl.closedloop import linearize
+        linearize(ARM, gains["rigid_only"], controller="rigid_only")
 
 
 def test_fused_signals_equal_the_interconnection_outputs(gains):

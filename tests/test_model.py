@@ -1,5 +1,7 @@
 """The assumed-modes model against physics: definiteness, energy, limits, convergence, FEM."""
 
+import warnings
+
 import numpy as np
 import pytest
 from fem_reference import arm_frequencies
@@ -302,3 +304,55 @@ def test_tip_position_and_deflection():
 def test_bad_inputs(call, words):
     with pytest.raises(ValueError, match=words):
         call()
+
+
+# -- regressions of the 0.1 API probe (issue 8) -------------------------------------------
+
+def test_bad_state_arguments_name_the_argument():
+    arm = TLFM()
+    with pytest.raises(ValueError, match="q must be an array of real numbers"):
+        arm.mass_matrix("abc")
+    with pytest.raises(ValueError, match="q and qd must have the same shape"):
+        arm.bias_forces(np.zeros((3, 6)), np.zeros((2, 6)))
+    with pytest.raises(ValueError, match="tau must have shape"):
+        arm.accelerations(np.zeros((3, 6)), np.zeros((3, 6)), np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="theta2 must be a real number"):
+        arm.rest_state("x")
+
+
+def test_warning_outside_the_small_deflection_range():
+    """The first-order closed form loses meaning (and at about 1.35 m of tip deflection its
+    mass matrix loses definiteness): say so rather than return numbers silently."""
+    arm = TLFM()
+    q = np.zeros(6)
+    q[2] = 0.2 * arm.params.link_length[0] / arm.modes[0].tip_value[0] * 1.01
+    with pytest.warns(RuntimeWarning, match="small-deflection|assumed-modes model"):
+        arm.mass_matrix(q)
+    q[2] *= 0.5
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        arm.mass_matrix(q)
+
+
+def test_public_seams_rebuild_the_mass_matrix_and_bias():
+    arm = TLFM(n_modes=(2, 1))
+    n0, p, q = arm.mass_matrix_terms()
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.normal(size=2), 1e-3 * rng.normal(size=3)])
+    expected = n0 + np.cos(x[1]) * p + np.sin(x[1]) * np.einsum("k,kij->ij", x[2:], q)
+    np.testing.assert_allclose(arm.mass_matrix(x), expected, rtol=1e-13, atol=1e-15)
+    n0[0, 0] = 1e9  # a copy: the arm is unchanged
+    np.testing.assert_allclose(arm.mass_matrix(x), expected, rtol=1e-13, atol=1e-15)
+    rest = arm.rest_state(x[1])
+    qd = np.concatenate([rng.normal(size=2), rng.normal(size=3)])
+    t = arm.rest_bias_tensor()
+    np.testing.assert_allclose(arm.bias_forces(rest, qd),
+                               np.sin(x[1]) * np.einsum("j,ijk,k->i", qd, t, qd), rtol=1e-12,
+                               atol=1e-15)
+
+
+def test_unchecked_accelerations_equal_checked():
+    arm = TLFM()
+    q, qd, tau = np.r_[0.1, 0.4, 1e-3, 0, 0, 2e-4], np.r_[1.0, -1, 0, 0.1, 0, 0], np.r_[1.0, .2]
+    np.testing.assert_array_equal(arm.accelerations(q, qd, tau),
+                                  arm.accelerations(q, qd, tau, check=False))

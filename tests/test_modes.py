@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from tlfmctl.modes import MAX_MODES, arm_modes, clamped_mass_modes, clamped_mass_roots
 from tlfmctl.params import DE_LUCA_SICILIANO_EXAMPLE
 
-# Design notes section 2: f (Hz), phi(l), phi'(l), int rho phi dx, int rho x phi dx.
+# De Luca & Siciliano 1991's example (docs/model.md, "Mode shapes"): f (Hz), phi(l), phi'(l), int rho phi dx, int rho x phi dx.
 PUBLISHED = {
     (0, 0): (0.48, 0.186, 0.657, 0.007, 0.002),
     (0, 1): (1.80, 0.215, -0.560, 0.013, 0.004),

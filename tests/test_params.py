@@ -48,3 +48,26 @@ def test_bad_values_name_field_and_value(field, value, words):
     with pytest.raises(ValueError, match=words) as info:
         TLFMParams(**{field: value})
     assert repr(value) in str(info.value)
+
+
+# -- regressions of the 0.1 API probe (issue 8) -------------------------------------------
+
+@pytest.mark.parametrize("changes", [dict(payload_mass=True), dict(link_length=(True, 0.2)),
+                                     dict(modal_damping=False)])
+def test_booleans_are_not_numbers(changes):
+    with pytest.raises(ValueError, match="must .*real numbers?, got"):
+        TLFMParams(**changes)
+
+
+def test_hub_inertia_follows_the_gear_ratio_field():
+    """J_h = Kg^2 Jm + Jfix: the reflected rotor inertia scales with the square of the
+    instance's own gear ratio, not a module constant."""
+    base = TLFMParams()
+    half = TLFMParams(gear_ratio=(50.0, 25.0))
+    fixture = (7.36e-4, 4.45e-4)
+    for i in range(2):
+        rotor = base.hub_inertia[i] - fixture[i]
+        assert half.hub_inertia[i] - fixture[i] == pytest.approx(rotor / 4, rel=1e-12)
+    assert base.replace(gear_ratio=(50.0, 25.0)).hub_inertia == half.hub_inertia
+    explicit = TLFMParams(hub_inertia=(0.1, 0.01))
+    assert explicit.replace(gear_ratio=(50.0, 25.0)).hub_inertia == (0.1, 0.01)

@@ -182,3 +182,19 @@ def test_slow_terms_match_the_full_model_at_zero_deflection():
         np.testing.assert_allclose(terms.quasi_steady(theta, dtheta, tau),
                                    quasi_steady_deflection(arm, theta, dtheta, tau),
                                    rtol=1e-9)
+
+
+# -- regressions of the 0.1 API probe (issue 8) -------------------------------------------
+
+def test_slow_terms_memo_does_not_write_into_the_arm():
+    from tlfmctl.perturbation import slow_terms
+
+    arm = TLFM()
+    terms = slow_terms(arm)
+    assert terms is slow_terms(arm)
+    assert not any(name.startswith("_slow") for name in vars(arm))
+
+
+def test_flags_must_be_booleans():
+    with pytest.raises(ValueError, match="damping must be True or False, got 'no'"):
+        fast_matrices(TLFM(), 0.0, damping="no")

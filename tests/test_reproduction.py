@@ -59,6 +59,42 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     assert "| tip deflection after 2 s, link 2 | within 0.005 mm |" in report
     assert "(rep/fig4_tip_deflection.png)" in md.read_text()
     assert metrics["runs"]["composite"] == on_disk["runs"]["composite"]
+    # the report's numbers are the metrics' (0.1 hard-coded "-1e5 1/s" and "1e-8")
+    assert f"{on_disk['composite_loop_fastest_pole_real_time']:.3g} 1/s" in report
+    check = on_disk["integration_check"]
+    assert f"{check['max_abs_joint_difference_rad']:.2g} rad" in report
+    assert 0 < check["max_abs_joint_difference_rad"] < 1e-6   # simulate's stated accuracy
+    assert "-1e5" not in report
+    # a second run into the same folder replaces only its own files
+    reproduce(str(out), controllers=("composite",), progress=None)
+    assert set(json.loads((out / "metrics.json").read_text())["runs"]) == {"composite"}
+
+
+def test_reproduce_never_overwrites_a_users_file(tmp_path):
+    """0.1 silently replaced a user's report.md, metrics.json and fig*.png in DIR. Now it
+    refuses before any simulation, and --force says yes."""
+    import time
+
+    (tmp_path / "report.md").write_text("my own notes")
+    start = time.perf_counter()
+    with pytest.raises(FileExistsError, match="report.md, which it did not write"):
+        reproduce(str(tmp_path), controllers=("composite",), progress=None)
+    assert time.perf_counter() - start < 5.0   # checked first, not after the runs (~20 s)
+    assert (tmp_path / "report.md").read_text() == "my own notes"
+
+
+def test_cli_reports_file_errors_as_messages_not_tracebacks(tmp_path, capsys):
+    (tmp_path / "metrics.json").write_text("{}")
+    with pytest.raises(SystemExit) as caught:
+        main(["reproduce", "--out", str(tmp_path)])
+    assert caught.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("tlfmctl reproduce: error: reproduce would overwrite")
+    assert "--force" in err and "Traceback" not in err
+    not_a_folder = tmp_path / "metrics.json"
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--out", str(not_a_folder)])
+    assert "is not a folder" in capsys.readouterr().err
 
 
 def test_cli_info_prints_frequencies(capsys):

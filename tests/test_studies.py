@@ -130,3 +130,85 @@ def test_whole_loop_sweep_is_stable_and_symmetric():
     np.testing.assert_allclose(sweep.max_real, sweep.max_real[:, ::-1], rtol=1e-4)
     # the heavier payload decays more slowly
     assert sweep.max_real[1].max() > sweep.max_real[0].max()
+
+
+# -- regressions of the 0.1 API probe (issue 8) -------------------------------------------
+
+@pytest.mark.parametrize("call, words", [
+    (lambda: workspace_sweep(ARM, np.zeros((2, 8)), theta2=[]), "theta2 must be a non-empty"),
+    (lambda: workspace_sweep(ARM, np.zeros((2, 8)), [np.nan]), "theta2 must be a non-empty"),
+    (lambda: workspace_sweep("arm", np.zeros((2, 8))), "arm must be a TLFM"),
+    (lambda: workspace_sweep(ARM, np.zeros((2, 8)), payload_mass=[-1]), "payload_mass must"),
+    (lambda: workspace_sweep(ARM, np.zeros((2, 8)), [0.0], executor="pool"),
+     "executor must be None or a concurrent.futures.Executor"),
+    (lambda: workspace_sweep(ARM, np.zeros((2, 8)), [0.0], damping="no"),
+     "damping must be True or False"),
+    (lambda: closed_loop_sweep(ARM, design_gains(ARM), theta2=[]), "theta2 must be"),
+    (lambda: monte_carlo(1, T=0.1, executor="pool"), "executor must be None"),
+])
+def test_bad_study_arguments(call, words):
+    with pytest.raises(ValueError, match=words):
+        call()
+
+
+def test_default_sweep_judges_the_design_on_the_plant_it_was_designed_on():
+    """The README's example printed stable_everywhere=False: the design keeps the modal
+    damping, the sweep dropped it."""
+    gains = design_gains(ARM)
+    sweep = workspace_sweep(ARM, gains.k, margins=False)
+    assert sweep.stable_everywhere
+    assert np.degrees(sweep.theta2[[0, -1]]).tolist() == [-90.0, 90.0]
+    short = TLFM(ARM.params.replace(joint_limit=(np.pi / 2, np.pi / 4)))
+    assert np.degrees(workspace_sweep(short, gains.k, margins=False).theta2[-1]) == \
+        pytest.approx(45.0)
+
+
+class _FlakyExecutor(ProcessPoolExecutor):
+    """Fails the second job it is given, as a lost worker would."""
+
+    def __init__(self):
+        super().__init__(max_workers=1)
+        self.count = 0
+
+    def submit(self, fn, *args, **kwargs):
+        self.count += 1
+        if self.count == 2:
+            from concurrent.futures import Future
+
+            future = Future()
+            future.set_exception(OSError("worker lost"))
+            return future
+        return super().submit(fn, *args, **kwargs)
+
+
+def test_one_failed_draw_keeps_the_others():
+    with _FlakyExecutor() as pool:
+        mc = monte_carlo(3, T=0.1, seed=2, executor=pool)
+    assert mc.metrics[0] and mc.metrics[2] and not mc.metrics[1]
+    assert mc.diverged[1] == "the draw failed: OSError: worker lost"
+    assert mc.diverged[0] is None and mc.diverged[2] is None
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(band=-1.0), "band must be positive"), (dict(band=np.nan), "band must be finite"),
+    (dict(after=-1.0), "after must be non-negative"), (dict(band=True), "real number"),
+])
+def test_run_metrics_validates_band_and_window(kwargs, words):
+    from tlfmctl import simulate
+    from tlfmctl.studies import run_metrics
+
+    with pytest.raises(ValueError, match=words):
+        run_metrics(simulate(T=0.05), **kwargs)
+
+
+def test_run_metrics_names_its_window():
+    """run_metrics(after=3.0) named its keys '..._after_2s_...' in 0.1."""
+    from tlfmctl import simulate
+    from tlfmctl.studies import run_metrics
+
+    response = simulate("rigid_only", T=3.5)
+    late = run_metrics(response, after=3.0)
+    assert "max_abs_error_after_3s_rad" in late and "max_abs_error_after_2s_rad" not in late
+    t = response.time >= 3.0
+    e = np.abs(response.outputs["theta[1]"] - response.outputs["theta_d[1]"])[t].max()
+    assert late["max_abs_error_after_3s_rad"][1] == e

@@ -388,7 +388,7 @@ class MarginResult:
         Classical gain margin of each channel (factor; inf when the phase never crosses
         -180 deg), from `control.stability_margins`.
     phase_margin : ndarray
-        Classical phase margin (deg; inf when |L| never crosses 1).
+        Classical phase margin (deg; inf when abs(L) never crosses 1).
     gain_crossover, phase_crossover : ndarray
         Frequencies of those crossings (rad per time unit of the plant).
     disk_margin : ndarray

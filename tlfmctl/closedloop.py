@@ -33,10 +33,12 @@ from .params import TLFMParams, check_array, check_bool, check_real
 from .registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER_RHO,
                        Gains, controller_spec, design_gains)
 
-__all__ = ["CONTROLLERS", "PAPER_ALPHA", "PAPER_RHO", "PAPER_INITIAL_ANGLE", "FAST_DECAY",
-           "FAST_DAMPING", "SLOW_BLOCK", "FAST_BLOCK", "Gains", "design_gains", "design_arm",
-           "closed_loop", "FusedClosedLoop", "SimulationDiverged", "simulate",
-           "linearize_loop", "loop_at_plant_input", "linearize"]
+# CONTROLLERS, PAPER_ALPHA, PAPER_RHO, FAST_DECAY and FAST_DAMPING are importable from
+# here as in 0.1; they live in (and are documented with) tlfmctl.registry.
+__all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "DIVERGENCE_LIMITS", "Gains",
+           "design_gains", "design_arm", "closed_loop", "FusedClosedLoop",
+           "SimulationDiverged", "simulate", "linearize_loop", "loop_at_plant_input",
+           "linearize"]
 
 PAPER_INITIAL_ANGLE = 0.05
 """theta1(0) = 0.05 rad, all else zero (the paper lists 8 numbers for 6 coordinates)."""
@@ -325,8 +327,9 @@ class _DivergenceWatch:
 
 
 DIVERGENCE_LIMITS = {"theta": 2 * np.pi, "dtheta": 100.0}
-"""Where `simulate` calls a run diverged: |theta_i| (rad) and |theta_i'| (rad/s); the tip
-deflections are held to `tlfmctl.model.SMALL_DEFLECTION_RANGE` x the link length."""
+"""Where `simulate` calls a run diverged: the largest abs(theta_i) (rad) and abs(theta_i')
+(rad/s); the tip deflections are held to `tlfmctl.model.SMALL_DEFLECTION_RANGE` x the link
+length."""
 
 _IMPLICIT = ("Radau", "BDF", "LSODA")
 _METHODS = _IMPLICIT + ("RK45", "RK23", "DOP853")

@@ -24,9 +24,10 @@ import numpy as np
 
 __all__ = ["OrderedInterconnect", "NonFiniteSignal", "check_internals", "TESTED_CONTROL"]
 
-TESTED_CONTROL = ("0.10.1", "0.10.2")
-"""python-control versions whose interconnection internals this module is tested against
-(pyproject.toml pins ``control>=0.10.2,<0.11``; 0.10.1 lacks `disk_margins`)."""
+TESTED_CONTROL = ("0.10.2",)
+"""python-control versions whose interconnection internals this module is tested against;
+pyproject.toml pins ``control>=0.10.2,<0.11`` (0.10.1 lacks `disk_margins`, and a 0.11
+may move the internals)."""
 
 _ATTRIBUTES = ("syslist", "connect_map", "input_map", "input_offset", "output_offset",
                "state_offset")
@@ -147,7 +148,10 @@ class OrderedInterconnect(ct.InterconnectedSystem):
             t = float(rng.uniform(0, 1))
             x = 0.01 * rng.normal(size=new.nstates)
             u = rng.normal(size=new.ninputs)
-            ours = new._compute_static_io(t, x, u)
+            try:
+                ours = new._compute_static_io(t, x, u)
+            except NonFiniteSignal:
+                continue  # a block undefined at this point: nothing to compare there
             theirs = ct.InterconnectedSystem._compute_static_io(new, t, x, u)
             for a, b in zip(ours, theirs):
                 if not np.allclose(a, b, rtol=1e-12, atol=1e-12):

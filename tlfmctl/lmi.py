@@ -502,7 +502,7 @@ class HalfPlane:
 
 @dataclass(frozen=True)
 class Disk:
-    """The disk |z - center| < radius, center real (Chilali & Gahinet 1996): bounds the
+    """The disk abs(z - center) < radius, center real (Chilali & Gahinet 1996): bounds the
     poles' speed, and so the gain and the bandwidth."""
 
     center: float
@@ -518,7 +518,7 @@ class Disk:
 
 @dataclass(frozen=True)
 class Sector:
-    """The conic sector |Im z| < -Re z tan(theta), cos(theta) = min_damping: every pole
+    """The conic sector abs(Im z) < -Re z tan(theta), cos(theta) = min_damping: every pole
     has damping ratio at least min_damping (Chilali & Gahinet 1996)."""
 
     min_damping: float

@@ -24,6 +24,7 @@ and everything about control live downstream (`tlfmctl.perturbation` onwards).
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -105,6 +106,8 @@ class TLFM:
         self.damping_matrix = np.diag(np.concatenate([params.joint_damping, damping]))
         self._k_diag = np.diag(self.stiffness_matrix).copy()
         self._d_diag = np.diag(self.damping_matrix).copy()
+        self._tip_limit = SMALL_DEFLECTION_RANGE * np.asarray(params.link_length)
+        self._tip_screen = max(np.linalg.norm(m1.tip_value), np.linalg.norm(m2.tip_value))
 
     def __repr__(self):
         return f"TLFM(n_modes={self.n_modes}, n_dof={self.n_dof})"
@@ -219,7 +222,19 @@ class TLFM:
 
     def _check(self, name, value, size=None):
         size = self.n_dof if size is None else size
-        return check_array(name, value, (size,), allow_batch=True)
+        if isinstance(value, np.ndarray) and value.dtype == np.float64:
+            array = value  # the common case, checked cheaply below
+        else:
+            array = check_array(name, value)
+        if array.ndim not in (1, 2) or array.shape[-1] != size:
+            raise ValueError(f"{name} must have shape ({size},) or (m, {size}), "
+                             f"got shape {array.shape}")
+        # One dot product screens for NaN and inf cheaply; only a hit pays the full test
+        # (finite values above ~1e154 overflow the screen but pass the test).
+        flat = array.ravel()
+        if not math.isfinite(flat @ flat) and not np.all(np.isfinite(array)):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+        return array
 
     def _check_state(self, q, qd=None):
         """q (and qd) checked, with one batch shape between them, and a warning when a
@@ -230,15 +245,18 @@ class TLFM:
             if qd.shape != q.shape:
                 raise ValueError(f"q and qd must have the same shape, got {q.shape} and "
                                  f"{qd.shape}")
-        m1, m2 = self.modes
-        tips = np.abs(np.stack([q[..., self._d1] @ m1.tip_value,
-                                q[..., self._d2] @ m2.tip_value], axis=-1))
-        limit = SMALL_DEFLECTION_RANGE * np.asarray(self.params.link_length)
-        if np.any(tips > limit):
-            warnings.warn(f"q holds a tip deflection of {tips.max():.3g} m, beyond "
-                          f"{SMALL_DEFLECTION_RANGE:g} x the link length: the "
-                          "first-order assumed-modes model does not hold there",
-                          RuntimeWarning, stacklevel=3)
+        # |tip_i| <= ||phi_i(l)|| ||eta||: only a state that may be out of range pays for
+        # the tip deflections themselves
+        eta = q[..., 2:].ravel()
+        if self._tip_screen * math.sqrt(eta @ eta) > self._tip_limit.min():
+            m1, m2 = self.modes
+            tips = np.abs(np.stack([q[..., self._d1] @ m1.tip_value,
+                                    q[..., self._d2] @ m2.tip_value], axis=-1))
+            if np.any(tips > self._tip_limit):
+                warnings.warn(f"q holds a tip deflection of {tips.max():.3g} m, beyond "
+                              f"{SMALL_DEFLECTION_RANGE:g} x the link length: the "
+                              "first-order assumed-modes model does not hold there",
+                              RuntimeWarning, stacklevel=3)
         return q, qd
 
     # -- dynamics ----------------------------------------------------------------------

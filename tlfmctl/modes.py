@@ -291,7 +291,7 @@ def tip_loads(params):
     """Rigid tip loads (M_L, J_L) of each link for its clamped-mass modes.
 
     Link 1 carries the elbow drive, link 2 and the payload; link 2 carries the payload
-    (design notes section 2):
+    (De Luca & Siciliano 1991):
     M_L1 = m_h2 + m_2 + M_p, J_L1 = J_h2 + rho_2 l_2^3 / 3 + J_p + M_p l_2^2,
     M_L2 = M_p, J_L2 = J_p.
 

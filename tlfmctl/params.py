@@ -330,6 +330,6 @@ def _as_pair(name, value):
 DE_LUCA_SICILIANO_EXAMPLE = TLFMParams(
     link_length=(0.5, 0.5), link_density=(0.2, 0.2), flexural_rigidity=(1.0, 1.0),
     hub_inertia=(0.1, 0.1), elbow_mass=1.0, payload_mass=0.1, payload_inertia=0.0005)
-"""The published two-link example used to check the mode computation (design notes
-section 2; De Luca & Siciliano 1991): rho = 0.2 kg/m, l = 0.5 m, EI = 1 N m^2,
+"""The published two-link example used to check the mode computation (De Luca &
+Siciliano 1991; its table of modes is in docs/model.md, "Mode shapes"): rho = 0.2 kg/m, l = 0.5 m, EI = 1 N m^2,
 m_h2 = 1 kg, M_p = 0.1 kg, J_h = 0.1 kg m^2, J_p = 0.0005 kg m^2."""
