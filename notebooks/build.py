@@ -30,7 +30,7 @@ import numpy as np
 import matplotlib.pyplot as plt
 import control as ct
 import tlfmctl
-from tlfmctl import TLFM, TLFMParams, lmi, perturbation, analysis, closedloop, plots
+from tlfmctl import TLFM, TLFMParams, lmi, perturbation, analysis, studies, closedloop, plots
 """)
 
 NB01 = [
@@ -89,12 +89,12 @@ print(composite.output_labels)
     md("## Figures 2-8"),
     code("""
 for name, draw in plots.FIGURES.items():
-    draw(composite, ("rigid-only", rigid))
+    draw(composite, rigid)
 """),
     md("## The paper's claims beside ours"),
     code("""
-m_c = analysis.run_metrics(composite)
-m_r = analysis.run_metrics(rigid)
+m_c = studies.run_metrics(composite)
+m_r = studies.run_metrics(rigid)
 rows = [("settling time (s)", "2 s", m_c["settling_time_s"]),
         ("tip after 2 s (mm)", "0.05, 0.005", [1e3 * v for v in m_c["max_abs_tip_deflection_after_2s_m"]]),
         ("torque min (N m)", "-35, -15", m_c["torque_min_Nm"]),
@@ -124,7 +124,7 @@ is the balanced one, alpha = 1 / max |S - 1/2|.
 arm = TLFM()
 gains = closedloop.design_gains(arm)
 fast = perturbation.fast_subsystem(arm, 0.0, damping=True)
-res = analysis.stability_margins(fast, gains.k)
+res = analysis.state_feedback_margins(fast, gains.k)
 print("gain margins:", res.gain_margin, "phase margins (deg):", res.phase_margin)
 print("disk margins:", res.disk_margin, "-> gain intervals", res.disk_gain_margin.round(3).tolist())
 res.plot();
@@ -138,7 +138,7 @@ loop tolerates.
 """),
     code("""
 final = (np.pi / 4, np.pi / 6)
-lin = closedloop.linearize(arm, gains, final)
+lin = closedloop.linearize_loop(arm, gains, final)
 poles = lin.poles()
 print("slowest composite-loop poles:", np.round(sorted(poles, key=abs)[:6], 3))
 L = closedloop.loop_at_plant_input(arm, gains, final)
@@ -170,7 +170,7 @@ fast subsystem (15) alone, what happens when the payload changes?
 """),
     code("""
 payloads = [0.05, 0.157, 0.3, 0.5]
-sweep = analysis.workspace_sweep(arm, gains.k, payload_mass=payloads, damping=True)
+sweep = studies.workspace_sweep(arm, gains.k, payload_mass=payloads)
 for p, mass in enumerate(payloads):
     print(f"payload {mass:5.3f} kg: fast subsystem stable at every theta2: {bool(np.all(sweep.max_real[p] < 0))}, "
           f"largest real part {sweep.max_real[p].max():8.3f}")
@@ -185,7 +185,7 @@ joints much stiffer than "free" at the flexible frequencies. Linearising the who
 (fixed gains, each arm's own model terms) answers the question directly.
 """),
     code("""
-full_sweep = analysis.closed_loop_sweep(arm, gains, np.radians(np.linspace(-90, 90, 13)), payload_mass=payloads)
+full_sweep = studies.closed_loop_sweep(arm, gains, np.radians(np.linspace(-90, 90, 13)), payload_mass=payloads)
 print("whole loop stable everywhere:", full_sweep.stable_everywhere)
 weak = np.unravel_index(np.argmax(full_sweep.max_real), full_sweep.max_real.shape)
 print(f"slowest decay {full_sweep.max_real.max():.3f} 1/s at theta2 = {np.degrees(full_sweep.theta2[weak[1]]):.0f} deg, "
@@ -234,7 +234,7 @@ fig.tight_layout()
     md("## Fast-loop margins"),
     code("""
 for n in names[:3]:
-    m = analysis.stability_margins((a, b), gains[n].k)
+    m = analysis.state_feedback_margins((a, b), gains[n].k)
     print(f"{n:<15} GM {np.round(m.gain_margin, 3)}  PM {np.round(m.phase_margin, 1)}  disk {np.round(m.disk_margin, 3)}")
 """),
     md("## Time responses on the full arm"),
@@ -243,7 +243,7 @@ runs = {n: tlfmctl.simulate(n, T=10.0, gains=gains[n]) for n in names}
 fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
 for n, r in runs.items():
     for i, ax in enumerate(axes):
-        ax.semilogy(r.time, 1e3 * np.abs(r.outputs[r.output_labels.index(f"tip[{i}]")]) + 1e-9, label=n, lw=1)
+        ax.semilogy(r.time, 1e3 * np.abs(r.outputs[f"tip[{i}]"]) + 1e-9, label=n, lw=1)
 for i, ax in enumerate(axes):
     ax.set_title(f"tip deflection, link {i + 1}"); ax.set_xlabel("time (s)"); ax.set_ylabel("|u| (mm)")
     ax.set_ylim(1e-6, None); ax.grid(alpha=0.3); ax.legend(fontsize=8)
@@ -255,7 +255,7 @@ fields = ["settling_time_s", "max_abs_tip_deflection_after_2s_m", "rms_tip_defle
           "max_abs_torque_after_20ms_Nm", "torque_min_Nm"]
 print(f"{'controller':<16}" + "".join(f"{f[:24]:>26}" for f in fields))
 for n, r in runs.items():
-    m = analysis.run_metrics(r)
+    m = studies.run_metrics(r)
     print(f"{n:<16}" + "".join(f"{m[f][0]:>12.4g},{m[f][1]:>12.4g} " for f in fields))
 """),
     md("""
@@ -319,11 +319,11 @@ The Bode plot below is the loop of channel 0 (joint 1 torque) of the fast loop u
 LQR gain, the other channel closed. Read the classical phase margin in degrees: 180 plus
 the phase where |L| crosses 1 (the dashed line marks the crossover).
 """, """
-res = analysis.stability_margins((A, B), k_lqr)
+res = analysis.state_feedback_margins((A, B), k_lqr)
 res.plot();
 pm_answer = None  # your reading, in degrees
 """, """
-res = analysis.stability_margins((A, B), k_lqr)
+res = analysis.state_feedback_margins((A, B), k_lqr)
 res.plot();
 pm_answer = res.phase_margin[0]
 """, "coursework.check_phase_margin((A, B), k_lqr, 0, pm_answer)"),
@@ -346,7 +346,7 @@ not. Solutions are in `04_coursework_solutions.ipynb`.
 from tlfmctl import coursework
 arm = TLFM()
 A, B = perturbation.fast_matrices(arm, 0.0, damping=True)
-k_lqr = lmi.lqr(A, B).gain
+k_lqr = lmi.lqr_gain(A, B).gain
 print("fast subsystem:", A.shape, B.shape)
 """),
     ]

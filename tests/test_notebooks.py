@@ -25,9 +25,10 @@ def _run(path):
     return nb
 
 
-def _stream(nb):
+def _stream(nb, name=None):
     return "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
-                   for o in c.get("outputs", []) if o.get("output_type") == "stream")
+                   for o in c.get("outputs", []) if o.get("output_type") == "stream"
+                   and (name is None or o.get("name") == name))
 
 
 @pytest.mark.slow
@@ -35,6 +36,7 @@ def _stream(nb):
 def test_notebook_executes(path):
     nb = _run(path)   # nbclient raises CellExecutionError on any failing cell
     text = _stream(nb)
+    assert "DeprecationWarning" not in _stream(nb, "stderr")   # the notebooks use 0.2 names
     if path.name == "04_coursework_solutions.ipynb":
         assert text.count("correct:") == 5 and "not yet" not in text
     if path.name == "04_coursework.ipynb":

@@ -1,0 +1,47 @@
+"""The documentation site builds with warnings as errors, and documents every public name."""
+
+import importlib
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+sphinx = pytest.importorskip("sphinx")
+
+ROOT = Path(__file__).parent.parent
+MODULES = ["params", "modes", "model", "perturbation", "lmi", "controllers", "registry",
+           "interconnect", "closedloop", "analysis", "studies", "plots", "reproduction",
+           "cli", "coursework"]
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    out = tmp_path_factory.mktemp("site")
+    done = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b",
+                           "html", str(ROOT / "docs"), str(out)], capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stderr[-4000:]
+    return out
+
+
+@pytest.mark.slow
+def test_every_public_name_is_in_the_site(site):
+    from sphinx.util.inventory import InventoryFile
+
+    with open(site / "objects.inv", "rb") as fh:
+        inventory = InventoryFile.load(fh, "", lambda *parts: "/".join(parts))
+    documented = {name for entries in inventory.values() for name in entries}
+    assert {f"tlfmctl.{m}" for m in MODULES} <= documented
+    missing = [f"tlfmctl.{m}.{name}" for m in MODULES
+               for name in importlib.import_module(f"tlfmctl.{m}").__all__
+               if f"tlfmctl.{m}.{name}" not in documented]
+    assert not missing
+
+
+@pytest.mark.slow
+def test_pages_and_notebooks_are_rendered(site):
+    for page in ("index", "architecture", "model", "reproduction", "api",
+                 "notebooks/02_stability_margins"):
+        assert (site / f"{page}.html").exists(), page
+    assert "state_feedback_margins" in (site / "api.html").read_text()
