@@ -314,6 +314,17 @@ def _baselines_paragraph(metrics):
     return " ".join(words)
 
 
+def _grid_words(fast_design):
+    """'theta2 = 0, 10, ..., 90 deg (which covers +-90 deg, ...)' from the design's grid."""
+    grid = fast_design.get("theta2_grid_deg")
+    if not grid:
+        return "the design grid"
+    steps = f"{grid[0]:g}, {grid[1]:g}, ..., {grid[-1]:g}" if len(grid) > 2 else \
+        ", ".join(f"{g:g}" for g in grid)
+    return (f"theta2 = {steps} deg (which covers +-{grid[-1]:g} deg, since A_f depends on "
+            "cos theta2)")
+
+
 def _integration_paragraph(metrics):
     """How the run was integrated and how accurate it is, from the metrics."""
     fastest = metrics.get("composite_loop_fastest_pole_real_time")
@@ -447,8 +458,8 @@ def report_markdown(metrics, image_prefix=""):
         f"- **The fast gain.** The paper's (38) is a feasibility problem and its printed k "
         f"is wherever its solver stopped. Ours is the smallest gain (||k|| = "
         f"{fd['gain_norm']:.3g}) proven by one Lyapunov matrix to give decay "
-        f"{fd['decay_fast_time_scale']} on the fast subsystem at theta2 = 0, 10, ..., 90 deg "
-        "(which covers +-90 deg, since A_f depends on cos theta2), designed with the modal "
+        f"{fd['decay_fast_time_scale']} on the fast subsystem at {_grid_words(fd)}, designed "
+        "with the modal "
         "damping kept in (15): without it the third flexible mode, which the joint torques "
         "barely reach, forces a large gain. The paper's printed k applied to our fast "
         f"subsystem is {'stable' if pk['stable'] else 'unstable'} (largest real part "
