@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 import scipy.linalg
+from scipy.optimize import minimize_scalar
 
 from .lmi import GainResult, plant_matrices
 
@@ -393,8 +394,8 @@ class MarginResult:
         Frequencies of those crossings (rad per time unit of the plant).
     disk_margin : ndarray
         Balanced disk margin alpha (Seiler, Packard & Gahinet 2020) from
-        `control.disk_margins` on `frequencies`, refined around its worst frequency;
-        0 if the closed loop is unstable.
+        `control.disk_margins`'s balanced (skew 0) formula on `frequencies`, refined at its
+        worst frequency; 0 if the closed loop is unstable.
     disk_gain_margin : ndarray, shape (m, 2)
         The gain interval [(2 - a) / (2 + a), (2 + a) / (2 - a)] the disk guarantees.
     disk_phase_margin : ndarray
@@ -439,17 +440,36 @@ def _frequency_grid(a, points):
                                      wn * (1 - 1e-3)]))
 
 
+def _siso_response(loop, omega):
+    """L(j omega) of a SISO StateSpace, C (j omega I - A)^-1 B + D, by one batched solve.
+
+    The same computation as python-control's `frequency_response` without slycot (a
+    solve per frequency, exact also for a defective A, unlike an eigendecomposition),
+    with all frequencies in one LAPACK call: the sweeps evaluate thousands of loops."""
+    a = np.asarray(loop.A, dtype=float)
+    n = a.shape[0]
+    shifted = 1j * np.asarray(omega, dtype=float)[:, None, None] * np.eye(n) - a
+    rhs = np.broadcast_to(np.asarray(loop.B, dtype=complex), (len(omega), n, 1))
+    x = np.linalg.solve(shifted, rhs)[..., 0]
+    return x @ np.asarray(loop.C, dtype=float)[0] + float(np.asarray(loop.D)[0, 0])
+
+
 def _disk_margin(loop, omega):
-    """Balanced disk margin of a SISO loop from `control.disk_margins`: on the grid, then
-    on a fine grid between the neighbours of the worst grid point."""
-    alpha = np.asarray(ct.disk_margins(loop, omega, returnall=True)[0], dtype=float)
-    j = int(np.argmin(alpha))
-    lo, hi = omega[max(j - 1, 0)], omega[min(j + 1, omega.size - 1)]
-    best = alpha[j]
+    """Balanced disk margin alpha = 1 / max |S - 1/2| of a SISO loop (the skew-0 margin of
+    `control.disk_margins`, Seiler, Packard & Gahinet 2020) on the grid, refined at its
+    peak by a bounded scalar search between the grid's neighbours."""
+    def distance(w):
+        return np.abs(1.0 / (1.0 + _siso_response(loop, w)) - 0.5)
+
+    dist = distance(omega)
+    j = int(np.argmax(dist))
+    peak = dist[j]
+    lo, hi = np.log(omega[max(j - 1, 0)]), np.log(omega[min(j + 1, omega.size - 1)])
     if hi > lo:
-        fine = np.geomspace(lo, hi, 201)
-        best = min(best, float(np.min(ct.disk_margins(loop, fine, returnall=True)[0])))
-    return float(best)
+        refine = minimize_scalar(lambda lw: -distance(np.exp([lw]))[0], bounds=(lo, hi),
+                                 method="bounded", options={"xatol": 1e-10})
+        peak = max(peak, -refine.fun)
+    return float(1.0 / peak)
 
 
 def _siso_margins(loop, omega, stable):
@@ -481,9 +501,11 @@ def state_feedback_margins(system, k, points=2000):
     """Gain, phase and disk margins of each input channel of the loop u = -k x.
 
     Loop-at-a-time: channel i is opened with the other channels closed (`channel_loop`).
-    Classical margins come from `control.stability_margins`, the balanced disk margin from
-    `control.disk_margins` on a logarithmic grid spanning the loop's modes (and just either
-    side of each), refined around its worst point. It is a loop-at-a-time margin, not the
+    Classical margins come from `control.stability_margins`; the balanced disk margin is
+    `control.disk_margins`'s skew-0 formula on a logarithmic grid spanning the loop's modes
+    (and just either side of each), refined at its worst point, with the frequency
+    response solved at all frequencies in one call (tests compare it with
+    `control.disk_margins`). It is a loop-at-a-time margin, not the
     simultaneous multi-loop disk margin.
 
     Parameters
