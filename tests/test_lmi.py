@@ -122,7 +122,7 @@ def test_sliding_surface_feasibility_is_stable_but_arbitrary():
 
 
 @pytest.mark.parametrize("alpha, words", [(0.0, "alpha must be positive"),
-                                          (np.nan, "alpha must be positive"),
+                                          (np.nan, "alpha must be finite"),
                                           (np.array([[1, 2], [0, 1.0]]), "symmetric positive"),
                                           (np.eye(3), r"shape \(2, 2\)")])
 def test_sliding_surface_bad_alpha(alpha, words):
@@ -170,9 +170,13 @@ def test_regions_place_the_poles():
         assert np.all(reg.contains(res.closed_loop_poles)), (reg, res.closed_loop_poles)
 
 
-def test_impossible_region_is_infeasible():
-    with pytest.raises(LMIInfeasibleError, match="status"):
-        state_feedback(A_F, B_F, decay=5.0, gain_bound=1.0)
+def test_impossible_region_is_infeasible_with_a_checked_certificate():
+    # x'' = u with both poles left of -5 needs k1 = p1 p2 > 25: ||k|| <= 1 cannot do it
+    a, b = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]])
+    with pytest.raises(LMIInfeasibleError, match="Farkas certificate checked"):
+        state_feedback(a, b, decay=5.0, gain_bound=1.0)
+    # the LMI bound ||S|| <= kappa with P >= I is conservative: min_gain finds kappa 505
+    state_feedback(a, b, decay=5.0, gain_bound=510.0)
 
 
 def test_robust_gain_stabilises_every_configuration_of_the_grid():
