@@ -30,8 +30,10 @@ from .controllers import (ConstantReference, disturbance_system, fast_controller
 from .interconnect import NonFiniteSignal, OrderedInterconnect
 from .model import SMALL_DEFLECTION_RANGE, TLFM
 from .params import TLFMParams, check_array, check_bool, check_real
+from . import registry
+from .lmi import LMISolverError
 from .registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER_RHO,
-                       Gains, controller_spec, design_gains)
+                       Gains, controller_spec, fast_design_grid)
 
 # CONTROLLERS, PAPER_ALPHA, PAPER_RHO, FAST_DECAY and FAST_DAMPING are importable from
 # here as in 0.1; they live in (and are documented with) tlfmctl.registry.
@@ -48,6 +50,48 @@ SLOW_BLOCK = "slow_law"
 
 FAST_BLOCK = "fast_law"
 """Name of the fast law's block in every closed loop (k = 0 without a fast loop)."""
+
+
+def design_gains(arm, controller="composite", **options):
+    """`tlfmctl.registry.design_gains`, and for a fast gain designed on fewer modes than
+    the arm has (`registry.FAST_DESIGN_MODES`) a proof that the whole loop holds: the
+    closed loop linearised at rest (`linearize_loop`) at every elbow angle of
+    `registry.fast_design_grid` (and its mirror image, theta2 -> -theta2) must have
+    every pole in the open left half-plane, or `tlfmctl.lmi.LMISolverError` says where
+    it does not.
+
+    Parameters
+    ----------
+    arm : TLFM
+    controller : str
+    **options
+        ``alpha``, ``rho``, ``solver`` of `tlfmctl.registry.design_gains`.
+
+    Returns
+    -------
+    Gains
+
+    Examples
+    --------
+    >>> g = design_gains(TLFM(n_modes=3))
+    >>> g.design_modes, g.k.shape
+    ((2, 2), (2, 12))
+    """
+    gains = registry.design_gains(arm, controller, **options)
+    if gains.design_modes is None:
+        return gains
+    for theta2 in fast_design_grid(arm):
+        for sign in (1.0, -1.0):
+            poles = linearize_loop(arm, gains, (np.pi / 4, sign * theta2),
+                                   controller=gains.controller).poles()
+            if not np.all(poles.real < 0):
+                worst = poles[np.argmax(poles.real)]
+                raise LMISolverError(
+                    f"the {gains.controller!r} loop with its fast gain designed on "
+                    f"{gains.design_modes} modes per link is not stable on the arm's "
+                    f"{arm.n_modes}: linearised at theta2 = {sign * theta2:.3g} rad it "
+                    f"has a pole at {worst:.4g} 1/s")
+    return gains
 
 
 def design_arm(arm=None, n_modes=None):

@@ -25,8 +25,8 @@ from .model import TLFM
 from .params import check_real
 from .perturbation import fast_matrices
 
-__all__ = ["PAPER_ALPHA", "PAPER_RHO", "FAST_DECAY", "FAST_DAMPING", "FAST_DESIGN_POINTS",
-           "fast_design_grid", "Gains", "ControllerSpec", "CONTROLLERS", "controller_spec",
+__all__ = ["PAPER_ALPHA", "PAPER_RHO", "FAST_DECAY", "FAST_DAMPING", "FAST_DESIGN_MODES",
+           "FAST_DESIGN_POINTS", "fast_design_grid", "Gains", "ControllerSpec", "CONTROLLERS", "controller_spec",
            "register_controller", "design_gains"]
 
 PAPER_ALPHA = 1 / (2 * 11.8095)
@@ -43,6 +43,16 @@ FAST_DAMPING = True
 """Design the fast gains on (15) with the arm's modal damping kept. Without it the third
 flexible mode, which the joint torques barely reach (PBH ~ 7e-7), sits on the imaginary
 axis and any decay rate must be bought from it with a large gain."""
+
+FAST_DESIGN_MODES = 2
+"""Modes per link the fast gains are designed on. An arm modelled with more has its fast
+gain designed on the Galerkin truncation to the first two modes of each link (the same
+assumed-mode shapes), zero on the others, which are left to their structural damping: on
+the default arm the torques reach the third modes about 1e-4 times as well as the first
+(`tlfmctl.lmi._modal_reach`), so moving them would take gains 1e4 times larger, and the
+singular-perturbation split the fast design rests on is weakest there. `design_gains`
+checks the fast closed loop of the whole arm over the design grid, and
+`tlfmctl.closedloop.design_gains` the whole linearised loop, before returning."""
 
 FAST_DESIGN_POINTS = 10
 """Elbow angles of the robust fast design, evenly spaced over [0, joint limit]."""
@@ -81,6 +91,9 @@ class Gains:
         The `tlfmctl.lmi.GainResult` of each design, by name ("lambda", "k").
     controller : str
         The controller they were designed for ("" when built by hand).
+    design_modes : tuple of int or None
+        Modes per link the fast gain was designed on, when fewer than the arm's
+        (`FAST_DESIGN_MODES`); k is zero on the others.
     """
 
     lam: np.ndarray
@@ -90,6 +103,7 @@ class Gains:
     kd: np.ndarray | None = None
     results: dict = field(default_factory=dict)
     controller: str = ""
+    design_modes: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -292,4 +306,31 @@ def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RH
     surface = lmi.sliding_surface(alpha, solver=solver)
     gains = Gains(lam=surface.gain, rho=rho, results={"lambda": surface},
                   controller=spec.name)
-    return spec.design(arm, gains, solver)
+    design_modes = tuple(min(n, FAST_DESIGN_MODES) for n in arm.n_modes)
+    if spec.fast_block is None or design_modes == arm.n_modes:
+        return spec.design(arm, gains, solver)
+    gains = spec.design(TLFM(arm.params, design_modes), gains, solver)
+    if gains.k is None:
+        return gains
+    gains.k = _embed_fast_gain(gains.k, design_modes, arm.n_modes)
+    gains.design_modes = design_modes
+    worst, where = max((float(np.linalg.eigvals(a - b @ gains.k).real.max()), t)
+                       for t in fast_design_grid(arm)
+                       for a, b in [fast_matrices(arm, t, damping=FAST_DAMPING)])
+    if not worst < 0:
+        raise lmi.LMISolverError(
+            f"the fast gain of {spec.name!r}, designed on {design_modes} modes per link, "
+            f"does not stabilise the fast subsystem of the arm's {arm.n_modes} modes: "
+            f"pole at real part {worst:.3g} at theta2 = {where:.3g} rad")
+    return gains
+
+
+def _embed_fast_gain(k, design_modes, n_modes):
+    """A fast gain on the fast state of `design_modes` per link (eta then eta', link 1's
+    modes then link 2's) as one on `n_modes` per link, zero on the extra modes."""
+    (d1, d2), (n1, n2) = design_modes, n_modes
+    eta = list(range(d1)) + [n1 + j for j in range(d2)]
+    columns = eta + [n1 + n2 + i for i in eta]
+    full = np.zeros((k.shape[0], 2 * (n1 + n2)))
+    full[:, columns] = k
+    return full
