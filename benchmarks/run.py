@@ -89,6 +89,52 @@ def bench_lmi():
     print(f"  91-point theta2 sweep (poles, PBH, margins) {sweep_time:6.2f} s (target < 10 s)")
 
 
+def bench_lmi_designs():
+    import control as ct
+
+    from tlfmctl import TLFM, TLFMParams
+    from tlfmctl.lmi import hinf_state_feedback, state_feedback
+    from tlfmctl.perturbation import fast_matrices, fast_subsystem
+
+    times = []
+    start_all = time.perf_counter()
+    for payload in (0.05, 0.157, 0.5):
+        arm = TLFM(TLFMParams(payload_mass=payload))
+        for theta in np.radians(np.arange(-90, 91, 15)):
+            for damping in (True, False):
+                a, b = fast_matrices(arm, theta, damping=damping)
+                for decay in (0.05, 0.1, 0.2, 0.3, 0.5):
+                    for objective in (None, "min_gain"):
+                        start = time.perf_counter()
+                        state_feedback(a, b, decay=decay, objective=objective)
+                        times.append(time.perf_counter() - start)
+    total = time.perf_counter() - start_all
+    arm = TLFM()
+    a, b = fast_matrices(arm, 0.0, damping=True)
+    a3, b3 = fast_matrices(TLFM(n_modes=3), 0.0, damping=True)
+    sampled = ct.sample_system(fast_subsystem(arm, 0.0, damping=True), 0.01)
+    x0 = np.zeros((4, 8))
+    x0[0, 0], x0[1, 0], x0[2, 1], x0[3, 1] = 0.01, -0.01, 0.01, -0.01
+    cz = np.vstack([np.eye(8), np.zeros((2, 8))])
+    dzu = np.vstack([np.zeros((8, 2)), np.eye(2)])
+    new = interleaved({
+        "min_gain": lambda: state_feedback(a, b, decay=0.2, objective="min_gain"),
+        "discrete": lambda: state_feedback(sampled.A, sampled.B, dt=0.01, decay=0.5),
+        "input_bound": lambda: state_feedback(a, b, decay=0.1, input_bound=[8.39, 1.04],
+                                              initial_states=x0),
+        "hinf": lambda: hinf_state_feedback(a, b, b, cz, dzu),
+        "three_modes": lambda: state_feedback(a3, b3, decay=0.2, objective="min_gain")},
+        number=1, repeat=5)
+    print("LMI designs (issue grid: 780 designs, 8 states, 2 inputs)")
+    print(f"  grid: median {np.median(times) * 1e3:6.1f} ms, max {max(times) * 1e3:6.1f} ms, "
+          f"all {total:5.1f} s")
+    print(f"  8-state min-gain, decay 0.2   {new['min_gain'] * 1e3:8.1f} ms   (target < 50 ms)")
+    print(f"  8-state discrete, dt 0.01     {new['discrete'] * 1e3:8.1f} ms")
+    print(f"  8-state input bound, 4 states {new['input_bound'] * 1e3:8.1f} ms")
+    print(f"  8-state H-infinity            {new['hinf'] * 1e3:8.1f} ms")
+    print(f"  12-state (3 modes) min-gain   {new['three_modes'] * 1e3:8.1f} ms")
+
+
 def bench_simulation():
     from scipy.integrate import solve_ivp
     from threadpoolctl import threadpool_limits
@@ -161,6 +207,7 @@ def main():
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}")
     bench_model()
     bench_lmi()
+    bench_lmi_designs()
     bench_simulation()
     if "--quick" not in sys.argv:
         bench_monte_carlo()
