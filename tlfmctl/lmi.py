@@ -772,10 +772,6 @@ def _scaled(region, omega0):
     return Disk(region.center / omega0, region.radius / omega0)
 
 
-def _region_lmi(region, p, acp, dt, tighten):
-    return region.lmi(p, acp, tighten)
-
-
 def _describe(region, dt):
     if dt is None and isinstance(region, HalfPlane) and region.max_real == 0:
         return "(38)"
@@ -942,8 +938,8 @@ def _pose_and_solve(plants, regions, dt, *, gain_bound, objective, bounds_in, ma
         tag = "" if len(plants) == 1 else f"[{i}]"
         for reg, original in zip(work_regions, regions):
             name = f"{_describe(original, dt)}{tag}"
-            synth[name] = _region_lmi(reg, p, acp, dt, tighten)
-            strict[name] = _region_lmi(reg, p, acp, dt, 0.0)
+            synth[name] = reg.lmi(p, acp, tighten)
+            strict[name] = reg.lmi(p, acp, 0.0)
     if bounded:
         for j, row in enumerate(x0 / scale):
             col = row.reshape(n, 1)
@@ -1130,10 +1126,9 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
             w_r, t_r = q.T, t_modal[:, kept] @ r.T
             reduction = (w_r, [lam[mode] for mode in left_out])
             plants = [(w_r @ a @ t_r, w_r @ b) for a, b in full_plants]
-        # A feasibility problem is tried as posed, then scaled if that fails (also when
-        # the first attempt ends in a certificate that only excludes solutions up to
-        # some size: scaling may bring one within reach); a problem with a gain norm
-        # only as posed (the norm is not invariant under scaling).
+        # A feasibility problem is tried as posed, then scaled if that fails (a proof of
+        # infeasibility, LMIInfeasibleError, is not caught: it ends the design); a problem with a gain norm only as
+        # posed (the norm is not invariant under scaling).
         free = gain_bound is None and objective is None
         solved = None
         for scaled in ((False, True) if free else (False,)):
@@ -1144,15 +1139,8 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
                                if bounded else None), margin=margin, solver=solver,
                     max_iterations=max_iterations, scaled=scaled)
                 break
-            except LMIInfeasibleError:
-                if scaled or not free:
-                    raise
             except LMISolverError as error:
                 first_error = first_error or error
-        if solved is None and first_error is None:
-            raise LMISolverError(
-                "state_feedback: the solver excluded solutions of the posed problem up to "
-                "a size only, and the scaled one failed: feasibility not proven either way")
         if solved is not None:
             sol, eigenvalues, k, variables, kappa = solved
             break
@@ -1389,11 +1377,9 @@ def hinf_state_feedback(A, Bw, Bu, Cz, Dzu=None, *, Dzw=None, dt=None, solver="c
                   // (bwc.T & zero_pn & g * np.eye(p_in) & dzwc.T)
                   // (zero_qn & ccq & dzwc & g * np.eye(q_out))))
 
-    synth = {"bounded real lemma": brl(gamma)}
-    bounds = {"Q > 0": -qv}
+    lemma = brl(gamma)
     problem.set_objective("min", gamma)
-    for expr in synth.values():
-        problem.add_constraint(expr << -(margin + TIGHTENING * gamma) * np.eye(expr.shape[0]))
+    problem.add_constraint(lemma << -(margin + TIGHTENING * gamma) * np.eye(lemma.shape[0]))
     problem.add_constraint(qv >> margin * np.eye(n))
     sol = solve(problem, solver, max_iterations=max_iterations)
     # The bound returned is the least of gamma (1 + c TIGHTENING), c = 0, 1, 10, 100, at
