@@ -22,7 +22,9 @@ def _deflections(arm, unit, fraction):
         d = unit[arm._d1 if link == 0 else arm._d2]
         x = np.linspace(0.0, m.length, 41)
         peak = np.abs(d @ m.shape(x)).max()
-        out.append(d * (fraction * m.length / peak if peak > 0 else 0.0))
+        # d / peak first: a subnormal d (hypothesis draws 2.2e-311) would overflow
+        # fraction * length / peak to inf
+        out.append(d / peak * fraction * m.length if peak > 1e-300 else 0.0 * d)
     return np.concatenate(out)
 
 
