@@ -261,6 +261,35 @@ for n, r in runs.items():
     md("""
 Fast gains designed on the fast subsystem alone carry over to the full arm unevenly: the
 time scales are only sqrt(epsilon) = 0.13 apart on this rig.
+
+## More LMI designs (0.2)
+
+Every design below is verified in NumPy before it is returned (`res.margin` is how far inside
+its LMIs the gain is, relative to their size). A discrete-time design on the fast subsystem
+sampled by `control.sample_system`, beside `control.dlqr`; an input-bounded design whose
+invariant ellipsoid keeps |k_i x| within the rig's torque limits from the given initial
+states; and an H-infinity design from input disturbances to (x, u), with its bound beside the
+closed loop's norm computed by a frequency sweep.
+"""),
+    code("""
+fast = perturbation.fast_subsystem(arm, 0.0, damping=True)
+sampled = ct.sample_system(fast, 0.01)
+res = lmi.state_feedback(sampled.A, sampled.B, dt=0.01, decay=0.5)
+k_dlqr, _, e_dlqr = ct.dlqr(sampled.A, sampled.B, np.eye(8), np.eye(2))
+print(f"discrete LMI: max |z| {np.abs(res.closed_loop_poles).max():.5f} < exp(-0.5 dt) = "
+      f"{np.exp(-0.005):.5f};  dlqr: max |z| {np.abs(e_dlqr).max():.5f}")
+
+x0 = np.zeros((4, 8)); x0[0, 0], x0[1, 0], x0[2, 1], x0[3, 1] = 0.01, -0.01, 0.01, -0.01
+bounded = lmi.state_feedback(a, b, decay=0.1, input_bound=[8.39, 1.04], initial_states=x0)
+closed = ct.ss(a - b @ bounded.gain, np.zeros((8, 1)), -bounded.gain, 0)
+peaks = np.max([np.abs(ct.initial_response(closed, np.linspace(0, 40, 4001), x).outputs).max(axis=1)
+                for x in x0], axis=0)
+print("input-bounded: simulated peaks", peaks.round(3), "N m, bounds [8.39, 1.04]")
+
+hinf = lmi.hinf_state_feedback(a, b, b, np.vstack([np.eye(8), np.zeros((2, 8))]),
+                               np.vstack([np.zeros((8, 2)), np.eye(2)]))
+print(f"H-infinity: gamma {hinf.gamma:.4f}, closed-loop norm by sweep {hinf.closed_loop_norm:.4f} "
+      f"({hinf.status})")
 """),
 ]
 
