@@ -263,6 +263,7 @@ A2, B2 = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]])
     (lambda: state_feedback(A2, B2, max_iterations=2.5), "max_iterations must be a positive"),
     (lambda: state_feedback(np.zeros((0, 0)), np.zeros((0, 1))), "at least one state"),
     (lambda: robust_state_feedback(None), "systems must be a sequence"),
+    (lambda: state_feedback(-np.eye(2), np.zeros((2, 1))), "B is zero"),
     (lambda: robust_state_feedback((A2, B2)), "use state_feedback"),
     (lambda: state_feedback(A2, B2, dt=0.0), "dt must be positive"),
     (lambda: state_feedback(A2, B2, input_bound=1.0), "input_bound needs initial_states"),

@@ -820,7 +820,7 @@ def _modal_reach(a, b):
     v = v / np.linalg.norm(v, axis=0)
     w = np.linalg.inv(v)
     reach = np.linalg.norm(w @ b, axis=1) / np.maximum(np.abs(lam), 1.0)
-    reach = reach / max(reach.max(), 1e-300)
+    reach = reach / reach.max()   # B != 0 (checked by the caller) reaches some mode
     columns, groups, done = [], [], set()
     for i in range(lam.size):
         if i in done:
@@ -957,8 +957,8 @@ def _pose_and_solve(plants, regions, dt, *, gain_bound, objective, bounds_in, ma
                 problem.add_constraint(kappa <= float(gain_bound))
     sol, eigenvalues = _solve_and_verify(problem, synth, bounds, margin, solver,
                                          max_iterations, "state_feedback", check=strict)
-    pb = np.array(p.value, dtype=float)
-    sb = np.atleast_2d(np.array(s.value, dtype=float)).reshape(m, n)
+    pb = np.atleast_2d(np.asarray(p.np, dtype=float))
+    sb = np.atleast_2d(np.asarray(s.np, dtype=float)).reshape(m, n)
     k = beta[:, None] * np.linalg.solve(pb.T, sb.T).T / scale
     pv = pb * scale[:, None] * scale           # P = T P_b T^T
     variables = {"P": pv, "S": k @ pv}
@@ -1076,6 +1076,9 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
     for i, (a, b) in enumerate(plants):
         if b.shape != (n, m):
             raise ValueError(f"systems[{i}] has B of shape {b.shape}, expected {(n, m)}")
+        if not np.any(b):
+            raise ValueError(f"B{'' if len(plants) == 1 else f'[{i}]'} is zero: no input "
+                             "reaches the plant, so there is no gain to design")
     margin = _positive("margin", margin)
     max_iterations = _check_iterations(max_iterations)
     if gain_bound is not None:
