@@ -1063,7 +1063,8 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
     if not systems:
         raise ValueError("systems must hold at least one plant")
     dt = _sample_time(dt)
-    own = {float(s.dt) for s in systems if isinstance(s, ct.StateSpace) and s.dt not in (0, None, True)}
+    own = {float(s.dt) for s in systems
+           if isinstance(s, ct.StateSpace) and s.dt not in (0, None, True)}
     if own:
         if len(own) > 1 or (dt is not None and own != {dt}):
             raise ValueError(f"systems have sample times {sorted(own)}, dt={dt!r}: give one")
@@ -1130,8 +1131,8 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
             reduction = (w_r, [lam[mode] for mode in left_out])
             plants = [(w_r @ a @ t_r, w_r @ b) for a, b in full_plants]
         # A feasibility problem is tried as posed, then scaled if that fails (a proof of
-        # infeasibility, LMIInfeasibleError, is not caught: it ends the design); a problem with a gain norm only as
-        # posed (the norm is not invariant under scaling).
+        # infeasibility, LMIInfeasibleError, is not caught: it ends the design); a problem
+        # with a gain norm only as posed (the norm is not invariant under scaling).
         free = gain_bound is None and objective is None
         solved = None
         for scaled in ((False, True) if free else (False,)):

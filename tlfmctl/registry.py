@@ -26,8 +26,8 @@ from .params import check_real
 from .perturbation import fast_matrices
 
 __all__ = ["PAPER_ALPHA", "PAPER_RHO", "FAST_DECAY", "FAST_DAMPING", "FAST_DESIGN_MODES",
-           "FAST_DESIGN_POINTS", "fast_design_grid", "Gains", "ControllerSpec", "CONTROLLERS", "controller_spec",
-           "register_controller", "design_gains"]
+           "FAST_DESIGN_POINTS", "fast_design_grid", "Gains", "ControllerSpec", "CONTROLLERS",
+           "controller_spec", "register_controller", "design_gains"]
 
 PAPER_ALPHA = 1 / (2 * 11.8095)
 """alpha of eq. (27) for which the default objective gives the paper's lambda = 11.8095 I."""
@@ -273,6 +273,9 @@ def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RH
     - computed_torque: kp = lambda^2, kd = 2 lambda (critically damped at the sliding
       surface's rate), no fast gain.
     - rigid_only: lambda only (the SMC alone).
+    - An arm with more than `FAST_DESIGN_MODES` modes per link has its fast gain designed
+      on the first `FAST_DESIGN_MODES` of each link and zero on the others
+      (``Gains.design_modes``), checked on the whole arm's fast subsystem.
 
     Parameters
     ----------
