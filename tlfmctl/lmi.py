@@ -220,7 +220,6 @@ def solve_clarabel(problem, *, max_iterations=DEFAULT_MAX_ITERATIONS, tolerance=
     if problem.objective.function is not None and status in ("Solved", "AlmostSolved"):
         sign = -1.0 if problem.objective.direction == "max" else 1.0
         objective = sign * float(result.obj_val) + constant
-    residual = None
     residual = radius = None
     if status in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
         residual, radius = _farkas_residual(a, b, cones, np.asarray(result.z, dtype=float))
@@ -850,7 +849,7 @@ def _outside(lam, regions):
     return None
 
 
-def _unreached_message(lam, reach, reg, dt, where=""):
+def _unreached_message(lam, reach, reg, dt):
     unit = "1/time unit" if dt is None else "z-plane"
     unstable = lam.real >= 0 if dt is None else abs(lam) >= 1
     if unstable:
@@ -860,7 +859,7 @@ def _unreached_message(lam, reach, reg, dt, where=""):
         hint = f"Relax the decay below {-lam.real:.3g} (the mode's own)"
     else:
         hint = f"Relax the decay so that the disk holds |z| = {abs(lam):.4g}"
-    return (f"the mode{where} at {lam:.4g} ({unit}) is out of the inputs' reach (modal "
+    return (f"the mode at {lam:.4g} ({unit}) is out of the inputs' reach (modal "
             f"input {reach:.1e} of the best-reached mode's, below REACH_RATIO "
             f"{REACH_RATIO:g}) and outside region {_describe(reg, dt)}: no gain of "
             f"reasonable size can move it there. {hint}"
@@ -905,12 +904,11 @@ def _pose_and_solve(plants, regions, dt, *, gain_bound, objective, bounds_in, ma
     bounded = bounds_in is not None
     if bounded:
         u_max, x0 = bounds_in
-    # Scale the problem: time by omega0 (continuous: A, B / omega0, the regions with them;
-    # k, the gain bound and the inertia of every LMI unchanged), and, when no gain norm is
-    # part of the problem, the states by the diagonal balancing of A (x = T x_b; k = k_b
-    # T^-1; the regions and the input bounds are invariant under it).
-    # Gain norms (gain_bound, min_gain) are not invariant under state and input scaling,
-    # and a problem with one is left as posed.
+    # With `scaled`: time by omega0 (continuous: A, B / omega0, the regions with them; k
+    # and the inertia of every LMI unchanged), the states by the diagonal balancing of A
+    # (x = T x_b; k = k_b T^-1; the regions and the input bounds are invariant under it)
+    # and each input to unit size. Gain norms are not invariant under state and input
+    # scaling, so the caller scales only problems without one.
     omega0 = 1.0
     scale, beta = np.ones(n), np.ones(m)
     if scaled:
@@ -993,8 +991,8 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
 
     Numerics: (38) is homogeneous in (P, S), so P >= I fixes the scale. An optimum sits on
     the boundary of the strict set, where the solver's rounding puts it on either side; so
-    every strict LMI is synthesised on a region tightened by sigma = `TIGHTENING` x
-    max(||A_i||_2, decay) (continuous; `TIGHTENING` in the z-plane), shrunk by sigma, and
+    every strict LMI is synthesised on its region shrunk by sigma = `TIGHTENING` x
+    max_i ||A_i||_2 of the plants as solved (continuous; `TIGHTENING` in the z-plane) and
     posed as <= -margin I, and then re-checked in NumPy on the region asked for. The
     returned `LMIResult.margin` is that check's least -lambda_max(F) / ||F||_2 over the
     strict LMIs F: how far inside them the gain is, relative to their size. Before
@@ -1074,7 +1072,7 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
     if n == 0 or m == 0:
         raise ValueError(f"A and B must have at least one state and one input, got B of "
                          f"shape {(n, m)}")
-    for i, (a, b) in enumerate(plants):
+    for i, (_, b) in enumerate(plants):
         if b.shape != (n, m):
             raise ValueError(f"systems[{i}] has B of shape {b.shape}, expected {(n, m)}")
         if not np.any(b):
@@ -1118,6 +1116,10 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
                 left_out.append(mode)
             elif reach[mode] < FALLBACK_RATIO and reg is None:
                 fallback.append(mode)
+    # A feasibility problem is tried as posed, then scaled if that fails (a proof of
+    # infeasibility, LMIInfeasibleError, is not caught: it ends the design); a problem
+    # with a gain norm only as posed (the norm is not invariant under scaling).
+    attempts = (False, True) if gain_bound is None and objective is None else (False,)
     first_error = None
     while True:
         reduction = None
@@ -1130,12 +1132,8 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
             w_r, t_r = q.T, t_modal[:, kept] @ r.T
             reduction = (w_r, [lam[mode] for mode in left_out])
             plants = [(w_r @ a @ t_r, w_r @ b) for a, b in full_plants]
-        # A feasibility problem is tried as posed, then scaled if that fails (a proof of
-        # infeasibility, LMIInfeasibleError, is not caught: it ends the design); a problem
-        # with a gain norm only as posed (the norm is not invariant under scaling).
-        free = gain_bound is None and objective is None
         solved = None
-        for scaled in ((False, True) if free else (False,)):
+        for scaled in attempts:
             try:
                 solved = _pose_and_solve(
                     plants, regions, dt, gain_bound=gain_bound, objective=objective,
@@ -1149,8 +1147,7 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
             sol, eigenvalues, k, variables, kappa = solved
             break
         if not fallback:
-            raise LMISolverError(f"{first_error}. {_reach_hint(full_plants)}") \
-                from first_error
+            raise LMISolverError(f"{first_error}. {_reach_hint(found)}") from first_error
         left_out.append(fallback.pop(0))
     n = plants[0][0].shape[0]
     if reduction is not None:
@@ -1189,9 +1186,9 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
                      + (f", {words}" if words else ""))
 
 
-def _reach_hint(plants):
-    """Which mode the inputs reach least, in words, for a failed solve."""
-    found = _modal_reach(*plants[0])
+def _reach_hint(found):
+    """Which mode the inputs reach least, in words, for a failed solve (`found`: what
+    `_modal_reach` returned for the first plant)."""
     if found is None:
         return "A has repeated, defective eigenvalues: the reach of each mode is undefined"
     lam, reach = found[0], found[1]
