@@ -80,17 +80,17 @@ def design_gains(arm, controller="composite", **options):
     gains = registry.design_gains(arm, controller, **options)
     if gains.design_modes is None:
         return gains
-    for theta2 in fast_design_grid(arm):
-        for sign in (1.0, -1.0):
-            poles = linearize_loop(arm, gains, (np.pi / 4, sign * theta2),
-                                   controller=gains.controller).poles()
-            if not np.all(poles.real < 0):
-                worst = poles[np.argmax(poles.real)]
-                raise LMISolverError(
-                    f"the {gains.controller!r} loop with its fast gain designed on "
-                    f"{gains.design_modes} modes per link is not stable on the arm's "
-                    f"{arm.n_modes}: linearised at theta2 = {sign * theta2:.3g} rad it "
-                    f"has a pole at {worst:.4g} 1/s")
+    grid = fast_design_grid(arm)
+    for theta2 in np.unique(np.concatenate([grid, -grid])):
+        poles = linearize_loop(arm, gains, (np.pi / 4, theta2),
+                               controller=gains.controller).poles()
+        if not np.all(poles.real < 0):
+            worst = poles[np.argmax(poles.real)]
+            raise LMISolverError(
+                f"the {gains.controller!r} loop with its fast gain designed on "
+                f"{gains.design_modes} modes per link is not stable on the arm's "
+                f"{arm.n_modes}: linearised at theta2 = {theta2:.3g} rad it has a pole at "
+                f"{worst:.4g} 1/s")
     return gains
 
 
