@@ -33,7 +33,7 @@ def test_run_metrics_on_known_signals():
     assert m["torque_min_Nm"][0] == -50.0 and m["torque_max_Nm"][1] == 0.5
     assert m["max_abs_torque_after_20ms_Nm"][0] == pytest.approx(np.sin(np.pi / 2), abs=1e-6)
     assert m["time_over_torque_limit_s"][0] == pytest.approx(0.01, abs=2e-3)
-    assert m["time_over_torque_limit_s"][1] == 0.0          # 0.5 < 0.82
+    assert m["time_over_torque_limit_s"][1] == 0.0          # 0.5 < 1.04
     assert m["max_abs_tip_deflection_after_2s_m"] == pytest.approx(
         [1e-3 * np.exp(-2), 2e-3 * np.exp(-4)], rel=1e-3)
 

@@ -118,8 +118,10 @@ class TLFMParams:
     joint_limit : tuple of float
         Joint range, symmetric about zero (rad). Table 1: +-90 deg.
     torque_limit : tuple of float
-        Continuous torque each drive can give at its joint (N m): amplifier current limit x
-        torque constant x gear ratio x efficiency, about 8.4 and 0.82.
+        Torque each drive can give at its joint (N m): the amplifiers' current limits
+        (0.94 and 1.2 A) x the joint torque per amp, 0.75 Kt Kg = 8.925 and 0.870 N m/A
+        (drive efficiency 0.75): 8.39 and 1.04 (Quanser's files, design notes section 6;
+        0.1 had 0.82 for joint 2, stage 1's current limit applied to stage 2).
 
     Raises
     ------
@@ -154,7 +156,7 @@ class TLFMParams:
     gear_ratio: tuple = (100.0, 50.0)
     torque_constant: tuple = (0.119, 0.0234)
     joint_limit: tuple = (math.pi / 2, math.pi / 2)
-    torque_limit: tuple = (8.4, 0.82)
+    torque_limit: tuple = (8.39, 1.04)
 
     def __post_init__(self):
         if self.hub_inertia is None:
