@@ -54,8 +54,20 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     for field in METRIC_FIELDS:
         assert len(on_disk["runs"]["composite"][field]) == 2
     figures = sorted(f for f in os.listdir(out) if f.endswith(".png"))
-    assert len(figures) == 7 and figures[0].startswith("fig2")
+    assert len(figures) == 8 and figures[0].startswith("fig2")
+    assert figures[-1] == "fig9_fast_design_tradeoff.png"
     report = (out / "report.md").read_text()
+    # the trade-off: every design of the family in the table, its verdict from the numbers
+    trade = on_disk["fast_design_tradeoff"]
+    assert "## Can the paper's claims be met?" in report
+    for row in trade["designs"]:
+        assert f"| {row['name']} |" in report
+        if not row["error"]:
+            assert row["meets_claims"] == all(
+                t <= c for t, c in zip(row["tip_after_m"], trade["claims_m"]))
+    best = trade["best"]
+    assert (f"**Best within the limits:** {best}" if best else
+            "No design stays within the rig's torque limits") in report
     assert "| tip deflection after 2 s, link 2 | within 0.005 mm |" in report
     assert "(rep/fig4_tip_deflection.png)" in md.read_text()
     assert metrics["runs"]["composite"] == on_disk["runs"]["composite"]
@@ -66,7 +78,7 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     assert 0 < check["max_abs_joint_difference_rad"] < 1e-6   # simulate's stated accuracy
     assert "-1e5" not in report
     # a second run into the same folder replaces only its own files
-    reproduce(str(out), controllers=("composite",), progress=None)
+    reproduce(str(out), controllers=("composite",), progress=None, tradeoff=False)
     assert set(json.loads((out / "metrics.json").read_text())["runs"]) == {"composite"}
 
 
@@ -78,7 +90,7 @@ def test_reproduce_never_overwrites_a_users_file(tmp_path):
     (tmp_path / "report.md").write_text("my own notes")
     start = time.perf_counter()
     with pytest.raises(FileExistsError, match="report.md, which it did not write"):
-        reproduce(str(tmp_path), controllers=("composite",), progress=None)
+        reproduce(str(tmp_path), controllers=("composite",), progress=None, tradeoff=False)
     assert time.perf_counter() - start < 5.0   # checked first, not after the runs (~20 s)
     assert (tmp_path / "report.md").read_text() == "my own notes"
 

@@ -212,3 +212,79 @@ def test_run_metrics_names_its_window():
     t = response.time >= 3.0
     e = np.abs(response.outputs["theta[1]"] - response.outputs["theta_d[1]"])[t].max()
     assert late["max_abs_error_after_3s_rad"][1] == e
+
+
+# -- the fast design's trade-off ----------------------------------------------------------
+
+def test_tradeoff_rows_are_the_runs_they_name():
+    """The k = 0 row is the SMC alone (rigid_only) and the default row the composite run:
+    two independent simulations must give the same numbers."""
+    import tlfmctl
+    from tlfmctl.studies import fast_design_tradeoff, run_metrics
+
+    arm = TLFM()
+    k = design_gains(arm).k
+    res = fast_design_tradeoff(arm, {"none": np.zeros((2, 8)), "default": k}, T=2.5)
+    for row, controller in ((0, "rigid_only"), (1, "composite")):
+        run = tlfmctl.simulate(controller, T=2.5, arm=arm)
+        tip = run_metrics(run)["max_abs_tip_deflection_after_2s_m"]
+        np.testing.assert_allclose(res.tip_after[row], tip, rtol=1e-9)
+        peak = [np.abs(run.outputs[f"tau[{i}]"][1:]).max() for i in range(2)]
+        np.testing.assert_allclose(res.peak_torque[row], peak, rtol=1e-9)
+    np.testing.assert_allclose(res.gain_norm, [0.0, np.linalg.norm(k, 2)])
+    assert res.errors == [None, None]
+
+
+def test_initial_fast_state_is_what_the_fast_law_sees_at_t0():
+    import tlfmctl
+    from tlfmctl.studies import initial_fast_state
+
+    arm = TLFM()
+    gains = design_gains(arm)
+    x0 = initial_fast_state(arm)
+    run = tlfmctl.simulate("composite", T=0.01, arm=arm, gains=gains)
+    first = [run.outputs[f"tau_f[{i}]"][0] for i in range(2)]
+    np.testing.assert_allclose(-gains.k @ x0, first, rtol=1e-9)
+
+
+def test_input_bounded_designs_bound_the_start_up_torque():
+    from tlfmctl.studies import fast_design_family, initial_fast_state
+
+    arm = TLFM()
+    family = fast_design_family(arm, decays=(), bounded_decays=(0.2,), hinf_weights=())
+    k = family["input-bounded decay 0.2"]
+    limits = np.array(arm.params.torque_limit)
+    assert np.all(np.abs(k @ initial_fast_state(arm)) <= limits)
+
+
+def test_tradeoff_verdicts_follow_the_numbers():
+    from tlfmctl.studies import TradeoffResult
+
+    res = TradeoffResult(
+        names=["a", "b", "c", "failed"], gain_norm=np.array([1.0, 2.0, 3.0, np.nan]),
+        tip_after=np.array([[1e-5, 1e-6], [1e-4, 1e-4], [4e-5, 4e-6], [np.nan, np.nan]]),
+        peak_torque=np.array([[9.0, 0.5], [1.0, 0.5], [8.0, 1.0], [np.nan, np.nan]]),
+        errors=[None, None, None, "the design failed"], claims=np.array([5e-5, 5e-6]),
+        limits=np.array([8.39, 1.04]))
+    assert res.meets_claims.tolist() == [True, False, True, False]
+    assert res.within_limits.tolist() == [False, True, True, False]
+    assert res.best == 2                       # a is better but over the limit
+    res.peak_torque[2, 0] = 9.0
+    assert res.best == 1                       # the only one left within the limits
+    res.peak_torque[1, 0] = 9.0
+    assert res.best is None
+    assert [r["name"] for r in res.rows()] == res.names
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"T": 1.0}, r"after must be in \(0, T\)"),
+    ({"after": -1.0}, r"after must be in \(0, T\)"),
+    ({"designs": {}}, "designs must be a non-empty dict"),
+    ({"designs": {"x": np.zeros((2, 3))}}, r"designs\['x'\] must be a finite gain"),
+    ({"claims": (1e-5, -1.0)}, "claims must be two positive"),
+])
+def test_tradeoff_arguments_are_checked(kwargs, words):
+    from tlfmctl.studies import fast_design_tradeoff
+
+    with pytest.raises(ValueError, match=words):
+        fast_design_tradeoff(TLFM(), **{"designs": {"x": np.zeros((2, 8))}, **kwargs})

@@ -23,12 +23,13 @@ import numpy as np
 from . import __version__
 from .closedloop import design_gains, linearize_loop, simulate
 from .model import TLFM
-from .params import TLFMParams
+from .params import TLFMParams, check_bool
 from .perturbation import epsilon, fast_matrices
 from .plots import FIGURES
 from .registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER_RHO,
                        fast_design_grid)
-from .studies import METRIC_FIELDS, run_metrics
+from .studies import (METRIC_FIELDS, PAPER_TIP_CLAIMS, fast_design_tradeoff,
+                      initial_fast_state, run_metrics)
 
 __all__ = ["PAPER_CLAIMS", "PAPER_K", "MANIFEST", "INTEGRATION_CHECK", "reproduce",
            "report_markdown"]
@@ -41,7 +42,7 @@ INTEGRATION_CHECK = {"rtol": 1e-7, "atol": 1e-11}
 
 PAPER_CLAIMS = {
     "settling_time_s": 2.0,
-    "max_abs_tip_deflection_after_2s_m": (0.05e-3, 0.005e-3),
+    "max_abs_tip_deflection_after_2s_m": PAPER_TIP_CLAIMS,
     "torque_range_Nm": ((-35.0, 10.0), (-15.0, 1.0)),
     "lambda": 11.8095,
 }
@@ -76,7 +77,8 @@ class _Outputs:
                 self.known = json.load(fh).get("files", {})
         except (OSError, ValueError, AttributeError):
             self.known = {}
-        targets = ["metrics.json", "report.md"] + [f"{stem}.png" for stem in FIGURES]
+        targets = (["metrics.json", "report.md"] + [f"{stem}.png" for stem in FIGURES]
+                   + [f"{TRADEOFF_FIGURE}.png"])
         self.targets = [os.path.join(self.out, name) for name in targets]
         if markdown is not None:
             folder = os.path.dirname(os.path.abspath(markdown))
@@ -109,8 +111,12 @@ class _Outputs:
             json.dump({"tlfmctl_version": __version__, "files": files}, fh, indent=1)
 
 
+TRADEOFF_FIGURE = "fig9_fast_design_tradeoff"
+"""Stem of the trade-off figure (`tlfmctl.studies.tradeoff_plot`)."""
+
+
 def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
-              progress=print, force=False):
+              progress=print, force=False, tradeoff=True):
     """Run the paper's scenario and write metrics.json, Figures 2-8 and report.md.
 
     Parameters
@@ -127,6 +133,10 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
         Called with a line of text after each step.
     force : bool
         Overwrite files in `out` (and `markdown`) that `reproduce` did not write.
+    tradeoff : bool
+        Also map tip vibration against peak torque over the fast designs of
+        `tlfmctl.studies.fast_design_family` (about 30 s): a report section, a table and
+        ``fig9_fast_design_tradeoff.png``.
 
     Returns
     -------
@@ -142,10 +152,11 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     --------
     >>> import os, tempfile
     >>> out = tempfile.mkdtemp()
-    >>> metrics = reproduce(out, controllers=("composite",), progress=None)
+    >>> metrics = reproduce(out, controllers=("composite",), progress=None, tradeoff=False)
     >>> sorted(f for f in os.listdir(out) if not f.endswith(".png"))
     ['.tlfmctl-reproduce.json', 'metrics.json', 'report.md']
-    >>> _ = reproduce(out, controllers=("composite",), progress=None)  # its own files: fine
+    >>> _ = reproduce(out, controllers=("composite",), progress=None,
+    ...               tradeoff=False)  # its own files: fine
     >>> with open(os.path.join(out, "report.md"), "a") as fh:
     ...     _ = fh.write("my notes")
     >>> reproduce(out, controllers=("composite",), progress=None)
@@ -159,6 +170,7 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     import matplotlib.pyplot as plt
 
     say = progress or (lambda text: None)
+    tradeoff = check_bool("tradeoff", tradeoff)
     params = TLFMParams() if params is None else params
     arm = TLFM(params)
     controllers = ["composite"] + [c for c in controllers if c != "composite"]
@@ -234,6 +246,16 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
         "runs": metrics_runs,
         "metric_fields": METRIC_FIELDS,
     }
+    trade = None
+    if tradeoff:
+        start = time.perf_counter()
+        trade = fast_design_tradeoff(arm)
+        metrics["fast_design_tradeoff"] = {
+            "claims_m": trade.claims.tolist(), "torque_limits_Nm": trade.limits.tolist(),
+            "after_s": trade.after, "best": None if trade.best is None
+            else trade.names[trade.best], "designs": trade.rows(),
+            "initial_fast_state": initial_fast_state(arm).tolist()}
+        say(f"mapped {len(trade.names)} fast designs in {time.perf_counter() - start:5.1f} s")
     path = outputs.path("metrics.json")
     with open(path, "w") as fh:
         json.dump(metrics, fh, indent=2)
@@ -247,7 +269,13 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
         cplt.figure.savefig(path, dpi=110)
         outputs.wrote(path)
         plt.close(cplt.figure)
-    say(f"wrote {len(FIGURES)} figures to {out}")
+    if trade is not None:
+        cplt = trade.plot()
+        path = outputs.path(f"{TRADEOFF_FIGURE}.png")
+        cplt.figure.savefig(path, dpi=110, bbox_inches="tight")
+        outputs.wrote(path)
+        plt.close(cplt.figure)
+    say(f"wrote {len(FIGURES) + (trade is not None)} figures to {out}")
     path = outputs.path("report.md")
     with open(path, "w") as fh:
         fh.write(report_markdown(metrics, image_prefix=""))
@@ -342,6 +370,99 @@ def _integration_paragraph(metrics):
                      f"{check['max_abs_joint_difference_rad']:.2g} rad and the tips by "
                      f"{check['max_abs_tip_difference_m']:.2g} m")
     return "".join(words) + "."
+
+
+def _tradeoff_section(trade, epsilon_value, image_prefix):
+    """The report's section on the fast designs' trade-off, from its metrics entry."""
+    rows = trade["designs"]
+    claims, limits = np.array(trade["claims_m"]), np.array(trade["torque_limits_Nm"])
+    lines = [
+        "## Can the paper's claims be met? Tip vibration against torque",
+        "",
+        "The composite law's SMC kept, its fast gain replaced by each design of "
+        "`studies.fast_design_family` (minimum-gain designs at several decay rates, "
+        "input-bounded designs whose invariant ellipsoid keeps tau_f within the rig's "
+        "limits from the start-up fast state +-x_f(0), H-infinity designs from torque "
+        "disturbances to the tip deflections, and no fast loop), each run on the full arm "
+        f"in the paper's scenario. Peak torque: the largest |tau_i| after the first output "
+        f"sample. Paper: tips within {_pair(claims, 1e3)} mm after {trade['after_s']:g} s; "
+        f"rig: {_pair(limits)} N m.",
+        "",
+        "| design | gain norm | tip after 2 s (mm) | peak torque (N m) | claims met | within "
+        "limits |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        if row["error"]:
+            lines.append(f"| {row['name']} | - | - | - | - | {row['error'][:90]} |")
+            continue
+        lines.append(f"| {row['name']} | {row['gain_norm']:.3g} | "
+                     f"{_pair(row['tip_after_m'], 1e3)} | {_pair(row['peak_torque_Nm'])} | "
+                     f"{'yes' if row['meets_claims'] else 'no'} | "
+                     f"{'yes' if row['within_limits'] else 'no'} |")
+    ran = [row for row in rows if not row["error"]]
+    both = [row["name"] for row in ran if row["meets_claims"] and row["within_limits"]]
+    closest = min(ran, key=lambda row: max(np.array(row["tip_after_m"]) / claims))
+    best = next((row for row in ran if row["name"] == trade["best"]), None)
+    lines += ["", f"![fast design trade-off]({image_prefix}fig9_fast_design_tradeoff.png)", ""]
+    if both:
+        verdict = (f"- **{', '.join(both)} meet{'s' if len(both) == 1 else ''} both claims "
+                   "within the rig's limits.**")
+    else:
+        verdict = ("- **No design meets the paper's claims, within the rig's limits or not.** "
+                   f"The smallest tip vibration after 2 s is {closest['name']}'s, "
+                   f"{_pair(closest['tip_after_m'], 1e3)} mm "
+                   f"({_pair(np.array(closest['tip_after_m']) / claims, 1, '{:.3g}')} times "
+                   f"the claims), with a peak torque of {_pair(closest['peak_torque_Nm'])} N m.")
+    lines.append(verdict)
+    if best is not None:
+        lines.append(
+            f"- **Best within the limits:** {best['name']} (||k|| = {best['gain_norm']:.3g}): "
+            f"tips {_pair(best['tip_after_m'], 1e3)} mm after 2 s, peak torque "
+            f"{_pair(best['peak_torque_Nm'])} N m.")
+    else:
+        lines.append("- **No design stays within the rig's torque limits.**")
+    x0 = np.array(trade["initial_fast_state"])
+    within = {i: all(row["peak_torque_Nm"][i] <= limits[i] for row in ran) for i in (0, 1)}
+    nearest = [min(row["tip_after_m"][i] / claims[i] for row in ran) for i in (0, 1)]
+    over = [row for row in ran if not row["within_limits"]]
+    min_gain = [row for row in ran if row["name"].startswith("min-gain")]
+    hinf = [row for row in ran if row["name"].startswith("H-infinity")]
+    words = [
+        "- **What stands in the way.** The vibration left at 2 s is the tail of the "
+        "start-up transient, and a gain that damps it faster answers the start-up fast "
+        f"state x_f(0) = -delta-bar(0) (largest entry {np.abs(x0).max():.3g}) with a "
+        "torque of the same gain."]
+    if over:
+        words.append(f" Over a limit: {', '.join(row['name'] for row in over)}"
+                     + (", among them the design that leaves least vibration."
+                        if closest in over else "."))
+    for i in (0, 1):
+        if within[i]:
+            words.append(f" Joint {i + 1} stays within its limit in every run.")
+    words.append(f" The nearest any design comes to the claims is {nearest[0]:.3g} and "
+                 f"{nearest[1]:.3g} times them (link 1, link 2).")
+    if min_gain:
+        j = min(range(len(min_gain)), key=lambda i: max(min_gain[i]["tip_after_m"]))
+        words.append(f" Among the minimum-gain designs the least vibration is "
+                     f"{min_gain[j]['name']}'s")
+        if j + 1 < len(min_gain) and all(max(row["tip_after_m"]) > max(
+                min_gain[j]["tip_after_m"]) for row in min_gain[j + 1:]):
+            words.append(
+                "; larger decay rates leave more, not less: the decay bounds the slowest "
+                "pole of the fast subsystem alone, and on the full arm the larger gains "
+                f"reach the slow loop (time scales sqrt(epsilon) = "
+                f"{np.sqrt(epsilon_value):.2f} apart)")
+        words.append(".")
+    if hinf:
+        words.append(
+            " The H-infinity designs reach low torques with ||k|| of "
+            + ", ".join(f"{row['gain_norm']:.2g}" for row in hinf)
+            + ", large on the modes the torques barely reach: a sampled controller with real "
+            "sensors would not support such gains.")
+    lines.append("".join(words))
+    lines.append("")
+    return lines
 
 
 def report_markdown(metrics, image_prefix=""):
@@ -456,8 +577,9 @@ def report_markdown(metrics, image_prefix=""):
         f"({_pair(comp['torque_limit_Nm'])} N m); `simulate(saturate=True)` clips at those "
         "limits.",
         f"- **The fast gain.** The paper's (38) is a feasibility problem and its printed k "
-        f"is wherever its solver stopped. Ours is the smallest gain (||k|| = "
-        f"{fd['gain_norm']:.3g}) proven by one Lyapunov matrix to give decay "
+        f"is wherever its solver stopped. Ours has the least gain bound the LMI certifies "
+        f"(||k|| = {fd['gain_norm']:.3g}; not the least gain with that decay, see the "
+        "trade-off below) and is proven by one Lyapunov matrix to give decay "
         f"{fd['decay_fast_time_scale']} on the fast subsystem at {_grid_words(fd)}, designed "
         "with the modal "
         "damping kept in (15): without it the third flexible mode, which the joint torques "
@@ -469,6 +591,11 @@ def report_markdown(metrics, image_prefix=""):
         "(1/epsilon is the smallest modal stiffness, w^2 m); the paper does not say.",
         _integration_paragraph(metrics),
         "",
+    ]
+    if "fast_design_tradeoff" in metrics:
+        lines += _tradeoff_section(metrics["fast_design_tradeoff"], metrics["epsilon"],
+                                   image_prefix)
+    lines += [
         "## Figures",
         "",
         "Composite controller solid, rigid_only dashed.",
