@@ -980,8 +980,11 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
       1996): L (x) P + M (x) (A_c P) + M^T (x) (A_c P)^T < 0 for each region. With ``dt``
       only disks (z-plane).
     - ``gain_bound``: ||S||_2 <= gain_bound with P >= I, so ||k||_2 <= gain_bound.
-    - ``objective="min_gain"``: minimise that bound (the smallest gain that meets the
-      rest); otherwise the design is a feasibility problem.
+    - ``objective="min_gain"``: minimise that bound kappa: the smallest gain bound the
+      LMI can certify with P >= I, not the smallest gain that meets the rest (on the
+      default arm's ten fast plants, decay 0.2 gives ||k|| = 5.69 this way, while the
+      input-bounded design of `tlfmctl.studies.fast_design_family` meets the same decay
+      with ||k|| = 0.055); otherwise the design is a feasibility problem.
     - ``input_bound`` (one per input or one for all) with ``initial_states`` (rows): the
       ellipsoid E = {x : x^T P^-1 x <= 1} contains every initial state ([[1, x0^T],
       [x0, P]] >= 0) and on E every input stays within its bound ([[u_i^2, S_i],

@@ -266,7 +266,8 @@ def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RH
     - composite: k from `lmi.robust_state_feedback` over `fast_design_grid(arm)` with
       decay `FAST_DECAY` and minimum gain, on the fast subsystem with its modal damping
       (`FAST_DAMPING`): one gain proven to stabilise the fast subsystem over the
-      workspace, no larger than it must be.
+      workspace, with the least gain bound the LMI certifies (not the least gain that
+      reaches the decay: see `lmi.robust_state_feedback`).
     - pole_placement: `lmi.place_gain` at theta2 = 0 to the poles that keep the
       open-loop frequencies and reach the same decay; lqr: `lmi.lqr_gain` at theta2 = 0
       with identity weights.
