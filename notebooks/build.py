@@ -291,6 +291,32 @@ hinf = lmi.hinf_state_feedback(a, b, b, np.vstack([np.eye(8), np.zeros((2, 8))])
 print(f"H-infinity: gamma {hinf.gamma:.4f}, closed-loop norm by sweep {hinf.closed_loop_norm:.4f} "
       f"({hinf.status})")
 """),
+    md("""
+## Can the paper's claims be met? Tip vibration against torque
+
+Each fast design in the composite law on the full arm, the paper's scenario: the tip
+deflection left after 2 s against the peak torque after the first sample, with the paper's
+claims (black) and the rig's limits (red). `tlfmctl reproduce` runs the whole family (13
+designs) and tabulates it in its report; here a few of them.
+"""),
+    code("""
+family = studies.fast_design_family(arm, decays=(0.05, 0.2, 1.0), bounded_decays=(0.2,),
+                                    hinf_weights=(0.1,))
+trade = studies.fast_design_tradeoff(arm, family)
+for row in trade.rows():
+    print(f"{row['name']:<24} ||k|| {row['gain_norm']:9.3g}  tip after 2 s "
+          f"{np.round(np.array(row['tip_after_m']) * 1e3, 3)} mm  peak torque "
+          f"{np.round(row['peak_torque_Nm'], 2)} N m  claims {row['meets_claims']}  "
+          f"limits {row['within_limits']}")
+trade.plot();
+"""),
+    md("""
+No design meets the claims: the designs that leave least vibration ask link 1 for more
+torque than the rig's 8.39 N m right after the start, when the fast state jumps to
+-delta-bar(0); those within the limits leave several times more vibration. `min_gain`
+minimises the LMI's gain bound, not the gain: the input-bounded design reaches the same
+decay with a gain a hundred times smaller, and leaves more vibration.
+"""),
 ]
 
 _EXERCISES = [
