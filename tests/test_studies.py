@@ -39,7 +39,7 @@ def test_draws_stay_in_their_ranges_and_depend_on_the_seed(serial):
             assert low <= draw[key] <= high
     assert monte_carlo(1, T=0.1, seed=8).draws[0] != serial.draws[0]
     assert all(m for m in serial.metrics)  # no run diverged
-    assert serial.plot().axes.shape == (1, 3)
+    assert serial.plot().axes.shape == (3, 4)
 
 
 @pytest.mark.slow

@@ -25,8 +25,9 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .controllers import (ConstantReference, disturbance_system, fast_controller_system,
-                          paper_reference, plant_labels, plant_system, reference_system,
-                          saturation_system, signal_labels)
+                          modal_sensor_system, paper_reference, plant_system,
+                          reference_system, roll_off_system, saturation_system,
+                          signal_labels)
 from .interconnect import NonFiniteSignal, OrderedInterconnect
 from .model import SMALL_DEFLECTION_RANGE, TLFM
 from .params import TLFMParams, check_array, check_bool, check_real
@@ -37,8 +38,9 @@ from .registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER
 
 # CONTROLLERS, PAPER_ALPHA, PAPER_RHO, FAST_DECAY and FAST_DAMPING are importable from
 # here as in 0.1; they live in (and are documented with) tlfmctl.registry.
-__all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "DIVERGENCE_LIMITS", "Gains",
-           "design_gains", "design_arm", "closed_loop", "FusedClosedLoop",
+__all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "ROLL_OFF_BLOCK",
+           "DIVERGENCE_LIMITS", "Gains", "design_gains", "design_arm", "plant_arm",
+           "closed_loop", "FusedClosedLoop",
            "SimulationDiverged", "simulate", "linearize_loop", "loop_at_plant_input",
            "linearize"]
 
@@ -50,6 +52,15 @@ SLOW_BLOCK = "slow_law"
 
 FAST_BLOCK = "fast_law"
 """Name of the fast law's block in every closed loop (k = 0 without a fast loop)."""
+
+SENSOR_BLOCK = "modal_sensor"
+"""Name of the block that gives the fast law the plant's deflections in its own modes
+(`tlfmctl.controllers.modal_sensor_system`), in a loop whose plant is not the design
+model."""
+
+ROLL_OFF_BLOCK = "roll_off"
+"""Name of the low-pass on the fast law's torque (`tlfmctl.controllers.roll_off_system`)
+in a loop built with ``roll_off=f_c``."""
 
 
 def design_gains(arm, controller="composite", **options):
@@ -123,18 +134,75 @@ def design_arm(arm=None, n_modes=None):
     raise ValueError(f"arm must be a TLFM, a TLFMParams or None, got {type(arm).__name__}")
 
 
-def _blocks(arm, gains, controller, disturbance, saturate, trajectory, phi):
-    """The blocks of a closed loop, by name. A controller without a fast loop gets a fast
-    block with k = 0, so every closed loop has the same signals (tau_f = 0 exactly)."""
-    spec = controller_spec(controller)
+def plant_arm(arm, plant=None):
+    """The arm a loop integrates: `plant`, checked against the design model `arm`, or
+    `arm` itself when `plant` is None.
+
+    The plant is the truth the controller does not know: its own parameters and mode
+    count. It must have at least the design model's modes on each link (the controller's
+    fast state is made of them; a plant coarser than the controller's model is a model
+    error, not a mismatch study).
+
+    Parameters
+    ----------
+    arm : TLFM
+        The controller's design model.
+    plant : TLFM or None
+
+    Returns
+    -------
+    TLFM
+
+    Examples
+    --------
+    >>> plant_arm(TLFM(), TLFM(n_modes=3)).n_modes
+    (3, 3)
+    >>> plant_arm(TLFM(n_modes=3), TLFM())
+    Traceback (most recent call last):
+    ...
+    ValueError: plant has n_modes=(2, 2), fewer than the design model's (3, 3) on a link: the controller's fast state needs at least its own modes of the plant; give the plant more modes or design on fewer
+    """
     if not isinstance(arm, TLFM):
         raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    if plant is None:
+        return arm
+    if not isinstance(plant, TLFM):
+        raise ValueError(f"plant must be a TLFM (its own TLFMParams and n_modes) or None, "
+                         f"got {type(plant).__name__}")
+    if any(p < c for p, c in zip(plant.n_modes, arm.n_modes)):
+        raise ValueError(f"plant has n_modes={plant.n_modes}, fewer than the design model's "
+                         f"{arm.n_modes} on a link: the controller's fast state needs at "
+                         f"least its own modes of the plant; give the plant more modes or "
+                         f"design on fewer")
+    return plant
+
+
+def _same_model(arm, plant):
+    """The plant is the design model itself (same parameters, same modes)."""
+    return plant is arm or (plant.params == arm.params and plant.n_modes == arm.n_modes)
+
+
+def _blocks(arm, gains, controller, disturbance, saturate, trajectory, phi, plant=None,
+            sensor_points=None, roll_off=None):
+    """The blocks of a closed loop, by name. A controller without a fast loop gets a fast
+    block with k = 0, so every closed loop has the same signals (tau_f = 0 exactly). The
+    controller's blocks are built on `arm`, the plant block on `plant`; a modal sensor
+    block goes between them when the two differ."""
+    spec = controller_spec(controller)
+    plant = plant_arm(arm, plant)
     if not isinstance(gains, Gains):
         raise ValueError(f"gains must be a Gains (from design_gains), got "
                          f"{type(gains).__name__}")
+    shape = (2, 2 * (arm.n_dof - 2))
+    if gains.k is not None and np.shape(gains.k) != shape:
+        raise ValueError(f"gains have a fast gain of shape {np.shape(gains.k)}, but the design "
+                         f"model arm has n_modes={arm.n_modes} (a fast gain of shape {shape}): "
+                         f"design the gains on the arm the controller is built on")
     saturate = check_bool("saturate", saturate)
-    blocks = {"arm": plant_system(arm), "reference": reference_system(trajectory),
+    blocks = {"arm": plant_system(plant), "reference": reference_system(trajectory),
               SLOW_BLOCK: spec.slow_block(arm, gains, phi, SLOW_BLOCK)}
+    if sensor_points is not None or not _same_model(arm, plant):
+        blocks[SENSOR_BLOCK] = modal_sensor_system(arm, plant, sensor_points, SENSOR_BLOCK)
     if spec.fast_block is None:
         blocks[FAST_BLOCK] = fast_controller_system(arm, np.zeros((2, 2 * (arm.n_dof - 2))),
                                                     name=FAST_BLOCK)
@@ -148,19 +216,41 @@ def _blocks(arm, gains, controller, disturbance, saturate, trajectory, phi):
                              f"{disturbance!r}")
         blocks["disturbance"] = disturbance.copy(name="disturbance")
     if saturate:
-        blocks["saturation"] = saturation_system(arm.params.torque_limit)
+        blocks["saturation"] = saturation_system(plant.params.torque_limit)
+    if roll_off is not None:
+        blocks[ROLL_OFF_BLOCK] = roll_off_system(roll_off, ROLL_OFF_BLOCK)
     return blocks
 
 
+def _state_labels(blocks):
+    """States of a loop: the plant's q, q', then the roll-off's, if any."""
+    labels = list(blocks["arm"].state_labels)
+    if ROLL_OFF_BLOCK in blocks:
+        labels += [f"{ROLL_OFF_BLOCK}.{s}" for s in blocks[ROLL_OFF_BLOCK].state_labels]
+    return labels
+
+
 def closed_loop(arm, gains, *, controller="composite", disturbance=True, saturate=False,
-                trajectory=paper_reference, phi=1.0, name="closed_loop", ordered=True):
+                trajectory=paper_reference, phi=1.0, name="closed_loop", ordered=True,
+                plant=None, sensor_points=None, roll_off=None):
     """The closed loop of eq. (11), wired by signal names with `control.interconnect`.
+
+    What the controller knows: `arm`, its design model. The SMC's model terms (M_s, h_s,
+    D_1 of eq. 34) and the fast law's quasi-steady deflection (eq. 12) and modal scaling
+    epsilon are computed from `arm`, and `gains` were designed on it. What it measures:
+    the plant's joint angles and rates exactly, and each link's deflection field and its
+    rate, expressed in the design model's modes (`SENSOR_BLOCK`,
+    `tlfmctl.controllers.modal_map`: the first modes of each link when the plant has the
+    design model's parameters, a least-squares fit of the plant's deflection otherwise;
+    or, with `sensor_points`, the modes through the deflections at those points, which
+    the plant's higher modes leak into).
 
     Parameters
     ----------
     arm : TLFM
+        The controller's design model.
     gains : Gains
-        From `design_gains`.
+        From `design_gains` on `arm`.
     controller : str
         A name of `CONTROLLERS` (`tlfmctl.registry`): which slow and fast blocks go in
         (a controller without a fast loop gets k = 0).
@@ -168,7 +258,7 @@ def closed_loop(arm, gains, *, controller="composite", disturbance=True, saturat
         True: the paper's disturbance block; False: none; or a block with inputs
         ``theta[i], dtheta[i]`` and outputs ``d[i]``.
     saturate : bool
-        Clip the joint torques at the rig's limits (`TLFMParams.torque_limit`).
+        Clip the joint torques at the plant's limits (`TLFMParams.torque_limit`).
     trajectory : callable
         Reference ``t -> (theta_d, dtheta_d, ddtheta_d)``.
     phi : float
@@ -176,12 +266,23 @@ def closed_loop(arm, gains, *, controller="composite", disturbance=True, saturat
     ordered : bool
         Return an `OrderedInterconnect` (one evaluation per block per call) rather than
         python-control's plain `InterconnectedSystem`; the signals are the same.
+    plant : TLFM, optional
+        The arm the loop integrates, with its own parameters and modes (at least the
+        design model's on each link); default `arm` itself.
+    sensor_points : sequence of float, optional
+        Fractions of each link's length where its deflection is measured, one per design
+        mode (`tlfmctl.controllers.modal_map`); default the whole deflection field.
+    roll_off : float, optional
+        Corner frequency (Hz) of a first-order low-pass on the fast law's torque
+        (`ROLL_OFF_BLOCK`); default none. ``tau_f`` is then the filtered torque.
 
     Returns
     -------
     control.InterconnectedSystem
-        No external inputs. Outputs ``theta[i], dtheta[i], theta_d[i], eta[j], deta[j],
-        tip[i], s[i], tau_s[i], tau_f[i], tau[i]`` and ``d[i]`` when disturbed.
+        No external inputs. States the plant's q, q' (then the roll-off's). Outputs ``theta[i], dtheta[i],
+        theta_d[i], eta[j], deta[j], tip[i], s[i], tau_s[i], tau_f[i], tau[i]`` and
+        ``d[i]`` when disturbed; ``eta``, ``deta`` and ``tip`` are the plant's (all its
+        modes).
 
     Examples
     --------
@@ -192,10 +293,12 @@ def closed_loop(arm, gains, *, controller="composite", disturbance=True, saturat
     (0, 12, ['tau[0]', 'tau[1]', 'd[0]', 'd[1]'])
     """
     ordered = check_bool("ordered", ordered)
-    blocks = _blocks(arm, gains, controller, disturbance, saturate, trajectory, phi)
-    m = arm.n_dof - 2
-    slow, fast = SLOW_BLOCK, FAST_BLOCK
-    connections = _controller_connections()
+    blocks = _blocks(arm, gains, controller, disturbance, saturate, trajectory, phi, plant,
+                     sensor_points, roll_off)
+    m = blocks["arm"].nstates // 2 - 2
+    slow = SLOW_BLOCK
+    fast = ROLL_OFF_BLOCK if ROLL_OFF_BLOCK in blocks else FAST_BLOCK
+    connections = _controller_connections(blocks)
     if "saturation" in blocks:
         connections.append(["saturation.tau_cmd", f"{slow}.tau_s", f"{fast}.tau_f"])
         connections.append(["arm.tau", "saturation.tau"])
@@ -216,19 +319,30 @@ def closed_loop(arm, gains, *, controller="composite", disturbance=True, saturat
         outputs += signal_labels("d", 2)
     unused = [] if "disturbance" in blocks else ["arm.d[0]", "arm.d[1]"]
     system = ct.interconnect(list(blocks.values()), connections=connections, inplist=[],
-                             outlist=outlist, outputs=outputs, states=plant_labels(arm),
+                             outlist=outlist, outputs=outputs, states=_state_labels(blocks),
                              ignore_inputs=unused, name=name)
-    return OrderedInterconnect.from_interconnect(system, ["arm"]) if ordered else system
+    return (OrderedInterconnect.from_interconnect(system, ["arm", ROLL_OFF_BLOCK]) if ordered
+            else system)
 
 
-def _controller_connections():
-    """The wiring of the slow and fast laws to the plant and the reference, by name."""
+def _controller_connections(blocks):
+    """The wiring of the slow and fast laws to the plant and the reference, by name: the
+    fast law's modal inputs through `SENSOR_BLOCK` and its torque through
+    `ROLL_OFF_BLOCK` when the loop has them."""
     slow, fast = SLOW_BLOCK, FAST_BLOCK
+    sensed = SENSOR_BLOCK in blocks
     connections = [[f"{slow}.{s}", f"arm.{s}"] for s in ("theta", "dtheta")]
     connections += [[f"{slow}.{s}", f"reference.{s}"]
                     for s in ("theta_d", "dtheta_d", "ddtheta_d")]
-    connections += [[f"{fast}.{s}", f"arm.{s}"] for s in ("theta", "dtheta", "eta", "deta")]
+    connections += [[f"{fast}.{s}", f"arm.{s}"] for s in ("theta", "dtheta")]
+    if sensed:
+        connections += [[f"{SENSOR_BLOCK}.{s}", f"arm.{s}"] for s in ("eta", "deta")]
+        connections += [[f"{fast}.{s}", f"{SENSOR_BLOCK}.{s}_c"] for s in ("eta", "deta")]
+    else:
+        connections += [[f"{fast}.{s}", f"arm.{s}"] for s in ("eta", "deta")]
     connections.append([f"{fast}.tau_s", f"{slow}.tau_s"])
+    if ROLL_OFF_BLOCK in blocks:
+        connections.append([f"{ROLL_OFF_BLOCK}.tau_f_cmd", f"{fast}.tau_f"])
     return connections
 
 
@@ -246,22 +360,32 @@ class FusedClosedLoop:
     """
 
     def __init__(self, arm, gains, *, controller="composite", disturbance=True,
-                 saturate=False, trajectory=paper_reference, phi=1.0):
-        self.blocks = _blocks(arm, gains, controller, disturbance, saturate, trajectory, phi)
-        self.n = arm.n_dof
+                 saturate=False, trajectory=paper_reference, phi=1.0, plant=None,
+                 sensor_points=None, roll_off=None):
+        self.blocks = _blocks(arm, gains, controller, disturbance, saturate, trajectory, phi,
+                              plant, sensor_points, roll_off)
+        self.n = self.blocks["arm"].nstates // 2
+        self._roll_off = self.blocks.get(ROLL_OFF_BLOCK)
         self._saturate = "saturation" in self.blocks
+        self._sensor = self.blocks.get(SENSOR_BLOCK)
         self._empty = np.zeros(0)
 
     def _pass(self, t, x):
         """Every block's output once, in signal-flow order; returns the plant input too."""
         b = self.blocks
         n = self.n
-        y = b["arm"].outfcn(t, x, self._empty, None)
+        y = b["arm"].outfcn(t, x[:2 * n], self._empty, None)
         joint = np.concatenate([y[0:2], y[n:n + 2]])
         ref = b["reference"].outfcn(t, self._empty, self._empty, None)
         slow = b[SLOW_BLOCK].outfcn(t, self._empty, np.concatenate([joint, ref]), None)
-        fast_in = np.concatenate([joint, y[2:n], y[n + 2:2 * n], slow[:2]])
+        modal = np.concatenate([y[2:n], y[n + 2:2 * n]])
+        if self._sensor is not None:
+            modal = self._sensor.outfcn(t, self._empty, modal, None)
+        fast_in = np.concatenate([joint, modal, slow[:2]])
         tau_f = b[FAST_BLOCK].outfcn(t, self._empty, fast_in, None)
+        if self._roll_off is not None:
+            self._tau_f_cmd = tau_f
+            tau_f = x[2 * n:]
         tau = slow[:2] + tau_f
         if self._saturate:
             tau = b["saturation"].outfcn(t, self._empty, tau, None)
@@ -272,7 +396,11 @@ class FusedClosedLoop:
     def __call__(self, t, x):
         y, ref, slow, tau_f, tau, d = self._pass(t, x)
         u = np.concatenate([tau, np.zeros(2) if d is None else d])
-        return self.blocks["arm"].updfcn(t, x, u, None)
+        n2 = 2 * self.n
+        dx = self.blocks["arm"].updfcn(t, x[:n2], u, None)
+        if self._roll_off is None:
+            return dx
+        return np.concatenate([dx, self._roll_off.updfcn(t, x[n2:], self._tau_f_cmd, None)])
 
     def signals(self, t, x):
         """The outputs of `closed_loop` at (t, x), in the same order, from one pass.
@@ -359,7 +487,7 @@ class _DivergenceWatch:
 
     def __call__(self, t, x):
         self.last_time = t
-        values = np.concatenate([x[self._index], self._tip @ x])
+        values = np.concatenate([x[self._index], self._tip @ x[:self._tip.shape[1]]])
         ratio = np.abs(values) / self._limits
         if not np.all(np.isfinite(ratio)):
             ratio = np.where(np.isfinite(ratio), ratio, np.inf)
@@ -389,13 +517,20 @@ def _deprecated_keyword(old, new, value):
 def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_dt=1e-3,
              gains=None, theta0=None, disturbance=True, saturate=False,
              trajectory=paper_reference, phi=1.0, method="Radau", rtol=2e-4, atol=None,
-             ordered=True, params=None, dt=None):
+             ordered=True, plant=None, sensor_points=None, roll_off=None, params=None,
+             dt=None):
     """Simulate a closed loop on the full nonlinear arm with `control.input_output_response`.
 
     The default is the paper's scenario: the composite LMI-SMC + LMI-SFC controller on the
     default arm, theta1(0) = 0.05 rad and everything else zero, the reference of eqs.
     (42)-(43), the disturbance of docs/model.md ("Controllers and the closed loop"), 10 s
     with outputs every 1 ms.
+
+    The controller knows `arm` (with `n_modes`): its gains are designed on it and its
+    model terms computed from it. The plant it runs on is `plant`, by default the same
+    arm; a different one (another payload, stiffness, damping, more modes) is a model the
+    controller does not know, and the controller is fed the plant's joint states and the
+    plant's deflections in the design model's modes (see `closed_loop`).
 
     Parameters
     ----------
@@ -404,9 +539,10 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
     T : float
         Duration (s).
     arm : TLFM, TLFMParams or None
-        The arm (a `TLFMParams` is built with `n_modes`); default the rig.
+        The controller's design model (a `TLFMParams` is built with `n_modes`); default
+        the rig.
     n_modes : int or tuple, optional
-        Modes per link when `arm` is not a `TLFM` (default 2).
+        Modes per link of the design model when `arm` is not a `TLFM` (default 2).
     output_dt : float
         Interval of the returned time points (s); the integrator picks its own steps.
     gains : Gains, optional
@@ -426,6 +562,11 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         tests hold it to 1e-6 rad and 1e-7 m against rtol = 1e-8, atol = 1e-11).
     ordered : bool
         Use `tlfmctl.interconnect.OrderedInterconnect` (same signals, fewer evaluations).
+    plant : TLFM, optional
+        The arm integrated, with its own parameters and mode count (at least the design
+        model's per link); default the design model.
+    sensor_points, roll_off : optional
+        See `closed_loop`.
     params, dt
         Deprecated names of `arm` and `output_dt` (0.1; removed in 0.3).
 
@@ -433,8 +574,10 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
     -------
     control.TimeResponseData
         Outputs ``theta[i], dtheta[i], theta_d[i], eta[j], deta[j], tip[i], s[i],
-        tau_s[i], tau_f[i], tau[i]`` (and ``d[i]``), states q, q'; ``sysname`` is the
-        controller's name and ``n_modes`` the modes per link of the arm.
+        tau_s[i], tau_f[i], tau[i]`` (and ``d[i]``), states the plant's q, q' (``eta``,
+        ``deta``, ``tip`` are the plant's, all its modes); ``sysname`` is the controller's
+        name, ``n_modes`` the plant's modes per link and ``design_modes`` the design
+        model's.
 
     Raises
     ------
@@ -469,24 +612,27 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
                          "makes the implicit solver crawl)")
     if method not in _METHODS:
         raise ValueError(f"method must be one of {list(_METHODS)}, got {method!r}")
-    arm = design_arm(arm, n_modes)
-    gains = design_gains(arm, spec.name) if gains is None else gains
+    design = design_arm(arm, n_modes)
+    plant = plant_arm(design, plant)
+    gains = design_gains(design, spec.name) if gains is None else gains
     options = dict(controller=spec.name, disturbance=disturbance, saturate=saturate,
-                   trajectory=trajectory, phi=phi)
-    system = closed_loop(arm, gains, ordered=ordered, name=spec.name, **options)
-    fused = FusedClosedLoop(arm, gains, **options)
-    x0 = np.zeros(2 * arm.n_dof)
+                   trajectory=trajectory, phi=phi, plant=plant, sensor_points=sensor_points,
+                   roll_off=roll_off)
+    system = closed_loop(design, gains, ordered=ordered, name=spec.name, **options)
+    fused = FusedClosedLoop(design, gains, **options)
+    extra = system.nstates - 2 * plant.n_dof   # the roll-off's torques (N m), from 0
+    x0 = np.zeros(system.nstates)
     x0[:2] = ((PAPER_INITIAL_ANGLE, 0.0) if theta0 is None
               else check_array("theta0", theta0, (2,)))
     if atol is None:
-        atol = np.full(2 * arm.n_dof, 1e-9)
-        atol[[0, 1, arm.n_dof, arm.n_dof + 1]] = 1e-7
+        atol = np.concatenate([np.full(2 * plant.n_dof, 1e-9), np.full(extra, 1e-6)])
+        atol[[0, 1, plant.n_dof, plant.n_dof + 1]] = 1e-7
     else:
         atol = check_array("atol", atol)
-        if atol.shape not in ((), (2 * arm.n_dof,)) or np.any(atol <= 0):
-            raise ValueError(f"atol must be positive, a number or {2 * arm.n_dof} of them, "
+        if atol.shape not in ((), (system.nstates,)) or np.any(atol <= 0):
+            raise ValueError(f"atol must be positive, a number or {system.nstates} of them, "
                              f"got {atol!r}")
-    watch = _DivergenceWatch(arm)
+    watch = _DivergenceWatch(plant)
     steps = int(round(T / output_dt))
     timepts = np.linspace(0.0, steps * output_dt, steps + 1)
     kwargs = dict(method=method, rtol=rtol, atol=atol, events=watch)
@@ -516,12 +662,13 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
             f"simulation of {spec.name!r} diverged at t = {t:.4f} s: {watch.signal} left "
             f"its range (|theta| < 2 pi rad, |dtheta| < 100 rad/s, |tip| < "
             f"{SMALL_DEFLECTION_RANGE:g} l)", t, watch.signal)
-    response.n_modes = arm.n_modes
+    response.n_modes = plant.n_modes
+    response.design_modes = design.n_modes
     return response
 
 
 def linearize_loop(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller="composite",
-                   disturbance=False, **options):
+                   disturbance=False, plant=None, **options):
     """Linearise the full interconnected closed loop at rest at a configuration.
 
     Uses python-control's `linearize` on `closed_loop` with a reference held at `theta`
@@ -533,18 +680,21 @@ def linearize_loop(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller="comp
     Parameters
     ----------
     arm : TLFM
+        The controller's design model.
     gains : Gains
     theta : array_like, shape (2,)
         Joint angles (rad); default the paper's final configuration.
     controller : str
     disturbance : bool
+    plant : TLFM, optional
+        The arm linearised under the controller (see `closed_loop`); default `arm`.
     **options
         Passed to `closed_loop` (not ``trajectory``).
 
     Returns
     -------
     control.StateSpace
-        States q, q'; outputs those of `closed_loop`.
+        States the plant's q, q'; outputs those of `closed_loop`.
 
     Examples
     --------
@@ -555,9 +705,10 @@ def linearize_loop(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller="comp
     True
     """
     theta = check_array("theta", theta, (2,))
+    plant = plant_arm(arm, plant)
     system = closed_loop(arm, gains, controller=controller, disturbance=disturbance,
-                         trajectory=ConstantReference(theta), **options)
-    x0 = np.zeros(2 * arm.n_dof)
+                         trajectory=ConstantReference(theta), plant=plant, **options)
+    x0 = np.zeros(system.nstates)
     x0[:2] = theta
     return system.linearize(x0, [], t=0.0)
 
@@ -582,7 +733,7 @@ def linearize(arm, gains, theta=(np.pi / 4, np.pi / 6), **options):
 
 
 def loop_at_plant_input(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller="composite",
-                        phi=1.0):
+                        phi=1.0, plant=None, sensor_points=None, roll_off=None):
     """The composite loop broken at the plant input and linearised at rest at theta.
 
     The connection tau <- tau_s + tau_f is cut: the plant takes an external torque
@@ -590,7 +741,9 @@ def loop_at_plant_input(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller=
     `linearize` at joint angles theta, no deflection, the reference held there
     (`ConstantReference`), the transfer from tau_in to the controllers' torque is -L(s):
     L in the negative-feedback convention of `tlfmctl.analysis.loop_margins`. Without
-    the disturbance, as in `linearize_loop`.
+    the disturbance, as in `linearize_loop`. With `plant`, the controller designed on
+    `arm` is broken at the input of that plant (see `closed_loop`, also for
+    `sensor_points` and `roll_off`).
 
     Returns
     -------
@@ -606,19 +759,22 @@ def loop_at_plant_input(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller=
     (['tau_in[0]', 'tau_in[1]'], 12)
     """
     theta = check_array("theta", theta, (2,))
-    blocks = _blocks(arm, gains, controller, False, False, ConstantReference(theta), phi)
-    connections = _controller_connections()
+    plant = plant_arm(arm, plant)
+    blocks = _blocks(arm, gains, controller, False, False, ConstantReference(theta), phi,
+                     plant, sensor_points, roll_off)
+    fast = ROLL_OFF_BLOCK if ROLL_OFF_BLOCK in blocks else FAST_BLOCK
+    connections = _controller_connections(blocks)
     system = ct.interconnect(list(blocks.values()), connections=connections,
                              inplist=["arm.tau"], inputs=signal_labels("tau_in", 2),
-                             outlist=[[f"{SLOW_BLOCK}.tau_s[{i}]", f"{FAST_BLOCK}.tau_f[{i}]"]
+                             outlist=[[f"{SLOW_BLOCK}.tau_s[{i}]", f"{fast}.tau_f[{i}]"]
                                       for i in range(2)],
                              outputs=signal_labels("tau_c", 2),
                              ignore_inputs=["arm.d[0]", "arm.d[1]"],
                              ignore_outputs=["arm.tip[0]", "arm.tip[1]", f"{SLOW_BLOCK}.s[0]",
                                              f"{SLOW_BLOCK}.s[1]"],
-                             states=plant_labels(arm), name="open_loop")
-    x0 = np.zeros(2 * arm.n_dof)
+                             states=_state_labels(blocks), name="open_loop")
+    x0 = np.zeros(system.nstates)
     x0[:2] = theta
     lin = system.linearize(x0, np.zeros(2), t=0.0)
     return ct.ss(lin.A, lin.B, -lin.C, -lin.D, inputs=signal_labels("tau_in", 2),
-                 outputs=signal_labels("tau_c", 2), states=plant_labels(arm), name="L")
+                 outputs=signal_labels("tau_c", 2), states=_state_labels(blocks), name="L")

@@ -10,6 +10,9 @@ Each factory returns a `control.NonlinearIOSystem` with named signals, so that
 - `computed_torque_system`: the computed-torque PD baseline for the slow subsystem.
 - `fast_controller_system`: the state feedback tau_f = -k x_f of eq. (37).
 - `saturation_system`: the rig's joint torque limits.
+- `modal_sensor_system`: the plant's deflections in the controller's modes, when the
+  plant is not the model the controller was designed on.
+- `roll_off_system`: a first-order low-pass on the fast law's torque.
 
 Static blocks remember their last input and output: python-control re-evaluates every
 block's output function on each pass of its static-loop solve (up to n_blocks + 1 passes
@@ -25,12 +28,15 @@ import control as ct
 import numpy as np
 
 from .model import TLFM
+from .modes import mode_projection
 from .perturbation import epsilon, slow_terms
 
 __all__ = ["paper_reference", "ConstantReference", "plant_system", "reference_system",
            "disturbance_system",
            "smc_system", "computed_torque_system", "fast_controller_system",
-           "saturation_system", "plant_labels", "signal_labels"]
+           "saturation_system", "modal_map", "modal_sensor_system", "roll_off_system",
+           "plant_labels",
+           "signal_labels"]
 
 
 def signal_labels(base, n):
@@ -422,3 +428,152 @@ def saturation_system(limits, name="saturation"):
 
     return ct.nlsys(None, _LastValue(output), inputs=signal_labels("tau_cmd", 2),
                     outputs=signal_labels("tau", 2), name=name)
+
+
+def modal_map(design, plant, points=None):
+    """The matrix T with eta_design = T eta_plant: the plant's deflections in the
+    design model's modes.
+
+    Per link, with ``points=None``, `tlfmctl.modes.mode_projection` of the plant's shapes
+    onto the design model's: a mass-weighted least-squares fit of the whole deflection
+    field (perfect distributed sensing), positions matched as fractions of the link
+    length. When the two have the same parameters this is exactly the selection of the
+    first modes of each link (the projection is that to round-off, ~1e-13: the higher
+    modes are orthogonal, so they are not seen). With `points`, the deflection is
+    measured at those fractions of each link's length, as many points as the design
+    model has modes on the link, and the design model's coordinates are the ones that
+    pass through the measurements: phi_design(x) T = phi_plant(x) at the points. Higher
+    modes then leak into what the controller sees (observation spillover).
+
+    Parameters
+    ----------
+    design, plant : TLFM
+    points : sequence of float in (0, 1], optional
+        Measuring positions (fraction of the link length), the same on both links;
+        ``len(points)`` must equal the design model's modes on each link.
+
+    Returns
+    -------
+    ndarray, shape (sum(design.n_modes), sum(plant.n_modes))
+
+    Examples
+    --------
+    >>> modal_map(TLFM(n_modes=1), TLFM(n_modes=2))
+    array([[1., 0., 0., 0.],
+           [0., 0., 1., 0.]])
+    >>> modal_map(TLFM(n_modes=1), TLFM(n_modes=2), points=[1.0]).round(3)  # tip values
+    array([[ 1.   ,  0.584,  0.   ,  0.   ],
+           [ 0.   ,  0.   ,  1.   , -0.1  ]])
+    """
+    for name, value in (("design", design), ("plant", plant)):
+        if not isinstance(value, TLFM):
+            raise ValueError(f"{name} must be a TLFM, got {type(value).__name__}")
+    if points is not None:
+        points = np.asarray(points, dtype=float).ravel()
+        if (points.size == 0 or not np.all(np.isfinite(points)) or np.any(points <= 0)
+                or np.any(points > 1) or np.unique(points).size != points.size):
+            raise ValueError(f"points must be distinct fractions of the link length in "
+                             f"(0, 1], got {points!r}")
+        if any(points.size != n for n in design.n_modes):
+            raise ValueError(f"points must hold one position per design mode of each link "
+                             f"({design.n_modes}), got {points.size}: {points!r}")
+    blocks = []
+    for target, source in zip(design.modes, plant.modes):
+        if points is not None:
+            at_target = target.shape(points * target.length).T
+            if np.linalg.cond(at_target) > 1e10:
+                raise ValueError(f"points {points!r} do not tell the design model's modes "
+                                 f"apart (condition number {np.linalg.cond(at_target):.3g})")
+            blocks.append(np.linalg.solve(at_target, source.shape(points * source.length).T))
+        elif design.params == plant.params:
+            blocks.append(np.eye(target.n_modes, source.n_modes))
+        else:
+            blocks.append(mode_projection(target, source))
+    (c1, p1), (c2, p2) = (b.shape for b in blocks)
+    out = np.zeros((c1 + c2, p1 + p2))
+    out[:c1, :p1] = blocks[0]
+    out[c1:, p1:] = blocks[1]
+    return out
+
+
+def modal_sensor_system(design, plant, points=None, name="modal_sensor"):
+    """The plant's modal coordinates and rates as the design model's (`modal_map`).
+
+    What a controller designed on `design` is fed when it runs on `plant`: each link's
+    deflection and its rate, measured over the whole link (``points=None``: nothing is
+    left out, but where the plant's shapes differ from the controller's, the fit is what
+    the controller sees) or at `points`, expressed in the controller's own modes. Sensors
+    that measure less (strain gauges, quantised encoders) are other blocks.
+
+    Parameters
+    ----------
+    design, plant : TLFM
+    points : sequence of float, optional
+        See `modal_map`.
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Inputs the plant's ``eta[j], deta[j]``; outputs the design model's ``eta_c[j],
+        deta_c[j]`` (m, m/s).
+
+    Examples
+    --------
+    >>> sys = modal_sensor_system(TLFM(), TLFM(n_modes=3))
+    >>> sys.ninputs, sys.output_labels[:2]
+    (12, ['eta_c[0]', 'eta_c[1]'])
+    """
+    t = modal_map(design, plant, points)
+    mp = t.shape[1]
+
+    def output(tm, x, u, params):
+        return np.concatenate([t @ u[:mp], t @ u[mp:]])
+
+    return ct.nlsys(None, _LastValue(output),
+                    inputs=signal_labels("eta", mp) + signal_labels("deta", mp),
+                    outputs=signal_labels("eta_c", t.shape[0]) + signal_labels("deta_c", t.shape[0]),
+                    name=name)
+
+
+def roll_off_system(corner, name="roll_off"):
+    """A first-order low-pass on the fast law's torque: tau_f' = 2 pi f_c (tau_f,cmd - tau_f).
+
+    Rolling the fast loop off above the modes it was designed on keeps it from acting on
+    (and being driven by) the modes it does not know: the classic cure of spillover.
+    Its state is the applied fast torque, zero at the start.
+
+    Parameters
+    ----------
+    corner : float
+        Corner frequency f_c (Hz), positive.
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Inputs ``tau_f_cmd[i]``, states and outputs ``tau_f[i]`` (N m).
+
+    Examples
+    --------
+    >>> sys = roll_off_system(100.0)
+    >>> sys.nstates, sys.input_labels, sys.output_labels
+    (2, ['tau_f_cmd[0]', 'tau_f_cmd[1]'], ['tau_f[0]', 'tau_f[1]'])
+    """
+    try:
+        corner = float(corner)
+    except (TypeError, ValueError):
+        raise ValueError(f"corner must be a positive frequency (Hz), got {corner!r}") from None
+    if isinstance(corner, bool) or not math.isfinite(corner) or corner <= 0:
+        raise ValueError(f"corner must be a positive finite frequency (Hz), got {corner!r}")
+    rate = 2 * math.pi * corner
+
+    def update(t, x, u, params):
+        return rate * (u - x)
+
+    def output(t, x, u, params):
+        return x
+
+    return ct.nlsys(update, output, inputs=signal_labels("tau_f_cmd", 2),
+                    states=signal_labels("tau_f", 2), outputs=signal_labels("tau_f", 2),
+                    name=name)

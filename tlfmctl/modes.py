@@ -17,7 +17,7 @@ from scipy.optimize import brentq
 from .params import TLFMParams
 
 __all__ = ["LinkModes", "MAX_MODES", "clamped_mass_roots", "clamped_mass_modes",
-           "tip_loads", "arm_modes"]
+           "mode_projection", "tip_loads", "arm_modes"]
 
 MAX_MODES = 6
 """Most modes per link. Beyond it the hyperbolic terms of the shapes (~e^{beta l}, beta l
@@ -285,6 +285,52 @@ def clamped_mass_modes(length, density, rigidity, tip_mass, tip_inertia, n_modes
         mass=density * (phi * w) @ phi.T,
         stiffness=rigidity * (phi2 * w) @ phi2.T,
     )
+
+
+def mode_projection(target, source):
+    """Express a deflection in one link's modes in another set of modes of that link.
+
+    A deflection w(x) = sum_k phi_k(x) eta_k of `source` is fitted by `target`'s shapes in
+    `target`'s own modal inner product (the one its shapes are orthogonal in):
+    <f, g> = int rho f g dx + M_L f(l) g(l) + J_L f'(l) g'(l), with rho, M_L, J_L of
+    `target`. The fit's coordinates are T eta with T = G^-1 <phi_target, phi_source>,
+    G = ``target.generalized_mass`` (= rho l I). Positions are matched as fractions of
+    the length, x_target / l_target = x_source / l_source, so tip goes to tip even where
+    the lengths differ (the slope is rescaled by l_source / l_target).
+
+    When both are the same link (the same beam and tip load), the shapes are orthogonal
+    and T is the identity on the common modes and zero on the others, to round-off: the
+    first modes of each link are passed on and the higher ones are invisible.
+
+    Parameters
+    ----------
+    target, source : LinkModes
+
+    Returns
+    -------
+    ndarray, shape (target.n_modes, source.n_modes)
+
+    Examples
+    --------
+    >>> a = clamped_mass_modes(0.2, 0.3, 0.46, 0.157, 3e-5, 2)
+    >>> b = clamped_mass_modes(0.2, 0.3, 0.46, 0.157, 3e-5, 4)
+    >>> np.round(mode_projection(a, b), 12) + 0.0
+    array([[1., 0., 0., 0.],
+           [0., 1., 0., 0.]])
+    """
+    for name, value in (("target", target), ("source", source)):
+        if not isinstance(value, LinkModes):
+            raise ValueError(f"{name} must be a LinkModes, got {type(value).__name__}")
+    xi, w = np.polynomial.legendre.leggauss(_QUADRATURE_POINTS)
+    xi = 0.5 * (xi + 1.0)
+    w = 0.5 * target.length * w
+    phi_t = target.shape(xi * target.length)
+    phi_s = source.shape(xi * source.length)
+    scale = source.length / target.length
+    inner = (target.density * (phi_t * w) @ phi_s.T
+             + target.tip_mass * np.outer(target.tip_value, source.tip_value)
+             + target.tip_inertia * scale * np.outer(target.tip_slope, source.tip_slope))
+    return np.linalg.solve(target.generalized_mass, inner)
 
 
 def tip_loads(params):

@@ -12,6 +12,7 @@ same numbers whichever runs it.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from concurrent.futures import Executor
 from dataclasses import dataclass
 
@@ -21,18 +22,23 @@ from threadpoolctl import threadpool_limits
 from . import lmi
 from .analysis import (GainResult, _axes_grid, _control_plot, closed_loop_poles,
                        controllability, loop_margins, state_feedback_margins)
-from .closedloop import (SimulationDiverged, design_gains, linearize_loop,
-                         loop_at_plant_input, simulate)
+from .closedloop import (PAPER_INITIAL_ANGLE, FusedClosedLoop, SimulationDiverged,
+                         design_gains, linearize_loop, loop_at_plant_input, simulate)
 from .model import TLFM
+from .modes import MAX_MODES
 from .params import TLFMParams, check_bool, check_real
 from .perturbation import epsilon, fast_matrices, quasi_steady_deflection
 from .registry import FAST_DAMPING, controller_spec, fast_design_grid
 
-__all__ = ["SweepResult", "workspace_sweep", "closed_loop_sweep", "sweep_plot",
+__all__ = ["SweepResult", "workspace_sweep", "CONTROLLER_MODELS", "closed_loop_sweep",
+           "sweep_plot",
            "metric_fields", "METRIC_FIELDS", "run_metrics", "MONTE_CARLO_RANGES",
-           "MonteCarloResult", "monte_carlo", "monte_carlo_plot", "PAPER_TIP_CLAIMS",
+           "monte_carlo_plant", "MonteCarloResult", "monte_carlo", "monte_carlo_plot", "PAPER_TIP_CLAIMS",
            "initial_fast_state", "fast_design_family", "TradeoffResult",
-           "fast_design_tradeoff", "tradeoff_plot"]
+           "fast_design_tradeoff", "tradeoff_plot", "SPILLOVER_SENSING", "SPILLOVER_ROLL_OFF",
+           "SpilloverResult",
+           "spillover_study", "spillover_plot", "MISMATCH_CASES", "MismatchResult",
+           "model_mismatch", "mismatch_plot"]
 
 
 # -- sweeps over the workspace -----------------------------------------------------------
@@ -245,38 +251,60 @@ def _sweep_result(grid, payloads, rows, timescale, kind="fast subsystem"):
                        kind=kind)
 
 
-def _loop_sweep_payload(params, n_modes, grid, gains, controller, theta1):
+CONTROLLER_MODELS = ("nominal", "plant")
+"""What a study's controller knows: ``"nominal"``, the nominal arm (its model terms and
+gains stay the nominal arm's while the plant varies: the honest robustness question), or
+``"plant"``, each plant's own parameters (gains still nominal; 0.1's optimistic reading,
+kept for comparison)."""
+
+
+def _check_controller_model(controller_model):
+    if controller_model not in CONTROLLER_MODELS:
+        raise ValueError(f"controller_model must be one of {list(CONTROLLER_MODELS)}, got "
+                         f"{controller_model!r}")
+    return controller_model
+
+
+def _loop_sweep_payload(nominal, params, n_modes, grid, gains, controller, theta1,
+                        controller_model):
     with threadpool_limits(limits=1, user_api="blas"):
-        arm = TLFM(params, n_modes)
+        plant = TLFM(params, n_modes)
+        design = TLFM(nominal, n_modes) if controller_model == "nominal" else plant
         rows = []
         for t in grid:
-            a, b = fast_matrices(arm, t, "real", damping=True)
+            a, b = fast_matrices(plant, t, "real", damping=True)
             ctrb = controllability(a, b)
-            lin = linearize_loop(arm, gains, (theta1, t), controller=controller)
+            lin = linearize_loop(design, gains, (theta1, t), controller=controller,
+                                 plant=plant)
             poles = lin.poles()
             wn = np.abs(poles)
             zeta = np.where(wn > 0, -poles.real / np.where(wn > 0, wn, 1), 1.0).min()
-            mr = loop_margins(loop_at_plant_input(arm, gains, (theta1, t),
-                                                  controller=controller), points=400)
+            mr = loop_margins(loop_at_plant_input(design, gains, (theta1, t),
+                                                  controller=controller, plant=plant),
+                              points=400)
             rows.append((ctrb.rank, ctrb.pbh.min(), poles[np.argsort(np.abs(poles))], zeta,
                          mr.gain_margin, mr.phase_margin, mr.disk_margin))
         return rows
 
 
 def closed_loop_sweep(arm, gains, theta2=None, payload_mass=None, *,
-                      controller="composite", theta1=np.pi / 4, executor=None):
+                      controller="composite", theta1=np.pi / 4, executor=None,
+                      controller_model="nominal"):
     """The full composite loop, linearised, over the workspace and payload masses.
 
     Where `workspace_sweep` judges a fast gain on the fast subsystem (15) alone, this
-    linearises the whole interconnected loop (`tlfmctl.closedloop.linearize`) at rest at
-    (theta1, theta2) and breaks it at the plant input for the margins
-    (`tlfmctl.closedloop.loop_at_plant_input`, `loop_margins`). The gains stay those
-    given (designed on the nominal arm); the model-based terms of the controllers follow
-    each arm. Rank and PBH columns are those of the real-time fast subsystem.
+    linearises the whole interconnected loop (`tlfmctl.closedloop.linearize_loop`) at rest
+    at (theta1, theta2) and breaks it at the plant input for the margins
+    (`tlfmctl.closedloop.loop_at_plant_input`, `loop_margins`). The controller is the
+    nominal arm's (`arm`: its gains and its model terms) and the plant is `arm` with each
+    payload mass, which the controller does not know; ``controller_model="plant"`` gives
+    the controller each plant's parameters instead (gains still nominal), for comparison.
+    Rank and PBH columns are those of the plant's real-time fast subsystem.
 
     Parameters
     ----------
     arm : TLFM
+        The nominal arm: the controller's design model.
     gains : tlfmctl.closedloop.Gains
     theta2 : array_like, optional
         Default 19 points over the arm's +-joint limit of theta2.
@@ -286,6 +314,8 @@ def closed_loop_sweep(arm, gains, theta2=None, payload_mass=None, *,
         Shoulder angle of the rest configurations (rad); the loop does not depend on it.
     executor : concurrent.futures.Executor, optional
         One payload mass per task.
+    controller_model : {"nominal", "plant"}
+        What the controller knows (`CONTROLLER_MODELS`).
 
     Returns
     -------
@@ -305,10 +335,11 @@ def closed_loop_sweep(arm, gains, theta2=None, payload_mass=None, *,
     controller_spec(controller)
     grid = _workspace_grid(arm, theta2, 19)
     theta1 = check_real("theta1", theta1)
+    _check_controller_model(controller_model)
     _check_executor(executor)
     payloads = _payloads(arm, payload_mass)
-    jobs = [(arm.params.replace(payload_mass=float(p)), arm.n_modes, grid, gains, controller,
-             float(theta1)) for p in payloads]
+    jobs = [(arm.params, arm.params.replace(payload_mass=float(p)), arm.n_modes, grid, gains,
+             controller, float(theta1), controller_model) for p in payloads]
     return _sweep_result(grid, payloads, _run_jobs(_loop_sweep_payload, jobs, executor),
                          "real", kind="whole loop")
 
@@ -476,21 +507,83 @@ def run_metrics(response, params=None, band=0.01, after=2.0):
 
 # -- Monte-Carlo robustness of the closed loop -------------------------------------------
 
+MONTE_CARLO_RANGES = {"payload_mass": (0.05, 0.5), "payload_inertia": (1e-5, 1e-4),
+                      "rigidity_scale_1": (0.8, 1.2), "rigidity_scale_2": (0.8, 1.2),
+                      "elbow_mass_scale": (0.9, 1.1), "modal_damping": (0.005, 0.05),
+                      "modes_1": (2, 4), "modes_2": (2, 4)}
+"""Default ranges of a Monte-Carlo plant, each drawn uniformly and independently: payload
+mass (kg) and rotary inertia (kg m^2; the rig's is 3.25e-5), a factor on each link's
+flexural rigidity EI, a factor on the elbow drive's mass, the modal damping ratio
+(0.005-0.05: lightly to well damped steel strips, docs/model.md) and the plant's modes on
+each link (integers, both ends included)."""
+
+_MODE_KEYS = ("modes_1", "modes_2")
+_UNITS = {"payload_mass": "kg", "payload_inertia": "kg m^2", "rigidity_scale_1": "x EI_1",
+          "rigidity_scale_2": "x EI_2", "elbow_mass_scale": "x m_h2", "modal_damping": "-",
+          "modes_1": "modes", "modes_2": "modes"}
+
+
+def monte_carlo_plant(params, draw):
+    """The plant of one Monte-Carlo draw: `params` changed as `draw` says.
+
+    Parameters
+    ----------
+    params : TLFMParams
+        The nominal arm.
+    draw : dict
+        Keys of `MONTE_CARLO_RANGES` (missing keys keep the nominal value; modes
+        default to 2).
+
+    Returns
+    -------
+    TLFM
+
+    Examples
+    --------
+    >>> monte_carlo_plant(TLFMParams(), {"payload_mass": 0.5, "modes_1": 3})
+    TLFM(n_modes=(3, 2), n_dof=7)
+    """
+    if not isinstance(params, TLFMParams):
+        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    unknown = sorted(set(draw) - set(MONTE_CARLO_RANGES))
+    if unknown:
+        raise ValueError(f"draw has unknown keys {unknown}; known: {sorted(MONTE_CARLO_RANGES)}")
+    ei = params.flexural_rigidity
+    p = params.replace(
+        payload_mass=draw.get("payload_mass", params.payload_mass),
+        payload_inertia=draw.get("payload_inertia", params.payload_inertia),
+        flexural_rigidity=(draw.get("rigidity_scale_1", 1.0) * ei[0],
+                           draw.get("rigidity_scale_2", 1.0) * ei[1]),
+        elbow_mass=draw.get("elbow_mass_scale", 1.0) * params.elbow_mass,
+        modal_damping=draw.get("modal_damping", params.modal_damping))
+    return TLFM(p, tuple(int(draw.get(k, 2)) for k in _MODE_KEYS))
+
+
 @dataclass
 class MonteCarloResult:
-    """Metrics of the closed loop over random arms, one row per draw.
+    """Metrics of a nominal controller on random plants, one row per draw.
 
     Attributes
     ----------
     draws : list of dict
-        The drawn ``payload_mass`` (kg), ``stiffness_scale`` (x EI) and
-        ``modal_damping`` of each draw.
+        The drawn plant of each draw (keys of `MONTE_CARLO_RANGES`); `plant(i)` builds it.
     metrics : list of dict
         `run_metrics` of each draw's run (empty dict for a run that diverged).
     diverged : list of str or None
-        The `SimulationDiverged` message of each draw, or None.
+        The `SimulationDiverged` message of each draw (or the worker's error), or None.
+    max_real : ndarray
+        Largest real part (1/s) of the whole loop linearised at rest at the paper's final
+        configuration (pi/4, pi/6), per draw (nan where it could not be computed).
     controller : str
     seed : int
+    params : TLFMParams
+        The nominal arm.
+    n_modes : tuple of int
+        The design model's modes per link.
+    gains : Gains
+        The nominal gains, kept for every draw.
+    controller_model : str
+        What the controller knew (`CONTROLLER_MODELS`).
     """
 
     draws: list
@@ -498,83 +591,110 @@ class MonteCarloResult:
     diverged: list
     controller: str
     seed: int
+    max_real: np.ndarray = None
+    params: TLFMParams = None
+    n_modes: tuple = (2, 2)
+    gains: object = None
+    controller_model: str = "nominal"
 
     def column(self, name, index):
         """One metric of one joint/link over the draws (NaN where the run diverged)."""
         return np.array([m[name][index] if m else np.nan for m in self.metrics])
+
+    def plant(self, i):
+        """The plant of draw `i` (a `TLFM`): ``simulate(..., plant=result.plant(i))`` is
+        the draw's run."""
+        return monte_carlo_plant(self.params, self.draws[i])
+
+    @property
+    def stable(self):
+        """Per draw: the run did not diverge and the linearised loop is stable."""
+        ran = np.array([d is None for d in self.diverged])
+        return ran & (np.asarray(self.max_real) < 0)
+
+    @property
+    def stable_fraction(self):
+        """Fraction of the draws that are `stable`."""
+        return float(np.mean(self.stable))
+
+    def worst(self, name="max_abs_tip_deflection_after_2s_m"):
+        """Index of the worst draw: an unstable one if any (the largest max_real), else
+        the one with the largest `name` over both joints/links."""
+        if not np.all(self.stable):
+            score = np.where(self.stable, -np.inf, np.nan_to_num(self.max_real, nan=np.inf))
+            return int(np.argmax(score))
+        return int(np.argmax(np.maximum(self.column(name, 0), self.column(name, 1))))
+
+    def correlations(self, name="max_abs_tip_deflection_after_2s_m"):
+        """Spearman rank correlation, over the stable draws, between each drawn parameter
+        and the worse joint/link of metric `name` (nan for a parameter held fixed or too
+        few draws): which parameter the metric follows.
+
+        Returns
+        -------
+        dict of str to float
+        """
+        from scipy.stats import spearmanr
+
+        keep = self.stable
+        y = np.maximum(self.column(name, 0), self.column(name, 1))[keep]
+        out = {}
+        for key in (self.draws[0] if self.draws else {}):
+            x = np.array([d[key] for d in self.draws], dtype=float)[keep]
+            out[key] = (float(spearmanr(x, y).statistic)
+                        if y.size > 2 and np.ptp(x) > 0 and np.ptp(y) > 0 else float("nan"))
+        return out
+
+    def summary(self):
+        """Distribution of each metric over the stable draws: per metric and joint/link,
+        (median, 5th percentile, 95th percentile, max). Rows of (metric, index, median,
+        p5, p95, max)."""
+        keep = self.stable
+        rows = []
+        names = next((list(m) for m in self.metrics if m), [])
+        for name in names:
+            if name == "torque_limit_Nm":
+                continue
+            for i in range(2):
+                v = self.column(name, i)[keep]
+                v = v[np.isfinite(v)]
+                if v.size:
+                    rows.append((name, i, float(np.median(v)), float(np.percentile(v, 5)),
+                                 float(np.percentile(v, 95)), float(v.max())))
+        return rows
 
     def plot(self, ax=None):
         """Draw with `monte_carlo_plot`."""
         return monte_carlo_plot(self, ax=ax)
 
 
-MONTE_CARLO_RANGES = {"payload_mass": (0.05, 0.5), "stiffness_scale": (0.8, 1.2),
-                      "modal_damping": (0.01, 0.07)}
-"""Default uniform ranges of a Monte-Carlo draw: payload mass (kg), a factor on both
-flexural rigidities, and the modal damping ratio (0.01-0.07, typical of steel strips:
-docs/model.md)."""
-
-
-def _monte_carlo_draw(params, n_modes, draw, gains, controller, T):
-    p = params.replace(payload_mass=draw["payload_mass"],
-                       flexural_rigidity=tuple(draw["stiffness_scale"] * v
-                                               for v in params.flexural_rigidity),
-                       modal_damping=draw["modal_damping"])
+def _monte_carlo_draw(params, n_modes, draw, gains, controller, T, controller_model):
+    with threadpool_limits(limits=1, user_api="blas"):
+        plant = monte_carlo_plant(params, draw)
+        design = TLFM(params if controller_model == "nominal" else plant.params, n_modes)
+        try:
+            lin = linearize_loop(design, gains, (np.pi / 4, np.pi / 6), controller=controller,
+                                 plant=plant)
+            max_real = float(lin.poles().real.max())
+        except (ValueError, np.linalg.LinAlgError):
+            max_real = float("nan")
     try:
-        response = simulate(controller, T=T, arm=p, n_modes=n_modes, gains=gains)
+        response = simulate(controller, T=T, arm=design, gains=gains, plant=plant)
     except SimulationDiverged as error:
-        return {}, str(error)
-    return run_metrics(response, p), None
+        return {}, str(error), max_real
+    return run_metrics(response, plant.params), None, max_real
 
 
-def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10.0,
-                params=None, n_modes=2, gains=None, executor=None):
-    """Robustness of a closed loop designed on the nominal arm, over random arms.
-
-    The gains are designed once on the nominal arm (`closedloop.design_gains`) and kept;
-    each draw changes the payload mass, scales both flexural rigidities and sets the modal
-    damping, all uniform within `ranges`, and runs the paper's scenario on that arm. All
-    draws come from one seeded generator in the caller, so the numbers are the same
-    whichever executor runs the draws.
-
-    Parameters
-    ----------
-    n_draws : int
-    seed : int
-    ranges : dict, optional
-        Keys of `MONTE_CARLO_RANGES` to (low, high); missing keys keep the defaults.
-    controller : str
-        One of `tlfmctl.closedloop.CONTROLLERS`.
-    T : float
-        Length of each run (s).
-    params : TLFMParams, optional
-        The nominal arm.
-    n_modes : int
-    gains : Gains, optional
-        Default: designed on the nominal arm.
-    executor : concurrent.futures.Executor, optional
-        Serial when None; a `ProcessPoolExecutor`, or a Dask client's
-        ``client.get_executor()``, runs draws in parallel.
-
-    Returns
-    -------
-    MonteCarloResult
-
-    Examples
-    --------
-    >>> mc = monte_carlo(2, T=0.2, seed=1)
-    >>> len(mc.metrics), mc.diverged
-    (2, [None, None])
-    """
-    if isinstance(n_draws, bool) or not isinstance(n_draws, (int, np.integer)) or n_draws < 1:
-        raise ValueError(f"n_draws must be a positive integer, got {n_draws!r}")
-    controller_spec(controller)
-    T = check_real("T", T)
-    if T <= 0:
-        raise ValueError(f"T must be positive (s), got {T!r}")
-    _check_executor(executor)
+def _monte_carlo_bounds(ranges):
     bounds = dict(MONTE_CARLO_RANGES)
     for key, value in (ranges or {}).items():
+        if key == "stiffness_scale":   # 0.1's one factor on both rigidities
+            warnings.warn("ranges['stiffness_scale'] is deprecated: use 'rigidity_scale_1' "
+                          "and 'rigidity_scale_2' (each link's EI is drawn on its own)",
+                          DeprecationWarning, stacklevel=3)
+            for k in ("rigidity_scale_1", "rigidity_scale_2"):
+                bounds.update(_monte_carlo_bounds({k: value}))
+            continue
         if key not in bounds:
             raise ValueError(f"ranges has unknown key {key!r}; known: {sorted(bounds)}")
         try:
@@ -584,59 +704,195 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
                              f"{value!r}") from None
         if low > high:
             raise ValueError(f"ranges[{key!r}] must have low <= high, got {value!r}")
+        if key in _MODE_KEYS and not (low == int(low) and high == int(high)
+                                      and 1 <= low and high <= MAX_MODES):
+            raise ValueError(f"ranges[{key!r}] must be whole mode counts in [1, "
+                             f"{MAX_MODES}], got {value!r}")
         bounds[key] = (low, high)
+    return {k: bounds[k] for k in MONTE_CARLO_RANGES}
+
+
+def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10.0,
+                params=None, n_modes=2, gains=None, executor=None,
+                controller_model="nominal"):
+    """Robustness of a controller designed on the nominal arm, over random plants.
+
+    The controller is designed once on the nominal arm (`params`, `n_modes`) and kept:
+    its gains and its model terms (M_s, h_s, delta-bar) are the nominal arm's, and it is
+    fed each plant's deflections in its own modes (`tlfmctl.closedloop.closed_loop`).
+    Each draw is a plant it does not know (`monte_carlo_plant`: payload mass and inertia,
+    each link's EI, the elbow mass, the modal damping and the plant's mode count, drawn
+    uniformly within `ranges`), run in the paper's scenario and linearised at rest at
+    the final configuration. Draw i is exactly ``simulate(controller, T=T,
+    arm=TLFM(params, n_modes), gains=result.gains, plant=result.plant(i))``. All draws
+    come from one seeded generator in the caller, so the numbers are the same whichever
+    executor runs the draws.
+
+    Parameters
+    ----------
+    n_draws : int
+    seed : int
+    ranges : dict, optional
+        Keys of `MONTE_CARLO_RANGES` to (low, high); missing keys keep the defaults;
+        (x, x) holds a parameter at x.
+    controller : str
+        One of `tlfmctl.closedloop.CONTROLLERS`.
+    T : float
+        Length of each run (s).
+    params : TLFMParams, optional
+        The nominal arm.
+    n_modes : int or tuple
+        Modes per link of the design model.
+    gains : Gains, optional
+        Default: designed on the nominal arm.
+    executor : concurrent.futures.Executor, optional
+        Serial when None; a `ProcessPoolExecutor`, or a Dask client's
+        ``client.get_executor()``, runs draws in parallel.
+    controller_model : {"nominal", "plant"}
+        ``"plant"`` builds each draw's controller on the drawn parameters (the gains stay
+        nominal): the optimistic reading of 0.1, for comparison (`CONTROLLER_MODELS`).
+
+    Returns
+    -------
+    MonteCarloResult
+
+    Examples
+    --------
+    >>> mc = monte_carlo(2, T=0.2, seed=1)
+    >>> len(mc.metrics), mc.diverged, mc.stable_fraction
+    (2, [None, None], 1.0)
+    """
+    if isinstance(n_draws, bool) or not isinstance(n_draws, (int, np.integer)) or n_draws < 1:
+        raise ValueError(f"n_draws must be a positive integer, got {n_draws!r}")
+    controller_spec(controller)
+    _check_controller_model(controller_model)
+    T = check_real("T", T)
+    if T <= 0:
+        raise ValueError(f"T must be positive (s), got {T!r}")
+    _check_executor(executor)
+    bounds = _monte_carlo_bounds(ranges)
     params = TLFMParams() if params is None else params
+    if not isinstance(params, TLFMParams):
+        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    design = TLFM(params, n_modes)
     if gains is None:
-        gains = design_gains(TLFM(params, n_modes), controller)
+        gains = design_gains(design, controller)
+    for key, c in zip(_MODE_KEYS, design.n_modes):
+        if bounds[key][0] < c:
+            raise ValueError(f"ranges[{key!r}] = {bounds[key]} allows plants with fewer modes "
+                             f"than the design model's {c} on that link: start it at {c} or "
+                             f"more")
     rng = np.random.default_rng(seed)
-    draws = [{key: float(rng.uniform(*bounds[key])) for key in sorted(bounds)}
-             for _ in range(int(n_draws))]
-    jobs = [(params, n_modes, draw, gains, controller, T) for draw in draws]
+    draws = []
+    for _ in range(int(n_draws)):
+        draw = {}
+        for key, (low, high) in bounds.items():
+            draw[key] = (int(rng.integers(int(low), int(high) + 1)) if key in _MODE_KEYS
+                         else float(rng.uniform(low, high)))
+        draws.append(draw)
+    jobs = [(params, design.n_modes, draw, gains, controller, T, controller_model)
+            for draw in draws]
     # a draw whose worker fails (not a diverged run: a crash, a lost worker) is reported
     # in its place; the finished draws are kept
-    results = [({}, f"the draw failed: {type(r).__name__}: {r}") if isinstance(r, Exception)
-               else r for r in _run_jobs(_monte_carlo_draw, jobs, executor, keep_errors=True)]
+    results = [({}, f"the draw failed: {type(r).__name__}: {r}", float("nan"))
+               if isinstance(r, Exception) else r
+               for r in _run_jobs(_monte_carlo_draw, jobs, executor, keep_errors=True)]
     return MonteCarloResult(draws=draws, metrics=[r[0] for r in results],
                             diverged=[r[1] for r in results], controller=controller,
-                            seed=seed)
+                            seed=seed, max_real=np.array([r[2] for r in results]),
+                            params=params, n_modes=design.n_modes, gains=gains,
+                            controller_model=controller_model)
 
 
 def monte_carlo_plot(result, ax=None):
-    """Scatter of the tip deflection after 2 s against each drawn parameter.
+    """The Monte-Carlo study at a glance: distributions on top, the drawn parameters below.
+
+    Row 1: histograms of the tip deflection after 2 s (both links, mm, against the
+    paper's claims), the joint error after 2 s (rad) and the peak torque after 20 ms as a
+    fraction of the rig's limit. Rows 2-3: the worse link's tip deflection after 2 s
+    against each drawn parameter; unstable or diverged draws are red crosses at the top.
 
     Parameters
     ----------
     result : MonteCarloResult
-    ax : array of matplotlib.axes.Axes, one per drawn parameter, optional
+    ax : array of matplotlib.axes.Axes, shape (3, 4), optional
 
     Returns
     -------
     control.ControlPlot
-        ``axes`` has shape (1, n_parameters).
+        ``axes`` has shape (3, 4).
 
     Examples
     --------
     >>> import matplotlib; matplotlib.use("Agg")
     >>> monte_carlo_plot(monte_carlo(2, T=2.1, seed=3)).axes.shape
-    (1, 3)
+    (3, 4)
     """
-    keys = sorted(result.draws[0]) if result.draws else []
-    fig, grid = _axes_grid(ax, (1, max(len(keys), 1)), (4 * max(len(keys), 1), 3.4))
-    axes = grid[0]
-    units = {"payload_mass": "kg", "stiffness_scale": "x EI", "modal_damping": "-"}
-    for a, key in zip(axes, keys):
-        x = np.array([d[key] for d in result.draws])
-        for i in range(2):
-            a.semilogy(x, 1e3 * result.column("max_abs_tip_deflection_after_2s_m", i), "o",
-                       label=f"link {i + 1}")
-        a.set_xlabel(f"{key} ({units.get(key, '')})")
-        a.set_ylabel("max |tip| after 2 s (mm)")
+    fig, axes = _axes_grid(ax, (3, 4), (15, 10))
+    tip_key = "max_abs_tip_deflection_after_2s_m"
+    tips = 1e3 * np.vstack([result.column(tip_key, i) for i in range(2)])
+    errors = np.vstack([result.column("max_abs_error_after_2s_rad", i) for i in range(2)])
+    torque = np.vstack([result.column("max_abs_torque_after_20ms_Nm", i)
+                        / result.column("torque_limit_Nm", i) for i in range(2)])
+    stable = result.stable
+
+    def hist(a, values, xlabel, claims=None, log=True):
+        finite = values[np.isfinite(values) & (values > 0)] if log else values[
+            np.isfinite(values)]
+        if finite.size:
+            low, high = finite.min(), finite.max() * 1.0001 + 1e-300
+            bins = np.geomspace(low, high, 16) if log else np.linspace(low, high, 16)
+            for i in range(2):
+                v = values[i][stable]
+                v = v[np.isfinite(v)]
+                a.hist(v, bins=bins, alpha=0.6, label=f"{'link' if claims is not None else 'joint'} {i + 1}")
+            if log:
+                a.set_xscale("log")
+        if claims is not None:
+            for i, c in enumerate(claims):
+                a.axvline(c, color=f"C{i}", ls="--", lw=1)
+        a.set_xlabel(xlabel)
+        a.set_ylabel("draws")
+        a.legend(fontsize=7)
+
+    hist(axes[0, 0], tips, "max |tip| after 2 s (mm); dashed: paper's claims",
+         claims=[1e3 * c for c in PAPER_TIP_CLAIMS])
+    hist(axes[0, 1], errors, "max |theta - theta_d| after 2 s (rad)")
+    hist(axes[0, 2], torque, "peak |tau| after 20 ms / rig limit", log=False)
+    axes[0, 2].axvline(1.0, color="r", ls="--", lw=1)
+    summary = axes[0, 3]
+    summary.axis("off")
+    n = len(result.draws)
+    lines = [f"{n} draws, controller {result.controller!r}",
+             f"controller knows: the {result.controller_model} arm",
+             f"stable: {int(np.sum(stable))} of {n} ({100 * result.stable_fraction:.0f} %)"]
+    if n:
+        w = result.worst()
+        lines += ["", f"worst draw ({w}):"] + [
+            f"  {k} = {v:.4g}" if isinstance(v, float) else f"  {k} = {v}"
+            for k, v in result.draws[w].items()]
+    summary.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=8,
+                 transform=summary.transAxes)
+    worse = np.nanmax(tips, axis=0) if tips.size else tips
+    top = np.nanmax(worse[stable]) * 1.5 if np.any(stable) else 1.0
+    keys = list(result.draws[0]) if result.draws else []
+    for a, key in zip(axes[1:].ravel(), keys):
+        x = np.array([d[key] for d in result.draws], dtype=float)
+        a.semilogy(x[stable], worse[stable], "o", ms=4, label="stable")
+        if not np.all(stable):
+            a.semilogy(x[~stable], np.full((~stable).sum(), top), "rx", ms=7,
+                       label="unstable or diverged")
+        a.set_xlabel(f"{key} ({_UNITS.get(key, '')})")
+        a.set_ylabel("worse tip after 2 s (mm)")
         a.grid(True, which="both", alpha=0.3)
-        a.legend(fontsize=8)
-    fig.suptitle(f"Monte Carlo, {len(result.draws)} draws, controller {result.controller!r}, "
-                 f"seed {result.seed}")
+    for a in axes[1:].ravel()[len(keys):]:
+        a.axis("off")
+    if keys:
+        axes[1, 0].legend(fontsize=7)
+    fig.suptitle(f"Monte Carlo: a controller designed on the nominal arm on {n} plants it "
+                 f"does not know (seed {result.seed})")
     fig.tight_layout()
-    return _control_plot(grid, fig)
+    return _control_plot(axes, fig)
 
 
 # -- the fast design's trade-off: tip vibration against torque --------------------------
@@ -921,5 +1177,479 @@ def tradeoff_plot(result, ax=None):
     grid[0, 1].legend(fontsize=6, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.suptitle("Fast designs on the full arm: meeting the paper's claim within the rig's "
                  "limit means below the black line and left of the red one")
+    fig.tight_layout()
+    return _control_plot(grid, fig)
+
+
+# -- spillover: a design on two modes per link, on plants with more -------------------
+
+SPILLOVER_SENSING = (None, (0.5, 1.0), (0.25, 0.5))
+"""Default deflection sensing of `spillover_study`: the whole field (no observation
+spillover), then two point pairs (fractions of each link's length): mid-span and tip,
+where the third mode of link 1 leaks into the first two's coordinates with gains -7.6 and
+12.8, and quarter- and mid-span, where it leaks with -51 and 33 (docs/model.md,
+"Spillover")."""
+
+SPILLOVER_ROLL_OFF = 200.0
+"""Corner (Hz) of the roll-off tried on the default design in `spillover_study`: above
+the design model's modes (the second clamped modes are at 22.9 and 61.2 Hz) and just
+above the third (146 and 154 Hz). Lower corners destabilise the loop through their phase
+lag at the leaked third mode (measured: 100 and 50 Hz do)."""
+
+
+@dataclass
+class SpilloverResult:
+    """Fast designs made on the design model, run on plants with more modes per link.
+
+    Arrays have leading shape (n_designs, n_sensing, n_plants).
+
+    Attributes
+    ----------
+    designs : list of str
+    sensing : list of str
+        "whole field" (the plant's deflection projected on the design model's modes) or
+        "points a, b" (`tlfmctl.controllers.modal_map`).
+    plant_modes : list of int
+        Modes per link of each plant.
+    theta2 : ndarray
+        Elbow angles of the linearisations (rad).
+    gain_norm : ndarray, shape (n_designs,)
+        ||k||_2 of each fast gain.
+    roll_off : list of float or None
+        Roll-off corner (Hz) of each design's fast loop, or None.
+    max_real : ndarray
+        Largest real part (1/s) of the whole loop linearised at rest over `theta2`.
+    start_max_real : ndarray
+        Largest real part (1/s) of the loop's Jacobian at the scenario's first instant
+        (theta1 = 0.05 rad, the reference moving): a loop stable at rest can be unstable
+        there, where the SMC's tanh is off its steepest slope.
+    higher_modes : ndarray, object
+        Per case, a list of (link, mode, open-loop Hz, structural damping, closed-loop
+        Hz, closed-loop damping) for each plant mode the design model does not have, at
+        the elbow angle where the loop's largest real part is largest.
+    tip_after : ndarray, shape (..., 2)
+        Largest tip deflection after 2 s of the paper's scenario (m); nan if it diverged.
+    errors : ndarray, object
+        Why a case has no run (`SimulationDiverged`), or None.
+    """
+
+    designs: list
+    sensing: list
+    plant_modes: list
+    theta2: np.ndarray
+    gain_norm: np.ndarray
+    roll_off: list
+    max_real: np.ndarray
+    start_max_real: np.ndarray
+    higher_modes: np.ndarray
+    tip_after: np.ndarray
+    errors: np.ndarray
+
+    @property
+    def stable(self):
+        """Per case: the linearised loop is stable everywhere on the grid and the run
+        did not diverge."""
+        ran = np.vectorize(lambda e: e is None, otypes=[bool])(self.errors)
+        return (self.max_real < 0) & ran
+
+    def rows(self):
+        """One dict per case, for tables and JSON."""
+        out = []
+        for index in np.ndindex(self.max_real.shape):
+            d, s, p = index
+            out.append({"design": self.designs[d], "sensing": self.sensing[s],
+                        "plant_modes": self.plant_modes[p],
+                        "gain_norm": float(self.gain_norm[d]),
+                        "roll_off_Hz": self.roll_off[d],
+                        "max_real": float(self.max_real[index]),
+                        "start_max_real": float(self.start_max_real[index]),
+                        "stable": bool(self.stable[index]),
+                        "tip_after_2s_m": self.tip_after[index].tolist(),
+                        "higher_modes": [[int(m[0]), int(m[1])] + [float(v) for v in m[2:]]
+                                         for m in self.higher_modes[index]],
+                        "error": self.errors[index]})
+        return out
+
+    def plot(self, ax=None):
+        """Draw with `spillover_plot`."""
+        return spillover_plot(self, ax=ax)
+
+
+def _higher_mode_poles(lin, design, plant):
+    """The closed-loop pole each plant mode beyond the design model's moves to: the
+    eigenvalue (upper half-plane) whose eigenvector is most in that modal coordinate.
+    Rows (link, mode, open Hz, open damping, closed Hz, closed damping)."""
+    values, vectors = np.linalg.eig(lin.A)
+    n = plant.n_dof
+    upper = values.imag > 0
+    q = np.abs(vectors[:n])
+    share = q / np.maximum(np.linalg.norm(q, axis=0), 1e-300)
+    rows = []
+    offset = 2
+    for link, (modes, c) in enumerate(zip(plant.modes, design.n_modes)):
+        for j in range(c, modes.n_modes):
+            k = offset + j
+            pick = int(np.argmax(np.where(upper, share[k], -1.0)))
+            s = values[pick]
+            rows.append((link + 1, j + 1, modes.omega[j] / (2 * np.pi),
+                         plant.params.modal_damping, abs(s) / (2 * np.pi), -s.real / abs(s)))
+        offset += modes.n_modes
+    return rows
+
+
+def _spillover_case(params, design_modes, gains, roll_off, plant_modes, points, grid, T):
+    loop = dict(plant=None, sensor_points=points, roll_off=roll_off)
+    with threadpool_limits(limits=1, user_api="blas"):
+        design = TLFM(params, design_modes)
+        plant = loop["plant"] = TLFM(params, plant_modes)
+        worst, worst_lin = -np.inf, None
+        for t in grid:
+            lin = linearize_loop(design, gains, (np.pi / 4, t), **loop)
+            m = float(lin.poles().real.max())
+            if m > worst:
+                worst, worst_lin = m, lin
+        higher = _higher_mode_poles(worst_lin, design, plant)
+        fused = FusedClosedLoop(design, gains, **loop)
+        x0 = np.zeros(2 * plant.n_dof + (0 if roll_off is None else 2))
+        x0[0] = PAPER_INITIAL_ANGLE
+        start = float(np.linalg.eigvals(fused.jacobian(0.0, x0)).real.max())
+    try:
+        response = simulate("composite", T=T, arm=design, gains=gains, **loop)
+    except SimulationDiverged as error:
+        return worst, start, higher, np.full(2, np.nan), str(error)
+    metrics = run_metrics(response, params)
+    return worst, start, higher, np.array(metrics["max_abs_tip_deflection_after_2s_m"]), None
+
+
+def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
+                    sensor_points=SPILLOVER_SENSING, theta2=None, T=10.0, executor=None):
+    """Control and observation spillover: fast designs made on the design model's modes,
+    run on plants with more modes per link.
+
+    Each case is one fast design (a gain kept with the default design's SMC, with or
+    without a roll-off), one sensing of the deflections (`sensor_points` entry: None,
+    the whole field, which leaves no observation spillover; or points, which the higher
+    modes leak into) and one plant (the same parameters with `plant_modes` modes per
+    link). Each case is linearised at rest over `theta2` (the whole loop,
+    `tlfmctl.closedloop.linearize_loop`), its Jacobian taken at the scenario's first
+    instant, and simulated in the paper's scenario.
+
+    Parameters
+    ----------
+    arm : TLFM, optional
+        The design model; default the rig with two modes per link.
+    designs : dict of str to array_like or (array_like, float), optional
+        Name to fast gain, or to (gain, roll-off corner in Hz). Default: the default
+        design ("min-gain decay 0.2"), the same with a `SPILLOVER_ROLL_OFF` roll-off, an
+        aggressive one ("min-gain decay 2"), an H-infinity tip design ("H-infinity tip
+        r 1") and "no fast loop", from `fast_design_family`.
+    plant_modes : sequence of int
+        Modes per link of the plants, each at least the design model's.
+    sensor_points : sequence of (None or sequence of float)
+    theta2 : array_like, optional
+        Elbow angles of the linearisations (rad); default 7 over the joint range.
+    T : float
+        Length of each run (s), more than 2.
+    executor : concurrent.futures.Executor, optional
+
+    Returns
+    -------
+    SpilloverResult
+
+    Examples
+    --------
+    >>> res = spillover_study(designs={"none": np.zeros((2, 8))}, plant_modes=(3,),
+    ...                       sensor_points=(None,), theta2=[0.0], T=2.1)
+    >>> res.max_real.shape, bool(res.stable.all())
+    ((1, 1, 1), True)
+    """
+    arm = TLFM() if arm is None else arm
+    if not isinstance(arm, TLFM):
+        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    T = check_real("T", T)
+    if T <= 2.0:
+        raise ValueError(f"T must be more than 2 s (the tip is measured after 2 s), got {T!r}")
+    grid = _workspace_grid(arm, theta2, 7)
+    counts = []
+    for n in plant_modes:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not (
+                min(arm.n_modes) <= n <= MAX_MODES):
+            raise ValueError(f"plant_modes must hold mode counts from the design model's "
+                             f"{max(arm.n_modes)} to {MAX_MODES}, got {plant_modes!r}")
+        counts.append(int(n))
+    if not counts:
+        raise ValueError("plant_modes must not be empty")
+    _check_executor(executor)
+    base = design_gains(arm)
+    if designs is None:
+        family = fast_design_family(arm, decays=(0.2, 2.0), bounded_decays=(),
+                                    hinf_weights=(1.0,))
+        designs = {name: k for name, k in family.items() if not isinstance(k, Exception)}
+        default = "min-gain decay 0.2"
+        if default in designs:
+            designs = {default: designs[default],
+                       f"{default} + roll-off {SPILLOVER_ROLL_OFF:g} Hz":
+                       (designs[default], SPILLOVER_ROLL_OFF),
+                       **{n: k for n, k in designs.items() if n != default}}
+    shape = (2, 2 * (arm.n_dof - 2))
+    gains_of, roll_offs = {}, {}
+    for name, k in designs.items():
+        roll_offs[name] = None
+        if isinstance(k, tuple):
+            if len(k) != 2:
+                raise ValueError(f"designs[{name!r}] must be a gain or (gain, roll-off Hz), "
+                                 f"got a tuple of {len(k)}")
+            k, roll_offs[name] = k[0], check_real(f"designs[{name!r}] roll-off", k[1])
+        k = np.asarray(k, dtype=float)
+        if k.shape != shape or not np.all(np.isfinite(k)):
+            raise ValueError(f"designs[{name!r}] must be a finite gain of shape {shape}, "
+                             f"got shape {k.shape}")
+        gains_of[name] = dataclasses.replace(base, k=k, results=dict(base.results))
+    sensing = [None if p is None else tuple(float(v) for v in np.ravel(p))
+               for p in sensor_points]
+    if not sensing:
+        raise ValueError("sensor_points must not be empty")
+    labels = ["whole field" if p is None else "points " + ", ".join(f"{v:g}" for v in p)
+              for p in sensing]
+    cases = [(d, s, p) for d in range(len(gains_of)) for s in range(len(sensing))
+             for p in range(len(counts))]
+    names = list(gains_of)
+    jobs = [(arm.params, arm.n_modes, gains_of[names[d]], roll_offs[names[d]], counts[p],
+             sensing[s], grid, T) for d, s, p in cases]
+    results = _run_jobs(_spillover_case, jobs, executor)
+    shape3 = (len(names), len(sensing), len(counts))
+    max_real, start = np.empty(shape3), np.empty(shape3)
+    higher = np.empty(shape3, dtype=object)
+    tips = np.empty(shape3 + (2,))
+    errors = np.empty(shape3, dtype=object)
+    for case, (worst, first, modes, tip, error) in zip(cases, results):
+        max_real[case], start[case], tips[case], errors[case] = worst, first, tip, error
+        higher[case] = modes
+    return SpilloverResult(designs=names, sensing=labels, plant_modes=counts, theta2=grid,
+                           gain_norm=np.array([np.linalg.norm(gains_of[n].k, 2)
+                                               for n in names]),
+                           roll_off=[roll_offs[n] for n in names], max_real=max_real,
+                           start_max_real=start, higher_modes=higher, tip_after=tips,
+                           errors=errors)
+
+
+def spillover_plot(result, ax=None):
+    """Where spillover bites: the loop's largest real part at rest against the plant's
+    modes per link, one panel per sensing, one line per design; a crossing of zero is a
+    design the unmodelled modes destabilise at rest, a black square one whose run in the
+    paper's scenario diverges although it is stable at rest.
+
+    Parameters
+    ----------
+    result : SpilloverResult
+    ax : array of matplotlib.axes.Axes, one per sensing, optional
+
+    Returns
+    -------
+    control.ControlPlot
+        ``axes`` has shape (1, n_sensing).
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> res = SpilloverResult(["a"], ["whole field"], [2, 3], np.zeros(1), np.ones(1),
+    ...     [None], np.array([[[-1.0, -0.5]]]), np.array([[[-1.0, -0.5]]]),
+    ...     np.empty((1, 1, 2), dtype=object),
+    ...     np.zeros((1, 1, 2, 2)), np.full((1, 1, 2), None, dtype=object))
+    >>> spillover_plot(res).axes.shape
+    (1, 1)
+    """
+    n = len(result.sensing)
+    fig, grid = _axes_grid(ax, (1, n), (5.5 * n, 4.2))
+    for s, a in enumerate(grid[0]):
+        for d, name in enumerate(result.designs):
+            values = result.max_real[d, s]
+            line, = a.plot(result.plant_modes, values, "o-",
+                           label=f"{name} (||k|| {result.gain_norm[d]:.3g})")
+            modes = np.array(result.plant_modes)
+            unstable = values >= 0
+            diverged = ~result.stable[d, s] & ~unstable
+            a.plot(modes[unstable], values[unstable], "x", ms=10, color="r")
+            a.plot(modes[diverged], values[diverged], "s", ms=11, mfc="none", color="k")
+        a.axhline(0, color="k", lw=0.8)
+        a.set_yscale("symlog", linthresh=1.0)
+        a.set_xticks(result.plant_modes)
+        a.set_xlabel("plant's modes per link (the design has 2)")
+        a.set_ylabel("largest real part of the loop over theta2 (1/s)")
+        a.set_title(f"deflections sensed: {result.sensing[s]}", fontsize=10)
+        a.grid(True, alpha=0.3)
+    grid[0, -1].legend(fontsize=7)
+    fig.suptitle("Spillover: designs on two modes per link, plants with more (red x: "
+                 "unstable at rest; black square: stable at rest, the run diverged)")
+    fig.tight_layout()
+    return _control_plot(grid, fig)
+
+
+# -- the controller's model against the plant: a table over controllers -------------
+
+MISMATCH_CASES = {
+    "nominal": {},
+    "payload 0.5 kg, unknown": {"plant": {"payload_mass": 0.5}},
+    "payload 0.5 kg, known": {"plant": {"payload_mass": 0.5}, "design": {"payload_mass": 0.5}},
+    "3 modes per link": {"plant_modes": 3},
+}
+"""The plants of `model_mismatch`, by name: ``plant`` changes the plant's parameters,
+``design`` the controller's (its gains redesigned there), ``plant_modes`` the plant's
+modes per link (the controller keeps two)."""
+
+
+@dataclass
+class MismatchResult:
+    """Each controller on each plant of `MISMATCH_CASES` (or the caller's).
+
+    Attributes
+    ----------
+    controllers : list of str
+    cases : list of str
+    metrics : dict
+        (controller, case) -> `run_metrics` of the run, or {} when it diverged.
+    errors : dict
+        (controller, case) -> the `SimulationDiverged` message, or None.
+    gain_norm : dict
+        (controller, case) -> ||k||_2 of the fast gain the controller was designed with
+        (0 without a fast loop).
+    """
+
+    controllers: list
+    cases: list
+    metrics: dict
+    errors: dict
+    gain_norm: dict = None
+
+    def value(self, name, controller, case, reduce=max):
+        """A metric of one run reduced over its two joints/links (nan if it diverged)."""
+        m = self.metrics[(controller, case)]
+        return float(reduce(m[name])) if m else float("nan")
+
+    def rows(self):
+        """One dict per run, for tables and JSON."""
+        return [{"controller": c, "case": k, "metrics": self.metrics[(c, k)],
+                 "error": self.errors[(c, k)],
+                 "fast_gain_norm": (self.gain_norm or {}).get((c, k))}
+                for c in self.controllers for k in self.cases]
+
+    def plot(self, ax=None):
+        """Draw with `mismatch_plot`."""
+        return mismatch_plot(self, ax=ax)
+
+
+def _mismatch_run(params, controller, case, T):
+    with threadpool_limits(limits=1, user_api="blas"):
+        design = TLFM(params.replace(**case.get("design", {})))
+        plant = TLFM(params.replace(**case.get("plant", {})), case.get("plant_modes", 2))
+        gains = design_gains(design, controller)
+    norm = 0.0 if gains.k is None else float(np.linalg.norm(gains.k, 2))
+    try:
+        response = simulate(controller, T=T, arm=design, gains=gains, plant=plant)
+    except SimulationDiverged as error:
+        return {}, str(error), norm
+    return run_metrics(response, plant.params), None, norm
+
+
+def model_mismatch(params=None, controllers=None, cases=None, *, T=10.0, executor=None):
+    """Controllers in the paper's scenario on plants they do (not) know.
+
+    Each controller is designed on its case's design model (the nominal arm unless the
+    case says ``design``) and run on the case's plant.
+
+    Parameters
+    ----------
+    params : TLFMParams, optional
+        The nominal arm.
+    controllers : sequence of str, optional
+        Default every controller of `tlfmctl.registry.CONTROLLERS`.
+    cases : dict, optional
+        Name to case, as `MISMATCH_CASES` (the default).
+    T : float
+    executor : concurrent.futures.Executor, optional
+
+    Returns
+    -------
+    MismatchResult
+
+    Examples
+    --------
+    >>> res = model_mismatch(controllers=["rigid_only"], cases={"3 modes": {"plant_modes": 3}},
+    ...                      T=0.2)
+    >>> res.errors
+    {('rigid_only', '3 modes'): None}
+    """
+    from .registry import CONTROLLERS
+
+    params = TLFMParams() if params is None else params
+    if not isinstance(params, TLFMParams):
+        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    controllers = list(CONTROLLERS) if controllers is None else list(controllers)
+    for c in controllers:
+        controller_spec(c)
+    cases = dict(MISMATCH_CASES if cases is None else cases)
+    for name, case in cases.items():
+        unknown = set(case) - {"plant", "design", "plant_modes"}
+        if not isinstance(case, dict) or unknown:
+            raise ValueError(f"cases[{name!r}] must be a dict with keys 'plant', 'design', "
+                             f"'plant_modes', got {case!r}")
+    T = check_real("T", T)
+    if T <= 0:
+        raise ValueError(f"T must be positive (s), got {T!r}")
+    keys = [(c, k) for c in controllers for k in cases]
+    results = _run_jobs(_mismatch_run, [(params, c, cases[k], T) for c, k in keys], executor)
+    return MismatchResult(controllers=controllers, cases=list(cases),
+                          metrics={key: r[0] for key, r in zip(keys, results)},
+                          errors={key: r[1] for key, r in zip(keys, results)},
+                          gain_norm={key: r[2] for key, r in zip(keys, results)})
+
+
+def mismatch_plot(result, ax=None):
+    """Tip vibration and tracking error after 2 s, per controller and case (log bars;
+    a diverged run is marked above its group).
+
+    Parameters
+    ----------
+    result : MismatchResult
+    ax : array of two matplotlib.axes.Axes, optional
+
+    Returns
+    -------
+    control.ControlPlot
+        ``axes`` has shape (1, 2).
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> res = MismatchResult(["a"], ["nominal"], {("a", "nominal"): {}},
+    ...                      {("a", "nominal"): "diverged"})
+    >>> mismatch_plot(res).axes.shape
+    (1, 2)
+    """
+    fig, grid = _axes_grid(ax, (1, 2), (13, 4.5))
+    width = 0.8 / max(len(result.cases), 1)
+    x = np.arange(len(result.controllers))
+    panels = (("max_abs_tip_deflection_after_2s_m", 1e3, "worse tip after 2 s (mm)"),
+              ("max_abs_error_after_2s_rad", 1.0, "worse joint error after 2 s (rad)"))
+    for a, (name, scale, label) in zip(grid[0], panels):
+        for j, case in enumerate(result.cases):
+            values = np.array([result.value(name, c, case) * scale
+                               for c in result.controllers])
+            a.bar(x + (j - (len(result.cases) - 1) / 2) * width,
+                  np.where(np.isfinite(values), values, 0.0), width, label=case,
+                  color=f"C{j}")
+            for i in np.nonzero(~np.isfinite(values))[0]:
+                a.annotate("diverged", (x[i] + (j - (len(result.cases) - 1) / 2) * width, 0),
+                           xycoords=("data", "axes fraction"), xytext=(0, 4),
+                           textcoords="offset points", rotation=90, fontsize=7,
+                           color=f"C{j}", ha="center")
+        if any(b.get_height() > 0 for b in a.patches):
+            a.set_yscale("log")
+        a.set_xticks(x)
+        a.set_xticklabels(result.controllers, rotation=15)
+        a.set_ylabel(label)
+        a.grid(True, axis="y", which="both", alpha=0.3)
+    grid[0, 0].legend(fontsize=7)
+    fig.suptitle("Each controller on plants it knows and does not know")
     fig.tight_layout()
     return _control_plot(grid, fig)
