@@ -1045,6 +1045,16 @@ class TradeoffResult:
         return tradeoff_plot(self, ax=ax)
 
 
+def _with_fast_gain(base, name, k):
+    """`base` (the default design's Gains) with the fast gain of ``designs[name]``."""
+    shape = base.k.shape
+    k = np.asarray(k, dtype=float)
+    if k.shape != shape or not np.all(np.isfinite(k)):
+        raise ValueError(f"designs[{name!r}] must be a finite gain of shape {shape}, "
+                         f"got shape {k.shape}")
+    return dataclasses.replace(base, k=k, results=dict(base.results))
+
+
 def _tradeoff_run(params, n_modes, gains, T, after):
     try:
         response = simulate("composite", T=T, arm=params, n_modes=n_modes, gains=gains)
@@ -1104,17 +1114,12 @@ def fast_design_tradeoff(arm=None, designs=None, *, T=10.0, after=2.0,
     if not isinstance(designs, dict) or not designs:
         raise ValueError(f"designs must be a non-empty dict of name to gain, got {designs!r}")
     base = design_gains(arm)
-    shape = (2, 2 * (arm.n_dof - 2))
     gains_of, errors = {}, {}
     for name, k in designs.items():
         if isinstance(k, Exception):
             errors[name] = f"the design failed: {k}"
             continue
-        k = np.asarray(k, dtype=float)
-        if k.shape != shape or not np.all(np.isfinite(k)):
-            raise ValueError(f"designs[{name!r}] must be a finite gain of shape {shape}, "
-                             f"got shape {k.shape}")
-        gains_of[name] = dataclasses.replace(base, k=k, results=dict(base.results))
+        gains_of[name] = _with_fast_gain(base, name, k)
     jobs = [(arm.params, arm.n_modes, gains, T, after) for gains in gains_of.values()]
     runs = dict(zip(gains_of, _run_jobs(_tradeoff_run, jobs, executor)))
     names = list(designs)
@@ -1391,7 +1396,6 @@ def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
                        f"{default} + roll-off {SPILLOVER_ROLL_OFF:g} Hz":
                        (designs[default], SPILLOVER_ROLL_OFF),
                        **{n: k for n, k in designs.items() if n != default}}
-    shape = (2, 2 * (arm.n_dof - 2))
     gains_of, roll_offs = {}, {}
     for name, k in designs.items():
         roll_offs[name] = None
@@ -1400,11 +1404,7 @@ def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
                 raise ValueError(f"designs[{name!r}] must be a gain or (gain, roll-off Hz), "
                                  f"got a tuple of {len(k)}")
             k, roll_offs[name] = k[0], check_real(f"designs[{name!r}] roll-off", k[1])
-        k = np.asarray(k, dtype=float)
-        if k.shape != shape or not np.all(np.isfinite(k)):
-            raise ValueError(f"designs[{name!r}] must be a finite gain of shape {shape}, "
-                             f"got shape {k.shape}")
-        gains_of[name] = dataclasses.replace(base, k=k, results=dict(base.results))
+        gains_of[name] = _with_fast_gain(base, name, k)
     sensing = [None if p is None else tuple(float(v) for v in np.ravel(p))
                for p in sensor_points]
     if not sensing:
