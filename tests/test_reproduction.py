@@ -7,9 +7,11 @@ import control as ct
 import numpy as np
 import pytest
 
-from tlfmctl.studies import METRIC_FIELDS, run_metrics
+from tlfmctl.studies import METRIC_FIELDS, run_metrics, spillover_study
 from tlfmctl.cli import main
-from tlfmctl.reproduction import reproduce
+from tlfmctl.reproduction import _spillover_section, reproduce
+
+QUICK = dict(tradeoff=False, mismatch=False, spillover=False, monte_carlo_draws=0)
 
 
 def _fake_response():
@@ -43,7 +45,7 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     out = tmp_path / "rep"
     md = tmp_path / "copy.md"
     metrics = reproduce(str(out), controllers=("composite", "rigid_only"), markdown=str(md),
-                        progress=None)
+                        progress=None, spillover=False, monte_carlo_draws=2)
     on_disk = json.loads((out / "metrics.json").read_text())
     for key in ("epsilon", "lambda", "k", "fast_closed_loop_poles", "runs"):
         assert key in on_disk
@@ -54,8 +56,9 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     for field in METRIC_FIELDS:
         assert len(on_disk["runs"]["composite"][field]) == 2
     figures = sorted(f for f in os.listdir(out) if f.endswith(".png"))
-    assert len(figures) == 8 and figures[0].startswith("fig2")
-    assert figures[-1] == "fig9_fast_design_tradeoff.png"
+    assert len(figures) == 10 and figures[0].startswith("fig10")
+    assert "fig9_fast_design_tradeoff.png" in figures
+    assert {"fig10_model_mismatch.png", "fig12_monte_carlo.png"} <= set(figures)
     report = (out / "report.md").read_text()
     # the trade-off: every design of the family in the table, its verdict from the numbers
     trade = on_disk["fast_design_tradeoff"]
@@ -77,8 +80,23 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     assert f"{check['max_abs_joint_difference_rad']:.2g} rad" in report
     assert 0 < check["max_abs_joint_difference_rad"] < 1e-6   # simulate's stated accuracy
     assert "-1e5" not in report
+    # model mismatch: each controller on each case, the table's rows from the metrics
+    mm = on_disk["model_mismatch"]
+    assert "## Model mismatch" in report
+    assert len(mm["runs"]) == 2 * len(mm["cases"])
+    for row in mm["runs"]:
+        tip = row["metrics"]["max_abs_tip_deflection_after_2s_m"]
+        assert (f"| {row['controller']} | {row['case']} | {1e3 * tip[0]:.3g}, "
+                f"{1e3 * tip[1]:.3g} |") in report
+    heavy = {r["controller"]: r for r in mm["runs"] if r["case"] == "payload 0.5 kg, unknown"}
+    nominal = on_disk["runs"]["composite"]["max_abs_tip_deflection_after_2s_m"]
+    assert max(heavy["composite"]["metrics"]["max_abs_tip_deflection_after_2s_m"]) > max(nominal)
+    # Monte Carlo: the stable fraction and the worst draw, as computed
+    mc = on_disk["monte_carlo"]
+    assert mc["draws"] == 2 and f"**{100 * mc['stable_fraction']:.0f} %** of 2 draws" in report
+    assert f"- **Worst draw** (#{mc['worst']['index']})" in report
     # a second run into the same folder replaces only its own files
-    reproduce(str(out), controllers=("composite",), progress=None, tradeoff=False)
+    reproduce(str(out), controllers=("composite",), progress=None, **QUICK)
     assert set(json.loads((out / "metrics.json").read_text())["runs"]) == {"composite"}
 
 
@@ -90,7 +108,7 @@ def test_reproduce_never_overwrites_a_users_file(tmp_path):
     (tmp_path / "report.md").write_text("my own notes")
     start = time.perf_counter()
     with pytest.raises(FileExistsError, match="report.md, which it did not write"):
-        reproduce(str(tmp_path), controllers=("composite",), progress=None, tradeoff=False)
+        reproduce(str(tmp_path), controllers=("composite",), progress=None, **QUICK)
     assert time.perf_counter() - start < 5.0   # checked first, not after the runs (~20 s)
     assert (tmp_path / "report.md").read_text() == "my own notes"
 
@@ -113,3 +131,25 @@ def test_cli_info_prints_frequencies(capsys):
     assert main(["info"]) == 0
     text = capsys.readouterr().out
     assert "joints clamped" in text and "2.671" in text
+
+
+@pytest.mark.slow
+def test_spillover_section_says_what_the_study_found():
+    """The report's spillover words follow the numbers: a design destabilised only in
+    its run is called so, with the sensing that fixes it."""
+    from tlfmctl import TLFM
+    from tlfmctl.closedloop import design_gains
+    from tlfmctl.controllers import modal_map
+
+    arm = TLFM()
+    sensing = (None, (0.25, 0.5))
+    res = spillover_study(arm, {"default": design_gains(arm).k}, plant_modes=(2, 3),
+                          sensor_points=sensing, theta2=[0.0], T=2.1)
+    entry = {"theta2_deg": [0.0], "cases": res.rows(), "modal_maps_3_modes": {
+        label: modal_map(arm, TLFM(n_modes=3), p).tolist()
+        for label, p in zip(res.sensing, sensing)}}
+    text = "\n".join(_spillover_section(entry, ""))
+    assert "**The default design is destabilised by spillover** when the deflections are " \
+           "sensed at points 0.25, 0.5 on plants with 3 modes per link" in text
+    assert "**What fixes it: sensing.** With the deflections sensed whole field" in text
+    assert "| default | points 0.25, 0.5 | " in text and "**diverges** at t = " in text

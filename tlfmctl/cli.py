@@ -80,6 +80,14 @@ def main(argv=None):
                      help="also write the report here, image links relative to it")
     rep.add_argument("--force", action="store_true",
                      help="overwrite files in the output folder that reproduce did not write")
+    rep.add_argument("--draws", type=int, default=64,
+                     help="Monte-Carlo draws (default 64, about 2.5 s of work each; 0: none)")
+    rep.add_argument("--quick", action="store_true",
+                     help="skip the trade-off and spillover studies and make 8 Monte-Carlo "
+                          "draws (about 1.5 min instead of 5)")
+    rep.add_argument("--jobs", type=int, default=None,
+                     help="worker processes for the studies (default: the machine's cores; "
+                          "1: serial)")
     args = parser.parse_args(argv)
     if args.command == "info":
         try:
@@ -87,10 +95,24 @@ def main(argv=None):
         except ValueError as error:
             parser.error(str(error))
     elif args.command == "reproduce":
+        import os
+        from concurrent.futures import ProcessPoolExecutor
+
         from .reproduction import reproduce
 
+        jobs = (os.cpu_count() or 1) if args.jobs is None else args.jobs
+        if jobs < 1 or args.draws < 0:
+            parser.error(f"--jobs must be at least 1 and --draws at least 0, got "
+                         f"{args.jobs} and {args.draws}")
+        options = dict(markdown=args.markdown, force=args.force,
+                       monte_carlo_draws=min(args.draws, 8) if args.quick else args.draws,
+                       tradeoff=not args.quick, spillover=not args.quick)
         try:
-            reproduce(args.out, markdown=args.markdown, force=args.force)
+            if jobs == 1:
+                reproduce(args.out, **options)
+            else:
+                with ProcessPoolExecutor(jobs) as pool:
+                    reproduce(args.out, executor=pool, **options)
         except OSError as error:  # the output locations, checked before any work
             parser.exit(2, f"tlfmctl reproduce: error: {error}\n")
     return 0

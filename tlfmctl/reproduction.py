@@ -28,8 +28,11 @@ from .perturbation import epsilon, fast_matrices
 from .plots import FIGURES
 from .registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER_RHO,
                        fast_design_grid)
-from .studies import (METRIC_FIELDS, PAPER_TIP_CLAIMS, fast_design_tradeoff,
-                      initial_fast_state, run_metrics)
+from .controllers import modal_map
+from .studies import (METRIC_FIELDS, MISMATCH_CASES, MONTE_CARLO_RANGES, PAPER_TIP_CLAIMS,
+                      SPILLOVER_ROLL_OFF, SPILLOVER_SENSING, fast_design_tradeoff,
+                      initial_fast_state, model_mismatch, monte_carlo, run_metrics,
+                      spillover_study)
 
 __all__ = ["PAPER_CLAIMS", "PAPER_K", "MANIFEST", "INTEGRATION_CHECK", "reproduce",
            "report_markdown"]
@@ -78,7 +81,8 @@ class _Outputs:
         except (OSError, ValueError, AttributeError):
             self.known = {}
         targets = (["metrics.json", "report.md"] + [f"{stem}.png" for stem in FIGURES]
-                   + [f"{TRADEOFF_FIGURE}.png"])
+                   + [f"{stem}.png" for stem in (TRADEOFF_FIGURE, MISMATCH_FIGURE,
+                                                 SPILLOVER_FIGURE, MONTE_CARLO_FIGURE)])
         self.targets = [os.path.join(self.out, name) for name in targets]
         if markdown is not None:
             folder = os.path.dirname(os.path.abspath(markdown))
@@ -114,9 +118,22 @@ class _Outputs:
 TRADEOFF_FIGURE = "fig9_fast_design_tradeoff"
 """Stem of the trade-off figure (`tlfmctl.studies.tradeoff_plot`)."""
 
+MISMATCH_FIGURE = "fig10_model_mismatch"
+"""Stem of the model-mismatch figure (`tlfmctl.studies.mismatch_plot`)."""
+
+SPILLOVER_FIGURE = "fig11_spillover"
+"""Stem of the spillover figure (`tlfmctl.studies.spillover_plot`)."""
+
+MONTE_CARLO_FIGURE = "fig12_monte_carlo"
+"""Stem of the Monte-Carlo figure (`tlfmctl.studies.monte_carlo_plot`)."""
+
+MONTE_CARLO_SEED = 0
+"""Seed of the report's Monte-Carlo draws."""
+
 
 def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
-              progress=print, force=False, tradeoff=True):
+              progress=print, force=False, tradeoff=True, mismatch=True, spillover=True,
+              monte_carlo_draws=64, executor=None):
     """Run the paper's scenario and write metrics.json, Figures 2-8 and report.md.
 
     Parameters
@@ -137,6 +154,18 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
         Also map tip vibration against peak torque over the fast designs of
         `tlfmctl.studies.fast_design_family` (about 30 s): a report section, a table and
         ``fig9_fast_design_tradeoff.png``.
+    mismatch : bool
+        Also run `controllers` on plants they do not know (`tlfmctl.studies.model_mismatch`:
+        a 0.5 kg payload, unknown and known, and three modes per link): a section, a table
+        and ``fig10_model_mismatch.png``.
+    spillover : bool
+        Also run `tlfmctl.studies.spillover_study` (45 cases, about 2 min serially): a
+        section and ``fig11_spillover.png``.
+    monte_carlo_draws : int
+        Draws of `tlfmctl.studies.monte_carlo` (0: none; about 2.5 s each serially): a
+        section and ``fig12_monte_carlo.png``.
+    executor : concurrent.futures.Executor, optional
+        Runs the studies' cases (`tlfmctl reproduce --jobs`); serial when None.
 
     Returns
     -------
@@ -152,11 +181,12 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     --------
     >>> import os, tempfile
     >>> out = tempfile.mkdtemp()
-    >>> metrics = reproduce(out, controllers=("composite",), progress=None, tradeoff=False)
+    >>> quick = dict(tradeoff=False, mismatch=False, spillover=False, monte_carlo_draws=0)
+    >>> metrics = reproduce(out, controllers=("composite",), progress=None, **quick)
     >>> sorted(f for f in os.listdir(out) if not f.endswith(".png"))
     ['.tlfmctl-reproduce.json', 'metrics.json', 'report.md']
     >>> _ = reproduce(out, controllers=("composite",), progress=None,
-    ...               tradeoff=False)  # its own files: fine
+    ...               **quick)  # its own files: fine
     >>> with open(os.path.join(out, "report.md"), "a") as fh:
     ...     _ = fh.write("my notes")
     >>> reproduce(out, controllers=("composite",), progress=None)
@@ -171,6 +201,12 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
 
     say = progress or (lambda text: None)
     tradeoff = check_bool("tradeoff", tradeoff)
+    mismatch = check_bool("mismatch", mismatch)
+    spillover = check_bool("spillover", spillover)
+    if (isinstance(monte_carlo_draws, bool) or not isinstance(monte_carlo_draws, (int, np.integer))
+            or monte_carlo_draws < 0):
+        raise ValueError(f"monte_carlo_draws must be a non-negative integer, got "
+                         f"{monte_carlo_draws!r}")
     params = TLFMParams() if params is None else params
     arm = TLFM(params)
     controllers = ["composite"] + [c for c in controllers if c != "composite"]
@@ -256,6 +292,41 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
             else trade.names[trade.best], "designs": trade.rows(),
             "initial_fast_state": initial_fast_state(arm).tolist()}
         say(f"mapped {len(trade.names)} fast designs in {time.perf_counter() - start:5.1f} s")
+    studies = {}
+    if mismatch:
+        start = time.perf_counter()
+        studies[MISMATCH_FIGURE] = mm = model_mismatch(params, controllers, executor=executor)
+        metrics["model_mismatch"] = {"cases": MISMATCH_CASES, "runs": mm.rows()}
+        say(f"ran {len(mm.rows())} model-mismatch runs in {time.perf_counter() - start:5.1f} s")
+    if spillover:
+        start = time.perf_counter()
+        studies[SPILLOVER_FIGURE] = sp = spillover_study(arm, executor=executor)
+        plant3 = TLFM(params, 3)
+        metrics["spillover"] = {
+            "theta2_deg": np.degrees(sp.theta2).tolist(), "roll_off_Hz": SPILLOVER_ROLL_OFF,
+            "cases": sp.rows(),
+            "modal_maps_3_modes": {
+                label: modal_map(arm, plant3, points).tolist()
+                for label, points in zip(sp.sensing, SPILLOVER_SENSING)}}
+        say(f"ran {sp.max_real.size} spillover cases in {time.perf_counter() - start:5.1f} s")
+    if monte_carlo_draws:
+        start = time.perf_counter()
+        studies[MONTE_CARLO_FIGURE] = mc = monte_carlo(
+            int(monte_carlo_draws), seed=MONTE_CARLO_SEED, params=params, executor=executor)
+        wall = time.perf_counter() - start
+        w = mc.worst()
+        metrics["monte_carlo"] = {
+            "draws": len(mc.draws), "seed": mc.seed, "ranges": MONTE_CARLO_RANGES,
+            "controller_model": mc.controller_model,
+            "stable_fraction": mc.stable_fraction, "summary": mc.summary(),
+            "tip_rank_correlation": mc.correlations(),
+            "worst": {"index": w, "draw": mc.draws[w], "metrics": mc.metrics[w],
+                      "diverged": mc.diverged[w], "max_real": float(mc.max_real[w])},
+            "unstable": [{"draw": d, "diverged": e, "max_real": float(r)}
+                         for d, e, r, ok in zip(mc.draws, mc.diverged, mc.max_real,
+                                                mc.stable) if not ok],
+            "wall_time_s": wall, "workers": getattr(executor, "_max_workers", 1)}
+        say(f"ran {len(mc.draws)} Monte-Carlo draws in {wall:5.1f} s")
     path = outputs.path("metrics.json")
     with open(path, "w") as fh:
         json.dump(metrics, fh, indent=2)
@@ -270,12 +341,15 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
         outputs.wrote(path)
         plt.close(cplt.figure)
     if trade is not None:
-        cplt = trade.plot()
-        path = outputs.path(f"{TRADEOFF_FIGURE}.png")
-        cplt.figure.savefig(path, dpi=110, bbox_inches="tight")
+        studies[TRADEOFF_FIGURE] = trade
+    for stem, result in studies.items():
+        cplt = result.plot()
+        path = outputs.path(f"{stem}.png")
+        cplt.figure.savefig(path, dpi=110 if stem != MONTE_CARLO_FIGURE else 90,
+                            bbox_inches="tight")
         outputs.wrote(path)
         plt.close(cplt.figure)
-    say(f"wrote {len(FIGURES) + (trade is not None)} figures to {out}")
+    say(f"wrote {len(FIGURES) + len(studies)} figures to {out}")
     path = outputs.path("report.md")
     with open(path, "w") as fh:
         fh.write(report_markdown(metrics, image_prefix=""))
@@ -465,6 +539,233 @@ def _tradeoff_section(trade, epsilon_value, image_prefix):
     return lines
 
 
+def _cell(metrics, name, scale=1.0):
+    """A run's pair of one metric for a table cell, or "diverged"."""
+    return _pair(metrics[name], scale) if metrics else "diverged"
+
+
+def _mismatch_section(mm, image_prefix):
+    """The report's section on controllers that do not know the plant."""
+    runs = {(r["controller"], r["case"]): r for r in mm["runs"]}
+    cases = list(mm["cases"])
+    controllers = list(dict.fromkeys(r["controller"] for r in mm["runs"]))
+    lines = [
+        "## Model mismatch: the controller does not know the plant",
+        "",
+        "Each controller designed on its model and run on a plant, in the paper's scenario "
+        "(`studies.model_mismatch`). *nominal*: the plant is the design model. *payload "
+        "0.5 kg, unknown*: the plant carries 0.5 kg (the rig's is 0.157 kg); the "
+        "controller's gains and model terms (M_s, h_s of eq. 34, delta-bar of eq. 12) are "
+        "the nominal arm's. *known*: the controller is designed on the heavy arm. *3 "
+        "modes per link*: the plant has a third mode on each link (146 and 154 Hz "
+        "clamped), which the controller, designed on two, does not model; it is fed the "
+        "plant's deflections projected on its own modes (`closedloop.closed_loop`).",
+        "",
+        "| controller | plant | tip after 2 s (mm) | error after 2 s (rad) | max torque after "
+        "20 ms (N m) | fast gain norm |",
+        "|---|---|---|---|---|---|",
+    ]
+    for c in controllers:
+        for k in cases:
+            r = runs[(c, k)]
+            m = r["metrics"]
+            lines.append(f"| {c} | {k} | {_cell(m, 'max_abs_tip_deflection_after_2s_m', 1e3)} "
+                         f"| {_cell(m, 'max_abs_error_after_2s_rad')} | "
+                         f"{_cell(m, 'max_abs_torque_after_20ms_Nm')} | "
+                         f"{r['fast_gain_norm']:.3g} |")
+    lines += ["", f"![model mismatch]({image_prefix}{MISMATCH_FIGURE}.png)", ""]
+
+    def worse(c, k, name="max_abs_tip_deflection_after_2s_m"):
+        m = runs[(c, k)]["metrics"]
+        return max(m[name]) if m else float("nan")
+
+    words = []
+    heavy, known, three = ("payload 0.5 kg, unknown", "payload 0.5 kg, known",
+                           "3 modes per link")
+    if "composite" in controllers and {"nominal", heavy, known, three} <= set(cases):
+        nom, unk, kno = (worse("composite", k) for k in ("nominal", heavy, known))
+        words.append(
+            f"- **An unknown heavy payload** multiplies the composite run's worse tip "
+            f"deflection after 2 s by {unk / nom:.3g} ({1e3 * nom:.3g} to {1e3 * unk:.3g} mm) "
+            f"and its tracking error by "
+            f"{worse('composite', heavy, 'max_abs_error_after_2s_rad') / worse('composite', 'nominal', 'max_abs_error_after_2s_rad'):.3g}.")
+        k_nom = runs[("composite", "nominal")]["fast_gain_norm"]
+        k_kno = runs[("composite", known)]["fast_gain_norm"]
+        words.append(
+            f"- **Knowing it does not help the composite design:** redesigned on the heavy "
+            f"arm it leaves {1e3 * kno:.3g} mm ({'more' if kno > unk else 'less'} than the "
+            f"{1e3 * unk:.3g} mm of the nominal design), with ||k|| = {k_kno:.3g} against "
+            f"{k_nom:.3g}: the minimum-gain LMI of (38) buys the same decay rate on the "
+            "heavier arm with a larger gain, and larger fast gains leave more vibration at "
+            "2 s on the full arm, as the trade-off of the fast designs shows on the nominal "
+            "arm.")
+        d3 = worse("composite", three) / nom - 1
+        words.append(
+            f"- **A third mode per link** the controller does not model changes the "
+            f"composite run's worse tip after 2 s by {100 * d3:+.2g} %: with the whole "
+            "deflection field sensed the third modes are invisible to the fast law "
+            "(orthogonal to its modes) and the torques barely reach them (`tlfmctl.lmi` "
+            "reach ~1e-4 of the first modes'). Sensed at points, they are not invisible: see "
+            "the spillover section.")
+    ranking = sorted((c for c in controllers if runs[(c, heavy)]["metrics"]),
+                     key=lambda c: worse(c, heavy)) if heavy in cases else []
+    if ranking:
+        words.append(f"- **On the heavy plant it does not know**, the least tip vibration "
+                     f"after 2 s is {ranking[0]}'s ({1e3 * worse(ranking[0], heavy):.3g} mm), "
+                     f"the most {ranking[-1]}'s ({1e3 * worse(ranking[-1], heavy):.3g} mm).")
+    diverged = [f"{c} on {k}" for (c, k), r in runs.items() if r["error"]]
+    words.append("- **Diverged:** " + (", ".join(diverged) if diverged else "none") + ".")
+    return lines + words + [""]
+
+
+def _spillover_section(sp, image_prefix):
+    """The report's section on spillover into modes the design does not model."""
+    cases = sp["cases"]
+    designs = list(dict.fromkeys(c["design"] for c in cases))
+    sensing = list(dict.fromkeys(c["sensing"] for c in cases))
+    modes = sorted({c["plant_modes"] for c in cases})
+    at = {(c["design"], c["sensing"], c["plant_modes"]): c for c in cases}
+
+    def cell(c):
+        if c["max_real"] >= 0:
+            return f"**unstable at rest** (max Re {c['max_real']:.3g} 1/s)"
+        if c["error"]:
+            t = c["error"].split(" at t = ")[-1].split(" s")[0] if " at t = " in c["error"] else "?"
+            return f"**diverges** at t = {t} s (max Re at rest {c['max_real']:.3g})"
+        return f"{_pair(c['tip_after_2s_m'], 1e3)} mm"
+
+    lines = [
+        "## Spillover: designed on two modes per link, run on plants with more",
+        "",
+        "Fast gains designed on two modes per link (the SMC of the default design kept), "
+        "on plants with the same parameters and 2, 3 or 4 modes per link "
+        "(`studies.spillover_study`). The fast law is fed the deflections sensed three ways: "
+        "the whole field projected on its modes (higher modes invisible: no observation "
+        "spillover), or at two points per link, from which its two modal coordinates are "
+        "solved (the higher modes leak in). Each case: the whole loop linearised at rest at "
+        f"theta2 = {', '.join(f'{v:.0f}' for v in sp['theta2_deg'])} deg, and the paper's "
+        "scenario simulated. A cell gives the tip deflections after 2 s, or what went wrong.",
+        "",
+        "| design | sensing | " + " | ".join(f"{m} modes per link" for m in modes) + " |",
+        "|---|---|" + "---|" * len(modes),
+    ]
+    for d in designs:
+        for s_ in sensing:
+            lines.append(f"| {d} | {s_} | "
+                         + " | ".join(cell(at[(d, s_, m)]) for m in modes) + " |")
+    maps = sp["modal_maps_3_modes"]
+    leak = {label: np.array(t) for label, t in maps.items()}
+    lines += ["", f"![spillover]({image_prefix}{SPILLOVER_FIGURE}.png)", ""]
+    words = []
+    for label, t in leak.items():
+        # the column of link 1's third mode (plant coordinates: 3 per link)
+        words.append(f"{label}: ({t[0, 2]:.3g}, {t[1, 2]:.3g})")
+    lines.append("- **The leak.** How much of link 1's third mode the fast law reads as "
+                 "its first and second modal coordinates (entries of "
+                 "`controllers.modal_map` on a 3-mode plant): " + "; ".join(words) + ".")
+    default = designs[0]
+    bad = [(s_, m) for s_ in sensing for m in modes if not at[(default, s_, m)]["stable"]]
+    if bad:
+        worst = at[(default, bad[0][0], bad[0][1])]
+        lines.append(
+            f"- **The default design is destabilised by spillover** when the deflections "
+            f"are sensed at {', '.join(sorted({s_ for s_, _ in bad}))} on plants with "
+            f"{', '.join(str(m) for m in sorted({m for _, m in bad}))} modes per link: "
+            "linearised at rest the loop is stable (max Re "
+            f"{worst['max_real']:.3g} 1/s), but its run diverges within milliseconds. At the "
+            "scenario's first instant (theta1 = 0.05 rad, the reference moving) the loop's "
+            f"Jacobian has a real eigenvalue at {worst['start_max_real']:.3g} 1/s. That loop "
+            "differs from the one at rest in the SMC's operating point (s != 0, where the "
+            "slope of rho tanh(s / phi), which dominates the fast real pole at rest, is "
+            "smaller); the leaked third-mode rate closes a fast loop from the joint torques "
+            "back to tau_f that it no longer dominates.")
+        fixes = [s_ for s_ in sensing if all(at[(default, s_, m)]["stable"] for m in modes)]
+        if fixes:
+            lines.append(f"- **What fixes it: sensing.** With the deflections sensed "
+                         f"{' or '.join(fixes)}, the default design is stable on every "
+                         "plant and its tip vibration is that of the nominal run: the "
+                         "third mode's leak is small there.")
+        rolled = [d for d in designs if "roll-off" in d]
+        for d in rolled:
+            ok = [m for m in modes if all(at[(d, s_, m)]["stable"] for s_ in sensing)]
+            lines.append(
+                f"- **Rolling the fast loop off** ({d}) cures the spilled plants with "
+                f"{', '.join(str(m) for m in ok if m > 2) or 'no'} modes per link but not "
+                f"{', '.join(str(m) for m in modes if m not in ok) or 'none'}. A first-order "
+                "roll-off attenuates the leaked modes (146-420 Hz) by only about f / f_c, "
+                "and a lower corner adds phase lag at them (docs/model.md, \"Spillover\").")
+    else:
+        lines.append("- **The default design is not destabilised** by spillover in any "
+                     "case above.")
+    aggressive = [d for d in designs[1:] if "roll-off" not in d and any(
+        not at[(d, s_, m)]["stable"] for s_ in sensing for m in modes)]
+    if aggressive:
+        lines.append(
+            f"- **Higher-gain designs are destabilised at rest:** {', '.join(aggressive)}, "
+            "where the leak is largest, the classic spillover instability: the unmodelled "
+            "mode's closed-loop pole crosses into the right half-plane (its frequency and "
+            "damping are in metrics.json, `spillover.cases[].higher_modes`).")
+    lines.append("")
+    return lines
+
+
+def _monte_carlo_section(mc, image_prefix):
+    """The report's section on the nominal controller over random plants."""
+    ranges = mc["ranges"]
+    names = {"max_abs_tip_deflection_after_2s_m": ("tip after 2 s", 1e3, "mm"),
+             "max_abs_error_after_2s_rad": ("joint error after 2 s", 1.0, "rad"),
+             "settling_time_s": ("settling time", 1.0, "s"),
+             "max_abs_torque_after_20ms_Nm": ("max torque after 20 ms", 1.0, "N m"),
+             "rms_tip_deflection_m": ("tip RMS", 1e3, "mm")}
+    lines = [
+        "## Monte Carlo: the nominal controller on plants it does not know",
+        "",
+        f"`studies.monte_carlo({mc['draws']}, seed={mc['seed']})`: the composite "
+        "controller designed once on the nominal arm (gains and model terms), run in the "
+        "paper's scenario on random plants, each parameter uniform and independent: "
+        + ", ".join(f"{k} {lo:g}-{hi:g}" for k, (lo, hi) in ranges.items())
+        + f". Stable (run not diverged and the loop linearised at rest at the final "
+        f"configuration stable): **{100 * mc['stable_fraction']:.0f} %** of "
+        f"{mc['draws']} draws. {mc['wall_time_s']:.0f} s on {mc['workers']} worker(s), "
+        f"{mc['wall_time_s'] * mc['workers'] / max(mc['draws'], 1):.2f} s of work per draw.",
+        "",
+        "| metric (stable draws) | joint/link | median | 5 % | 95 % | max |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, i, med, p5, p95, top in mc["summary"]:
+        if name not in names:
+            continue
+        label, scale, unit = names[name]
+        lines.append(f"| {label} ({unit}) | {i + 1} | {med * scale:.3g} | {p5 * scale:.3g} | "
+                     f"{p95 * scale:.3g} | {top * scale:.3g} |")
+    w = mc["worst"]
+    draw = ", ".join(f"{k} = {v:.3g}" if isinstance(v, float) else f"{k} = {v}"
+                     for k, v in w["draw"].items())
+    lines += ["", f"![Monte Carlo]({image_prefix}{MONTE_CARLO_FIGURE}.png)", "",
+              f"- **Worst draw** (#{w['index']}): {draw}; "
+              + (f"diverged: {w['diverged']}" if w["diverged"] else
+                 f"tips after 2 s {_pair(w['metrics']['max_abs_tip_deflection_after_2s_m'], 1e3)}"
+                 f" mm, max Re at rest {w['max_real']:.3g} 1/s") + "."]
+    claims = np.array(PAPER_TIP_CLAIMS)
+    tips = [row for row in mc["summary"] if row[0] == "max_abs_tip_deflection_after_2s_m"]
+    if tips:
+        lines.append(
+            "- **Against the paper's claims** (" + _pair(claims, 1e3) + " mm): the median "
+            "draw leaves " + _pair([row[2] for row in tips], 1e3) + " mm.")
+    corr = {k: v for k, v in mc["tip_rank_correlation"].items() if np.isfinite(v)}
+    if corr:
+        order = sorted(corr, key=lambda k: -abs(corr[k]))
+        lines.append(
+            "- **What the tip vibration follows** (Spearman rank correlation of the worse "
+            "tip after 2 s with each drawn parameter, stable draws): "
+            + ", ".join(f"{k} {corr[k]:+.2f}" for k in order) + ".")
+    if mc["unstable"]:
+        lines.append(f"- **Unstable draws:** {len(mc['unstable'])}; see metrics.json, "
+                     "`monte_carlo.unstable`.")
+    lines.append("")
+    return lines
+
+
 def report_markdown(metrics, image_prefix=""):
     """The reproduction report as Markdown, from the metrics of `reproduce`.
 
@@ -595,6 +896,12 @@ def report_markdown(metrics, image_prefix=""):
     if "fast_design_tradeoff" in metrics:
         lines += _tradeoff_section(metrics["fast_design_tradeoff"], metrics["epsilon"],
                                    image_prefix)
+    if "model_mismatch" in metrics:
+        lines += _mismatch_section(metrics["model_mismatch"], image_prefix)
+    if "spillover" in metrics:
+        lines += _spillover_section(metrics["spillover"], image_prefix)
+    if "monte_carlo" in metrics:
+        lines += _monte_carlo_section(metrics["monte_carlo"], image_prefix)
     lines += [
         "## Figures",
         "",
