@@ -1,5 +1,6 @@
 """Benchmarks of tlfmctl's hot paths: run with ``python benchmarks/run.py``
-(``--quick`` skips the minute-long Monte-Carlo study).
+(``--quick`` makes the Monte-Carlo study 4 serial draws instead of 16, serially and on
+two workers).
 
 Shared, noisy machines: each figure is a median over repeats, and every speed target is a
 ratio against a reference measured side by side in the same run.
@@ -167,8 +168,13 @@ def bench_simulation():
             state["signals"] = np.array([fused.signals(t, x)
                                          for t, x in zip(sol.t, sol.y.T)]).T
 
-    times = interleaved({"io": io_path, "fused": fused_path, "fused+outputs": fused_with_outputs},
-                        number=1, repeat=5)
+    plant3 = TLFM(n_modes=3)
+
+    def unknown_plant():  # the nominal controller on a 3-mode plant: modal sensor in the loop
+        state["plant3"] = simulate(gains=gains, plant=plant3)
+
+    times = interleaved({"io": io_path, "fused": fused_path, "fused+outputs": fused_with_outputs,
+                         "plant3": unknown_plant}, number=1, repeat=5)
     plain = median_time(lambda: simulate(gains=gains, ordered=False), number=1, repeat=3)
     agree_states = np.abs(state["io"].states - state["fused"].y).max()
     agree_outputs = np.abs(state["io"].outputs - state["signals"]).max()
@@ -181,24 +187,32 @@ def bench_simulation():
     print(f"  ratio io / fused with outputs               "
           f"{times['io'] / times['fused+outputs']:6.2f}   (target <= 1.5)")
     print(f"  agreement: states {agree_states:.1e}, outputs {agree_outputs:.1e}")
+    print(f"  the same controller on a 3-mode plant       {times['plant3']:6.2f} s   "
+          f"(ratio to the default run {times['plant3'] / times['io']:.2f})")
 
 
-def bench_monte_carlo():
+def bench_monte_carlo(draws=16, pool=True):
     from concurrent.futures import ProcessPoolExecutor
 
     from tlfmctl.studies import monte_carlo
 
     start = time.perf_counter()
-    serial = monte_carlo(16, seed=0)
+    serial = monte_carlo(draws, seed=0)
     serial_time = time.perf_counter() - start
-    with ProcessPoolExecutor(max_workers=2) as pool:
+    modes = [d["modes_1"] + d["modes_2"] for d in serial.draws]
+    print(f"Monte Carlo, {draws} draws of the paper scenario (10 s each, composite; the nominal "
+          f"controller on drawn plants, {min(modes)}-{max(modes)} modes in all)")
+    print(f"  serial                        {serial_time:8.1f} s   "
+          f"({serial_time / draws:.2f} s per draw)")
+    if not pool:
+        return
+    with ProcessPoolExecutor(max_workers=2) as executor:
         start = time.perf_counter()
-        parallel = monte_carlo(16, seed=0, executor=pool)
+        parallel = monte_carlo(draws, seed=0, executor=executor)
         pool_time = time.perf_counter() - start
     same = all(str(a) == str(b) for a, b in zip(serial.metrics, parallel.metrics))
-    print("Monte Carlo, 16 draws of the paper scenario (10 s each, composite)")
-    print(f"  serial                        {serial_time:8.1f} s")
-    print(f"  ProcessPoolExecutor(2)        {pool_time:8.1f} s")
+    print(f"  ProcessPoolExecutor(2)        {pool_time:8.1f} s   "
+          f"({pool_time / draws:.2f} s per draw)")
     print(f"  speed-up                      {serial_time / pool_time:8.2f}   "
           f"(same numbers: {same})")
 
@@ -209,7 +223,9 @@ def main():
     bench_lmi()
     bench_lmi_designs()
     bench_simulation()
-    if "--quick" not in sys.argv:
+    if "--quick" in sys.argv:
+        bench_monte_carlo(4, pool=False)
+    else:
         bench_monte_carlo()
     return 0
 

@@ -182,7 +182,9 @@ sweep.plot();
 (15) assumes the slow law leaves the fast dynamics alone. The SMC's switching term,
 rho tanh(s / phi) with rho / phi = 10 N m s/rad on the joint rates, does not: it holds the
 joints much stiffer than "free" at the flexible frequencies. Linearising the whole loop
-(fixed gains, each arm's own model terms) answers the question directly.
+answers the question directly. The controller is the nominal arm's (its gains *and* its
+model terms M_s, h_s, delta-bar); only the plant carries the other payload.
+`controller_model="plant"` would give the controller each payload instead.
 """),
     code("""
 full_sweep = studies.closed_loop_sweep(arm, gains, np.radians(np.linspace(-90, 90, 13)), payload_mass=payloads)
@@ -194,15 +196,62 @@ print(f"slowest decay {full_sweep.max_real.max():.3f} 1/s at theta2 = {np.degree
 full_sweep.plot();
 """),
     md("""
-The fast subsystem alone calls the light-payload arms unstable; the whole loop is stable
-on all of them, with disk margins near 1.6-1.9. Where the design is weakest is the heavy
-payload at the ends of the workspace: the slowest closed-loop decay, about 0.9 1/s.
-The least-damped mode everywhere, with damping near 0.02, is the third flexible mode,
-the one the joint torques barely reach: it keeps its structural damping and nothing more.
+The fast subsystem alone calls the light-payload arms unstable; the whole loop, with a
+controller that knows only the nominal payload, is stable on all of them, with disk
+margins near 1.7-1.9. Where the design is weakest is the heavy payload: the slowest
+closed-loop decay, about 1.0 1/s. The least-damped mode everywhere, with damping near
+0.02, is the third flexible mode, the one the joint torques barely reach: it keeps its
+structural damping and nothing more.
 """),
     code("""
 for row in full_sweep.table()[::6]:
     print("theta2 %6.1f deg  M_p %.3f kg  rank %d  PBH %.1e  max Re %.3f  zeta %.4f  GM %.3g  PM %.1f  disk %.3f" % row)
+"""),
+    md("""
+## Plants the controller does not know: Monte Carlo
+
+The controller designed once on the nominal arm; each draw a plant with its own payload
+(mass and inertia), link stiffnesses, elbow mass, modal damping and 2-4 modes per link.
+Each draw runs the paper's scenario and linearises the loop at rest. Eight draws here
+(`tlfmctl reproduce` makes 64; docs/reproduction.md has them).
+"""),
+    code("""
+mc = studies.monte_carlo(8, seed=0)
+print(f"stable: {mc.stable_fraction:.0%} of {len(mc.draws)}; largest real part at rest "
+      f"{np.nanmax(mc.max_real):.3f} 1/s")
+w = mc.worst()
+print("worst draw:", {k: round(v, 4) if isinstance(v, float) else v for k, v in mc.draws[w].items()})
+print("tip after 2 s follows (Spearman):", {k: round(v, 2) for k, v in mc.correlations().items()})
+mc.plot();
+"""),
+    md("""
+## Spillover: modes the design does not model
+
+The fast gain is designed on two modes per link. On a plant with three, what the controller
+sees of the third mode depends on how the deflection is sensed: the whole field projected
+on its modes (`sensor_points=None`) does not see it at all; two points per link do. The
+entries below are how much of link 1's third mode is read as its first two coordinates.
+"""),
+    code("""
+from tlfmctl.controllers import modal_map
+plant3 = TLFM(n_modes=3)
+for points in (None, (0.5, 1.0), (0.25, 0.5)):
+    print(f"sensing {str(points):12s} leak of link 1's mode 3:", modal_map(arm, plant3, points)[:2, 2].round(2))
+spill = studies.spillover_study(arm, {"default": gains.k}, plant_modes=(2, 3),
+                                sensor_points=(None, (0.5, 1.0), (0.25, 0.5)),
+                                theta2=np.radians([-90, 0, 90]), T=2.5)
+for row in spill.rows():
+    print(f"{row['sensing']:16s} {row['plant_modes']} modes: max Re at rest {row['max_real']:7.3f}, "
+          f"at the start {row['start_max_real']:10.3g}, stable {row['stable']}, "
+          f"tip after 2 s {np.round(np.array(row['tip_after_2s_m']) * 1e3, 4)} mm")
+spill.plot();
+"""),
+    md("""
+With the deflection sensed at quarter- and mid-span the loop is stable *at rest* but the
+run diverges within milliseconds: at the scenario's first instant, with the sliding-mode
+law away from its operating point at rest, the loop through the leaked third-mode rate is
+unstable. Sensing at mid-span and tip (or the whole field) fixes it; docs/model.md
+("Spillover") and the reproduction report show what a roll-off does and does not do.
 """),
 ]
 
@@ -316,6 +365,22 @@ torque than the rig's 8.39 N m right after the start, when the fast state jumps 
 -delta-bar(0); those within the limits leave several times more vibration. `min_gain`
 minimises the LMI's gain bound, not the gain: the input-bounded design reaches the same
 decay with a gain a hundred times smaller, and leaves more vibration.
+"""),
+    md("""
+## On plants the controllers do not know
+
+The same four controllers, designed on the nominal arm, on a plant with a 0.5 kg payload
+and on one with three modes per link (fed the plant's deflections in their own two modes).
+`tlfmctl reproduce` adds computed torque and the heavy arm known to the controller.
+"""),
+    code("""
+cases = {k: studies.MISMATCH_CASES[k] for k in ("nominal", "payload 0.5 kg, unknown", "3 modes per link")}
+mm = studies.model_mismatch(controllers=names, cases=cases)
+for n in names:
+    print(f"{n:<15}" + "".join(
+        f"  {k}: tip {1e3 * mm.value('max_abs_tip_deflection_after_2s_m', n, k):7.3f} mm"
+        for k in cases))
+mm.plot();
 """),
 ]
 
