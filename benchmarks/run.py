@@ -169,12 +169,16 @@ def bench_simulation():
                                          for t, x in zip(sol.t, sol.y.T)]).T
 
     plant3 = TLFM(n_modes=3)
+    digital_gains = design_gains(arm, sample_time=0.002)
+
+    def digital():  # the digital composite at 500 Hz, torques held, RK4 between samples
+        state["digital"] = simulate(gains=digital_gains, sample_time=0.002, saturate=True)
 
     def unknown_plant():  # the nominal controller on a 3-mode plant: modal sensor in the loop
         state["plant3"] = simulate(gains=gains, plant=plant3)
 
     times = interleaved({"io": io_path, "fused": fused_path, "fused+outputs": fused_with_outputs,
-                         "plant3": unknown_plant}, number=1, repeat=5)
+                         "plant3": unknown_plant, "digital": digital}, number=1, repeat=5)
     plain = median_time(lambda: simulate(gains=gains, ordered=False), number=1, repeat=3)
     agree_states = np.abs(state["io"].states - state["fused"].y).max()
     agree_outputs = np.abs(state["io"].outputs - state["signals"]).max()
@@ -189,6 +193,9 @@ def bench_simulation():
     print(f"  agreement: states {agree_states:.1e}, outputs {agree_outputs:.1e}")
     print(f"  the same controller on a 3-mode plant       {times['plant3']:6.2f} s   "
           f"(ratio to the default run {times['plant3'] / times['io']:.2f})")
+    print(f"  the digital composite at 500 Hz (5,000 samples, {state['digital'].substeps} RK4 "
+          f"steps each) {times['digital']:6.2f} s   (ratio to the continuous run "
+          f"{times['digital'] / times['io']:.2f}, target <= 1.5)")
 
 
 def bench_monte_carlo(draws=16, pool=True):

@@ -13,11 +13,13 @@ __version__ = "0.2.0.dev0"
 
 from . import (analysis, closedloop, controllers, lmi, modes, perturbation,  # noqa: E402
                registry, studies)
-from .closedloop import SimulationDiverged, design_gains, simulate  # noqa: E402
+from .closedloop import (SimulationDiverged, design_gains, digital_controller,  # noqa: E402
+                         simulate)
 from .model import TLFM  # noqa: E402
 from .params import TLFMParams  # noqa: E402
 from .registry import CONTROLLERS  # noqa: E402
 
-__all__ = ["TLFM", "TLFMParams", "simulate", "design_gains", "SimulationDiverged",
+__all__ = ["TLFM", "TLFMParams", "simulate", "design_gains", "digital_controller",
+           "SimulationDiverged",
            "CONTROLLERS", "analysis", "closedloop", "controllers", "lmi", "modes",
            "perturbation", "registry", "studies"]

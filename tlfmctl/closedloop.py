@@ -18,6 +18,8 @@ figures, reports and the CLI are downstream.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import warnings
 
 import control as ct
@@ -25,7 +27,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .controllers import (ConstantReference, disturbance_system, fast_controller_system,
-                          modal_sensor_system, paper_reference, plant_system,
+                          modal_map, modal_sensor_system, paper_reference, plant_system,
                           reference_system, roll_off_system, saturation_system,
                           signal_labels)
 from .interconnect import NonFiniteSignal, OrderedInterconnect
@@ -40,9 +42,10 @@ from .registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER
 # here as in 0.1; they live in (and are documented with) tlfmctl.registry.
 __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "ROLL_OFF_BLOCK",
            "DIVERGENCE_LIMITS", "Gains", "design_gains", "design_arm", "plant_arm",
-           "closed_loop", "FusedClosedLoop",
+           "closed_loop", "FusedClosedLoop", "RATE_FILTER", "digital_controller",
+           "SUBSTEP_PHASE",
            "SimulationDiverged", "simulate", "linearize_loop", "loop_at_plant_input",
-           "linearize"]
+           "linearize_sampled_loop", "linearize"]
 
 PAPER_INITIAL_ANGLE = 0.05
 """theta1(0) = 0.05 rad, all else zero (the paper lists 8 numbers for 6 coordinates)."""
@@ -63,6 +66,38 @@ ROLL_OFF_BLOCK = "roll_off"
 in a loop built with ``roll_off=f_c``."""
 
 
+REACHING_SCAN = 18
+"""The digital reaching rate q is chosen on the grid q_j = `registry.REACHING_RATE`
+2^(-j/3), j = 0 .. REACHING_SCAN - 1 (50 down to 0.8 1/s): the largest q_j whose sampled
+loop is stable at twice the rate as well (q_(j-3) = 2 q_j), a 6 dB margin on q."""
+
+
+def _digital_reaching(arm, gains, controller):
+    """The reaching rate of `REACHING_SCAN`, from `linearize_sampled_loop` at every
+    elbow angle of the design grid and its mirror; (q, eps, eps / q) into `gains`, the
+    scan (q, largest |z|) into ``gains.results["reaching"]``."""
+    grid = fast_design_grid(arm)
+    grid = np.unique(np.concatenate([grid, -grid]))
+    top, eps, _ = gains.reaching
+    scan = []
+    for j in range(REACHING_SCAN):
+        q = top * 2.0 ** (-j / 3)
+        trial = dataclasses.replace(gains, reaching=(q, eps, eps / q))
+        radius = max(float(np.abs(linearize_sampled_loop(
+            arm, trial, (np.pi / 4, t), controller=controller,
+            sample_time=gains.sample_time).poles()).max()) for t in grid)
+        scan.append((q, radius))
+        if j >= 3 and radius < 1 and scan[j - 3][1] < 1:
+            gains.reaching = trial.reaching
+            gains.results["reaching"] = scan
+            return gains
+    raise LMISolverError(
+        f"no digital reaching rate from {top:g} down to {scan[-1][0]:.3g} 1/s keeps the "
+        f"sampled {controller!r} loop stable at twice the rate, at T = "
+        f"{gains.sample_time:g} s (largest |z| per rate: "
+        + ", ".join(f"{q:.3g}: {r:.4g}" for q, r in scan) + "); try a shorter sample time")
+
+
 def design_gains(arm, controller="composite", **options):
     """`tlfmctl.registry.design_gains`, and for a fast gain designed on fewer modes than
     the arm has (`registry.FAST_DESIGN_MODES`) a proof that the whole loop holds: the
@@ -71,12 +106,19 @@ def design_gains(arm, controller="composite", **options):
     every pole in the open left half-plane, or `tlfmctl.lmi.LMISolverError` says where
     it does not.
 
+    With ``sample_time`` T (a digital design), the sliding-mode law's reaching rate is
+    then chosen from the sampled loop: the largest q of `REACHING_SCAN` for which
+    `linearize_sampled_loop` is stable at every grid angle and its mirror at q and at
+    2 q, with the digital controller's `RATE_FILTER` on the joint rates (docs/model.md,
+    "Digital control").
+
     Parameters
     ----------
     arm : TLFM
     controller : str
     **options
-        ``alpha``, ``rho``, ``solver`` of `tlfmctl.registry.design_gains`.
+        ``alpha``, ``rho``, ``solver``, ``sample_time`` of
+        `tlfmctl.registry.design_gains`.
 
     Returns
     -------
@@ -89,7 +131,9 @@ def design_gains(arm, controller="composite", **options):
     ((2, 2), (2, 12))
     """
     gains = registry.design_gains(arm, controller, **options)
-    if gains.design_modes is None:
+    if gains.reaching is not None:
+        gains = _digital_reaching(arm, gains, gains.controller)
+    if gains.design_modes is None or gains.sample_time is not None:
         return gains
     grid = fast_design_grid(arm)
     for theta2 in np.unique(np.concatenate([grid, -grid])):
@@ -517,8 +561,8 @@ def _deprecated_keyword(old, new, value):
 def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_dt=1e-3,
              gains=None, theta0=None, disturbance=True, saturate=False,
              trajectory=paper_reference, phi=1.0, method="Radau", rtol=2e-4, atol=None,
-             ordered=True, plant=None, sensor_points=None, roll_off=None, params=None,
-             dt=None):
+             ordered=True, plant=None, sensor_points=None, roll_off=None, sample_time=None,
+             delay=False, params=None, dt=None):
     """Simulate a closed loop on the full nonlinear arm with `control.input_output_response`.
 
     The default is the paper's scenario: the composite LMI-SMC + LMI-SFC controller on the
@@ -567,6 +611,17 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         model's per link); default the design model.
     sensor_points, roll_off : optional
         See `closed_loop`.
+    sample_time : float, optional
+        Run the controller digitally at this sample time T (s): `digital_controller`
+        evaluated at t = k T from the plant's signals (and the reference) at that
+        instant, its torque held until the next sample (zero-order hold), the plant
+        integrated in between (RK4, `SUBSTEP_PHASE`; `method`, `rtol`, `atol` and
+        `ordered` do not apply). Default gains: the digital design for T
+        (`tlfmctl.registry.design_gains(sample_time=T)`); pass the continuous design's
+        to sample it as it is. T and `output_dt` must be whole multiples of one another,
+        T a whole number of samples.
+    delay : bool
+        With `sample_time`: apply each sample's torque one sample late.
     params, dt
         Deprecated names of `arm` and `output_dt` (0.1; removed in 0.3).
 
@@ -583,7 +638,8 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
     ------
     SimulationDiverged
         When a signal leaves its plausible range, a block produces NaN or infinity, or
-        the integrator fails, with the time and the signal.
+        the integrator fails, with the time and the signal (with `sample_time`, checked
+        at every sample).
     ValueError
         For a bad argument, naming it and the value.
 
@@ -614,6 +670,24 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         raise ValueError(f"method must be one of {list(_METHODS)}, got {method!r}")
     design = design_arm(arm, n_modes)
     plant = plant_arm(design, plant)
+    if sample_time is not None:
+        if roll_off is not None:
+            raise ValueError("roll_off= filters the continuous fast law; with sample_time= "
+                             "design the roll-off into the digital law instead")
+        ctrl = digital_controller(design, spec.name, sample_time, gains, phi=phi,
+                                  delay=delay)
+        x0 = np.zeros(2 * plant.n_dof)
+        x0[:2] = ((PAPER_INITIAL_ANGLE, 0.0) if theta0 is None
+                  else check_array("theta0", theta0, (2,)))
+        response = _sampled_response(ctrl, design, plant, T=T, output_dt=output_dt, x0=x0,
+                                     trajectory=trajectory, disturbance=disturbance,
+                                     saturate=check_bool("saturate", saturate),
+                                     sensor_points=sensor_points, name=spec.name)
+        response.n_modes = plant.n_modes
+        response.design_modes = design.n_modes
+        return response
+    if check_bool("delay", delay):
+        raise ValueError("delay=True needs sample_time=: a continuous loop has no samples")
     gains = design_gains(design, spec.name) if gains is None else gains
     options = dict(controller=spec.name, disturbance=disturbance, saturate=saturate,
                    trajectory=trajectory, phi=phi, plant=plant, sensor_points=sensor_points,
@@ -778,3 +852,330 @@ def loop_at_plant_input(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller=
     lin = system.linearize(x0, np.zeros(2), t=0.0)
     return ct.ss(lin.A, lin.B, -lin.C, -lin.D, inputs=signal_labels("tau_in", 2),
                  outputs=signal_labels("tau_c", 2), states=_state_labels(blocks), name="L")
+
+
+# -- digital control: the controller at a sample time, the arm in between ------------
+
+SUBSTEP_PHASE = 0.5
+"""Between samples the arm, under its held torque, is integrated by the classical
+fourth-order Runge-Kutta method with steps h such that omega_max h <= SUBSTEP_PHASE,
+omega_max the plant's highest natural frequency (free or clamped joints, theta2 = 0):
+RK4's amplitude error on that mode is then about (omega_max h)^6 / 144 = 1e-4 per step."""
+
+
+def _digital_inputs(m):
+    return (signal_labels("theta", 2) + signal_labels("dtheta", 2) + signal_labels("eta", m)
+            + signal_labels("deta", m) + signal_labels("theta_d", 2)
+            + signal_labels("dtheta_d", 2) + signal_labels("ddtheta_d", 2))
+
+
+def _digital_outputs():
+    return (signal_labels("tau", 2) + signal_labels("tau_s", 2) + signal_labels("tau_f", 2)
+            + signal_labels("s", 2))
+
+
+RATE_FILTER = 20.0
+"""Corner (Hz) of the first-order low-pass on the joint rates of a digital design. Why a
+filter: the elbow drive's torque acts on an instantaneous inertia of only 6.8e-5 kg m^2
+(1 / (N^-1)_22 at rest: its reaction is taken up by link 1's tip rotation), so an
+unfiltered rate gain above about 2 x 6.8e-5 / T = 0.07 N m s/rad on joint 2 makes the
+sampled loop unstable at T = 2 ms. Why 20 Hz, not the 40 Hz of Quanser's lab controller:
+with 40 Hz the largest stable reaching rate at 2 ms is about 5 1/s, which leaves joint 2
+0.1 rad off the paper's reference after 2 s (docs/model.md, "Digital control")."""
+
+
+def digital_controller(arm, controller="composite", sample_time=0.002, gains=None, *,
+                       phi=1.0, delay=False, rate_filter=None, name=None):
+    """A controller of `CONTROLLERS` as a discrete-time `control.NonlinearIOSystem`.
+
+    At each sample it computes tau = tau_s + tau_f from the joint angles and rates, the
+    modal coordinates and rates (in `arm`'s modes) and the reference at that instant;
+    `simulate(sample_time=...)` holds it until the next sample (zero-order hold). With the
+    default gains it is the controller's digital design for the sample time
+    (`tlfmctl.registry.design_gains(sample_time=)`: Gao's discrete reaching law for the
+    sliding-mode law, fast gains designed on the zero-order-hold fast subsystem, joint
+    rates through a `RATE_FILTER` low-pass); with the continuous design's gains
+    (``design_gains(arm, controller)``) it is that design evaluated at the samples, eq.
+    (34) and all, unfiltered.
+
+    Parameters
+    ----------
+    arm : TLFM
+        The controller's design model.
+    controller : str
+        A name of `CONTROLLERS`.
+    sample_time : float
+        T (s), the system's ``dt``.
+    gains : Gains, optional
+        Default the digital design, `tlfmctl.registry.design_gains(arm, controller,
+        sample_time=T)`.
+    phi : float
+        Boundary layer of eq. (34)'s tanh (continuous gains only).
+    delay : bool
+        Apply each sample's torque one sample late (a computation delay): states hold
+        the previous sample's outputs.
+    rate_filter : float or False, optional
+        Corner (Hz) of a first-order low-pass on the joint rates the laws see
+        (r(k) = a r(k-1) + (1 - a) theta'(k), a = exp(-2 pi f_c T)); default
+        `RATE_FILTER` for a digital design, none (False) for continuous gains.
+    name : str, optional
+        Default "digital_<controller>".
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        ``dt == sample_time``; inputs ``theta[i], dtheta[i], eta[j], deta[j],
+        theta_d[i], dtheta_d[i], ddtheta_d[i]``; outputs ``tau[i], tau_s[i], tau_f[i],
+        s[i]``; states the filtered rates ``dtheta_f[i]`` (with a filter) and the
+        previous sample's outputs ``last_<output>`` (with `delay`).
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> ctrl = digital_controller(TLFM())
+    >>> ctrl.dt, ctrl.ninputs, ctrl.output_labels[:2], ctrl.state_labels
+    (0.002, 18, ['tau[0]', 'tau[1]'], ['dtheta_f[0]', 'dtheta_f[1]'])
+    """
+    spec = controller_spec(controller)
+    if not isinstance(arm, TLFM):
+        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    ts = check_real("sample_time", sample_time)
+    if ts <= 0:
+        raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+    delay = check_bool("delay", delay)
+    if gains is None:
+        gains = design_gains(arm, spec.name, sample_time=ts)
+    if rate_filter is None:
+        rate_filter = RATE_FILTER if gains.sample_time is not None else False
+    if rate_filter is not False:
+        rate_filter = check_real("rate_filter", rate_filter)
+        if rate_filter <= 0:
+            raise ValueError(f"rate_filter must be a positive corner (Hz) or False, got "
+                             f"{rate_filter!r}")
+    blocks = _blocks(arm, gains, spec.name, False, False, paper_reference, phi)
+    slow, fast = blocks[SLOW_BLOCK].outfcn, blocks[FAST_BLOCK].outfcn
+    m = arm.n_dof - 2
+    slow_index = np.r_[0:4, 4 + 2 * m:10 + 2 * m]
+    empty = np.zeros(0)
+    filtered = rate_filter is not False
+    a = math.exp(-2 * math.pi * rate_filter * ts) if filtered else 0.0
+    nf = 2 if filtered else 0
+    outputs = _digital_outputs()
+
+    def rates(x, u):
+        return a * x[:2] + (1 - a) * u[2:4] if filtered else u[2:4]
+
+    def law(x, u):
+        u = u.copy()
+        u[2:4] = rates(x, u)
+        out = slow(0.0, empty, u[slow_index], None)
+        tau_f = fast(0.0, empty, np.concatenate([u[:4 + 2 * m], out[:2]]), None)
+        return np.concatenate([out[:2] + tau_f, out[:2], tau_f, out[2:]])
+
+    def update(t, x, u, params):
+        parts = [rates(x, u)] if filtered else []
+        if delay:
+            parts.append(law(x, u))
+        return np.concatenate(parts)
+
+    def output(t, x, u, params):
+        return x[nf:] if delay else law(x, u)
+
+    states = (signal_labels("dtheta_f", 2) if filtered else []) + (
+        [f"last_{o}" for o in outputs] if delay else [])
+    name = f"digital_{spec.name}" if name is None else name
+    if not states:
+        return ct.nlsys(None, output, inputs=_digital_inputs(m), outputs=outputs, dt=ts,
+                        name=name)
+    return ct.nlsys(update, output, inputs=_digital_inputs(m), outputs=outputs,
+                    states=states, dt=ts, name=name)
+
+
+def _substeps(plant, sample_time, per_output):
+    """RK4 steps per sample: omega_max h <= SUBSTEP_PHASE, a multiple of `per_output`."""
+    w = max(plant.natural_frequencies(0.0, "free").max(),
+            plant.natural_frequencies(0.0, "clamped").max())
+    n = max(1, math.ceil(sample_time * w / SUBSTEP_PHASE))
+    return per_output * math.ceil(n / per_output)
+
+
+def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, disturbance,
+                      saturate, sensor_points, name):
+    """The sampled-data run: the discrete controller at t = k T from the plant's signals,
+    its torque held, the arm integrated by RK4 in between (`SUBSTEP_PHASE`)."""
+    ts = ctrl.dt
+    n = plant.n_dof
+    m_p = n - 2
+    ratio = output_dt / ts
+    if ratio < 1:
+        per_output, every = int(round(1 / ratio)), 1
+        if abs(per_output * output_dt - ts) > 1e-9 * ts:
+            raise ValueError(f"output_dt = {output_dt:g} s must divide sample_time = {ts:g} s "
+                             "or be a multiple of it")
+    else:
+        per_output, every = 1, int(round(ratio))
+        if abs(every * ts - output_dt) > 1e-9 * ts:
+            raise ValueError(f"output_dt = {output_dt:g} s must be a multiple of "
+                             f"sample_time = {ts:g} s or divide it")
+    samples = int(round(T / ts))
+    if abs(samples * ts - T) > 1e-9 * T:
+        raise ValueError(f"T = {T:g} s must be a whole number of samples of {ts:g} s")
+    sub = _substeps(plant, ts, per_output)
+    h = ts / sub
+    record = sub // per_output           # RK4 steps between recorded points
+    sensed = (sensor_points is not None or not _same_model(design, plant))
+    tmap = modal_map(design, plant, sensor_points) if sensed else None
+    limits = np.asarray(plant.params.torque_limit) if saturate else None
+    dist = None
+    if disturbance is True:
+        dist = disturbance_system().outfcn
+    elif disturbance is not False:
+        if not isinstance(disturbance, ct.NonlinearIOSystem):
+            raise ValueError("disturbance must be True, False or a NonlinearIOSystem, got "
+                             f"{disturbance!r}")
+        dist = disturbance.outfcn
+    empty = np.zeros(0)
+    watch = _DivergenceWatch(plant)
+    accelerations = plant.accelerations
+
+    def rhs(t, x, tau):
+        q, qd = x[:n], x[n:]
+        force = tau if dist is None else tau + dist(t, empty, np.concatenate(
+            [q[:2], qd[:2]]), None)
+        return np.concatenate([qd, accelerations(q, qd, force, check=False)])
+
+    tip = np.zeros((2, n))
+    m1, m2 = plant.modes
+    tip[0, 2:2 + m1.n_modes] = m1.tip_value
+    tip[1, 2 + m1.n_modes:n] = m2.tip_value
+    xc = np.zeros(ctrl.nstates)
+    x = np.array(x0, dtype=float)
+    times, rows, states, sample_times = [], [], [], ts * np.arange(samples)
+    held = None
+
+    def keep(t, x, held, ref):
+        d = (np.zeros(2) if dist is None
+             else dist(t, empty, np.concatenate([x[:2], x[n:n + 2]]), None))
+        times.append(t)
+        states.append(x.copy())
+        rows.append(np.concatenate([x[:2], x[n:n + 2], ref[0], x[2:n], x[n + 2:], tip @ x[:n],
+                                    held[6:8], held[2:4], held[4:6], held[:2], d]))
+
+    with np.errstate(all="ignore"):
+        for k in range(samples + 1):
+            t = k * ts
+            ref = [np.asarray(v, dtype=float).ravel() for v in trajectory(t)]
+            margin = watch(t, x)
+            if margin <= 0 or not np.all(np.isfinite(x)):
+                signal = watch.signal or "state"
+                raise SimulationDiverged(
+                    f"sampled simulation of {name!r} diverged at t = {t:.4f} s: {signal} left "
+                    f"its range (|theta| < 2 pi rad, |dtheta| < 100 rad/s, |tip| < "
+                    f"{SMALL_DEFLECTION_RANGE:g} l)", t, signal)
+            eta, deta = x[2:n], x[n + 2:]
+            if tmap is not None:
+                eta, deta = tmap @ eta, tmap @ deta
+            u = np.concatenate([x[:2], x[n:n + 2], eta, deta] + ref)
+            out = ctrl.outfcn(t, xc, u, None)
+            if ctrl.nstates:
+                xc = ctrl.updfcn(t, xc, u, None)
+            if not np.all(np.isfinite(out)):
+                raise SimulationDiverged(f"the digital controller {ctrl.name!r} produced a "
+                                         f"non-finite torque at t = {t:.4f} s", t, ctrl.name)
+            held = np.array(out, dtype=float)
+            if limits is not None:
+                held[:2] = np.clip(held[:2], -limits, limits)
+            if k == samples:
+                if (k % every) == 0:
+                    keep(t, x, held, ref)
+                break
+            tau = held[:2]
+            for j in range(sub):
+                tj = t + j * h
+                if (k % every) == 0 and j % record == 0:
+                    keep(tj, x, held, ref if j == 0 else [np.asarray(v, dtype=float).ravel()
+                                                          for v in trajectory(tj)])
+                k1 = rhs(tj, x, tau)
+                k2 = rhs(tj + h / 2, x + h / 2 * k1, tau)
+                k3 = rhs(tj + h / 2, x + h / 2 * k2, tau)
+                k4 = rhs(tj + h, x + h * k3, tau)
+                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    labels = (signal_labels("theta", 2) + signal_labels("dtheta", 2)
+              + signal_labels("theta_d", 2) + signal_labels("eta", m_p)
+              + signal_labels("deta", m_p) + signal_labels("tip", 2) + signal_labels("s", 2)
+              + signal_labels("tau_s", 2) + signal_labels("tau_f", 2) + signal_labels("tau", 2)
+              + signal_labels("d", 2))
+    outputs = np.array(rows).T
+    if dist is None:
+        outputs, labels = outputs[:-2], labels[:-2]
+    response = ct.TimeResponseData(np.array(times), outputs, np.array(states).T,
+                                   output_labels=labels,
+                                   state_labels=list(plant.state_names)
+                                   + signal_labels("dtheta", 2) + signal_labels("deta", m_p),
+                                   sysname=name, issiso=False)
+    response.sample_times = sample_times
+    response.sample_time = ts
+    response.substeps = sub
+    return response
+
+
+def linearize_sampled_loop(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
+                           controller="composite", sample_time=0.002, delay=False,
+                           rate_filter=None, plant=None, sensor_points=None, phi=1.0):
+    """The sampled loop linearised at rest at a configuration: the plant's linearisation
+    discretised with a zero-order hold (`control.sample_system`), closed by the digital
+    controller's linearisation (`digital_controller`, central differences of its output
+    and update at the rest point, the reference held there).
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete time, ``dt = sample_time``; states the plant's q, q' then the
+        controller's; no inputs; outputs the states.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> loop = linearize_sampled_loop(TLFM(), sample_time=0.002)
+    >>> loop.dt, loop.nstates
+    (0.002, 14)
+    """
+    theta = check_array("theta", theta, (2,))
+    plant = plant_arm(arm, plant)
+    if gains is None:
+        gains = design_gains(arm, controller, sample_time=sample_time)
+    ctrl = digital_controller(arm, controller, sample_time, gains, phi=phi, delay=delay,
+                              rate_filter=rate_filter)
+    ts = ctrl.dt
+    n = plant.n_dof
+    nc = ctrl.nstates
+    x0 = np.zeros(2 * n)
+    x0[:2] = theta
+    lin = plant_system(plant).linearize(x0, np.zeros(4))
+    sampled = ct.sample_system(ct.ss(lin.A, lin.B[:, :2], np.eye(2 * n), 0), ts, "zoh")
+    sensed = sensor_points is not None or not _same_model(arm, plant)
+    tmap = modal_map(arm, plant, sensor_points) if sensed else np.eye(n - 2)
+    ref = np.concatenate([theta, np.zeros(4)])
+
+    def step(z):
+        x, xc = z[:2 * n], z[2 * n:]
+        u = np.concatenate([x[:2], x[n:n + 2], tmap @ x[2:n], tmap @ x[n + 2:], ref])
+        tau = ctrl.outfcn(0.0, xc, u, None)[:2]
+        nxt = ctrl.updfcn(0.0, xc, u, None) if nc else np.zeros(0)
+        return np.concatenate([tau, nxt])
+
+    z0 = np.concatenate([x0, np.zeros(nc)])
+    jac = np.empty((2 + nc, 2 * n + nc))
+    for i in range(2 * n + nc):
+        h = 1e-6 if (i in (0, 1, n, n + 1) or i >= 2 * n) else 1e-9
+        e = np.zeros_like(z0)
+        e[i] = h
+        jac[:, i] = (step(z0 + e) - step(z0 - e)) / (2 * h)
+    a = np.zeros((2 * n + nc, 2 * n + nc))
+    a[:2 * n, :2 * n] = sampled.A + sampled.B @ jac[:2, :2 * n]
+    a[:2 * n, 2 * n:] = sampled.B @ jac[:2, 2 * n:]
+    a[2 * n:] = jac[2:]
+    labels = list(plant_system(plant).state_labels) + [f"{ctrl.name}_{s}"
+                                                       for s in ctrl.state_labels]
+    return ct.ss(a, np.zeros((a.shape[0], 0)), np.eye(a.shape[0]), np.zeros((a.shape[0], 0)),
+                 dt=ts, states=labels, outputs=labels, name="sampled_loop")

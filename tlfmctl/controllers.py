@@ -7,6 +7,8 @@ Each factory returns a `control.NonlinearIOSystem` with named signals, so that
 - `reference_system`: the desired joint trajectories of eqs. (42)-(43) and derivatives.
 - `disturbance_system`: the torque disturbance read from the paper's d(t).
 - `smc_system`: the LMI sliding-mode law of eq. (34) on the slow subsystem.
+- `reaching_law_system`: the sliding-mode law with Gao's discrete reaching law, for a
+  digital controller.
 - `computed_torque_system`: the computed-torque PD baseline for the slow subsystem.
 - `fast_controller_system`: the state feedback tau_f = -k x_f of eq. (37).
 - `saturation_system`: the rig's joint torque limits.
@@ -33,7 +35,7 @@ from .perturbation import epsilon, slow_terms
 
 __all__ = ["paper_reference", "ConstantReference", "plant_system", "reference_system",
            "disturbance_system",
-           "smc_system", "computed_torque_system", "fast_controller_system",
+           "smc_system", "reaching_law_system", "computed_torque_system", "fast_controller_system",
            "saturation_system", "modal_map", "modal_sensor_system", "roll_off_system",
            "plant_labels",
            "signal_labels"]
@@ -306,6 +308,71 @@ def smc_system(arm, lam, rho=10.0, phi=1.0, name="smc"):
         m = terms.joint_columns(theta[1])[:2]
         h_s = terms.bias(theta[1], dtheta)[:2]
         tau = m @ (u[8:10] - lam @ de) + h_s + d1 * dtheta - rho * np.tanh(s / phi)
+        return np.concatenate([tau, s])
+
+    return ct.nlsys(None, _LastValue(output), inputs=_SLOW_INPUTS,
+                    outputs=signal_labels("tau_s", 2) + signal_labels("s", 2), name=name)
+
+
+def reaching_law_system(arm, lam, rate, eps, boundary, name="reaching_law"):
+    """The sliding-mode law with a discrete reaching law, for a digital controller.
+
+    Gao, Wang & Homaifa (1995, IEEE Trans. Ind. Electron. 42(2), 117-122) ask the sampled
+    sliding variable to obey s(k+1) - s(k) = -q T s(k) - eps T sgn(s(k)), which reaches
+    and stays in a band of width ~eps T when 0 < q T < 1. On the slow model (14) the law
+    that gives s' = -q s - eps sat(s / boundary) at each sample is
+
+    tau_s = M_s (theta_d'' - lambda e' - q s - eps sat(s / boundary)) + h_s + D_1 theta',
+
+    with sgn smoothed to sat over the boundary layer (no chattering at the sample rate).
+    Unlike eq. (34), whose rho tanh(s / phi) acts on the joints through their small
+    high-frequency inertia (the loop's -2e5 1/s pole), the reaching rate is set in
+    acceleration units, the same on both joints: the rule that picks q, eps and the
+    boundary from the sample time is `tlfmctl.registry.digital_reaching_law`.
+
+    Parameters
+    ----------
+    arm : TLFM
+    lam : array_like, shape (2, 2), or float
+        Sliding-surface gain lambda (1/s).
+    rate : float
+        q (1/s), positive.
+    eps : float
+        eps (rad/s^2), non-negative.
+    boundary : float
+        Width of the boundary layer of sat (rad/s), positive.
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        The signals of `smc_system`.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> sys = reaching_law_system(TLFM(), 11.8095, 50.0, 1.0, 0.02)
+    >>> sys.output(0.0, [], np.zeros(10))  # on the reference, at rest: no torque
+    array([0., 0., 0., 0.])
+    """
+    terms = slow_terms(arm)
+    lam = _check_gain("lam", lam, (2, 2))
+    for label, value, positive in (("rate", rate, True), ("eps", eps, False),
+                                   ("boundary", boundary, True)):
+        if (isinstance(value, bool) or not np.isfinite(value) or value < 0
+                or (positive and value == 0)):
+            raise ValueError(f"{label} must be {'positive' if positive else 'non-negative'} "
+                             f"and finite, got {value!r}")
+    d1 = terms.joint_damping
+
+    def output(t, x, u, params):
+        theta, dtheta = u[0:2], u[2:4]
+        e, de = theta - u[4:6], dtheta - u[6:8]
+        s = de + lam @ e
+        m = terms.joint_columns(theta[1])[:2]
+        h_s = terms.bias(theta[1], dtheta)[:2]
+        reach = rate * s + eps * np.clip(s / boundary, -1.0, 1.0)
+        tau = m @ (u[8:10] - lam @ de - reach) + h_s + d1 * dtheta
         return np.concatenate([tau, s])
 
     return ct.nlsys(None, _LastValue(output), inputs=_SLOW_INPUTS,

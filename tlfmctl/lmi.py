@@ -1440,8 +1440,9 @@ def place_gain(A, B, poles):
                       closed_loop_poles=np.linalg.eigvals(a - b @ k), design="pole placement")
 
 
-def lqr_gain(A, B, Q=None, R=None):
-    """Fast-subsystem baseline: k from `control.lqr` (identity weights by default).
+def lqr_gain(A, B, Q=None, R=None, *, dt=None):
+    """Fast-subsystem baseline: k from `control.lqr` (identity weights by default), or
+    with ``dt`` (the sample time of a discrete-time (A, B)) from `control.dlqr`.
 
     Returns
     -------
@@ -1458,10 +1459,15 @@ def lqr_gain(A, B, Q=None, R=None):
     a, b = plant_matrices((A, B))
     q = np.eye(a.shape[0]) if Q is None else _check_matrix("Q", Q, a.shape)
     r = np.eye(b.shape[1]) if R is None else _check_matrix("R", R, (b.shape[1],) * 2)
+    if dt is not None:
+        dt = check_real("dt", dt)
+        if dt <= 0:
+            raise ValueError(f"dt must be a positive sample time (s), got {dt!r}")
     start = time.perf_counter()
-    k, x, poles = ct.lqr(a, b, q, r)
+    k, x, poles = (ct.lqr if dt is None else ct.dlqr)(a, b, q, r)
     elapsed = time.perf_counter() - start
-    return GainResult(gain=np.asarray(k), solver="control.lqr", solve_time=elapsed,
+    return GainResult(gain=np.asarray(k), solver="control.lqr" if dt is None else "control.dlqr",
+                      solve_time=elapsed,
                       variables={"X": np.asarray(x)},
                       closed_loop_poles=np.linalg.eigvals(a - b @ np.asarray(k)), design="LQR")
 

@@ -17,17 +17,20 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable
 
+import control as ct
 import numpy as np
 
 from . import lmi
-from .controllers import computed_torque_system, fast_controller_system, smc_system
+from .controllers import (computed_torque_system, fast_controller_system, reaching_law_system,
+                          smc_system)
 from .model import TLFM
 from .params import check_real
-from .perturbation import fast_matrices
+from .perturbation import epsilon, fast_matrices
 
 __all__ = ["PAPER_ALPHA", "PAPER_RHO", "FAST_DECAY", "FAST_DAMPING", "FAST_DESIGN_MODES",
-           "FAST_DESIGN_POINTS", "fast_design_grid", "Gains", "ControllerSpec", "CONTROLLERS",
-           "controller_spec", "register_controller", "design_gains"]
+           "FAST_DESIGN_POINTS", "REACHING_RATE", "REACHING_STEP", "REACHING_EPS",
+           "digital_reaching_law", "fast_design_grid", "Gains", "ControllerSpec",
+           "CONTROLLERS", "controller_spec", "register_controller", "design_gains"]
 
 PAPER_ALPHA = 1 / (2 * 11.8095)
 """alpha of eq. (27) for which the default objective gives the paper's lambda = 11.8095 I."""
@@ -56,6 +59,40 @@ checks the fast closed loop of the whole arm over the design grid, and
 
 FAST_DESIGN_POINTS = 10
 """Elbow angles of the robust fast design, evenly spaced over [0, joint limit]."""
+
+REACHING_RATE = 50.0
+"""Largest reaching rate q of a digital sliding-mode law (1/s): about the paper's SMC's
+rate on joint 1's slow model (rho / phi / M_s,11 ~ 30-60 1/s)."""
+
+REACHING_STEP = 0.25
+"""Largest q T of a digital sliding-mode law: Gao's reaching law needs 0 < q T < 1; a
+quarter keeps the sampled reaching monotone with margin."""
+
+REACHING_EPS = 1.0
+"""eps of the digital reaching law (rad/s^2): the constant part of the reaching law, which
+rejects a bounded disturbance; the paper's 0.1 N m on the rig's slow inertias is at most
+about 0.1 / 0.02 = 5 rad/s^2 on joint 2 and 0.4 rad/s^2 on joint 1, and the linear part
+q s takes what eps does not."""
+
+
+def digital_reaching_law(sample_time):
+    """(q, eps, boundary) of the digital sliding-mode law at sample time T:
+    q = min(`REACHING_RATE`, `REACHING_STEP` / T), eps = `REACHING_EPS` and the boundary
+    layer eps / q (so that sat's slope inside it, eps / boundary, equals q: the linear
+    gain near s = 0 is 2 q, and q T stays within Gao's 0 < q T < 1).
+
+    Examples
+    --------
+    >>> digital_reaching_law(0.002)
+    (50.0, 1.0, 0.02)
+    >>> digital_reaching_law(0.01)[0]
+    25.0
+    """
+    ts = check_real("sample_time", sample_time)
+    if ts <= 0:
+        raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+    rate = min(REACHING_RATE, REACHING_STEP / ts)
+    return rate, REACHING_EPS, REACHING_EPS / rate
 
 
 def fast_design_grid(arm, points=FAST_DESIGN_POINTS):
@@ -94,6 +131,11 @@ class Gains:
     design_modes : tuple of int or None
         Modes per link the fast gain was designed on, when fewer than the arm's
         (`FAST_DESIGN_MODES`); k is zero on the others.
+    sample_time : float or None
+        The sample time of a digital design (s); None for the continuous design.
+    reaching : tuple of float or None
+        (q, eps, boundary) of the digital sliding-mode law (`digital_reaching_law`);
+        with it the slow law is `reaching_law_system` instead of eq. (34).
     """
 
     lam: np.ndarray
@@ -104,6 +146,8 @@ class Gains:
     results: dict = field(default_factory=dict)
     controller: str = ""
     design_modes: tuple | None = None
+    sample_time: float | None = None
+    reaching: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -139,9 +183,27 @@ def _no_fast_design(arm, gains, solver):
     return gains
 
 
+def _fast_plant(arm, theta2, sample_time):
+    """(A_f, B_f) of the damped fast subsystem at theta2: on the fast time scale, or with
+    a sample time its zero-order-hold discretisation on real time (`control.sample_system`;
+    the state x_f is the same, so the gain applies to the same signals)."""
+    if sample_time is None:
+        return fast_matrices(arm, theta2, damping=FAST_DAMPING)
+    a, b = fast_matrices(arm, theta2, "real", damping=FAST_DAMPING)
+    sampled = ct.sample_system(ct.ss(a, b, np.eye(a.shape[0]), 0), sample_time, "zoh")
+    return sampled.A, sampled.B
+
+
+def _real_decay(arm):
+    """FAST_DECAY in real time (1/s)."""
+    return FAST_DECAY / np.sqrt(epsilon(arm))
+
+
 def _composite_design(arm, gains, solver):
-    plants = [fast_matrices(arm, t, damping=FAST_DAMPING) for t in fast_design_grid(arm)]
-    res = lmi.robust_state_feedback(plants, decay=FAST_DECAY, objective="min_gain",
+    ts = gains.sample_time
+    plants = [_fast_plant(arm, t, ts) for t in fast_design_grid(arm)]
+    decay = FAST_DECAY if ts is None else _real_decay(arm)
+    res = lmi.robust_state_feedback(plants, dt=ts, decay=decay, objective="min_gain",
                                     solver=solver)
     gains.k, gains.results["k"] = res.gain, res
     return gains
@@ -161,14 +223,17 @@ def _fast_poles_baseline(arm):
 
 
 def _pole_placement_design(arm, gains, solver):
-    a, b = fast_matrices(arm, 0.0, damping=FAST_DAMPING)
-    res = lmi.place_gain(a, b, _fast_poles_baseline(arm))
+    ts = gains.sample_time
+    poles = _fast_poles_baseline(arm)
+    if ts is not None:  # the same poles in real time, mapped by z = exp(s T)
+        poles = np.exp(poles / np.sqrt(epsilon(arm)) * ts)
+    res = lmi.place_gain(*_fast_plant(arm, 0.0, ts), poles)
     gains.k, gains.results["k"] = res.gain, res
     return gains
 
 
 def _lqr_design(arm, gains, solver):
-    res = lmi.lqr_gain(*fast_matrices(arm, 0.0, damping=FAST_DAMPING))
+    res = lmi.lqr_gain(*_fast_plant(arm, 0.0, gains.sample_time), dt=gains.sample_time)
     gains.k, gains.results["k"] = res.gain, res
     return gains
 
@@ -180,6 +245,8 @@ def _computed_torque_design(arm, gains, solver):
 
 
 def _smc_block(arm, gains, phi, name):
+    if gains.reaching is not None:
+        return reaching_law_system(arm, gains.lam, *gains.reaching, name=name)
     return smc_system(arm, gains.lam, gains.rho, phi, name=name)
 
 
@@ -259,7 +326,7 @@ for _spec in (
 
 
 def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RHO,
-                 solver="clarabel"):
+                 solver="clarabel", sample_time=None):
     """Gains of a controller by name, designed on `arm`.
 
     - lambda from `lmi.sliding_surface(alpha)` (default objective) for every controller.
@@ -274,6 +341,14 @@ def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RH
     - computed_torque: kp = lambda^2, kd = 2 lambda (critically damped at the sliding
       surface's rate), no fast gain.
     - rigid_only: lambda only (the SMC alone).
+    - With ``sample_time`` T, the digital design of the same controller: the SMC's
+      reaching law becomes Gao's discrete one (`digital_reaching_law`,
+      `controllers.reaching_law_system`), and the fast gains are designed on the
+      zero-order-hold discretisation of the real-time fast subsystem: the LMI-SFC with
+      the discrete-time LMI (`lmi.robust_state_feedback(dt=T)`, poles in
+      abs(z) < exp(-FAST_DECAY / sqrt(epsilon) T), the same decay in real time, over the
+      same grid), pole placement at the continuous targets mapped by z = exp(s T), LQR by
+      `control.dlqr`. computed_torque keeps its gains.
     - An arm with more than `FAST_DESIGN_MODES` modes per link has its fast gain designed
       on the first `FAST_DESIGN_MODES` of each link and zero on the others
       (``Gains.design_modes``), checked on the whole arm's fast subsystem.
@@ -289,6 +364,8 @@ def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RH
     rho : float
         Switching gain (N m).
     solver : {"clarabel", "cvxopt"}
+    sample_time : float, optional
+        The digital design for this sample time (s).
 
     Returns
     -------
@@ -296,6 +373,8 @@ def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RH
 
     Examples
     --------
+    >>> design_gains(TLFM(), sample_time=0.002).reaching
+    (50.0, 1.0, 0.02)
     >>> g = design_gains(TLFM(), "rigid_only")
     >>> g.lam.round(4), g.k
     (array([[11.8095,  0.    ],
@@ -310,6 +389,10 @@ def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RH
     surface = lmi.sliding_surface(alpha, solver=solver)
     gains = Gains(lam=surface.gain, rho=rho, results={"lambda": surface},
                   controller=spec.name)
+    if sample_time is not None:
+        if spec.slow_block is _smc_block:
+            gains.reaching = digital_reaching_law(sample_time)
+        gains.sample_time = float(sample_time)
     design_modes = tuple(min(n, FAST_DESIGN_MODES) for n in arm.n_modes)
     if spec.fast_block is None or design_modes == arm.n_modes:
         return spec.design(arm, gains, solver)
@@ -318,9 +401,15 @@ def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RH
         return gains
     gains.k = _embed_fast_gain(gains.k, design_modes, arm.n_modes)
     gains.design_modes = design_modes
-    worst, where = max((float(np.linalg.eigvals(a - b @ gains.k).real.max()), t)
-                       for t in fast_design_grid(arm)
-                       for a, b in [fast_matrices(arm, t, damping=FAST_DAMPING)])
+    ts = gains.sample_time
+    if ts is None:
+        worst, where = max((float(np.linalg.eigvals(a - b @ gains.k).real.max()), t)
+                           for t in fast_design_grid(arm)
+                           for a, b in [_fast_plant(arm, t, None)])
+    else:  # abs(z) < 1, written as a real part: log abs(z) / T
+        worst, where = max((float(np.log(np.abs(np.linalg.eigvals(a - b @ gains.k)).max()))
+                            / ts, t) for t in fast_design_grid(arm)
+                           for a, b in [_fast_plant(arm, t, ts)])
     if not worst < 0:
         raise lmi.LMISolverError(
             f"the fast gain of {spec.name!r}, designed on {design_modes} modes per link, "

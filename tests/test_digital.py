@@ -1,0 +1,142 @@
+"""Digital control: the controller as a discrete-time python-control system, the
+sampled-data driver, and the sampled loop's linear analysis."""
+
+import control as ct
+import numpy as np
+import pytest
+
+from tlfmctl import TLFM
+from tlfmctl.closedloop import (CONTROLLERS, SimulationDiverged, design_gains,
+                                digital_controller, linearize_loop, linearize_sampled_loop,
+                                simulate)
+from tlfmctl.controllers import paper_reference
+from tlfmctl.studies import max_stable_sample_time, run_metrics
+
+ARM = TLFM()
+TS = 0.002
+
+
+@pytest.fixture(scope="module")
+def digital_gains():
+    return {c: design_gains(ARM, c, sample_time=TS) for c in CONTROLLERS
+            if c != "computed_torque"}
+
+
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+def test_every_controller_is_a_discrete_time_system_with_the_named_signals(controller):
+    gains = None if controller != "computed_torque" else design_gains(ARM, controller)
+    ctrl = digital_controller(ARM, controller, TS, gains)
+    assert isinstance(ctrl, ct.NonlinearIOSystem) and ctrl.isdtime(strict=True)
+    assert ctrl.dt == TS
+    m = ARM.n_dof - 2
+    assert ctrl.input_labels == (
+        [f"theta[{i}]" for i in range(2)] + [f"dtheta[{i}]" for i in range(2)]
+        + [f"eta[{j}]" for j in range(m)] + [f"deta[{j}]" for j in range(m)]
+        + [f"theta_d[{i}]" for i in range(2)] + [f"dtheta_d[{i}]" for i in range(2)]
+        + [f"ddtheta_d[{i}]" for i in range(2)])
+    assert ctrl.output_labels == ["tau[0]", "tau[1]", "tau_s[0]", "tau_s[1]", "tau_f[0]",
+                                  "tau_f[1]", "s[0]", "s[1]"]
+
+
+def test_the_controller_stepped_by_hand_equals_the_sampled_run(digital_gains):
+    """Step the discrete system with its public methods on the run's own samples: the
+    torques are the run's, to round-off, with and without a computation delay."""
+    for delay in (False, True):
+        r = simulate(T=0.3, sample_time=TS, output_dt=TS, gains=digital_gains["composite"],
+                     delay=delay)
+        ctrl = digital_controller(ARM, "composite", TS, digital_gains["composite"],
+                                  delay=delay)
+        n = ARM.n_dof
+        xc = np.zeros(ctrl.nstates)
+        for k, t in enumerate(r.time):
+            x = r.states[:, k]
+            u = np.concatenate([x[:2], x[n:n + 2], x[2:n], x[n + 2:]]
+                               + [np.ravel(v) for v in paper_reference(t)])
+            out = ctrl.output(t, xc, u)
+            xc = ctrl.dynamics(t, xc, u)
+            np.testing.assert_allclose(out[:2], [r.outputs["tau[0]"][k],
+                                                 r.outputs["tau[1]"][k]],
+                                       rtol=1e-12, atol=1e-12)
+        assert np.array_equal(r.sample_times, TS * np.arange(150))
+    # the delay holds the first sample's torque at zero
+    assert r.outputs["tau[0]"][0] == 0.0
+
+
+def test_sampled_run_converges_to_the_continuous_one():
+    """Computed torque (its continuous gains, no filter) sampled at T: the joint and tip
+    errors against the continuous run shrink about in proportion to T."""
+    gains = design_gains(ARM, "computed_torque")
+    cont = simulate("computed_torque", T=0.4, gains=gains, output_dt=4e-4, rtol=1e-7,
+                    atol=1e-11)
+    errors = []
+    for ts in (4e-4, 2e-4, 1e-4):
+        r = simulate("computed_torque", T=0.4, gains=gains, sample_time=ts, output_dt=4e-4)
+        errors.append(max(np.abs(r.outputs[f"{s}[{i}]"] - cont.outputs[f"{s}[{i}]"]).max()
+                          / np.abs(cont.outputs[f"{s}[{i}]"]).max()
+                          for s in ("theta", "tip") for i in range(2)))
+    assert errors[0] > errors[1] > errors[2]
+    assert 1.5 < errors[0] / errors[1] < 3.0 and 1.5 < errors[1] / errors[2] < 3.0
+    assert errors[2] < 0.05
+
+
+def test_sampled_loop_poles_tend_to_the_continuous_loops():
+    """At a short T, log(z) / T of the sampled loop's slow poles are the continuous loop's
+    poles (computed torque, continuous gains)."""
+    gains = design_gains(ARM, "computed_torque")
+    ts = 1e-5
+    z = linearize_sampled_loop(ARM, gains, controller="computed_torque",
+                               sample_time=ts).poles()
+    s = np.log(z.astype(complex)) / ts
+    cont = linearize_loop(ARM, gains, controller="computed_torque").poles()
+    for p in cont[np.abs(cont) < 300]:
+        assert np.min(np.abs(s - p)) < 1e-2 * abs(p) + 1e-3
+
+
+def test_the_papers_continuous_design_is_unstable_at_2_ms():
+    paper = design_gains(ARM)
+    radius = np.abs(linearize_sampled_loop(ARM, paper, sample_time=TS).poles()).max()
+    assert radius > 10
+    with pytest.raises(SimulationDiverged, match="diverged at t = "):
+        simulate(T=3.0, sample_time=TS, gains=paper)
+    res = max_stable_sample_time(ARM, paper, theta2=[0.0, 1.0], points=13, rtol=0.05)
+    assert res.bounded and 1e-6 < res.sample_time < 5e-5
+    # the bracket's ends: stable just below, unstable just above
+    assert max(r for t, r in res.scan if t <= res.sample_time) < 1
+    assert min(r for t, r in res.scan if t > res.sample_time) >= 1
+
+
+def test_the_digital_design_is_stable_at_2_ms_and_tracks(digital_gains):
+    g = digital_gains["composite"]
+    q, eps, boundary = g.reaching
+    assert q * TS < 1 and boundary == pytest.approx(eps / q)   # Gao's condition
+    grid = np.radians([-90.0, -45.0, 0.0, 45.0, 90.0])
+    for t in grid:
+        for rate in (q, 2 * q):     # the 6 dB margin the design rule asks for
+            trial = type(g)(**{**g.__dict__, "reaching": (rate, eps, eps / rate)})
+            assert np.abs(linearize_sampled_loop(ARM, trial, (np.pi / 4, t),
+                                                 sample_time=TS).poles()).max() < 1
+    r = simulate(T=10.0, sample_time=TS, gains=g, saturate=True)
+    m = run_metrics(r)
+    assert max(m["max_abs_error_after_2s_rad"]) < 0.01
+    assert np.all(np.abs(r.outputs["tau[0]"]) <= ARM.params.torque_limit[0])
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(sample_time=0.0), "sample_time must be positive"),
+    (dict(sample_time=0.002, output_dt=0.0015), "output_dt = 0.0015 s must"),
+    (dict(sample_time=0.003, T=0.01), "whole number of samples"),
+    (dict(delay=True), "delay=True needs sample_time="),
+    (dict(sample_time=0.002, roll_off=100.0), "roll_off= filters the continuous"),
+])
+def test_bad_arguments(kwargs, words):
+    kwargs = {"T": 0.02, **kwargs}
+    with pytest.raises(ValueError, match=words):
+        simulate(**kwargs)
+
+
+def test_bad_controller_arguments():
+    with pytest.raises(ValueError, match="rate_filter must be a positive"):
+        digital_controller(ARM, "rigid_only", TS, design_gains(ARM, "rigid_only"),
+                           rate_filter=-1.0)
+    with pytest.raises(ValueError, match="low and high must satisfy"):
+        max_stable_sample_time(ARM, low=0.1, high=0.01)
