@@ -75,7 +75,7 @@ loop is stable at twice the rate as well (q_(j-3) = 2 q_j), a 6 dB margin on q."
 def _digital_reaching(arm, gains, controller):
     """The reaching rate of `REACHING_SCAN`, from `linearize_sampled_loop` at every
     elbow angle of the design grid and its mirror; (q, eps, eps / q) into `gains`, the
-    scan (q, largest |z|) into ``gains.results["reaching"]``."""
+    scan (q, largest abs(z)) into ``gains.results["reaching"]``."""
     grid = fast_design_grid(arm)
     grid = np.unique(np.concatenate([grid, -grid]))
     top, eps, _ = gains.reaching

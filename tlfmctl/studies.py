@@ -1669,7 +1669,7 @@ class SampleTimeResult:
     bounded : bool
         False when every T of the scan is stable (`sample_time` is then the scan's end).
     scan : list of (float, float)
-        (T, largest |z| over the elbow angles) of the scan and the bisection.
+        (T, largest abs(z) over the elbow angles) of the scan and the bisection.
     """
 
     sample_time: float | None
