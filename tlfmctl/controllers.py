@@ -299,6 +299,13 @@ def smc_system(arm, lam, rho=10.0, phi=1.0, name="smc"):
         raise ValueError(f"rho must be non-negative and finite, got {rho!r}")
     if not np.isfinite(phi) or phi <= 0:
         raise ValueError(f"phi must be positive and finite, got {phi!r}")
+    return _sliding_law(terms, lam, name, torque=lambda s: rho * np.tanh(s / phi))
+
+
+def _sliding_law(terms, lam, name, torque=None, acceleration=None):
+    """The sliding-mode laws' block: s = e' + lambda e and
+    tau_s = M_s (theta_d'' - lambda e' - acceleration(s)) + h_s + D_1 theta' - torque(s),
+    M_s, h_s at the measured theta, eta = 0."""
     d1 = terms.joint_damping
 
     def output(t, x, u, params):
@@ -307,7 +314,12 @@ def smc_system(arm, lam, rho=10.0, phi=1.0, name="smc"):
         s = de + lam @ e
         m = terms.joint_columns(theta[1])[:2]
         h_s = terms.bias(theta[1], dtheta)[:2]
-        tau = m @ (u[8:10] - lam @ de) + h_s + d1 * dtheta - rho * np.tanh(s / phi)
+        wanted = u[8:10] - lam @ de
+        if acceleration is not None:
+            wanted = wanted - acceleration(s)
+        tau = m @ wanted + h_s + d1 * dtheta
+        if torque is not None:
+            tau = tau - torque(s)
         return np.concatenate([tau, s])
 
     return ct.nlsys(None, _LastValue(output), inputs=_SLOW_INPUTS,
@@ -363,20 +375,8 @@ def reaching_law_system(arm, lam, rate, eps, boundary, name="reaching_law"):
                 or (positive and value == 0)):
             raise ValueError(f"{label} must be {'positive' if positive else 'non-negative'} "
                              f"and finite, got {value!r}")
-    d1 = terms.joint_damping
-
-    def output(t, x, u, params):
-        theta, dtheta = u[0:2], u[2:4]
-        e, de = theta - u[4:6], dtheta - u[6:8]
-        s = de + lam @ e
-        m = terms.joint_columns(theta[1])[:2]
-        h_s = terms.bias(theta[1], dtheta)[:2]
-        reach = rate * s + eps * np.clip(s / boundary, -1.0, 1.0)
-        tau = m @ (u[8:10] - lam @ de - reach) + h_s + d1 * dtheta
-        return np.concatenate([tau, s])
-
-    return ct.nlsys(None, _LastValue(output), inputs=_SLOW_INPUTS,
-                    outputs=signal_labels("tau_s", 2) + signal_labels("s", 2), name=name)
+    return _sliding_law(terms, lam, name, acceleration=lambda s: rate * s + eps * np.clip(
+        s / boundary, -1.0, 1.0))
 
 
 def computed_torque_system(arm, kp, kd, lam=None, name="computed_torque"):
