@@ -384,6 +384,106 @@ mm.plot();
 """),
 ]
 
+NB05 = [
+    md("""
+# 05 - Digital control: why the paper's design fails at 500 Hz, and a digital design
+
+For students. The rig runs its controller at 500 Hz: every T = 2 ms the controller reads the
+sensors, computes a torque, and a zero-order hold keeps that torque until the next sample.
+The paper designed in continuous time. This notebook shows what happens when its design is
+sampled, finds the physical reason, and builds a digital design step by step. Everything is
+a python-control object: the digital controller is a discrete-time `NonlinearIOSystem`
+whose `dt` is the sample time.
+"""),
+    SETUP,
+    md("""
+## 1. The continuous loop has a very fast pole
+
+Linearise the whole continuous loop at rest and look at its fastest pole. Then look at the
+arm's *instantaneous* inertia at each joint, 1 / (N^-1)_ii: how hard the joint is to
+accelerate in the first instant, before the links have time to bend.
+"""),
+    code("""
+arm = TLFM()
+paper = closedloop.design_gains(arm)
+poles = closedloop.linearize_loop(arm, paper).poles()
+print(f"fastest pole of the continuous loop: {poles.real.min():.3g} 1/s")
+n_inv = np.linalg.inv(arm.mass_matrix(np.zeros(arm.n_dof)))
+print("instantaneous joint inertias (kg m^2):", (1 / np.diag(n_inv)[:2]).round(6))
+print("hub inertias (kg m^2):", np.round(arm.params.hub_inertia, 6))
+print(f"rho / phi / J_2 = {10.0 / (1 / n_inv[1, 1]):.3g} 1/s")
+"""),
+    md("""
+Joint 2, the elbow, has an instantaneous inertia of only 6.8e-5 kg m^2, far below its
+drive's 3e-3: the elbow torque's reaction is taken up by the tip of link 1, which turns.
+The sliding-mode law's switching term rho tanh(s / phi) acts like a rate gain
+rho / phi = 10 N m s/rad on that inertia: a pole of order -1.5e5 1/s (with the couplings, the
+loop's fastest above). Sampling such a pole every 2 ms is hopeless: a sampled rate gain K on an inertia J is stable only
+while K T / J < 2.
+
+## 2. The paper's design, sampled
+"""),
+    code("""
+ts = 0.002
+loop = closedloop.linearize_sampled_loop(arm, paper, sample_time=ts)
+print(f"largest |z| of the sampled loop at T = 2 ms: {np.abs(loop.poles()).max():.3g}")
+limit = studies.max_stable_sample_time(arm, paper)
+print(f"largest stable sample time: {limit.sample_time * 1e6:.3g} us ({1e-3 / limit.sample_time:.3g} kHz)")
+sampled = tlfmctl.simulate("composite", T=4.0, gains=paper, sample_time=ts, saturate=True)
+m = studies.run_metrics(sampled)
+print("saturated at the rig's limits: joint errors after 2 s", np.round(m["max_abs_error_after_2s_rad"], 3), "rad")
+"""),
+    md("""
+## 3. A digital design
+
+Two changes make the sliding-mode law digital (`design_gains(sample_time=T)`):
+
+- **Gao's discrete reaching law**: ask the sampled sliding variable for
+  s(k+1) - s(k) = -q T s(k) - eps T sat(s(k) / boundary), which on the slow model is the
+  torque tau_s = M_s (theta_d'' - lambda e' - q s - eps sat(s / boundary)) + h_s + D_1 theta'.
+  The reaching rate q is in acceleration units, the same on both joints.
+- **Filtered joint rates** (a first-order 20 Hz low-pass, `closedloop.RATE_FILTER`), so the
+  elbow's fast mode is not fed back at full gain.
+
+q is then picked from the sampled loop: the largest q of a grid whose linearised sampled
+loop is stable over the workspace at q *and* at 2 q (a 6 dB margin). The fast gain is the
+LMI-SFC of (38) on the zero-order-hold fast subsystem, with the discrete-time LMI.
+"""),
+    code("""
+digital = closedloop.design_gains(arm, sample_time=ts)
+for q, radius in digital.results["reaching"]:
+    print(f"q = {q:6.2f} 1/s: largest |z| over the workspace {radius:.4f}")
+print("chosen (q, eps, boundary):", np.round(digital.reaching, 4), " fast gain norm",
+      round(float(np.linalg.norm(digital.k, 2)), 3))
+ctrl = tlfmctl.digital_controller(arm, "composite", ts, digital)
+print(ctrl.dt, ctrl.input_labels[:4], ctrl.output_labels[:2], ctrl.state_labels)
+"""),
+    md("## 4. Digital composite against digital rigid-only at 500 Hz, torques saturated"),
+    code("""
+runs = {name: tlfmctl.simulate(name, T=10.0, sample_time=ts, saturate=True,
+                               gains=closedloop.design_gains(arm, name, sample_time=ts))
+        for name in ("composite", "rigid_only")}
+for name, r in runs.items():
+    m = studies.run_metrics(r)
+    print(f"digital {name:<11} error after 2 s {np.round(m['max_abs_error_after_2s_rad'], 5)} rad, "
+          f"tip RMS {np.round(np.array(m['rms_tip_deflection_m']) * 1e3, 3)} mm")
+plots.joint_tracking_plot(runs["composite"], ("digital rigid_only", runs["rigid_only"]), label="digital composite");
+plots.tip_deflection_plot(runs["composite"], ("digital rigid_only", runs["rigid_only"]), label="digital composite");
+"""),
+    code("""
+plots.sampled_pole_plot({"paper's design, sampled": loop,
+                         "digital composite": closedloop.linearize_sampled_loop(arm, digital, sample_time=ts)});
+"""),
+    md("""
+The digital composite is stable at 500 Hz and tracks the paper's reference within a few
+milliradians after 2 s. Its tip vibration, though, is not below the digital rigid-only
+law's on link 2: the fast gain was designed on the sampled fast subsystem (15) alone, which
+knows nothing of the rate filter, the hold or the slow law's coupling through the elbow.
+A fast design made on the whole sampled loop is the open part of this work (docs/model.md,
+"Digital control").
+"""),
+]
+
 _EXERCISES = [
     ("""
 ## Exercise 1 - epsilon
@@ -486,6 +586,7 @@ NOTEBOOKS = {
     "03_pole_placement_baseline.ipynb": NB03,
     "04_coursework.ipynb": _coursework(False),
     "04_coursework_solutions.ipynb": _coursework(True),
+    "05_digital_control.ipynb": NB05,
 }
 
 

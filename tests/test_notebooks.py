@@ -14,7 +14,7 @@ def test_all_notebooks_are_here():
     names = {p.name for p in NOTEBOOKS}
     assert {"01_reproduce_paper.ipynb", "02_stability_margins.ipynb",
             "03_pole_placement_baseline.ipynb", "04_coursework.ipynb",
-            "04_coursework_solutions.ipynb"} <= names
+            "04_coursework_solutions.ipynb", "05_digital_control.ipynb"} <= names
 
 
 def _run(path):

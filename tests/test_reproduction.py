@@ -11,7 +11,8 @@ from tlfmctl.studies import METRIC_FIELDS, run_metrics, spillover_study
 from tlfmctl.cli import main
 from tlfmctl.reproduction import _spillover_section, reproduce
 
-QUICK = dict(tradeoff=False, mismatch=False, spillover=False, monte_carlo_draws=0)
+QUICK = dict(tradeoff=False, mismatch=False, spillover=False, monte_carlo_draws=0,
+             digital=False)
 
 
 def _fake_response():
@@ -56,7 +57,7 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     for field in METRIC_FIELDS:
         assert len(on_disk["runs"]["composite"][field]) == 2
     figures = sorted(f for f in os.listdir(out) if f.endswith(".png"))
-    assert len(figures) == 10 and figures[0].startswith("fig10")
+    assert len(figures) == 14 and figures[0].startswith("fig10")
     assert "fig9_fast_design_tradeoff.png" in figures
     assert {"fig10_model_mismatch.png", "fig12_monte_carlo.png"} <= set(figures)
     report = (out / "report.md").read_text()
@@ -95,6 +96,16 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     mc = on_disk["monte_carlo"]
     assert mc["draws"] == 2 and f"**{100 * mc['stable_fraction']:.0f} %** of 2 draws" in report
     assert f"- **Worst draw** (#{mc['worst']['index']})" in report
+    # digital: the paper's design unstable sampled at 2 ms, the digital composite stable,
+    # each row's numbers in the table
+    dg = {r["label"]: r for r in on_disk["digital"]["runs"]}
+    assert dg["paper's design, sampled"]["spectral_radius"] > 1
+    assert dg["digital composite"]["spectral_radius"] < 1
+    assert dg["paper's design, sampled"]["max_stable_sample_time_s"] < 1e-4
+    assert "## Digital control at 500 Hz" in report
+    for label, r in dg.items():
+        assert f"| {label} | {r['spectral_radius']:.4g} |" in report
+    assert {"fig13_digital_joint_tracking.png", "fig16_sampled_poles.png"} <= set(figures)
     # a second run into the same folder replaces only its own files
     reproduce(str(out), controllers=("composite",), progress=None, **QUICK)
     assert set(json.loads((out / "metrics.json").read_text())["runs"]) == {"composite"}

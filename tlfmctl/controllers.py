@@ -338,7 +338,7 @@ def reaching_law_system(arm, lam, rate, eps, boundary, name="reaching_law"):
 
     with sgn smoothed to sat over the boundary layer (no chattering at the sample rate).
     Unlike eq. (34), whose rho tanh(s / phi) acts on the joints through their small
-    high-frequency inertia (the loop's -2e5 1/s pole), the reaching rate is set in
+    high-frequency inertia (the loop's -3.3e5 1/s pole), the reaching rate is set in
     acceleration units, the same on both joints: the rule that picks q, eps and the
     boundary from the sample time is `tlfmctl.registry.digital_reaching_law`.
 

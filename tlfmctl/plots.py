@@ -15,9 +15,9 @@ import numpy as np
 from .analysis import _axes_grid, _control_plot
 from .params import TLFMParams
 
-__all__ = ["FIGURES", "joint_tracking_plot", "modes_plot", "tip_deflection_plot",
-           "sliding_surface_plot", "slow_torque_plot", "fast_torque_plot",
-           "composite_torque_plot"]
+__all__ = ["FIGURES", "sampled_pole_plot", "joint_tracking_plot", "modes_plot",
+           "tip_deflection_plot", "sliding_surface_plot", "slow_torque_plot",
+           "fast_torque_plot", "composite_torque_plot"]
 
 
 def _signal(response, name):
@@ -317,6 +317,57 @@ def composite_torque_plot(response, other=None, limits=None, *, label=None, ax=N
     limits = TLFMParams().torque_limit if limits is None else limits
     return _torque_figure(response, other, "tau", "Fig. 8 - composite control torque",
                           limits, label, ax)
+
+
+def sampled_pole_plot(loops, *, ax=None):
+    """Poles of sampled loops in the z-plane, with the unit circle: a pole outside it is
+    an unstable loop.
+
+    Parameters
+    ----------
+    loops : dict of str to control.StateSpace
+        Discrete-time loops (e.g. `tlfmctl.closedloop.linearize_sampled_loop`), by label.
+    ax : array of two matplotlib.axes.Axes, optional
+        The whole plane and a zoom on z = 1.
+
+    Returns
+    -------
+    control.ControlPlot
+        ``axes`` has shape (1, 2).
+
+    Examples
+    --------
+    >>> import control as ct, matplotlib; matplotlib.use("Agg")
+    >>> loop = ct.ss([[0.5]], np.zeros((1, 0)), [[1.0]], np.zeros((1, 0)), dt=0.01)
+    >>> sampled_pole_plot({"a": loop}).axes.shape
+    (1, 2)
+    """
+    if not isinstance(loops, dict) or not loops:
+        raise ValueError(f"loops must be a non-empty dict of label to StateSpace, got {loops!r}")
+    fig, grid = _axes(2, "Poles of the sampled loops (z-plane)", ax=ax, figsize=(11, 4.6))
+    circle = np.exp(1j * np.linspace(0, 2 * np.pi, 400))
+    markers = "xo+s^v"
+    for a, zoom in zip(grid[0], (False, True)):
+        a.plot(circle.real, circle.imag, "k-", lw=0.8)
+        for (label, loop), marker in zip(loops.items(), markers):
+            z = np.asarray(loop.poles())
+            radius = np.abs(z).max()
+            a.plot(z.real, z.imag, marker, ms=6, mfc="none",
+                   label=f"{label} (largest |z| {radius:.4g})")
+        if not zoom:
+            a.set_aspect("equal", adjustable="datalim")
+        a.set_xlabel("Re z")
+        a.set_ylabel("Im z")
+        a.grid(True, alpha=0.3)
+        if zoom:
+            a.set_xlim(0.9, 1.02)
+            a.set_ylim(-0.06, 0.06)
+            a.set_title("near z = 1 (slow poles)", fontsize=9)
+        else:
+            a.set_title("whole plane", fontsize=9)
+    grid[0, 0].legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    return _control_plot(grid, fig)
 
 
 FIGURES = {

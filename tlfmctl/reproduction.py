@@ -21,18 +21,19 @@ import time
 import numpy as np
 
 from . import __version__
-from .closedloop import design_gains, linearize_loop, simulate
+from .closedloop import (SimulationDiverged, design_gains, linearize_loop,
+                         linearize_sampled_loop, simulate)
 from .model import TLFM
 from .params import TLFMParams, check_bool
 from .perturbation import epsilon, fast_matrices
-from .plots import FIGURES
+from .plots import FIGURES, sampled_pole_plot
 from .registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER_RHO,
                        fast_design_grid)
 from .controllers import modal_map
 from .studies import (METRIC_FIELDS, MISMATCH_CASES, MONTE_CARLO_RANGES, PAPER_TIP_CLAIMS,
                       SPILLOVER_ROLL_OFF, SPILLOVER_SENSING, fast_design_tradeoff,
-                      initial_fast_state, model_mismatch, monte_carlo, run_metrics,
-                      spillover_study)
+                      initial_fast_state, max_stable_sample_time, model_mismatch,
+                      monte_carlo, run_metrics, spillover_study)
 
 __all__ = ["PAPER_CLAIMS", "PAPER_K", "MANIFEST", "INTEGRATION_CHECK", "reproduce",
            "report_markdown"]
@@ -82,7 +83,9 @@ class _Outputs:
             self.known = {}
         targets = (["metrics.json", "report.md"] + [f"{stem}.png" for stem in FIGURES]
                    + [f"{stem}.png" for stem in (TRADEOFF_FIGURE, MISMATCH_FIGURE,
-                                                 SPILLOVER_FIGURE, MONTE_CARLO_FIGURE)])
+                                                 SPILLOVER_FIGURE, MONTE_CARLO_FIGURE)]
+                   + [f"{stem}.png" for stem in DIGITAL_FIGURES]
+                   + ["fig16_sampled_poles.png"])
         self.targets = [os.path.join(self.out, name) for name in targets]
         if markdown is not None:
             folder = os.path.dirname(os.path.abspath(markdown))
@@ -130,10 +133,19 @@ MONTE_CARLO_FIGURE = "fig12_monte_carlo"
 MONTE_CARLO_SEED = 0
 """Seed of the report's Monte-Carlo draws."""
 
+DIGITAL_SAMPLE_TIME = 0.002
+"""The rig's sample time (s): 500 Hz, zero-order hold (../shared/rig-data README)."""
+
+DIGITAL_FIGURES = {"fig13_digital_joint_tracking": FIGURES["fig2_joint_tracking"],
+                   "fig14_digital_tip_deflection": FIGURES["fig4_tip_deflection"],
+                   "fig15_digital_torque": FIGURES["fig8_composite_torque"]}
+"""Stems of the digital section's run figures (digital composite against digital
+rigid-only); ``fig16_sampled_poles`` is the pole map."""
+
 
 def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
               progress=print, force=False, tradeoff=True, mismatch=True, spillover=True,
-              monte_carlo_draws=64, executor=None):
+              monte_carlo_draws=64, digital=True, executor=None):
     """Run the paper's scenario and write metrics.json, Figures 2-8 and report.md.
 
     Parameters
@@ -164,6 +176,10 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     monte_carlo_draws : int
         Draws of `tlfmctl.studies.monte_carlo` (0: none; about 2.5 s each serially): a
         section and ``fig12_monte_carlo.png``.
+    digital : bool
+        Also run `controllers` digitally at the rig's 500 Hz (`DIGITAL_SAMPLE_TIME`,
+        torques saturated at the rig's limits), with the paper's design sampled as it is
+        and its largest stable sample time: a section and Figures 13-16.
     executor : concurrent.futures.Executor, optional
         Runs the studies' cases (`tlfmctl reproduce --jobs`); serial when None.
 
@@ -181,7 +197,8 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     --------
     >>> import os, tempfile
     >>> out = tempfile.mkdtemp()
-    >>> quick = dict(tradeoff=False, mismatch=False, spillover=False, monte_carlo_draws=0)
+    >>> quick = dict(tradeoff=False, mismatch=False, spillover=False, monte_carlo_draws=0,
+    ...              digital=False)
     >>> metrics = reproduce(out, controllers=("composite",), progress=None, **quick)
     >>> sorted(f for f in os.listdir(out) if not f.endswith(".png"))
     ['.tlfmctl-reproduce.json', 'metrics.json', 'report.md']
@@ -203,6 +220,7 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     tradeoff = check_bool("tradeoff", tradeoff)
     mismatch = check_bool("mismatch", mismatch)
     spillover = check_bool("spillover", spillover)
+    digital = check_bool("digital", digital)
     if (isinstance(monte_carlo_draws, bool) or not isinstance(monte_carlo_draws, (int, np.integer))
             or monte_carlo_draws < 0):
         raise ValueError(f"monte_carlo_draws must be a non-negative integer, got "
@@ -327,6 +345,13 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
                                                 mc.stable) if not ok],
             "wall_time_s": wall, "workers": getattr(executor, "_max_workers", 1)}
         say(f"ran {len(mc.draws)} Monte-Carlo draws in {wall:5.1f} s")
+    digital_runs = {}
+    if digital:
+        start = time.perf_counter()
+        metrics["digital"], digital_runs, poles = _digital_study(arm, params, controllers)
+        studies["fig16_sampled_poles"] = poles
+        say(f"ran {len(digital_runs)} digital runs at {1 / DIGITAL_SAMPLE_TIME:g} Hz in "
+            f"{time.perf_counter() - start:5.1f} s")
     path = outputs.path("metrics.json")
     with open(path, "w") as fh:
         json.dump(metrics, fh, indent=2)
@@ -342,14 +367,25 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
         plt.close(cplt.figure)
     if trade is not None:
         studies[TRADEOFF_FIGURE] = trade
+    if "digital composite" in digital_runs:
+        other = digital_runs.get("digital rigid_only")
+        for stem, draw in DIGITAL_FIGURES.items():
+            cplt = draw(digital_runs["digital composite"],
+                        None if other is None else ("digital rigid_only", other),
+                        label="digital composite")
+            path = outputs.path(f"{stem}.png")
+            cplt.figure.savefig(path, dpi=110)
+            outputs.wrote(path)
+            plt.close(cplt.figure)
     for stem, result in studies.items():
-        cplt = result.plot()
+        cplt = result.plot() if hasattr(result, "plot") else result
         path = outputs.path(f"{stem}.png")
         cplt.figure.savefig(path, dpi=110 if stem != MONTE_CARLO_FIGURE else 90,
                             bbox_inches="tight")
         outputs.wrote(path)
         plt.close(cplt.figure)
-    say(f"wrote {len(FIGURES) + len(studies)} figures to {out}")
+    say(f"wrote {len(FIGURES) + len(studies) + (len(DIGITAL_FIGURES) if digital_runs else 0)} "
+        f"figures to {out}")
     path = outputs.path("report.md")
     with open(path, "w") as fh:
         fh.write(report_markdown(metrics, image_prefix=""))
@@ -362,6 +398,110 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     outputs.close()
     say(f"wrote {path}")
     return metrics
+
+
+def _digital_study(arm, params, controllers):
+    """The digital section's numbers: each controller's digital design at
+    `DIGITAL_SAMPLE_TIME` run saturated, the paper's design sampled as it is, and the
+    largest stable sample times; the runs; the pole map of the sampled loops."""
+    ts = DIGITAL_SAMPLE_TIME
+    paper = design_gains(arm)
+    rows, runs = [], {}
+    cases = [("paper's design, sampled", "composite", paper)] + [
+        (f"digital {c}", c, design_gains(arm, c, sample_time=ts)) for c in controllers]
+    loops = {}
+    for label, controller, gains in cases:
+        loop = linearize_sampled_loop(arm, gains, controller=controller, sample_time=ts)
+        radius = float(np.abs(loop.poles()).max())
+        if label in ("paper's design, sampled", "digital composite"):
+            loops[label] = loop
+        row = {"label": label, "controller": controller, "spectral_radius": radius,
+               "reaching": None if gains.reaching is None else list(gains.reaching),
+               "fast_gain_norm": 0.0 if gains.k is None else float(np.linalg.norm(gains.k, 2)),
+               "max_stable_sample_time_s": max_stable_sample_time(
+                   arm, gains, controller=controller).sample_time}
+        try:
+            runs[label] = simulate(controller, arm=arm, gains=gains, sample_time=ts,
+                                   saturate=True)
+            row["metrics"], row["error"] = run_metrics(runs[label], params), None
+        except SimulationDiverged as error:
+            row["metrics"], row["error"] = {}, str(error)
+        rows.append(row)
+    poles = sampled_pole_plot(loops)
+    inverse = np.linalg.inv(arm.mass_matrix(np.zeros(arm.n_dof)))
+    return {"sample_time_s": ts, "saturated": True, "runs": rows,
+            "instantaneous_joint_inertia_kgm2": (1 / np.diag(inverse)[:2]).tolist(),
+            "continuous_fastest_pole": float(linearize_loop(arm, paper).poles().real.min())
+            }, runs, poles
+
+
+def _digital_section(dg, image_prefix):
+    """The report's section on the controllers at the rig's 500 Hz."""
+    ts = dg["sample_time_s"]
+    rows = {r["label"]: r for r in dg["runs"]}
+    lines = [
+        f"## Digital control at {1 / ts:g} Hz",
+        "",
+        f"Each controller run digitally at T = {1e3 * ts:g} ms in the paper's scenario "
+        "(`simulate(sample_time=T, saturate=True)`: the controller at t = k T from the "
+        "plant's signals, its torque held, the torques clipped at the rig's limits), with "
+        "its digital design (`design_gains(sample_time=T)`: Gao's discrete reaching law on "
+        "filtered joint rates, fast gains on the zero-order-hold fast subsystem), and the "
+        "paper's continuous design sampled as it is. Largest abs(z): of the sampled loop "
+        "linearised at the final configuration; largest stable T: "
+        "`studies.max_stable_sample_time` of that design.",
+        "",
+        "| design | largest abs(z) | largest stable T (ms) | q (1/s) | fast gain norm | error "
+        "after 2 s (rad) | tip RMS (mm) | tip after 2 s (mm) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for label, r in rows.items():
+        m = r["metrics"]
+        stable = r["max_stable_sample_time_s"]
+        stable = "-" if stable is None else f"{1e3 * stable:.3g}"
+        rate = "-" if r["reaching"] is None else f"{r['reaching'][0]:.3g}"
+        lines.append(
+            f"| {label} | {r['spectral_radius']:.4g} | {stable} | {rate} | "
+            f"{r['fast_gain_norm']:.3g} | {_cell(m, 'max_abs_error_after_2s_rad')} | "
+            f"{_cell(m, 'rms_tip_deflection_m', 1e3)} | "
+            f"{_cell(m, 'max_abs_tip_deflection_after_2s_m', 1e3)} |")
+    lines += [""] + [f"![{stem}]({image_prefix}{stem}.png)" for stem in DIGITAL_FIGURES]
+    lines += ["", f"![sampled poles]({image_prefix}fig16_sampled_poles.png)", ""]
+    paper = rows.get("paper's design, sampled")
+    comp, rigid = rows.get("digital composite"), rows.get("digital rigid_only")
+    paper_fastest = dg["continuous_fastest_pole"]
+    inertia = dg["instantaneous_joint_inertia_kgm2"][1]
+    if paper:
+        stable = paper["max_stable_sample_time_s"]
+        lines.append(
+            f"- **The paper's design cannot be sampled at {1 / ts:g} Hz:** its sampled loop's "
+            f"largest abs(z) is {paper['spectral_radius']:.3g}; it is stable only up to "
+            + (f"T = {1e6 * stable:.3g} us ({1e-3 / stable:.3g} kHz)" if stable else "no T tried")
+            + f". The elbow drive's torque acts on an instantaneous inertia of {inertia:.2g} "
+            "kg m^2 (its reaction goes into link 1's tip rotation), so eq. (34)'s rho / phi = "
+            f"10 N m s/rad on the joint rates puts a pole of order {10 / inertia:.2g} 1/s on "
+            "that joint (the continuous loop's fastest is at "
+            f"{paper_fastest:.2g} 1/s; docs/model.md, "
+            "\"Digital control\").")
+    if comp and rigid and comp["metrics"] and rigid["metrics"]:
+        err = max(comp["metrics"]["max_abs_error_after_2s_rad"])
+        below = [c < r for c, r in zip(comp["metrics"]["rms_tip_deflection_m"],
+                                       rigid["metrics"]["rms_tip_deflection_m"])]
+        lines.append(
+            f"- **The digital composite** tracks within {err:.2g} rad after 2 s "
+            f"({'within' if err < 0.01 else 'not within'} the 0.01 rad asked). Its tip RMS, "
+            f"{_pair(comp['metrics']['rms_tip_deflection_m'], 1e3)} mm, is "
+            + ("below digital rigid-only's on both links"
+               if all(below) else "not below digital rigid-only's on "
+               + " and ".join(f"link {i + 1}" for i, b in enumerate(below) if not b))
+            + f" ({_pair(rigid['metrics']['rms_tip_deflection_m'], 1e3)} mm): the fast gain, "
+            "designed on the sampled fast subsystem (15) alone, does not account for the rate "
+            "filter, the hold and the slow law's coupling through the elbow. This is the open "
+            "part of the digital design.")
+    diverged = [label for label, r in rows.items() if r["error"]]
+    lines.append("- **Diverged:** " + (", ".join(diverged) if diverged else "none") + ".")
+    lines.append("")
+    return lines
 
 
 def _time_within(response, bounds):
@@ -902,6 +1042,8 @@ def report_markdown(metrics, image_prefix=""):
         lines += _spillover_section(metrics["spillover"], image_prefix)
     if "monte_carlo" in metrics:
         lines += _monte_carlo_section(metrics["monte_carlo"], image_prefix)
+    if "digital" in metrics:
+        lines += _digital_section(metrics["digital"], image_prefix)
     lines += [
         "## Figures",
         "",
