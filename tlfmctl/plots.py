@@ -338,7 +338,7 @@ def sampled_pole_plot(loops, *, ax=None):
     Examples
     --------
     >>> import control as ct, matplotlib; matplotlib.use("Agg")
-    >>> loop = ct.ss([[0.5]], np.zeros((1, 0)), [[1.0]], np.zeros((1, 0)), dt=0.01)
+    >>> loop = ct.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], dt=0.01)
     >>> sampled_pole_plot({"a": loop}).axes.shape
     (1, 2)
     """
