@@ -72,12 +72,17 @@ REACHING_SCAN = 18
 loop is stable at twice the rate as well (q_(j-3) = 2 q_j), a 6 dB margin on q."""
 
 
+def _mirrored_grid(arm):
+    """`registry.fast_design_grid` and its mirror image theta2 -> -theta2 (rad)."""
+    grid = fast_design_grid(arm)
+    return np.unique(np.concatenate([grid, -grid]))
+
+
 def _digital_reaching(arm, gains, controller):
     """The reaching rate of `REACHING_SCAN`, from `linearize_sampled_loop` at every
     elbow angle of the design grid and its mirror; (q, eps, eps / q) into `gains`, the
     scan (q, largest abs(z)) into ``gains.results["reaching"]``."""
-    grid = fast_design_grid(arm)
-    grid = np.unique(np.concatenate([grid, -grid]))
+    grid = _mirrored_grid(arm)
     top, eps, _ = gains.reaching
     scan = []
     for j in range(REACHING_SCAN):
@@ -135,8 +140,7 @@ def design_gains(arm, controller="composite", **options):
         gains = _digital_reaching(arm, gains, gains.controller)
     if gains.design_modes is None or gains.sample_time is not None:
         return gains
-    grid = fast_design_grid(arm)
-    for theta2 in np.unique(np.concatenate([grid, -grid])):
+    for theta2 in _mirrored_grid(arm):
         poles = linearize_loop(arm, gains, (np.pi / 4, theta2),
                                controller=gains.controller).poles()
         if not np.all(poles.real < 0):
@@ -252,18 +256,27 @@ def _blocks(arm, gains, controller, disturbance, saturate, trajectory, phi, plan
                                                     name=FAST_BLOCK)
     else:
         blocks[FAST_BLOCK] = spec.fast_block(arm, gains, FAST_BLOCK)
-    if disturbance is True:
-        blocks["disturbance"] = disturbance_system()
-    elif disturbance is not False:
-        if not isinstance(disturbance, ct.NonlinearIOSystem):
-            raise ValueError("disturbance must be True, False or a NonlinearIOSystem, got "
-                             f"{disturbance!r}")
-        blocks["disturbance"] = disturbance.copy(name="disturbance")
+    block = _disturbance_block(disturbance)
+    if block is not None:
+        blocks["disturbance"] = block
     if saturate:
         blocks["saturation"] = saturation_system(plant.params.torque_limit)
     if roll_off is not None:
         blocks[ROLL_OFF_BLOCK] = roll_off_system(roll_off, ROLL_OFF_BLOCK)
     return blocks
+
+
+def _disturbance_block(disturbance):
+    """The disturbance block of a loop: the paper's (True), none (False) or the
+    caller's NonlinearIOSystem, named "disturbance"."""
+    if disturbance is True:
+        return disturbance_system()
+    if disturbance is False:
+        return None
+    if not isinstance(disturbance, ct.NonlinearIOSystem):
+        raise ValueError("disturbance must be True, False or a NonlinearIOSystem, got "
+                         f"{disturbance!r}")
+    return disturbance.copy(name="disturbance")
 
 
 def _state_labels(blocks):
@@ -542,6 +555,13 @@ class _DivergenceWatch:
         return margin if np.isfinite(margin) else -1.0
 
 
+def _out_of_range(what, t, signal):
+    """The `SimulationDiverged` of a run whose `signal` left its range at `t`."""
+    return SimulationDiverged(
+        f"{what} diverged at t = {t:.4f} s: {signal} left its range (|theta| < 2 pi rad, "
+        f"|dtheta| < 100 rad/s, |tip| < {SMALL_DEFLECTION_RANGE:g} l)", t, signal)
+
+
 DIVERGENCE_LIMITS = {"theta": 2 * np.pi, "dtheta": 100.0}
 """Where `simulate` calls a run diverged: the largest abs(theta_i) (rad) and abs(theta_i')
 (rad/s); the tip deflections are held to `tlfmctl.model.SMALL_DEFLECTION_RANGE` x the link
@@ -549,6 +569,11 @@ length."""
 
 _IMPLICIT = ("Radau", "BDF", "LSODA")
 _METHODS = _IMPLICIT + ("RK45", "RK23", "DOP853")
+
+
+def _initial_angles(theta0):
+    """theta(0) of a run (rad): `theta0`, or the paper's (0.05, 0)."""
+    return (PAPER_INITIAL_ANGLE, 0.0) if theta0 is None else check_array("theta0", theta0, (2,))
 
 
 def _deprecated_keyword(old, new, value):
@@ -677,8 +702,7 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         ctrl = digital_controller(design, spec.name, sample_time, gains, phi=phi,
                                   delay=delay)
         x0 = np.zeros(2 * plant.n_dof)
-        x0[:2] = ((PAPER_INITIAL_ANGLE, 0.0) if theta0 is None
-                  else check_array("theta0", theta0, (2,)))
+        x0[:2] = _initial_angles(theta0)
         response = _sampled_response(ctrl, design, plant, T=T, output_dt=output_dt, x0=x0,
                                      trajectory=trajectory, disturbance=disturbance,
                                      saturate=check_bool("saturate", saturate),
@@ -696,8 +720,7 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
     fused = FusedClosedLoop(design, gains, **options)
     extra = system.nstates - 2 * plant.n_dof   # the roll-off's torques (N m), from 0
     x0 = np.zeros(system.nstates)
-    x0[:2] = ((PAPER_INITIAL_ANGLE, 0.0) if theta0 is None
-              else check_array("theta0", theta0, (2,)))
+    x0[:2] = _initial_angles(theta0)
     if atol is None:
         atol = np.concatenate([np.full(2 * plant.n_dof, 1e-9), np.full(extra, 1e-6)])
         atol[[0, 1, plant.n_dof, plant.n_dof + 1]] = 1e-7
@@ -732,10 +755,7 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
             watch.last_time, "integrator") from error
     if response.time[-1] < timepts[-1] - 0.5 * output_dt:
         t = watch.time if watch.time is not None else watch.last_time
-        raise SimulationDiverged(
-            f"simulation of {spec.name!r} diverged at t = {t:.4f} s: {watch.signal} left "
-            f"its range (|theta| < 2 pi rad, |dtheta| < 100 rad/s, |tip| < "
-            f"{SMALL_DEFLECTION_RANGE:g} l)", t, watch.signal)
+        raise _out_of_range(f"simulation of {spec.name!r}", t, watch.signal)
     response.n_modes = plant.n_modes
     response.design_modes = design.n_modes
     return response
@@ -1026,14 +1046,8 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
     sensed = (sensor_points is not None or not _same_model(design, plant))
     tmap = modal_map(design, plant, sensor_points) if sensed else None
     limits = np.asarray(plant.params.torque_limit) if saturate else None
-    dist = None
-    if disturbance is True:
-        dist = disturbance_system().outfcn
-    elif disturbance is not False:
-        if not isinstance(disturbance, ct.NonlinearIOSystem):
-            raise ValueError("disturbance must be True, False or a NonlinearIOSystem, got "
-                             f"{disturbance!r}")
-        dist = disturbance.outfcn
+    block = _disturbance_block(disturbance)
+    dist = None if block is None else block.outfcn
     empty = np.zeros(0)
     watch = _DivergenceWatch(plant)
     accelerations = plant.accelerations
@@ -1067,11 +1081,8 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
             ref = [np.asarray(v, dtype=float).ravel() for v in trajectory(t)]
             margin = watch(t, x)
             if margin <= 0 or not np.all(np.isfinite(x)):
-                signal = watch.signal or "state"
-                raise SimulationDiverged(
-                    f"sampled simulation of {name!r} diverged at t = {t:.4f} s: {signal} left "
-                    f"its range (|theta| < 2 pi rad, |dtheta| < 100 rad/s, |tip| < "
-                    f"{SMALL_DEFLECTION_RANGE:g} l)", t, signal)
+                raise _out_of_range(f"sampled simulation of {name!r}", t,
+                                    watch.signal or "state")
             eta, deta = x[2:n], x[n + 2:]
             if tmap is not None:
                 eta, deta = tmap @ eta, tmap @ deta
