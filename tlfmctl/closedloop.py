@@ -1052,6 +1052,9 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
     watch = _DivergenceWatch(plant)
     accelerations = plant.accelerations
 
+    def reference(t):
+        return [np.asarray(v, dtype=float).ravel() for v in trajectory(t)]
+
     def rhs(t, x, tau):
         q, qd = x[:n], x[n:]
         force = tau if dist is None else tau + dist(t, empty, np.concatenate(
@@ -1078,7 +1081,7 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
     with np.errstate(all="ignore"):
         for k in range(samples + 1):
             t = k * ts
-            ref = [np.asarray(v, dtype=float).ravel() for v in trajectory(t)]
+            ref = reference(t)
             margin = watch(t, x)
             if margin <= 0 or not np.all(np.isfinite(x)):
                 raise _out_of_range(f"sampled simulation of {name!r}", t,
@@ -1104,8 +1107,7 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
             for j in range(sub):
                 tj = t + j * h
                 if (k % every) == 0 and j % record == 0:
-                    keep(tj, x, held, ref if j == 0 else [np.asarray(v, dtype=float).ravel()
-                                                          for v in trajectory(tj)])
+                    keep(tj, x, held, ref if j == 0 else reference(tj))
                 k1 = rhs(tj, x, tau)
                 k2 = rhs(tj + h / 2, x + h / 2 * k1, tau)
                 k3 = rhs(tj + h / 2, x + h / 2 * k2, tau)

@@ -1303,10 +1303,10 @@ def _higher_mode_poles(lin, design, plant):
 
 
 def _spillover_case(params, design_modes, gains, roll_off, plant_modes, points, grid, T):
-    loop = dict(plant=None, sensor_points=points, roll_off=roll_off)
     with threadpool_limits(limits=1, user_api="blas"):
         design = TLFM(params, design_modes)
-        plant = loop["plant"] = TLFM(params, plant_modes)
+        plant = TLFM(params, plant_modes)
+        loop = dict(plant=plant, sensor_points=points, roll_off=roll_off)
         worst, worst_lin = -np.inf, None
         for t in grid:
             lin = linearize_loop(design, gains, (np.pi / 4, t), **loop)
