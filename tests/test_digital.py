@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from tlfmctl import TLFM
+from tlfmctl.analysis import loop_margins
 from tlfmctl.closedloop import (CONTROLLERS, SimulationDiverged, design_gains,
                                 digital_controller, linearize_loop, linearize_sampled_loop,
-                                simulate)
+                                sampled_fast_gain, sampled_loop_at_plant_input, simulate)
 from tlfmctl.controllers import paper_reference
 from tlfmctl.studies import max_stable_sample_time, run_metrics
 
@@ -119,6 +120,60 @@ def test_the_digital_design_is_stable_at_2_ms_and_tracks(digital_gains):
     m = run_metrics(r)
     assert max(m["max_abs_error_after_2s_rad"]) < 0.01
     assert np.all(np.abs(r.outputs["tau[0]"]) <= ARM.params.torque_limit[0])
+    # the issue's target: less tip-deflection RMS than digital rigid-only on both links
+    rigid = run_metrics(simulate("rigid_only", T=10.0, sample_time=TS, saturate=True,
+                                 gains=digital_gains["rigid_only"]))
+    assert np.all(np.array(m["rms_tip_deflection_m"])
+                  < np.array(rigid["rms_tip_deflection_m"]))
+
+
+def test_the_sampled_loop_refinement_lowers_its_cost_and_keeps_the_loop_stable(
+        digital_gains):
+    g = digital_gains["composite"]
+    d = g.results["k_sampled"]
+    assert d.start == "lmi" and d.cost < d.start_cost and d.cost < d.slow_cost
+    assert d.radius < 1 and np.array_equal(g.k, d.gain)
+    assert not np.array_equal(d.gain, g.results["k"].gain)
+    # the design keeps the slow law of digital rigid-only: the comparison is the fast law
+    assert g.reaching == digital_gains["rigid_only"].reaching
+    # more modes than the design's: the extra modes' columns stay zero
+    arm3 = TLFM(n_modes=3)
+    g3 = design_gains(arm3, sample_time=TS)
+    assert g3.design_modes == (2, 2) and g3.results["k_sampled"].radius < 1
+    assert np.all(g3.k[:, [2, 5, 8, 11]] == 0) and np.any(g3.k != 0)
+    with pytest.raises(ValueError, match="scales has unknown entry 'tips'"):
+        sampled_fast_gain(ARM, g, scales={"tips": 1.0})
+    with pytest.raises(ValueError, match="must be a digital design"):
+        sampled_fast_gain(ARM, design_gains(ARM))
+
+
+def test_the_loop_broken_at_the_plant_input_closes_to_the_sampled_loop(digital_gains):
+    g = digital_gains["composite"]
+    at = (np.pi / 4, -0.7)
+    loop = sampled_loop_at_plant_input(ARM, g, at, sample_time=TS)
+    assert loop.dt == TS and loop.input_labels == ["tau_in[0]", "tau_in[1]"]
+    closed = ct.feedback(loop, np.eye(2))
+    expected = linearize_sampled_loop(ARM, g, at, sample_time=TS).poles()
+    got = closed.poles()
+    assert np.allclose(np.sort_complex(got), np.sort_complex(expected), atol=1e-9)
+    assert loop_margins(loop).closed_loop_stable
+    # the paper's design, sampled: the same loop is unstable, its disk margin 0
+    paper = loop_margins(sampled_loop_at_plant_input(ARM, design_gains(ARM), at,
+                                                     sample_time=TS))
+    assert not paper.closed_loop_stable and np.all(paper.disk_margin == 0)
+
+
+@pytest.mark.parametrize("ts", [1e-3, 1e-2])
+def test_discrete_margins_lose_the_hold_s_half_sample_of_phase(ts):
+    """A zero-order hold is, to first order, a delay of T / 2: the sampled loop's phase
+    margin is the continuous one less omega_c T / 2 at the gain crossover."""
+    loop = ct.ss(ct.tf([20.0], [1.0, 3.0, 2.0]))
+    cont = loop_margins(loop)
+    disc = loop_margins(ct.sample_system(loop, ts, "zoh"))
+    loss = np.degrees(cont.gain_crossover[0] * ts / 2)
+    assert disc.closed_loop_stable
+    assert cont.phase_margin[0] - disc.phase_margin[0] == pytest.approx(loss, rel=0.05)
+    assert disc.gain_crossover[0] == pytest.approx(cont.gain_crossover[0], rel=0.02)
 
 
 @pytest.mark.parametrize("kwargs, words", [

@@ -429,15 +429,25 @@ class MarginResult:
         return margins_plot(self, ax=ax)
 
 
-def _frequency_grid(a, points):
+def _frequency_grid(a, points, dt=0):
+    """Frequencies (rad/s) from the poles' natural frequencies / 100 to x 100, with
+    points just either side of each; for a discrete-time A (sample time dt) the poles'
+    equivalents abs(log z) / dt, the grid cut at the Nyquist frequency pi / dt."""
     if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or points < 10:
         raise ValueError(f"points must be an integer of at least 10, got {points!r}")
-    wn = np.abs(np.linalg.eigvals(a))
+    poles = np.linalg.eigvals(a)
+    if dt:
+        poles = np.log(poles[np.abs(poles) > 0].astype(complex)) / dt
+    wn = np.abs(poles)
     wn = wn[wn > 0]
     low = (wn.min() if wn.size else 1.0) / 100
     high = (wn.max() if wn.size else 1.0) * 100
-    return np.unique(np.concatenate([np.geomspace(low, high, int(points)), wn * (1 + 1e-3),
-                                     wn * (1 - 1e-3)]))
+    grid = np.concatenate([np.geomspace(low, high, int(points)), wn * (1 + 1e-3),
+                           wn * (1 - 1e-3)])
+    if dt:
+        nyquist = np.pi / dt
+        grid = np.append(grid[grid < nyquist], nyquist)
+    return np.unique(grid)
 
 
 def _siso_response(loop, omega):
@@ -448,7 +458,10 @@ def _siso_response(loop, omega):
     with all frequencies in one LAPACK call: the sweeps evaluate thousands of loops."""
     a = np.asarray(loop.A, dtype=float)
     n = a.shape[0]
-    shifted = 1j * np.asarray(omega, dtype=float)[:, None, None] * np.eye(n) - a
+    point = 1j * np.asarray(omega, dtype=float)
+    if loop.dt:  # a discrete loop on the unit circle, z = exp(j omega T)
+        point = np.exp(point * loop.dt)
+    shifted = point[:, None, None] * np.eye(n) - a
     rhs = np.broadcast_to(np.asarray(loop.B, dtype=complex), (len(omega), n, 1))
     x = np.linalg.solve(shifted, rhs)[..., 0]
     return x @ np.asarray(loop.C, dtype=float)[0] + float(np.asarray(loop.D)[0, 0])
@@ -560,7 +573,10 @@ def loop_margins(loop, points=2000):
 
     Channel i's loop is L with the other channels closed through unit negative feedback,
     its (i, i) entry; margins as in `state_feedback_margins`. Use it on the composite loop
-    broken at the plant input (`tlfmctl.closedloop.loop_at_plant_input`).
+    broken at the plant input (`tlfmctl.closedloop.loop_at_plant_input`), or on a sampled
+    one (`tlfmctl.closedloop.sampled_loop_at_plant_input`): a discrete-time loop (dt > 0)
+    is evaluated at z = exp(j omega dt) up to the Nyquist frequency pi / dt, and is
+    stable when its closed-loop poles are inside the unit circle.
 
     Parameters
     ----------
@@ -577,19 +593,30 @@ def loop_margins(loop, points=2000):
     >>> res = loop_margins(ct.ss([[-1.0]], [[1.0]], [[3.0]], [[0.0]]))
     >>> float(res.disk_margin[0].round(3))
     2.0
+
+    L(z) = 0.5 / (z - 0.5) sampled at 0.1 s: abs(S - 1/2) = abs(0.5 - 0.5 / z) peaks at
+    1 at z = -1, the Nyquist frequency, so the disk margin is 1:
+
+    >>> res = loop_margins(ct.ss([[0.5]], [[1.0]], [[0.5]], [[0.0]], 0.1))
+    >>> bool(res.closed_loop_stable), float(res.disk_margin[0].round(3))
+    (True, 1.0)
     """
     if not isinstance(loop, ct.StateSpace) or loop.ninputs != loop.noutputs:
         raise ValueError(f"loop must be a square StateSpace, got {loop!r}")
+    if loop.dt is True:
+        raise ValueError("loop must have a numeric timebase: dt = 0 (continuous) or the "
+                         "sample time (s), got dt = True (unspecified)")
     m = loop.ninputs
     closed = ct.feedback(loop, np.eye(m))
-    stable = bool(np.all(np.real(closed.poles()) < 0))
+    poles = closed.poles()
+    stable = bool(np.all(np.abs(poles) < 1) if loop.dt else np.all(np.real(poles) < 0))
     channels = []
     for i in range(m):
         others = np.diag([0.0 if j == i else 1.0 for j in range(m)])
         with_others = ct.feedback(loop, others)
         channels.append(ct.ss(with_others.A, with_others.B[:, [i]], with_others.C[[i]],
-                              with_others.D[[i]][:, [i]], name=f"L{i}"))
-    omega = _frequency_grid(closed.A, points)
+                              with_others.D[[i]][:, [i]], loop.dt, name=f"L{i}"))
+    omega = _frequency_grid(closed.A, points, loop.dt)
     return _margin_result(channels, omega, stable, list(loop.input_labels),
                           f"loop {loop.name!r} broken at each input (other channels closed)")
 

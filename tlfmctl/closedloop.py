@@ -19,6 +19,7 @@ figures, reports and the CLI are downstream.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import warnings
 
@@ -45,7 +46,8 @@ __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "R
            "closed_loop", "FusedClosedLoop", "RATE_FILTER", "digital_controller",
            "SUBSTEP_PHASE",
            "SimulationDiverged", "simulate", "linearize_loop", "loop_at_plant_input",
-           "linearize_sampled_loop", "linearize"]
+           "linearize_sampled_loop", "sampled_loop_at_plant_input", "SAMPLED_DESIGN_SCALES",
+           "SampledDesign", "sampled_fast_gain", "linearize"]
 
 PAPER_INITIAL_ANGLE = 0.05
 """theta1(0) = 0.05 rad, all else zero (the paper lists 8 numbers for 6 coordinates)."""
@@ -115,7 +117,11 @@ def design_gains(arm, controller="composite", **options):
     then chosen from the sampled loop: the largest q of `REACHING_SCAN` for which
     `linearize_sampled_loop` is stable at every grid angle and its mirror at q and at
     2 q, with the digital controller's `RATE_FILTER` on the joint rates (docs/model.md,
-    "Digital control").
+    "Digital control"). For a controller whose spec asks for it
+    (``ControllerSpec.sampled_design``: the composite), q is chosen for the slow law
+    alone (tau_f = 0, as digital rigid-only) and the fast gain is then refined on the
+    whole sampled loop from the LMI gain (`sampled_fast_gain`; the LMI gain stays in
+    ``gains.results["k"]``, the refinement in ``gains.results["k_sampled"]``).
 
     Parameters
     ----------
@@ -136,7 +142,14 @@ def design_gains(arm, controller="composite", **options):
     ((2, 2), (2, 12))
     """
     gains = registry.design_gains(arm, controller, **options)
-    if gains.reaching is not None:
+    if gains.reaching is not None and controller_spec(gains.controller).sampled_design:
+        start = gains.k
+        gains.k = np.zeros_like(start)
+        gains = _digital_reaching(arm, gains, gains.controller)
+        gains.k = start
+        design = sampled_fast_gain(arm, gains)
+        gains.k, gains.results["k_sampled"] = design.gain, design
+    elif gains.reaching is not None:
         gains = _digital_reaching(arm, gains, gains.controller)
     if gains.design_modes is None or gains.sample_time is not None:
         return gains
@@ -1153,19 +1166,36 @@ def linearize_sampled_loop(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
     >>> loop.dt, loop.nstates
     (0.002, 14)
     """
+    sampled, ctrl, jac, labels = _sampled_parts(
+        arm, gains, theta, controller=controller, sample_time=sample_time, delay=delay,
+        rate_filter=rate_filter, plant=plant, sensor_points=sensor_points, phi=phi)
+    n2 = sampled.nstates
+    a = np.zeros((len(labels), len(labels)))
+    a[:n2, :n2] = sampled.A + sampled.B @ jac[:2, :n2]
+    a[:n2, n2:] = sampled.B @ jac[:2, n2:]
+    a[n2:] = jac[2:]
+    return ct.ss(a, np.zeros((a.shape[0], 0)), np.eye(a.shape[0]), np.zeros((a.shape[0], 0)),
+                 dt=ctrl.dt, states=labels, outputs=labels, name="sampled_loop")
+
+
+def _sampled_parts(arm, gains, theta, *, controller, sample_time, delay=False,
+                   rate_filter=None, plant=None, sensor_points=None, phi=1.0):
+    """The pieces of the sampled loop linearised at rest at theta: the plant's ZOH
+    discretisation (A_d, B_d on its states q, q'), the digital controller, and the
+    Jacobians of its torque and update with respect to [plant state, controller state]
+    (central differences at the rest point, the reference held there)."""
     theta = check_array("theta", theta, (2,))
     plant = plant_arm(arm, plant)
     if gains is None:
         gains = design_gains(arm, controller, sample_time=sample_time)
     ctrl = digital_controller(arm, controller, sample_time, gains, phi=phi, delay=delay,
                               rate_filter=rate_filter)
-    ts = ctrl.dt
     n = plant.n_dof
     nc = ctrl.nstates
     x0 = np.zeros(2 * n)
     x0[:2] = theta
     lin = plant_system(plant).linearize(x0, np.zeros(4))
-    sampled = ct.sample_system(ct.ss(lin.A, lin.B[:, :2], np.eye(2 * n), 0), ts, "zoh")
+    sampled = ct.sample_system(ct.ss(lin.A, lin.B[:, :2], np.eye(2 * n), 0), ctrl.dt, "zoh")
     sensed = sensor_points is not None or not _same_model(arm, plant)
     tmap = modal_map(arm, plant, sensor_points) if sensed else np.eye(n - 2)
     ref = np.concatenate([theta, np.zeros(4)])
@@ -1184,11 +1214,219 @@ def linearize_sampled_loop(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
         e = np.zeros_like(z0)
         e[i] = h
         jac[:, i] = (step(z0 + e) - step(z0 - e)) / (2 * h)
-    a = np.zeros((2 * n + nc, 2 * n + nc))
-    a[:2 * n, :2 * n] = sampled.A + sampled.B @ jac[:2, :2 * n]
-    a[:2 * n, 2 * n:] = sampled.B @ jac[:2, 2 * n:]
-    a[2 * n:] = jac[2:]
     labels = list(plant_system(plant).state_labels) + [f"{ctrl.name}_{s}"
                                                        for s in ctrl.state_labels]
-    return ct.ss(a, np.zeros((a.shape[0], 0)), np.eye(a.shape[0]), np.zeros((a.shape[0], 0)),
-                 dt=ts, states=labels, outputs=labels, name="sampled_loop")
+    return sampled, ctrl, jac, labels
+
+
+def sampled_loop_at_plant_input(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
+                                controller="composite", sample_time=0.002, delay=False,
+                                rate_filter=None, plant=None, sensor_points=None, phi=1.0):
+    """The sampled loop broken at the plant input and linearised at rest at theta:
+    L(z) from a held torque ``tau_in[i]`` through the zero-order-hold plant and the
+    digital controller to the torque it commands, in the negative-feedback convention of
+    `tlfmctl.analysis.loop_margins` (which gives its margins; its frequency grid ends at
+    the Nyquist frequency pi / T). Closing L with unit negative feedback gives
+    `linearize_sampled_loop`.
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete time, ``dt = sample_time``; inputs ``tau_in[i]``, outputs ``tau_c[i]``.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> L = sampled_loop_at_plant_input(TLFM(), sample_time=0.002)
+    >>> L.dt, L.input_labels, L.nstates
+    (0.002, ['tau_in[0]', 'tau_in[1]'], 14)
+    """
+    sampled, ctrl, jac, labels = _sampled_parts(
+        arm, gains, theta, controller=controller, sample_time=sample_time, delay=delay,
+        rate_filter=rate_filter, plant=plant, sensor_points=sensor_points, phi=phi)
+    n2, nz = sampled.nstates, len(labels)
+    a = np.zeros((nz, nz))
+    a[:n2, :n2] = sampled.A
+    a[n2:] = jac[2:]
+    b = np.zeros((nz, 2))
+    b[:n2] = sampled.B
+    return ct.ss(a, b, -jac[:2], np.zeros((2, 2)), dt=ctrl.dt, states=labels,
+                 inputs=signal_labels("tau_in", 2), outputs=signal_labels("tau_c", 2),
+                 name="L")
+
+
+SAMPLED_DESIGN_SCALES = {"tip": 1e-3, "error": 0.01, "initial_error": 0.05, "kick": 1.0}
+"""Scales of the cost `sampled_fast_gain` minimises (Bryson's rule: each term divided
+by its acceptable size): tip deflection 1 mm, joint error 0.01 rad, the fast torque by
+the joint's torque limit; the loop started from a 0.05 rad error at each joint and, in
+turn, kicked by a torque of 1 N m at each joint held over one sample."""
+
+
+@dataclasses.dataclass
+class SampledDesign:
+    """The fast gain of a digital composite design, refined on the sampled loop.
+
+    Attributes
+    ----------
+    gain : ndarray, shape (2, 2 m)
+        The fast gain k (tau_f = -k x_f, x_f as in eq. 37).
+    cost, start_cost, slow_cost : float
+        The cost of `sampled_fast_gain` at the refined gain, at the gain it started from
+        (the LMI gain, or zero when the LMI gain does not keep the sampled loop stable)
+        and with no fast loop (k = 0, digital rigid-only's slow law); inf where a loop
+        is unstable.
+    start : str
+        "lmi" or "zero".
+    radius : float
+        Largest abs(z) of the refined sampled loop over the design grid, at q and 2 q.
+    iterations : int
+    message : str
+        The optimiser's (`scipy.optimize.minimize`, L-BFGS-B).
+    """
+
+    gain: np.ndarray
+    cost: float
+    start_cost: float
+    slow_cost: float
+    start: str
+    radius: float
+    iterations: int
+    message: str
+
+
+def sampled_fast_gain(arm, gains, scales=None):
+    """The fast gain of a digital design refined on the whole sampled loop.
+
+    The LMI-SFC designed on the ZOH fast subsystem (15) alone ignores what the sampled
+    loop adds: the rate filter, the slow law's coupling through the elbow and the hold.
+    Here k of tau_f = -k x_f is the static structured gain minimising the quadratic cost
+    sum over theta2 of trace(P W), A' P A - P + Q + X' k' R k X = 0, of the sampled
+    loop linearised at rest (`linearize_sampled_loop`, A(k) = A_0 - B k X exactly: the
+    controller is linear in k) at every elbow angle of the design grid and its mirror,
+    each with the design's reaching rate q and with 2 q (the 6 dB margin on q that
+    `design_gains` asks of the slow law), with the weights of `SAMPLED_DESIGN_SCALES` (Q
+    on tips and joint errors, R on the fast torque, W the starting errors and kicks). This is discrete-time optimal static
+    output feedback (Levine and Athans 1970, IEEE TAC 15(1); its discrete form, e.g.
+    Makila and Toivonen 1987, Automatica 23(6)), solved by L-BFGS-B from the LMI gain
+    with the exact gradient (two Lyapunov equations per angle); every accepted iterate
+    keeps the loop stable at every angle (abs(z) < 1).
+
+    Parameters
+    ----------
+    arm : TLFM
+        The design model.
+    gains : Gains
+        A digital design (``sample_time``, ``reaching`` and the starting ``k`` set).
+    scales : dict, optional
+        Entries replacing those of `SAMPLED_DESIGN_SCALES` (a larger "tip" trades tip
+        deflection for margin and tracking).
+
+    Returns
+    -------
+    SampledDesign
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> g = design_gains(TLFM(), sample_time=0.002)
+    >>> d = g.results["k_sampled"]
+    >>> d.start, bool(d.cost < d.start_cost), bool(d.radius < 1)
+    ('lmi', True, True)
+    """
+    from scipy.linalg import solve_discrete_lyapunov
+    from scipy.optimize import minimize
+
+    if gains.sample_time is None or gains.k is None:
+        raise ValueError("gains must be a digital design with a fast gain (sample_time "
+                         f"and k set), got sample_time={gains.sample_time!r}, k "
+                         f"{'None' if gains.k is None else 'set'}")
+    ts, controller = gains.sample_time, gains.controller or "composite"
+    n = arm.n_dof
+    m = n - 2
+    given = {} if scales is None else dict(scales)
+    scales = dict(SAMPLED_DESIGN_SCALES)
+    for key, value in given.items():
+        if key not in scales:
+            raise ValueError(f"scales has unknown entry {key!r}; known: "
+                             f"{list(SAMPLED_DESIGN_SCALES)}")
+        scales[key] = check_real(f"scales[{key!r}]", value)
+        if scales[key] <= 0:
+            raise ValueError(f"scales[{key!r}] must be positive, got {value!r}")
+    limits = np.asarray(arm.params.torque_limit, dtype=float)
+    r = np.diag(1.0 / limits**2)
+    free = (np.ones_like(gains.k, dtype=bool) if gains.design_modes is None
+            else registry._embed_fast_gain(np.ones((2, 2 * sum(gains.design_modes))),
+                                           gains.design_modes, arm.n_modes) != 0)
+    tip = np.zeros((2, n))
+    m1, m2 = arm.modes
+    tip[0, 2:2 + m1.n_modes] = m1.tip_value
+    tip[1, 2 + m1.n_modes:n] = m2.tip_value
+    q, eps, _ = gains.reaching
+    parts = []
+    for theta2, rate in itertools.product(_mirrored_grid(arm), (q, 2 * q)):
+        at = (np.pi / 4, theta2)
+        model = dataclasses.replace(gains, reaching=(rate, eps, eps / rate))
+
+        def jacobian(k):
+            return _sampled_parts(arm, dataclasses.replace(model, k=k), at,
+                                  controller=controller, sample_time=ts)
+
+        sampled, _, jac0, _ = jacobian(np.zeros_like(gains.k))
+        nz, n2 = jac0.shape[1], sampled.nstates
+        x = np.zeros((2 * m, nz))
+        for j in range(2 * m):
+            unit = np.zeros_like(gains.k)
+            unit[0, j] = 1.0
+            x[j] = jac0[0] - jacobian(unit)[2][0]
+        b = np.zeros((nz, 2))
+        b[:n2] = sampled.B
+        a0 = np.zeros((nz, nz))
+        a0[:n2, :n2] = sampled.A + sampled.B @ jac0[:2, :n2]
+        a0[:n2, n2:] = sampled.B @ jac0[:2, n2:]
+        a0[n2:] = jac0[2:]
+        c = np.zeros((4, nz))
+        c[:2, :n] = tip / scales["tip"]
+        c[2, 0] = c[3, 1] = 1.0 / scales["error"]
+        start = np.zeros((nz, 2))
+        start[0, 0] = start[1, 1] = scales["initial_error"]
+        w = b @ b.T * scales["kick"]**2 + start @ start.T
+        parts.append((a0, b, x, c.T @ c, w))
+
+    def radius(k):
+        return max(float(np.abs(np.linalg.eigvals(a0 - b @ k @ x)).max())
+                   for a0, b, x, _, _ in parts)
+
+    def cost(k):
+        total, grad = 0.0, np.zeros_like(k)
+        for a0, b, x, q, w in parts:
+            a = a0 - b @ k @ x
+            if np.abs(np.linalg.eigvals(a)).max() >= 1.0:
+                return math.inf, grad
+            p = solve_discrete_lyapunov(a.T, q + x.T @ k.T @ r @ k @ x)
+            gram = solve_discrete_lyapunov(a, w)
+            total += float(np.trace(p @ w))
+            grad += 2 * r @ k @ x @ gram @ x.T - 2 * b.T @ p @ a @ gram @ x.T
+        return total, grad
+
+    zero = np.zeros_like(gains.k)
+    slow_cost = cost(zero)[0]
+    begin, where = (gains.k, "lmi") if math.isfinite(cost(gains.k)[0]) else (zero, "zero")
+    start_cost = cost(begin)[0]
+    barrier = 1e3 * start_cost
+
+    def objective(v):
+        k = zero.copy()
+        k[free] = v
+        value, grad = cost(k)
+        return (barrier, np.zeros(v.size)) if not math.isfinite(value) else (value,
+                                                                            grad[free])
+
+    res = minimize(objective, begin[free], jac=True, method="L-BFGS-B")
+    k = zero.copy()
+    k[free] = res.x
+    value = cost(k)[0]
+    if not value <= start_cost:
+        k, value = begin.copy(), start_cost
+    return SampledDesign(gain=k, cost=value, start_cost=start_cost, slow_cost=slow_cost,
+                         start=where, radius=radius(k), iterations=int(res.nit),
+                         message=str(res.message))

@@ -170,6 +170,11 @@ class ControllerSpec:
         ``fast_block(arm, gains, name) -> NonlinearIOSystem`` with the inputs of
         `tlfmctl.controllers.fast_controller_system` and outputs ``tau_f[i]``; None for
         a controller without a fast loop (the loop then carries tau_f = 0).
+    sampled_design : bool
+        In a digital design, refine the fast gain on the whole sampled loop
+        (`tlfmctl.closedloop.sampled_fast_gain`, from `design` 's gain) after choosing the
+        reaching rate for the slow law alone; otherwise the reaching rate is chosen with
+        `design` 's gain in the loop.
     """
 
     name: str
@@ -177,6 +182,7 @@ class ControllerSpec:
     design: Callable
     slow_block: Callable
     fast_block: Callable | None
+    sampled_design: bool = False
 
 
 def _no_fast_design(arm, gains, solver):
@@ -312,7 +318,7 @@ def controller_spec(controller):
 
 for _spec in (
         ControllerSpec("composite", "LMI-SMC (34) + robust LMI-SFC (38), the paper's design",
-                       _composite_design, _smc_block, _sfc_block),
+                       _composite_design, _smc_block, _sfc_block, sampled_design=True),
         ControllerSpec("rigid_only", "LMI-SMC (34) alone, tau_f = 0",
                        _no_fast_design, _smc_block, None),
         ControllerSpec("computed_torque", "computed-torque PD on the slow subsystem, "
@@ -348,7 +354,9 @@ def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RH
       the discrete-time LMI (`lmi.robust_state_feedback(dt=T)`, poles in
       abs(z) < exp(-FAST_DECAY / sqrt(epsilon) T), the same decay in real time, over the
       same grid), pole placement at the continuous targets mapped by z = exp(s T), LQR by
-      `control.dlqr`. computed_torque keeps its gains.
+      `control.dlqr`. computed_torque keeps its gains. (The composite's fast gain is
+      then refined on the whole sampled loop by `tlfmctl.closedloop.design_gains`, which
+      needs the loop: ``ControllerSpec.sampled_design``.)
     - An arm with more than `FAST_DESIGN_MODES` modes per link has its fast gain designed
       on the first `FAST_DESIGN_MODES` of each link and zero on the others
       (``Gains.design_modes``), checked on the whole arm's fast subsystem.

@@ -13,6 +13,7 @@ checks this, and that it can write there, before any simulation.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -21,8 +22,9 @@ import time
 import numpy as np
 
 from . import __version__
+from .analysis import loop_margins
 from .closedloop import (SimulationDiverged, design_gains, linearize_loop,
-                         linearize_sampled_loop, simulate)
+                         linearize_sampled_loop, sampled_loop_at_plant_input, simulate)
 from .model import TLFM
 from .params import TLFMParams, check_bool
 from .perturbation import epsilon, fast_matrices
@@ -409,13 +411,20 @@ def _digital_study(arm, params, controllers):
     rows, runs = [], {}
     cases = [("paper's design, sampled", "composite", paper)] + [
         (f"digital {c}", c, design_gains(arm, c, sample_time=ts)) for c in controllers]
+    for label, _, gains in list(cases):
+        if "k_sampled" in gains.results:  # the same design before its sampled-loop step
+            cases.append((f"{label}, LMI gain", gains.controller,
+                          dataclasses.replace(gains, k=gains.results["k"].gain)))
     loops = {}
     for label, controller, gains in cases:
         loop = linearize_sampled_loop(arm, gains, controller=controller, sample_time=ts)
         radius = float(np.abs(loop.poles()).max())
+        margins = loop_margins(sampled_loop_at_plant_input(
+            arm, gains, controller=controller, sample_time=ts))
         if label in ("paper's design, sampled", "digital composite"):
             loops[label] = loop
         row = {"label": label, "controller": controller, "spectral_radius": radius,
+               "disk_margin": margins.disk_margin.tolist(),
                "reaching": None if gains.reaching is None else list(gains.reaching),
                "fast_gain_norm": 0.0 if gains.k is None else float(np.linalg.norm(gains.k, 2)),
                "max_stable_sample_time_s": max_stable_sample_time(
@@ -447,13 +456,17 @@ def _digital_section(dg, image_prefix):
         "plant's signals, its torque held, the torques clipped at the rig's limits), with "
         "its digital design (`design_gains(sample_time=T)`: Gao's discrete reaching law on "
         "filtered joint rates, fast gains on the zero-order-hold fast subsystem), and the "
-        "paper's continuous design sampled as it is. Largest abs(z): of the sampled loop "
-        "linearised at the final configuration; largest stable T: "
-        "`studies.max_stable_sample_time` of that design.",
+        "paper's continuous design sampled as it is. The digital composite's fast gain is "
+        "the LMI-SFC's refined on the whole sampled loop (`closedloop.sampled_fast_gain`); "
+        "the row \"LMI gain\" is the same design without that step. Largest abs(z): of the "
+        "sampled loop linearised at the final configuration; disk margin: balanced disk "
+        "margin of that loop broken at each joint's torque, the other closed "
+        "(`analysis.loop_margins(closedloop.sampled_loop_at_plant_input(...))`, 0 when "
+        "unstable); largest stable T: `studies.max_stable_sample_time` of that design.",
         "",
-        "| design | largest abs(z) | largest stable T (ms) | q (1/s) | fast gain norm | error "
-        "after 2 s (rad) | tip RMS (mm) | tip after 2 s (mm) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| design | largest abs(z) | disk margin | largest stable T (ms) | q (1/s) | fast "
+        "gain norm | error after 2 s (rad) | tip RMS (mm) | tip after 2 s (mm) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for label, r in rows.items():
         m = r["metrics"]
@@ -461,7 +474,8 @@ def _digital_section(dg, image_prefix):
         stable = "-" if stable is None else f"{1e3 * stable:.3g}"
         rate = "-" if r["reaching"] is None else f"{r['reaching'][0]:.3g}"
         lines.append(
-            f"| {label} | {r['spectral_radius']:.4g} | {stable} | {rate} | "
+            f"| {label} | {r['spectral_radius']:.4g} | {_pair(r['disk_margin'])} | "
+            f"{stable} | {rate} | "
             f"{r['fast_gain_norm']:.3g} | {_cell(m, 'max_abs_error_after_2s_rad')} | "
             f"{_cell(m, 'rms_tip_deflection_m', 1e3)} | "
             f"{_cell(m, 'max_abs_tip_deflection_after_2s_m', 1e3)} |")
@@ -483,6 +497,7 @@ def _digital_section(dg, image_prefix):
             "that joint (the continuous loop's fastest is at "
             f"{paper_fastest:.2g} 1/s; docs/model.md, "
             "\"Digital control\").")
+    lmi = rows.get("digital composite, LMI gain")
     if comp and rigid and comp["metrics"] and rigid["metrics"]:
         err = max(comp["metrics"]["max_abs_error_after_2s_rad"])
         below = [c < r for c, r in zip(comp["metrics"]["rms_tip_deflection_m"],
@@ -494,10 +509,17 @@ def _digital_section(dg, image_prefix):
             + ("below digital rigid-only's on both links"
                if all(below) else "not below digital rigid-only's on "
                + " and ".join(f"link {i + 1}" for i, b in enumerate(below) if not b))
-            + f" ({_pair(rigid['metrics']['rms_tip_deflection_m'], 1e3)} mm): the fast gain, "
-            "designed on the sampled fast subsystem (15) alone, does not account for the rate "
-            "filter, the hold and the slow law's coupling through the elbow. This is the open "
-            "part of the digital design.")
+            + f" ({_pair(rigid['metrics']['rms_tip_deflection_m'], 1e3)} mm), with the same "
+            "slow law.")
+        if lmi and lmi["metrics"]:
+            lines.append(
+                "- **Why the sampled-loop step:** the LMI gain alone, designed on the sampled "
+                "fast subsystem (15), leaves "
+                f"{_pair(lmi['metrics']['rms_tip_deflection_m'], 1e3)} mm: it does not see "
+                "the rate filter, the hold or the slow law's coupling through the elbow. The "
+                "refinement buys its tip RMS with margin: disk margins "
+                f"{_pair(comp['disk_margin'])} against {_pair(lmi['disk_margin'])} for the LMI "
+                f"gain and {_pair(rigid['disk_margin'])} for rigid-only.")
     diverged = [label for label, r in rows.items() if r["error"]]
     lines.append("- **Diverged:** " + (", ".join(diverged) if diverged else "none") + ".")
     lines.append("")
