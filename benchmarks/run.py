@@ -198,6 +198,34 @@ def bench_simulation():
           f"{times['digital'] / times['io']:.2f}, target <= 1.5)")
 
 
+def bench_rig(fit_time=True):
+    from tlfmctl.rig import fit, identified_params, load_run, replay
+
+    run = load_run("quanser_2dsfl_fsf")
+    params = identified_params()
+    state = {}
+
+    def full():
+        state["full"] = replay(run, params)
+
+    times = interleaved({"full": full,
+                         "partial": lambda: replay(run, params, feedback="partial")},
+                        number=1, repeat=3)
+    print(f"rig: replay of the shipped {run.t[-1]:.1f} s run ({len(run.t)} samples, Quanser's "
+          "LQR on the identified arm, ROS2 between samples)")
+    print(f"  full-state feedback       {times['full']:6.2f} s   (target < 10 s)")
+    print(f"  partial-state feedback    {times['partial']:6.2f} s")
+    if fit_time:
+        short = run.window(0.0, 2.0)
+        start = time.perf_counter()
+        res = fit(short, params, parameters=["rigidity_scale_1", "joint_damping_1"],
+                  max_nfev=10)
+        took = time.perf_counter() - start
+        print(f"  fit of 2 parameters on 2 s of it: {took:6.2f} s, {res.nfev} evaluations "
+              f"({took / max(res.nfev, 1):.2f} s each with its Jacobian columns; the full "
+              "9-parameter fit: `tlfmctl rig --fit`, docs/rig.md)")
+
+
 def bench_monte_carlo(draws=16, pool=True):
     from concurrent.futures import ProcessPoolExecutor
 
@@ -230,6 +258,7 @@ def main():
     bench_lmi()
     bench_lmi_designs()
     bench_simulation()
+    bench_rig(fit_time="--quick" not in sys.argv)
     if "--quick" in sys.argv:
         bench_monte_carlo(4, pool=False)
     else:

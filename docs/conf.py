@@ -22,7 +22,8 @@ version = ".".join(release.split(".")[:2])
 
 extensions = ["sphinx.ext.autodoc", "numpydoc", "myst_nb"]
 source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".ipynb": "myst-nb"}
-exclude_patterns = ["_build", "reproduction/report.md", "Thumbs.db", ".DS_Store"]
+exclude_patterns = ["_build", "reproduction/report.md", "rig/rig_report.md", "Thumbs.db",
+                    ".DS_Store"]
 root_doc = "index"
 
 # The notebooks are committed with the outputs of a fresh run (notebooks/build.py) and

@@ -445,9 +445,13 @@ Two changes make the sliding-mode law digital (`design_gains(sample_time=T)`):
 - **Filtered joint rates** (a first-order 20 Hz low-pass, `closedloop.RATE_FILTER`), so the
   elbow's fast mode is not fed back at full gain.
 
-q is then picked from the sampled loop: the largest q of a grid whose linearised sampled
-loop is stable over the workspace at q *and* at 2 q (a 6 dB margin). The fast gain is the
-LMI-SFC of (38) on the zero-order-hold fast subsystem, with the discrete-time LMI.
+q is then picked from the sampled loop of the slow law alone: the largest q of a grid
+whose linearised sampled loop is stable over the workspace at q *and* at 2 q (a 6 dB
+margin). The fast gain starts as the LMI-SFC of (38) on the zero-order-hold fast
+subsystem, with the discrete-time LMI, and is then refined on the whole sampled loop
+(`closedloop.sampled_fast_gain`): the static gain that minimises a quadratic cost of tip
+deflection, joint error and fast torque over the workspace, at q and at 2 q, with every
+iterate keeping the loop stable.
 """),
     code("""
 digital = closedloop.design_gains(arm, sample_time=ts)
@@ -455,6 +459,9 @@ for q, radius in digital.results["reaching"]:
     print(f"q = {q:6.2f} 1/s: largest |z| over the workspace {radius:.4f}")
 print("chosen (q, eps, boundary):", np.round(digital.reaching, 4), " fast gain norm",
       round(float(np.linalg.norm(digital.k, 2)), 3))
+d = digital.results["k_sampled"]
+print(f"sampled-loop cost: LMI gain {d.start_cost:.4g}, refined {d.cost:.4g}; "
+      f"largest |z| {d.radius:.4f}")
 ctrl = tlfmctl.digital_controller(arm, "composite", ts, digital)
 print(ctrl.dt, ctrl.input_labels[:4], ctrl.output_labels[:2], ctrl.state_labels)
 """),
@@ -475,12 +482,24 @@ plots.sampled_pole_plot({"paper's design, sampled": loop,
                          "digital composite": closedloop.linearize_sampled_loop(arm, digital, sample_time=ts)});
 """),
     md("""
-The digital composite is stable at 500 Hz and tracks the paper's reference within a few
-milliradians after 2 s. Its tip vibration, though, is not below the digital rigid-only
-law's on link 2: the fast gain was designed on the sampled fast subsystem (15) alone, which
-knows nothing of the rate filter, the hold or the slow law's coupling through the elbow.
-A fast design made on the whole sampled loop is the open part of this work (docs/model.md,
-"Digital control").
+The digital composite is stable at 500 Hz, tracks the paper's reference within 0.01 rad
+after 2 s and leaves less tip vibration than the digital rigid-only law on both links. The
+LMI gain alone does not: it was designed on the sampled fast subsystem (15), which knows
+nothing of the rate filter, the hold or the slow law's coupling through the elbow. The
+price of the refinement is margin, and a design tuned to its sample time:
+"""),
+    code("""
+lmi_only = type(digital)(**{**digital.__dict__, "k": digital.results["k"].gain})
+for label, g in (("refined", digital), ("LMI gain only", lmi_only)):
+    L = closedloop.sampled_loop_at_plant_input(arm, g, sample_time=ts)
+    m = analysis.loop_margins(L)
+    r = studies.run_metrics(tlfmctl.simulate(T=10.0, sample_time=ts, saturate=True, gains=g))
+    radii = [float(np.abs(closedloop.linearize_sampled_loop(arm, g, sample_time=t).poles()).max())
+             for t in (0.001, 0.002, 0.003)]
+    print(f"{label:<14} disk margins {np.round(m.disk_margin, 3)}, tip RMS "
+          f"{np.round(np.array(r['rms_tip_deflection_m']) * 1e3, 3)} mm, largest |z| at "
+          f"1/2/3 ms {np.round(radii, 4)}")
+analysis.loop_margins(closedloop.sampled_loop_at_plant_input(arm, digital, sample_time=ts)).plot();
 """),
 ]
 
@@ -580,6 +599,113 @@ print("fast subsystem:", A.shape, B.shape)
     return cells
 
 
+NB06 = [
+    md("""
+# 06 - The model against the real rig
+
+Everything so far was checked against physics. Here the model meets the machine: one
+measured run of a real Quanser 2DSFL under Quanser's own 500 Hz LQR, shipped with
+tlfmctl (`tlfmctl.rig`, docs/rig.md). We read it, rebuild Quanser's controller, replay it
+on the model, and see what the datasheet arm gets wrong and what the identified arm gets
+right.
+"""),
+    SETUP,
+    code("""
+from tlfmctl import rig, sensors
+run = rig.load_run("quanser_2dsfl_fsf")
+print(run.name, len(run.t), "samples at", run.sample_time, "s;", list(run.data))
+"""),
+    md("""
+## 1. Quanser's loop
+
+`rig.quanser_lqr()` is the lab controller as a discrete-time python-control system:
+40 Hz rate filters on the encoders, bias removal and a 2 Hz low-pass on the gauges,
+I = sat(K (x_ref - x)) per stage, forward Euler at 500 Hz.
+"""),
+    code("""
+lqr = rig.quanser_lqr()
+print(lqr.dt, lqr.input_labels, lqr.output_labels[:2])
+print("encoder counts at the joints (rad):", sensors.encoder_resolution())
+"""),
+    md("""
+## 2. Replay on the datasheet arm and on the identified arm
+
+`rig.replay(run, params)` runs that controller on the model against the run's own
+references, through the model's encoders, gauges and drives. The fit is MATLAB's NRMSE
+(100 % perfect, 0 % no better than the mean).
+"""),
+    code("""
+sims = {"datasheet": rig.replay(run, TLFMParams()), "identified": rig.replay(run, rig.identified_params())}
+for label, sim in sims.items():
+    print(f"{label:<11}", {c: round(v, 1) for c, v in sim.nrmse(run).items()})
+"""),
+    md("""
+The datasheet arm has no joint friction: under Quanser's loop its fast joint-velocity loops
+are undamped and the currents go into a limit cycle (fits far below zero). The real rig's
+joints have viscous and Coulomb friction (they stick between moves), and its links are
+softer than beam theory. The identified arm has both:
+"""),
+    code("""
+plots.rig_plot(run, {"identified": sims["identified"]});
+"""),
+    code("""
+p0, p = TLFMParams(), rig.identified_params()
+for field in ("flexural_rigidity", "modal_damping", "joint_damping", "joint_coulomb", "drive_efficiency",
+              "gauge_gain"):
+    print(f"{field:<18} datasheet {getattr(p0, field)}  identified {np.round(getattr(p, field), 4)}")
+"""),
+    md("""
+## 3. A weaker drive or a heavier hub?
+
+On a bare inertia a torque scale and an inertia are the same thing. On this arm the links'
+and the elbow's masses are known, so a 10 % weaker drive and a 10 % heavier hub move the
+joint differently, and the run tells them apart (`rig.sensitivity` on the whole run finds
+their estimates correlated by -0.13 and +0.34: docs/rig_report.md). Here on the first 5 s:
+"""),
+    code("""
+short = run.window(0.0, 5.0)
+base = rig.replay(short, p)
+weak = rig.replay(short, rig.apply_parameters(p, {"torque_scale_1": 0.9}))  # scales of p's values
+heavy = rig.replay(short, rig.apply_parameters(p, {"hub_inertia_scale_1": 1 / 0.9}))
+for label, sim in (("weaker drive", weak), ("heavier hub", heavy)):
+    print(f"{label:<13} joint 1 moved by up to {np.abs(sim['theta1_deg'] - base['theta1_deg']).max():.3f} deg")
+print("between the two:", round(float(np.abs(weak['theta1_deg'] - heavy['theta1_deg']).max()), 3), "deg")
+"""),
+    md("""
+## 4. Partial-state feedback, predicted
+
+Quanser's lab switch masks the deflection states. The shipped run is full-state; the
+identified arm predicts the partial-state loop on the same references, without refitting.
+"""),
+    code("""
+partial = rig.replay(run, p, feedback="partial")
+plots.rig_plot(run, {"identified, full state": sims["identified"], "identified, partial state": partial});
+for c in ("defl1_deg", "defl2_deg"):
+    print(c, "RMS full", round(float(np.sqrt(np.mean(sims['identified'][c]**2))), 4),
+          "partial", round(float(np.sqrt(np.mean(partial[c]**2))), 4), "deg")
+"""),
+    md("""
+## 5. Fitting your own run
+
+`rig.fit(runs, params, parameters=...)` is simulation-error least squares over replays.
+Here it recovers two parameters of a synthetic run (the model itself, with a known link-1
+stiffness and drive-1 torque scale, joint 2 without Coulomb friction so that it does not
+stick and slip) from a start 30 % off, on stage 1's columns; on your own rig, load your runs
+with `rig.load_run(path)` and start from `rig.identified_params()`. Where a joint sticks
+and slips the cost is rough, which is why `fit` differentiates with 5 % steps
+(`rig.FIT_STEP`, docs/rig.md).
+"""),
+    code("""
+base = p.replace(joint_coulomb=(p.joint_coulomb[0], 0.0))
+truth = {"rigidity_scale_1": 0.6, "torque_scale_1": 0.8}
+synthetic = rig.replay(run.window(0.0, 2.0), rig.apply_parameters(base, truth))
+res = rig.fit(synthetic, base, parameters=list(truth), columns=("theta1_deg", "defl1_deg", "current1_cmd_A"),
+              start={"rigidity_scale_1": 0.8, "torque_scale_1": 1.05}, max_nfev=15)
+print({k: round(v, 4) for k, v in res.values.items()}, "after", res.nfev, "evaluations;",
+      "defl1 fit", round(res.fit_before[0]["defl1_deg"], 1), "->", round(res.fit_after[0]["defl1_deg"], 1), "%")
+"""),
+]
+
 NOTEBOOKS = {
     "01_reproduce_paper.ipynb": NB01,
     "02_stability_margins.ipynb": NB02,
@@ -587,6 +713,7 @@ NOTEBOOKS = {
     "04_coursework.ipynb": _coursework(False),
     "04_coursework_solutions.ipynb": _coursework(True),
     "05_digital_control.ipynb": NB05,
+    "06_rig_validation.ipynb": NB06,
 }
 
 

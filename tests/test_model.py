@@ -139,7 +139,8 @@ def _integrate(arm, q0, qd0, torque, t_end, method="DOP853", rtol=1e-12):
         q, qd = x[:n], x[n:2 * n]
         tau = torque(t)
         qdd = arm.accelerations(q, qd, tau)
-        power = qd[:2] @ tau - qd @ arm.damping_matrix @ qd
+        power = qd[:2] @ tau - qd[2:] @ arm.damping_matrix[2:, 2:] @ qd[2:] \
+            - qd[:2] @ arm.friction(qd)
         return np.concatenate([qd, qdd, [power]])
 
     x0 = np.concatenate([q0, qd0, [0.0]])
@@ -173,6 +174,38 @@ def test_energy_balance_with_torque_and_damping():
     scale = np.abs(energy).max()
     np.testing.assert_allclose(energy - energy[0], work, atol=1e-8 * scale)
     assert np.ptp(work) > 0.1 * scale  # the torques and damping did real work
+
+
+def test_energy_balance_with_coulomb_friction():
+    """E(t) - E(0) = int theta'^T tau - q'^T D q' - theta'^T F tanh(theta' / v_s) dt: the
+    smoothed Coulomb friction only dissipates, and the model accounts for all of it."""
+    arm = TLFM(TLFMParams(modal_damping=0.03, joint_damping=(0.05, 0.01),
+                          joint_coulomb=(0.4, 0.15)))
+    rng = np.random.default_rng(8)
+    q0, qd0 = _random_state(arm, rng)
+    torque = lambda t: np.array([1.5 * np.sin(5 * t), 0.3 * np.cos(9 * t)])
+    sol = _integrate(arm, q0, qd0, torque, 1.0, method="LSODA", rtol=1e-10)
+    assert sol.success
+    n = arm.n_dof
+    energy = arm.energy(sol.y[:n].T, sol.y[n:2 * n].T)
+    work = sol.y[2 * n]
+    scale = np.abs(energy).max()
+    np.testing.assert_allclose(energy - energy[0], work, atol=1e-6 * scale)
+    friction = np.array([arm.friction(v) for v in sol.y[n:2 * n].T])
+    assert np.all(np.einsum("ij,ij->i", friction, sol.y[n:n + 2].T) >= 0)
+    assert np.ptp(work) > 0.1 * scale
+
+
+def test_coulomb_friction_holds_a_joint_below_its_breakaway_torque():
+    """A joint pushed by less than F creeps at most at v_s; by more, it moves off."""
+    from tlfmctl.model import COULOMB_SMOOTHING
+    arm = TLFM(TLFMParams(joint_coulomb=(0.4, 0.0), joint_damping=(0.0, 0.0)))
+    n = arm.n_dof
+    for push, moves in ((0.3, False), (0.6, True)):
+        sol = _integrate(arm, np.zeros(n), np.zeros(n), lambda t: np.array([push, 0.0]),
+                         0.5, method="LSODA", rtol=1e-9)
+        speed = np.abs(sol.y[n, sol.t > 0.1]).max()
+        assert (speed > 10 * COULOMB_SMOOTHING) == moves, (push, speed)
 
 
 def _rigid_arm_mass(params, theta2):

@@ -14,7 +14,8 @@ def test_all_notebooks_are_here():
     names = {p.name for p in NOTEBOOKS}
     assert {"01_reproduce_paper.ipynb", "02_stability_margins.ipynb",
             "03_pole_placement_baseline.ipynb", "04_coursework.ipynb",
-            "04_coursework_solutions.ipynb", "05_digital_control.ipynb"} <= names
+            "04_coursework_solutions.ipynb", "05_digital_control.ipynb",
+            "06_rig_validation.ipynb"} <= names
 
 
 def _run(path):
@@ -41,3 +42,5 @@ def test_notebook_executes(path):
         assert text.count("correct:") == 5 and "not yet" not in text
     if path.name == "04_coursework.ipynb":
         assert text.count("not answered yet") == 5   # runs unfilled, no errors
+    if path.name == "06_rig_validation.ipynb":   # the synthetic fit found its arm again
+        assert "{'rigidity_scale_1': 0.60" in text and "'torque_scale_1': 0.80" in text

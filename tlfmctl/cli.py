@@ -59,6 +59,15 @@ def info_text(params=None, n_modes=2):
     return "\n".join(lines)
 
 
+def _output_arguments(parser):
+    """--out, --markdown and --force, as `reproduce` and `rig` take them."""
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--markdown", default=None,
+                        help="also write the report here, image links relative to it")
+    parser.add_argument("--force", action="store_true",
+                        help="overwrite files in the output folder that it did not write")
+
+
 def main(argv=None):
     """Entry point of the ``tlfmctl`` console script.
 
@@ -75,11 +84,7 @@ def main(argv=None):
     info.add_argument("--modes", type=int, default=2, help="modes per link (default 2)")
     rep = sub.add_parser("reproduce", help="run the paper's scenario and write metrics.json, "
                                            "Figures 2-8 and report.md")
-    rep.add_argument("--out", required=True, help="output folder")
-    rep.add_argument("--markdown", default=None,
-                     help="also write the report here, image links relative to it")
-    rep.add_argument("--force", action="store_true",
-                     help="overwrite files in the output folder that reproduce did not write")
+    _output_arguments(rep)
     rep.add_argument("--draws", type=int, default=64,
                      help="Monte-Carlo draws (default 64, about 2.5 s of work each; 0: none)")
     rep.add_argument("--quick", action="store_true",
@@ -88,6 +93,13 @@ def main(argv=None):
     rep.add_argument("--jobs", type=int, default=None,
                      help="worker processes for the studies (default: the machine's cores; "
                           "1: serial)")
+    rig = sub.add_parser("rig", help="the model against the shipped Quanser run: fit "
+                                     "tables, overlays, sensitivity (docs/rig.md)")
+    _output_arguments(rig)
+    rig.add_argument("--fit", action="store_true",
+                     help="identify the parameters again first (about 15 min on 2 cores)")
+    rig.add_argument("--jobs", type=int, default=None,
+                     help="processes for the Jacobians (default: the machine's cores)")
     args = parser.parse_args(argv)
     if args.command == "info":
         try:
@@ -115,6 +127,19 @@ def main(argv=None):
                     reproduce(args.out, executor=pool, **options)
         except OSError as error:  # the output locations, checked before any work
             parser.exit(2, f"tlfmctl reproduce: error: {error}\n")
+    elif args.command == "rig":
+        import os
+
+        from .reproduction import rig_report
+
+        jobs = (os.cpu_count() or 1) if args.jobs is None else args.jobs
+        if jobs < 1:
+            parser.error(f"--jobs must be at least 1, got {args.jobs}")
+        try:
+            rig_report(args.out, markdown=args.markdown, force=args.force, refit=args.fit,
+                       jobs=jobs)
+        except OSError as error:
+            parser.exit(2, f"tlfmctl rig: error: {error}\n")
     return 0
 
 

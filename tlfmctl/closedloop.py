@@ -32,7 +32,7 @@ from .controllers import (ConstantReference, disturbance_system, fast_controller
                           reference_system, roll_off_system, saturation_system,
                           signal_labels)
 from .interconnect import NonFiniteSignal, OrderedInterconnect
-from .model import SMALL_DEFLECTION_RANGE, TLFM
+from .model import COULOMB_SMOOTHING, SMALL_DEFLECTION_RANGE, TLFM
 from .params import TLFMParams, check_array, check_bool, check_real
 from . import registry
 from .lmi import LMISolverError
@@ -47,7 +47,8 @@ __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "R
            "SUBSTEP_PHASE",
            "SimulationDiverged", "simulate", "linearize_loop", "loop_at_plant_input",
            "linearize_sampled_loop", "sampled_loop_at_plant_input", "SAMPLED_DESIGN_SCALES",
-           "SampledDesign", "sampled_fast_gain", "linearize"]
+           "SampledDesign", "sampled_fast_gain", "ROSENBROCK_GAMMA", "ROSENBROCK_STEP",
+           "sample_substeps", "held_stepper", "linearize"]
 
 PAPER_INITIAL_ANGLE = 0.05
 """theta1(0) = 0.05 rad, all else zero (the paper lists 8 numbers for 6 coordinates)."""
@@ -1024,12 +1025,91 @@ def digital_controller(arm, controller="composite", sample_time=0.002, gains=Non
                     states=states, dt=ts, name=name)
 
 
-def _substeps(plant, sample_time, per_output):
-    """RK4 steps per sample: omega_max h <= SUBSTEP_PHASE, a multiple of `per_output`."""
+def sample_substeps(plant, sample_time, per_output=1):
+    """Integration steps per sample of the sampled-data drivers: omega_max h <=
+    `SUBSTEP_PHASE`, omega_max the plant's highest natural frequency (free or clamped
+    joints, theta2 = 0), and h <= `ROSENBROCK_STEP` when the joints' friction makes the
+    held arm stiff (`held_stepper` then takes ROS2 steps); a multiple of `per_output`.
+
+    Examples
+    --------
+    >>> sample_substeps(TLFM(), 0.002)
+    4
+    """
     w = max(plant.natural_frequencies(0.0, "free").max(),
             plant.natural_frequencies(0.0, "clamped").max())
     n = max(1, math.ceil(sample_time * w / SUBSTEP_PHASE))
+    if _friction_rate(plant) * sample_time / n > 2.0:
+        n = max(n, math.ceil(sample_time / ROSENBROCK_STEP - 1e-9))
     return per_output * math.ceil(n / per_output)
+
+
+ROSENBROCK_STEP = 2.5e-4
+"""Largest ROS2 step (s) on an arm with stiff (Coulomb) joint friction: a joint sticks and
+slips within v_s = `model.COULOMB_SMOOTHING`, where one Jacobian per sample is least
+accurate. Replaying the shipped rig run (docs/rig.md) with the hand-calibrated arm, steps
+of 0.5 and 0.25 ms leave joint 2 within 0.66 and 0.27 deg of 0.125 ms steps (its current
+command within 0.26 and 0.14 A; NRMSE fits within 3.8 and 0.5 points)."""
+
+
+ROSENBROCK_GAMMA = 1 + 1 / math.sqrt(2)
+"""gamma of the two-stage Rosenbrock method ROS2 (Verwer, Spee, Blom and Hundsdorfer
+1999, SIAM J. Sci. Comput. 20(4)): L-stable, second order for any Jacobian
+approximation, so one Jacobian per sample serves all its steps."""
+
+
+def _friction_rate(plant):
+    """The largest rate (1/s) the joints' friction puts on the held arm: (b_i + F_i / v_s)
+    over joint i's instantaneous inertia 1 / (N^-1)_ii at rest."""
+    p = plant.params
+    slope = np.asarray(p.joint_damping) + np.asarray(p.joint_coulomb) / COULOMB_SMOOTHING
+    inverse = np.diag(np.linalg.inv(plant.mass_matrix(np.zeros(plant.n_dof))))[:2]
+    return float(np.max(slope * inverse))
+
+
+def held_stepper(plant, h, rhs):
+    """How the sampled-data drivers step the arm under a held torque: ``hold(t, x, tau)``
+    returns ``step(t, x) -> x(t + h)`` for that sample.
+
+    Classical RK4 unless the joints' friction is stiff at h (`_friction_rate` x h > 2,
+    beyond RK4's stability on the negative real axis, 2.79); then ROS2
+    (`ROSENBROCK_GAMMA`) with the Jacobian of the arm's own dynamics under the held
+    torque (central differences at the sample's first state, all in one batched call of
+    `TLFM.accelerations`; a disturbance in ``rhs`` is left out of it, which costs ROS2 no
+    order) and one LU factorisation per sample.
+    """
+    if _friction_rate(plant) * h <= 2.0:
+        def hold(t, x, tau):
+            def step(tj, x):
+                k1 = rhs(tj, x, tau)
+                k2 = rhs(tj + h / 2, x + h / 2 * k1, tau)
+                k3 = rhs(tj + h / 2, x + h / 2 * k2, tau)
+                k4 = rhs(tj + h, x + h * k3, tau)
+                return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            return step
+        return hold
+
+    from scipy.linalg import lu_factor, lu_solve
+    g = ROSENBROCK_GAMMA
+    n = plant.n_dof
+    eye = np.eye(2 * n)
+    jac = np.zeros((2 * n, 2 * n))
+    jac[:n, n:] = np.eye(n)
+
+    def hold(t, x, tau):
+        e = 1e-7 * np.maximum(1.0, np.abs(x))
+        points = np.concatenate([x + np.diag(e), x - np.diag(e)])
+        qdd = plant.accelerations(points[:, :n], points[:, n:],
+                                  np.broadcast_to(tau, (2 * x.size, 2)).copy(), check=False)
+        jac[n:] = ((qdd[:x.size] - qdd[x.size:]) / (2 * e[:, None])).T
+        lu = lu_factor(eye - g * h * jac)
+
+        def step(tj, x):
+            k1 = lu_solve(lu, rhs(tj, x, tau))
+            k2 = lu_solve(lu, rhs(tj + h, x + h * k1, tau) - 2 * k1)
+            return x + h * (1.5 * k1 + 0.5 * k2)
+        return step
+    return hold
 
 
 def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, disturbance,
@@ -1053,7 +1133,7 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
     samples = int(round(T / ts))
     if abs(samples * ts - T) > 1e-9 * T:
         raise ValueError(f"T = {T:g} s must be a whole number of samples of {ts:g} s")
-    sub = _substeps(plant, ts, per_output)
+    sub = sample_substeps(plant, ts, per_output)
     h = ts / sub
     record = sub // per_output           # RK4 steps between recorded points
     sensed = (sensor_points is not None or not _same_model(design, plant))
@@ -1061,6 +1141,9 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
     limits = np.asarray(plant.params.torque_limit) if saturate else None
     block = _disturbance_block(disturbance)
     dist = None if block is None else block.outfcn
+    # the block's function itself: its cache of the last input (`controllers._LastValue`)
+    # never hits inside RK4, whose every stage has a new state
+    dist = getattr(dist, "func", dist)
     empty = np.zeros(0)
     watch = _DivergenceWatch(plant)
     accelerations = plant.accelerations
@@ -1074,6 +1157,7 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
             [q[:2], qd[:2]]), None)
         return np.concatenate([qd, accelerations(q, qd, force, check=False)])
 
+    hold = held_stepper(plant, h, rhs)
     tip = np.zeros((2, n))
     m1, m2 = plant.modes
     tip[0, 2:2 + m1.n_modes] = m1.tip_value
@@ -1117,15 +1201,12 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
                     keep(t, x, held, ref)
                 break
             tau = held[:2]
+            step = hold(t, x, tau)
             for j in range(sub):
                 tj = t + j * h
                 if (k % every) == 0 and j % record == 0:
                     keep(tj, x, held, ref if j == 0 else reference(tj))
-                k1 = rhs(tj, x, tau)
-                k2 = rhs(tj + h / 2, x + h / 2 * k1, tau)
-                k3 = rhs(tj + h / 2, x + h / 2 * k2, tau)
-                k4 = rhs(tj + h, x + h * k3, tau)
-                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                x = step(tj, x)
     labels = (signal_labels("theta", 2) + signal_labels("dtheta", 2)
               + signal_labels("theta_d", 2) + signal_labels("eta", m_p)
               + signal_labels("deta", m_p) + signal_labels("tip", 2) + signal_labels("s", 2)

@@ -33,7 +33,14 @@ from scipy.linalg import eigh
 from .modes import arm_modes
 from .params import TLFMParams, check_array, check_real
 
-__all__ = ["TLFM", "SMALL_DEFLECTION_RANGE"]
+__all__ = ["TLFM", "SMALL_DEFLECTION_RANGE", "COULOMB_SMOOTHING"]
+
+COULOMB_SMOOTHING = 1e-3
+"""v_s (rad/s) of the smoothed Coulomb friction F tanh(theta' / v_s) (`TLFMParams.joint_coulomb`):
+a sign that is Lipschitz, so the equations stay an ODE. Under a holding torque below F the
+joint creeps at most at v_s (0.06 deg/s), as the rig's joints stick between moves; the
+slope F / v_s is stiff on joint 2 (its instantaneous inertia is 6.8e-5 kg m^2), which the
+sampled-data driver's L-stable Rosenbrock steps take (docs/rig.md)."""
 
 SMALL_DEFLECTION_RANGE = 0.2
 """Largest tip deflection, as a fraction of the link length, at which the first-order
@@ -106,6 +113,8 @@ class TLFM:
         self.damping_matrix = np.diag(np.concatenate([params.joint_damping, damping]))
         self._k_diag = np.diag(self.stiffness_matrix).copy()
         self._d_diag = np.diag(self.damping_matrix).copy()
+        self._coulomb = (np.asarray(params.joint_coulomb, dtype=float)
+                         if any(params.joint_coulomb) else None)
         self._tip_limit = SMALL_DEFLECTION_RANGE * np.asarray(params.link_length)
         self._tip_screen = max(np.linalg.norm(m1.tip_value), np.linalg.norm(m2.tip_value))
 
@@ -366,9 +375,36 @@ class TLFM:
         g = self._trig_terms(q)
         rhs = -self._bias(q, qd, g) - self._k_diag * q - self._d_diag * qd
         rhs[..., :2] += tau
+        if self._coulomb is not None:
+            rhs[..., :2] -= self._coulomb * np.tanh(qd[..., :2] / COULOMB_SMOOTHING)
         if q.ndim == 1:
             return np.linalg.solve(self._mass(q, g), rhs)
         return np.linalg.solve(self._mass(q, g), rhs[..., None])[..., 0]
+
+    def friction(self, qd):
+        """Joint friction torques, viscous and Coulomb: b_i theta_i' + F_i tanh(theta_i' /
+        `COULOMB_SMOOTHING`) (N m), the torques the joints lose; the modal damping is
+        separate (``damping_matrix``).
+
+        Parameters
+        ----------
+        qd : array_like, shape (n_dof,) or (m, n_dof)
+
+        Returns
+        -------
+        ndarray, shape (2,) or (m, 2)
+
+        Examples
+        --------
+        >>> arm = TLFM(TLFMParams(joint_damping=(0.5, 0.0), joint_coulomb=(0.4, 0.2)))
+        >>> arm.friction([1.0, -1.0, 0.0, 0.0, 0.0, 0.0]).round(3)
+        array([ 0.9, -0.2])
+        """
+        qd = self._check("qd", qd, size=self.n_dof)
+        out = self._d_diag[:2] * qd[..., :2]
+        if self._coulomb is not None:
+            out = out + self._coulomb * np.tanh(qd[..., :2] / COULOMB_SMOOTHING)
+        return out
 
     def energy(self, q, qd):
         """Kinetic plus elastic energy q'^T N q' / 2 + q^T K q / 2 (J).

@@ -70,9 +70,11 @@ def hub_inertia(gear_ratio, rotor=_MOTOR_ROTOR_INERTIA, fixture=_FIXTURE_INERTIA
 
 # Which fields must be strictly positive; the others must be non-negative.
 _POSITIVE = {"link_length", "link_density", "flexural_rigidity", "gear_ratio",
-             "torque_constant", "joint_limit", "torque_limit"}
+             "torque_constant", "joint_limit", "torque_limit", "drive_efficiency",
+             "current_limit", "encoder_counts", "gauge_gain"}
 _PAIRS = {"link_length", "link_density", "flexural_rigidity", "hub_inertia", "joint_damping",
-          "gear_ratio", "torque_constant", "joint_limit", "torque_limit"}
+          "gear_ratio", "torque_constant", "joint_limit", "torque_limit", "joint_coulomb",
+          "drive_efficiency", "current_limit", "encoder_counts", "gauge_gain"}
 
 
 @dataclass(frozen=True)
@@ -110,11 +112,26 @@ class TLFMParams:
         Quanser; 0.02 sits in the 0.01-0.07 range typical of steel strips.
     joint_damping : tuple of float
         Viscous joint friction b_i, the paper's D_1 (N m s/rad). Not given anywhere; zero by
-        default.
+        default (`tlfmctl.rig.identified_params` has the rig's).
+    joint_coulomb : tuple of float
+        Coulomb joint friction F_i (N m): a torque -F_i tanh(theta_i' / v_s) with
+        v_s = `tlfmctl.model.COULOMB_SMOOTHING` (docs/rig.md). Zero by default.
     gear_ratio : tuple of float
         Gearhead ratio of each drive. Table 1: 100, 50.
     torque_constant : tuple of float
-        Motor torque constant (N m/A). Table 1: 0.119, 0.0234.
+        Motor torque constant (N m/A). Table 1: 0.119, 0.0234 (Quanser's files for the
+        rig's loop: 0.0232).
+    drive_efficiency : tuple of float
+        Gearbox efficiency of each drive: joint torque per amp of motor current
+        ``torque_per_amp`` = drive_efficiency x torque_constant x gear_ratio. Quanser: 0.75.
+    current_limit : tuple of float
+        The amplifiers' current limits (A), Quanser: 0.94 and 1.2.
+    encoder_counts : tuple of float
+        Encoder counts per revolution of each motor shaft (before the gearhead), Quanser:
+        4096; at the joint one count is 2 pi / (counts x gear_ratio) rad.
+    gauge_gain : tuple of float
+        Calibration factor of each strain gauge: it reads gauge_gain x (L/3) u''(0)
+        (`tlfmctl.sensors.gauge_matrix`). 1 is Quanser's calibration.
     joint_limit : tuple of float
         Joint range, symmetric about zero (rad). Table 1: +-90 deg.
     torque_limit : tuple of float
@@ -157,6 +174,11 @@ class TLFMParams:
     torque_constant: tuple = (0.119, 0.0234)
     joint_limit: tuple = (math.pi / 2, math.pi / 2)
     torque_limit: tuple = (8.39, 1.04)
+    joint_coulomb: tuple = (0.0, 0.0)
+    drive_efficiency: tuple = (0.75, 0.75)
+    current_limit: tuple = (0.94, 1.2)
+    encoder_counts: tuple = (4096.0, 4096.0)
+    gauge_gain: tuple = (1.0, 1.0)
 
     def __post_init__(self):
         if self.hub_inertia is None:
@@ -196,6 +218,18 @@ class TLFMParams:
         return dataclasses.replace(self, **changes)
 
     @property
+    def torque_per_amp(self):
+        """Joint torque per amp of motor current, drive_efficiency x Kt x Kg (N m/A).
+
+        Examples
+        --------
+        >>> [round(k, 4) for k in TLFMParams().torque_per_amp]
+        [8.925, 0.8775]
+        """
+        return tuple(e * kt * kg for e, kt, kg in zip(self.drive_efficiency,
+                                                       self.torque_constant, self.gear_ratio))
+
+    @property
     def link_mass(self):
         """m_i = rho_i l_i, mass of each bare link (kg)."""
         return tuple(r * l for r, l in zip(self.link_density, self.link_length))
@@ -212,7 +246,9 @@ class TLFMParams:
                  "hub_inertia": "kg m^2", "elbow_mass": "kg", "payload_mass": "kg",
                  "payload_inertia": "kg m^2", "modal_damping": "-",
                  "joint_damping": "N m s/rad", "gear_ratio": "-",
-                 "torque_constant": "N m/A", "joint_limit": "rad", "torque_limit": "N m"}
+                 "torque_constant": "N m/A", "joint_limit": "rad", "torque_limit": "N m",
+                 "joint_coulomb": "N m", "drive_efficiency": "-", "current_limit": "A",
+                 "encoder_counts": "1/rev", "gauge_gain": "-"}
         return [(f.name, getattr(self, f.name), units[f.name])
                 for f in dataclasses.fields(self)]
 
@@ -335,3 +371,23 @@ DE_LUCA_SICILIANO_EXAMPLE = TLFMParams(
 """The published two-link example used to check the mode computation (De Luca &
 Siciliano 1991; its table of modes is in docs/model.md, "Mode shapes"): rho = 0.2 kg/m, l = 0.5 m, EI = 1 N m^2,
 m_h2 = 1 kg, M_p = 0.1 kg, J_h = 0.1 kg m^2, J_p = 0.0005 kg m^2."""
+
+
+IDENTIFIED_PARAMS = TLFMParams().replace(
+    flexural_rigidity=(1.208510613736007, 0.3005499016864184),
+    modal_damping=0.04431959572201047,
+    joint_damping=(0.8080445263386555, 0.21490758972256158),
+    joint_coulomb=(0.360494534199061, 0.23364863374881034),
+    drive_efficiency=(0.32628340231295766, 0.5634586183579908),
+    gauge_gain=(0.7815477611405258, 1.2923004538492249))
+"""The Quanser 2DSFL as identified on its shipped run (`tlfmctl.rig.identified_params`,
+docs/rig.md): the datasheet arm with the links at 0.449 and 0.651 of beam-theory EI, modal
+damping 0.044, joint friction (viscous 0.81 and 0.21 N m s/rad, Coulomb 0.36 and
+0.23 N m), the drives at 0.435 and 0.751 of the datasheet's 0.75 Kt Kg, and the gauges
+reading 0.782 and 1.292 times Quanser's calibration. Provenance: `IDENTIFIED_PARAMS_COMMAND`."""
+
+IDENTIFIED_PARAMS_COMMAND = ("tlfmctl.rig.fit(tlfmctl.rig.load_run('quanser_2dsfl_fsf'), jobs=2) "
+                             "(what `tlfmctl rig --fit` runs): 18 evaluations from "
+                             "rig.HAND_CALIBRATION, 547 s on 2 cores, "
+                             "'`xtol` termination condition is satisfied.'")
+"""How `IDENTIFIED_PARAMS` was made; the values are that fit's, to full precision."""

@@ -17,7 +17,7 @@ from .params import TLFMParams
 
 __all__ = ["FIGURES", "sampled_pole_plot", "joint_tracking_plot", "modes_plot",
            "tip_deflection_plot", "sliding_surface_plot", "slow_torque_plot",
-           "fast_torque_plot", "composite_torque_plot"]
+           "fast_torque_plot", "composite_torque_plot", "rig_plot"]
 
 
 def _signal(response, name):
@@ -384,3 +384,54 @@ FIGURES = {
 
 for _draw in FIGURES.values():
     _draw.__doc__ = _draw.__doc__.replace("{common}", _COMMON)
+
+
+def rig_plot(measured, simulated, *, ax=None):
+    """A measured rig run against simulated ones, every column: joint angles with their
+    references, deflection angles (as the controller saw them) and current commands, per
+    stage, each panel titled with the simulated runs' NRMSE fits.
+
+    Parameters
+    ----------
+    measured : tlfmctl.rig.RigRun
+    simulated : dict of str to tlfmctl.rig.RigRun
+        Label -> a run on the same time points (e.g. `tlfmctl.rig.replay`).
+    ax : array of matplotlib.axes.Axes, shape (3, 2), optional
+
+    Returns
+    -------
+    control.ControlPlot
+        ``axes`` has shape (3, 2): rows joint, deflection, current; columns the stages.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> from tlfmctl.rig import load_run
+    >>> run = load_run("quanser_2dsfl_fsf").window(0.0, 1.0)
+    >>> rig_plot(run, {"itself": run}).axes.shape
+    (3, 2)
+    """
+    if not isinstance(simulated, dict):
+        raise ValueError(f"simulated must be a dict of label to RigRun, got "
+                         f"{type(simulated).__name__}")
+    fig, grid = _axes_grid(ax, (3, 2), (12, 9))
+    fig.suptitle(f"{measured.name}: measured (black) and simulated")
+    rows = (("theta{}_deg", "joint angle (deg)"), ("defl{}_deg", "deflection angle (deg)"),
+            ("current{}_cmd_A", "current command (A)"))
+    for r, (column, unit) in enumerate(rows):
+        for i in (1, 2):
+            a = grid[r, i - 1]
+            name = column.format(i)
+            if r == 0:
+                a.plot(measured.t, measured[f"theta{i}_ref_deg"], color="0.6", lw=0.8,
+                       ls="--", label="reference")
+            a.plot(measured.t, measured[name], "k-", lw=1.0, label="measured")
+            fits = []
+            for (label, sim), color in zip(simulated.items(), ("C0", "C3", "C2", "C1")):
+                fit = sim.nrmse(measured, [name])[name]
+                a.plot(sim.t, sim[name], color=color, lw=0.9, alpha=0.85,
+                       label=f"{label} (fit {fit:.1f} %)")
+                fits.append(f"{label} {fit:.1f} %")
+            a.set_title(f"stage {i}: {name}  -  fit " + ", ".join(fits), fontsize=8)
+            a.set_ylabel(unit)
+    return _finish(fig, grid)

@@ -1,0 +1,203 @@
+"""The rig: the shipped run, Quanser's loop rebuilt from its own logs, replay on the model
+and identification."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tlfmctl.params import TLFMParams
+from tlfmctl.rig import (COLUMNS, QUANSER_GAUGE_FILTER, apply_parameters, fit,
+                         identified_params, load_run, quanser_lqr, replay)
+from tlfmctl.sensors import encoder_resolution
+
+RUN = load_run("quanser_2dsfl_fsf")
+
+
+def test_the_shipped_run_loads_with_its_columns_and_notice():
+    assert list(RUN.data) == list(COLUMNS) and len(RUN.t) == 9719
+    assert RUN.sample_time == 0.002 and RUN.t[-1] == pytest.approx(19.436)
+    assert RUN["theta1_ref_deg"].max() == 25.0 and RUN["theta2_ref_deg"].max() == 10.0
+    from pathlib import Path
+    import tlfmctl
+    notice = (Path(tlfmctl.__file__).parent / "data" / "NOTICE.md").read_text()
+    assert "MIT License" in notice and "48ab0ce6a1b3038e971dec828005c72e90a12e5a" in notice
+    # the encoders are whole counts: the log is the rig's, not a smoothed copy
+    for i, res in zip((1, 2), encoder_resolution()):
+        counts = np.radians(RUN[f"theta{i}_deg"]) / res
+        assert np.abs(counts - np.round(counts)).max() < 1e-4
+
+
+def _inverse_gauge_filter(y, ts):
+    """The input of the forward-Euler low-pass of QUANSER_GAUGE_FILTER that produced y
+    (the logged deflection), from y alone: yd(k) = (y(k+1) - y(k)) / T and
+    u(k) = y(k) + ((yd(k+1) - yd(k)) / T + 2 z w yd(k)) / w^2, for k <= N - 3."""
+    w, z = 2 * math.pi * QUANSER_GAUGE_FILTER[0], QUANSER_GAUGE_FILTER[1]
+    yd = np.diff(y) / ts
+    return y[:-2] + ((yd[1:] - yd[:-1]) / ts + 2 * z * w * yd[:-1]) / w**2
+
+
+def test_quanser_lqr_rebuilds_the_logged_current_commands():
+    """The controller, stepped on the run's logged encoder angles (snapped to whole counts:
+    the CSV keeps 10 significant digits) and on the gauge signal that the logged
+    deflection implies, gives the logged commands. Tolerance 2e-8 A: the CSV's rounding of
+    the reference (5e-9 deg x 15.8 A/rad) and of the deflection (through the filters'
+    differences) is about 6e-9 A; a gain off in its sixth digit is 5e-5 A."""
+    ts = RUN.sample_time
+    lqr = quanser_lqr()
+    res = encoder_resolution()
+    theta = np.stack([res[i] * np.round(np.radians(RUN[f"theta{i + 1}_deg"]) / res[i])
+                      for i in range(2)])
+    gauge = np.stack([_inverse_gauge_filter(np.radians(RUN[f"defl{i}_deg"]), ts)
+                      for i in (1, 2)])
+    refs = np.radians(np.stack([RUN["theta1_ref_deg"], RUN["theta2_ref_deg"]]))
+    x = np.zeros(lqr.nstates)
+    got = []
+    for k in range(gauge.shape[1]):
+        u = np.concatenate([theta[:, k], gauge[:, k], refs[:, k]])
+        got.append(lqr.output(k * ts, x, u)[:2])
+        x = lqr.dynamics(k * ts, x, u)
+    got = np.array(got).T
+    logged = np.stack([RUN["current1_cmd_A"], RUN["current2_cmd_A"]])[:, :got.shape[1]]
+    assert np.abs(got - logged).max() < 2e-8
+    assert np.abs(logged).max() > 0.5   # the run drives the joints
+    # and the deflection the controller fed back is the logged one
+    assert np.abs(np.degrees(x[4:6]) - [RUN["defl1_deg"][got.shape[1]],
+                                        RUN["defl2_deg"][got.shape[1]]]).max() < 1e-7
+
+
+def test_partial_feedback_masks_the_deflection_states():
+    full, partial = quanser_lqr(), quanser_lqr(feedback="partial")
+    x = np.zeros(full.nstates)
+    x[4:8] = [0.01, -0.02, 0.1, 0.2]      # deflections and their rates
+    u = np.zeros(6)
+    assert np.all(partial.output(0.0, x, u)[:2] == 0)
+    assert np.all(full.output(0.0, x, u)[:2] != 0)
+    with pytest.raises(ValueError, match="feedback must be 'full' or 'partial'"):
+        quanser_lqr(feedback="half")
+
+
+def test_replay_returns_the_run_s_columns_and_converges_in_its_step():
+    short = RUN.window(0.0, 3.0)
+    params = identified_params()
+    sim = replay(short, params)
+    assert list(sim.data) == list(COLUMNS) and np.array_equal(sim.t, short.t)
+    assert np.array_equal(sim["theta1_ref_deg"], short["theta1_ref_deg"])
+    res = np.degrees(encoder_resolution(params))
+    assert np.abs(sim["theta1_deg"] / res[0] - np.round(sim["theta1_deg"] / res[0])).max() < 1e-6
+    assert np.all(np.abs(sim["current2_cmd_A"]) <= params.current_limit[1])
+    # the joint follows its reference (3 s: the first 25 deg move, to -25 deg)
+    assert short["theta1_ref_deg"][-1] == -25.0
+    assert abs(sim["theta1_deg"][-1] - short["theta1_ref_deg"][-1]) < 1.0
+
+
+def test_the_datasheet_arm_is_unstable_under_quanser_s_loop_and_the_identified_one_is_not():
+    """The rig-data README's finding, reproduced: without joint friction the fast
+    joint-velocity loops are undamped and the currents go into a limit cycle."""
+    short = RUN.window(0.0, 6.0)
+    sheet = replay(short, TLFMParams()).nrmse(short)
+    fitted = replay(short, identified_params()).nrmse(short)
+    assert sheet["current1_cmd_A"] < 0 and sheet["current2_cmd_A"] < 0
+    assert fitted["current1_cmd_A"] > 50 and fitted["theta1_deg"] > 95
+
+
+@pytest.mark.slow
+def test_the_identified_arm_meets_the_floors_on_the_shipped_run():
+    fits = replay(RUN, identified_params()).nrmse(RUN)
+    floors = {"theta1_deg": 95, "theta2_deg": 95, "defl1_deg": 70, "defl2_deg": 60,
+              "current1_cmd_A": 70, "current2_cmd_A": 70}
+    assert {c: fits[c] >= f for c, f in floors.items()} == {c: True for c in floors}, fits
+
+
+STAGE_1 = ("theta1_deg", "defl1_deg", "current1_cmd_A")
+
+
+def test_fit_recovers_parameters_of_a_synthetic_run():
+    """A run replayed on a known arm, fitted from a start 30 % off: the fit finds link 1's
+    stiffness and drive 1's torque scale (an independent check of the whole chain) from
+    stage 1's columns. Joint 2 without Coulomb friction here: it sits still while stage 1
+    moves, and where a sticking joint 2 slips changes discontinuously with the parameters
+    (`FIT_STEP`), which on the identified arm leaves the torque scale 9 % off."""
+    short = RUN.window(0.0, 2.0)
+    base = identified_params().replace(joint_coulomb=(identified_params().joint_coulomb[0],
+                                                      0.0))
+    truth = {"rigidity_scale_1": 0.6, "torque_scale_1": 0.8}
+    synthetic = replay(short, apply_parameters(base, truth))
+    res = fit(synthetic, base, parameters=list(truth), columns=STAGE_1,
+              start={"rigidity_scale_1": 0.8, "torque_scale_1": 1.05}, max_nfev=15)
+    for name, value in truth.items():   # measured: within 0.1 %
+        assert res.values[name] == pytest.approx(value, rel=0.01), res.values
+    assert res.fit_after[0]["theta1_deg"] > 99 and res.fit_after[0]["defl1_deg"] > 95
+    assert res.fit_before[0]["defl1_deg"] < 50
+
+
+def test_apply_parameters_names_what_it_does_not_know():
+    with pytest.raises(ValueError, match="unknown parameter 'stiffness'"):
+        apply_parameters(TLFMParams(), {"stiffness": 1.0})
+    with pytest.raises(ValueError, match="unknown parameter 'mass'"):
+        fit(RUN, parameters=["mass"])
+
+
+def _write(tmp_path, name, header, rows):
+    path = tmp_path / name
+    path.write_text(",".join(header) + "\n" + "\n".join(",".join(map(str, r)) for r in rows)
+                    + "\n")
+    return path
+
+
+def _rows(n=50):
+    t = 0.002 * np.arange(n)
+    ref = np.minimum(25.0, 500 * t)
+    return [[ti, r, r, 0.5 * np.sin(ti * 20), 0.4 * r, 0.4 * r, 0.3, 0.1, 0.1, 0.05, 0.05]
+            for ti, r in zip(t, ref)]
+
+
+def test_load_run_checks_what_a_hand_made_file_gets_wrong(tmp_path):
+    good = _write(tmp_path, "good.csv", COLUMNS, _rows())
+    assert len(load_run(good).t) == 50
+    header = list(COLUMNS)
+    header[3] = "deflection1_deg"
+    with pytest.raises(ValueError, match=r"missing column\(s\) \['defl1_deg'\]; found "
+                                         r"unknown column\(s\) \['deflection1_deg'\]"):
+        load_run(_write(tmp_path, "misnamed.csv", header, _rows()))
+    rows = _rows()
+    rows[7][0] = 0.0141
+    with pytest.raises(ValueError, match="'t_s' is not uniformly spaced"):
+        load_run(_write(tmp_path, "time.csv", COLUMNS, rows))
+    rows = _rows()
+    rows[9][8] = "nan"
+    with pytest.raises(ValueError, match="column 'current1_A' has 1 NaN .* data row 10"):
+        load_run(_write(tmp_path, "nan.csv", COLUMNS, rows))
+    rows = _rows()
+    for r in rows:
+        r[2] = math.radians(r[2])
+    with pytest.raises(ValueError, match="column 'theta1_deg' peaks at 0.4363 while its "
+                                         "reference"):
+        load_run(_write(tmp_path, "rad.csv", COLUMNS, rows))
+    rows = _rows()
+    for r in rows:
+        r[3] = math.radians(r[3])
+    with pytest.warns(UserWarning, match="column 'defl1_deg' peaks at .* looks like radians"):
+        load_run(_write(tmp_path, "rad_defl.csv", COLUMNS, rows))
+    with pytest.raises(ValueError, match="path must be a CSV file or one of"):
+        load_run(tmp_path / "nothing.csv")
+
+
+def test_to_csv_round_trips_and_never_overwrites_unasked(tmp_path):
+    path = RUN.window(0.0, 0.1).to_csv(tmp_path / "copy.csv")
+    again = load_run(path)
+    assert np.allclose(again["defl1_deg"], RUN.window(0.0, 0.1)["defl1_deg"], rtol=1e-9)
+    with pytest.raises(FileExistsError, match="pass overwrite=True"):
+        RUN.to_csv(path)
+
+
+def test_the_rig_command_refuses_to_overwrite_a_user_s_file(tmp_path, capsys):
+    from tlfmctl.cli import main
+    (tmp_path / "rig_report.md").write_text("my notes")
+    with pytest.raises(SystemExit) as stop:
+        main(["rig", "--out", str(tmp_path)])
+    assert stop.value.code == 2
+    assert "rig would overwrite" in capsys.readouterr().err
+    assert (tmp_path / "rig_report.md").read_text() == "my notes"
+    with pytest.raises(SystemExit):
+        main(["rig", "--out", str(tmp_path), "--jobs", "0"])
