@@ -223,7 +223,7 @@ def bench_rig(fit_time=True):
         took = time.perf_counter() - start
         print(f"  fit of 2 parameters on 2 s of it: {took:6.2f} s, {res.nfev} evaluations "
               f"({took / max(res.nfev, 1):.2f} s each with its Jacobian columns; the full "
-              "9-parameter fit: `tlfmctl rig --fit`, docs/rig.md)")
+              "11-parameter fit: `tlfmctl rig --fit`, docs/rig.md)")
 
 
 def bench_monte_carlo(draws=16, pool=True):

@@ -97,7 +97,7 @@ def main(argv=None):
                                      "tables, overlays, sensitivity (docs/rig.md)")
     _output_arguments(rig)
     rig.add_argument("--fit", action="store_true",
-                     help="identify the parameters again first (about 15 min on 2 cores)")
+                     help="identify the parameters again first (about 9 min on 2 cores)")
     rig.add_argument("--jobs", type=int, default=None,
                      help="processes for the Jacobians (default: the machine's cores)")
     args = parser.parse_args(argv)

@@ -1125,7 +1125,7 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     force : bool
         Overwrite files it did not write.
     refit : bool
-        Run `tlfmctl.rig.fit` on the run first (about 15 min on 2 cores) and report it
+        Run `tlfmctl.rig.fit` on the run first (about 9 min on 2 cores) and report it
         beside the stored `tlfmctl.rig.identified_params`.
     jobs : int
         Processes for the sensitivity's (and the fit's) Jacobian columns.
