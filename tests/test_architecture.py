@@ -67,3 +67,9 @@ def test_the_wheel_installs_in_a_fresh_venv_and_runs(tmp_path):
                             "import tlfmctl; print(tlfmctl.__file__)"], cwd=tmp_path,
                            check=True, capture_output=True, text=True).stdout
     assert str(env_dir) in where and str(ROOT) not in where
+    # the measured rig run ships inside the wheel, with its notice
+    shipped = subprocess.run([str(bindir / "python"), "-c",
+                              "from tlfmctl.rig import load_run; r = load_run("
+                              "'quanser_2dsfl_fsf'); print(len(r.t), r.source)"],
+                             cwd=tmp_path, check=True, capture_output=True, text=True).stdout
+    assert shipped.startswith("9719 ") and str(env_dir) in shipped
