@@ -1141,9 +1141,6 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
     limits = np.asarray(plant.params.torque_limit) if saturate else None
     block = _disturbance_block(disturbance)
     dist = None if block is None else block.outfcn
-    # the block's function itself: its cache of the last input (`controllers._LastValue`)
-    # never hits inside RK4, whose every stage has a new state
-    dist = getattr(dist, "func", dist)
     empty = np.zeros(0)
     watch = _DivergenceWatch(plant)
     accelerations = plant.accelerations

@@ -601,6 +601,23 @@ def _column(args):
     return _residuals(runs, base, names, w, n_modes, feedback, columns)
 
 
+def _diverged(runs):
+    """The residual given to every sample of a diverging replay: 10 spreads, a fit far
+    worse than any converging one."""
+    return 10.0 / math.sqrt(len(runs[0].t))
+
+
+def _difference_jacobian(mapper, runs, base, names, v, f0, steps, n_modes, feedback,
+                         columns):
+    """Forward differences of `_residuals` at v with `steps`, a column per parameter,
+    the replays run by ``mapper`` (`map`, or an executor's)."""
+    tasks = [(runs, base, names, v, j, steps[j], n_modes, feedback, columns)
+             for j in range(len(v))]
+    cols = list(mapper(_column, tasks))
+    return np.stack([(np.full_like(f0, _diverged(runs)) if c is None else c) - f0
+                     for c in cols], axis=1) / steps
+
+
 def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
         feedback="full", columns=FIT_COLUMNS, max_nfev=40, jobs=1, diff_step=FIT_STEP):
     """Identify arm parameters from measured runs by simulation-error least squares.
@@ -666,7 +683,7 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
         r = _residuals(runs, base, names, v, n_modes, feedback, columns)
         if r is None:  # a diverging replay: a fit far worse than any converging one
             r = np.full(state.get("size", sum(len(x.t) for x in runs) * len(columns)),
-                        10.0 / math.sqrt(len(runs[0].t)))
+                        _diverged(runs))
         state["size"] = r.size
         return r
 
@@ -679,11 +696,8 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
         f0 = residuals(v)
         steps = diff_step * np.maximum(np.abs(v), 1e-2)
         steps = np.where(v + steps > upper, -steps, steps)
-        tasks = [(runs, base, names, v, j, steps[j], n_modes, feedback, columns)
-                 for j in range(len(v))]
-        cols = list(executor.map(_column, tasks)) if executor else [_column(t) for t in tasks]
-        return np.stack([(np.full_like(f0, 10.0 / math.sqrt(len(runs[0].t))) if c is None
-                          else c) - f0 for c in cols], axis=1) / steps
+        return _difference_jacobian(executor.map if executor else map, runs, base, names,
+                                    v, f0, steps, n_modes, feedback, columns)
 
     try:
         res = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper),
@@ -746,16 +760,13 @@ def sensitivity(runs, params=None, *, parameters=tuple(FIT_PARAMETERS), n_modes=
     if f0 is None:
         raise SimulationDiverged("the replay diverges at the parameters given", 0.0, "state")
     steps = diff_step * np.maximum(np.abs(v), 1e-2)
-    tasks = [(runs, base, names, v, j, steps[j], n_modes, feedback, FIT_COLUMNS)
-             for j in range(len(v))]
+    options = (runs, base, names, v, f0, steps, n_modes, feedback, FIT_COLUMNS)
     if jobs > 1:
         from concurrent.futures import ProcessPoolExecutor
         with ProcessPoolExecutor(max_workers=int(jobs)) as pool:
-            cols = list(pool.map(_column, tasks))
+            jac = _difference_jacobian(pool.map, *options)
     else:
-        cols = [_column(t) for t in tasks]
-    jac = np.stack([(np.full_like(f0, 10.0 / math.sqrt(len(runs[0].t))) if c is None
-                     else c) - f0 for c in cols], axis=1) / steps
+        jac = _difference_jacobian(map, *options)
     sd, corr, pairs = _spread(jac, f0, names)
     return {"names": names, "std": sd, "correlation": corr, "inseparable": pairs}
 
