@@ -47,7 +47,8 @@ __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "R
            "SUBSTEP_PHASE",
            "SimulationDiverged", "simulate", "linearize_loop", "loop_at_plant_input",
            "linearize_sampled_loop", "sampled_loop_at_plant_input", "SAMPLED_DESIGN_SCALES",
-           "SampledDesign", "sampled_fast_gain", "ROSENBROCK_GAMMA", "ROSENBROCK_STEP",
+           "SAMPLED_DESIGN_RATES", "SampledDesign", "sampled_fast_gain", "ROSENBROCK_GAMMA",
+           "ROSENBROCK_STEP",
            "sample_substeps", "held_stepper", "linearize"]
 
 PAPER_INITIAL_ANGLE = 0.05
@@ -1333,6 +1334,16 @@ def sampled_loop_at_plant_input(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *
                  name="L")
 
 
+SAMPLED_DESIGN_RATES = (0.5, 1.0, 2.0)
+"""Multiples of the reaching rate q at which `sampled_fast_gain` holds the sampled loop
+stable and sums its cost. Gao's law q s + eps sat(s / phi), phi = eps / q, has slope 2 q
+inside its boundary layer and q outside it, where a large error puts it: 1 is the
+linearisation at rest (slope 2 q), 0.5 the law outside the layer (slope q), 2 the 6 dB
+margin on q that `design_gains` asks of the slow law. Without 0.5 (as in 0.2's first
+digital design) the refined loop was unstable outside the layer: radius 1.0006 on the
+datasheet arm and 1.03 on the identified one, where it diverged from a 0.01 rad offset
+(docs/model.md, "Digital control", "The reaching law outside its boundary layer")."""
+
 SAMPLED_DESIGN_SCALES = {"tip": 1e-3, "error": 0.01, "initial_error": 0.05, "kick": 1.0}
 """Scales of the cost `sampled_fast_gain` minimises (Bryson's rule: each term divided
 by its acceptable size): tip deflection 1 mm, joint error 0.01 rad, the fast torque by
@@ -1356,7 +1367,8 @@ class SampledDesign:
     start : str
         "lmi" or "zero".
     radius : float
-        Largest abs(z) of the refined sampled loop over the design grid, at q and 2 q.
+        Largest abs(z) of the refined sampled loop over the design grid, at the rates of
+        `SAMPLED_DESIGN_RATES`.
     iterations : int
     message : str
         The optimiser's (`scipy.optimize.minimize`, L-BFGS-B).
@@ -1381,7 +1393,8 @@ def sampled_fast_gain(arm, gains, scales=None):
     sum over theta2 of trace(P W), A' P A - P + Q + X' k' R k X = 0, of the sampled
     loop linearised at rest (`linearize_sampled_loop`, A(k) = A_0 - B k X exactly: the
     controller is linear in k) at every elbow angle of the design grid and its mirror,
-    each with the design's reaching rate q and with 2 q (the 6 dB margin on q that
+    each at the multiples of the design's reaching rate q of `SAMPLED_DESIGN_RATES` (the
+    law outside its boundary layer, at rest, and the 6 dB margin on q that
     `design_gains` asks of the slow law), with the weights of `SAMPLED_DESIGN_SCALES` (Q
     on tips and joint errors, R on the fast torque, W the starting errors and kicks). This is discrete-time optimal static
     output feedback (Levine and Athans 1970, IEEE TAC 15(1); its discrete form, e.g.
@@ -1441,7 +1454,8 @@ def sampled_fast_gain(arm, gains, scales=None):
     tip[1, 2 + m1.n_modes:n] = m2.tip_value
     q, eps, _ = gains.reaching
     parts = []
-    for theta2, rate in itertools.product(_mirrored_grid(arm), (q, 2 * q)):
+    for theta2, rate in itertools.product(_mirrored_grid(arm),
+                                          [f * q for f in SAMPLED_DESIGN_RATES]):
         at = (np.pi / 4, theta2)
         model = dataclasses.replace(gains, reaching=(rate, eps, eps / rate))
 
