@@ -141,7 +141,8 @@ def bench_simulation():
     from threadpoolctl import threadpool_limits
 
     from tlfmctl import TLFM
-    from tlfmctl.closedloop import FusedClosedLoop, design_gains, simulate
+    from tlfmctl.closedloop import (FusedClosedLoop, design_gains, digital_controller,
+                                    simulate)
 
     arm = TLFM()
     gains = design_gains(arm)
@@ -177,8 +178,19 @@ def bench_simulation():
     def unknown_plant():  # the nominal controller on a 3-mode plant: modal sensor in the loop
         state["plant3"] = simulate(gains=gains, plant=plant3)
 
+    from tlfmctl.estimation import design_estimator
+    from tlfmctl.sensors import Sensors
+    estimator = design_estimator(arm, 0.002)
+    output_ctrl = digital_controller(arm, gains=digital_gains, feedback="output",
+                                     estimator=estimator)
+
+    def output_feedback():  # the same law on a Kalman filter's estimates, the rig's sensors
+        state["output"] = simulate(output_ctrl, sample_time=0.002, saturate=True,
+                                   sensors=Sensors())
+
     times = interleaved({"io": io_path, "fused": fused_path, "fused+outputs": fused_with_outputs,
-                         "plant3": unknown_plant, "digital": digital}, number=1, repeat=5)
+                         "plant3": unknown_plant, "digital": digital,
+                         "output": output_feedback}, number=1, repeat=5)
     plain = median_time(lambda: simulate(gains=gains, ordered=False), number=1, repeat=3)
     agree_states = np.abs(state["io"].states - state["fused"].y).max()
     agree_outputs = np.abs(state["io"].outputs - state["signals"]).max()
@@ -196,6 +208,9 @@ def bench_simulation():
     print(f"  the digital composite at 500 Hz (5,000 samples, {state['digital'].substeps} RK4 "
           f"steps each) {times['digital']:6.2f} s   (ratio to the continuous run "
           f"{times['digital'] / times['io']:.2f}, target <= 1.5)")
+    print(f"  ... on the rig's sensors through its Kalman filter (output feedback) "
+          f"{times['output']:6.2f} s   (ratio to the full-state digital run "
+          f"{times['output'] / times['digital']:.2f})")
 
 
 def bench_rig(fit_time=True):

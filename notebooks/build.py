@@ -482,8 +482,11 @@ plots.sampled_pole_plot({"paper's design, sampled": loop,
                          "digital composite": closedloop.linearize_sampled_loop(arm, digital, sample_time=ts)});
 """),
     md("""
-The digital composite is stable at 500 Hz, tracks the paper's reference within 0.01 rad
-after 2 s and leaves less tip vibration than the digital rigid-only law on both links. The
+The digital composite is stable at 500 Hz, tracks joint 1 within 0.01 rad after 2 s
+(joint 2 to 0.015, as digital rigid-only: its slow law is what limits it) and leaves less
+tip vibration than the digital rigid-only law on both links. Its fast gain is refined
+with the loop held stable also where the reaching law leaves its boundary layer
+(`closedloop.SAMPLED_DESIGN_RATES`). The
 LMI gain alone does not: it was designed on the sampled fast subsystem (15), which knows
 nothing of the rate filter, the hold or the slow law's coupling through the elbow. The
 price of the refinement is margin, and a design tuned to its sample time:
@@ -706,6 +709,94 @@ print({k: round(v, 4) for k, v in res.values.items()}, "after", res.nfev, "evalu
 """),
 ]
 
+NB07 = [
+    md("""
+# 07 - Output feedback from the rig's sensors
+
+The digital composite of notebook 05 reads every modal coordinate and rate. The rig
+measures none of them: a quantised encoder per joint and one strain gauge per link. Here
+the same law runs on the estimates of a Kalman filter designed on the controller's model,
+on the identified arm of notebook 06, against Quanser's own LQR on the same sensors.
+"""),
+    SETUP,
+    code("""
+from tlfmctl import rig, estimation
+from tlfmctl.sensors import Sensors
+run = rig.load_run("quanser_2dsfl_fsf")
+noise, stretches = rig.gauge_noise_rms(run)
+print("gauge noise measured in the run's quiet stretches (rad):", noise.round(6))
+design = TLFM(rig.design_params())     # the controllers' model: no Coulomb friction
+plant = TLFM(rig.identified_params())  # the plant: with it
+"""),
+    md("""
+## 1. The estimator
+
+`estimation.design_estimator` discretises the model at rest with a zero-order hold at
+theta2 points over a turn, adds a bias state per gauge, and asks `control.dlqe` for the
+steady-state Kalman filter. Its error poles are inside the unit circle at every
+elbow angle; the slowest are the biases'.
+"""),
+    code("""
+est = estimation.design_estimator(design, 0.002)
+for th in (0.0, np.pi / 6, np.pi / 2):
+    print(f"theta2 = {th:.2f}: largest |z| of the error {np.abs(est.error_poles(th)).max():.5f}")
+"""),
+    md("""
+## 2. Separation: the observer-based loop's poles
+
+Linearised at rest at a point of the schedule, the output-feedback loop has exactly the
+state-feedback loop's poles and the filter's error poles.
+"""),
+    code("""
+gains = closedloop.design_gains(design, "composite", sample_time=0.002)
+theta = (np.pi / 4, np.pi / 6)
+out = closedloop.linearize_sampled_loop(design, gains, theta, feedback="output", estimator=est).poles()
+state = closedloop.linearize_sampled_loop(design, gains, theta).poles()
+union = np.concatenate([state, est.error_poles(np.pi / 6)])
+print(len(out), "poles; farthest from the union:",
+      max(np.abs(union - p).min() for p in out))
+for label, fb in (("state feedback", "state"), ("output feedback", "output")):
+    L = closedloop.sampled_loop_at_plant_input(design, gains, theta, feedback=fb, estimator=est)
+    m = analysis.loop_margins(L)
+    print(f"{label:<16} disk margins at the plant input {np.round(m.disk_margin, 3)}")
+"""),
+    md("""
+## 3. The square waves, against Quanser's LQR
+
+The shipped run's own references (25 and 10 deg square waves through the rig's rate
+limiters), from rest, with quantised encoders, noisy and biased gauges and the current
+limits on. Both controllers read the same sensors.
+"""),
+    code("""
+scene = dict(arm=design, plant=plant, T=19.436, trajectory=rig.LoggedReference(run),
+             disturbance=False, theta0=(0.0, 0.0), saturate="current", sensors=Sensors())
+runs = {"Quanser's LQR": closedloop.simulate(rig.quanser_lqr(rig.identified_params()), **scene),
+        "composite, output feedback": closedloop.simulate("composite", gains=gains,
+                                                         sample_time=0.002, **scene)}
+for label, r in runs.items():
+    tip = [1e3 * np.sqrt(np.mean(np.asarray(r.outputs[f"tip[{i}]"]) ** 2)) for i in range(2)]
+    settle = studies.step_settling(r)
+    worst = [max(s[1][i] for s in settle) for i in range(2)]
+    print(f"{label:<28} tip RMS {np.round(tip, 3)} mm, longest settling to 0.5 deg {worst} s")
+plots.sensor_plot(runs);
+"""),
+    md("""
+## 4. Estimates against the truth
+
+The filter's first modal coordinate of each link and its joint rates against the
+plant's. The plant has Coulomb friction the filter's model does not: the joints stick
+where the model says they glide, and the estimates carry that error.
+"""),
+    code("""
+plots.estimate_plot(runs["composite, output feedback"]);
+"""),
+    md("""
+`tlfmctl reproduce` runs the whole comparison (`rig.sensor_study`: both scenarios, and
+the runs that say what limits the composite) in its section "With the rig's sensors".
+"""),
+]
+
+
 NOTEBOOKS = {
     "01_reproduce_paper.ipynb": NB01,
     "02_stability_margins.ipynb": NB02,
@@ -714,6 +805,7 @@ NOTEBOOKS = {
     "04_coursework_solutions.ipynb": _coursework(True),
     "05_digital_control.ipynb": NB05,
     "06_rig_validation.ipynb": NB06,
+    "07_output_feedback.ipynb": NB07,
 }
 
 

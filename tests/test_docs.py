@@ -10,9 +10,9 @@ import pytest
 sphinx = pytest.importorskip("sphinx")
 
 ROOT = Path(__file__).parent.parent
-MODULES = ["params", "modes", "model", "perturbation", "lmi", "controllers", "registry",
-           "interconnect", "closedloop", "analysis", "studies", "plots", "reproduction",
-           "cli", "coursework"]
+MODULES = ["params", "modes", "model", "sensors", "perturbation", "lmi", "estimation",
+           "controllers", "registry", "interconnect", "closedloop", "analysis", "studies",
+           "rig", "plots", "reproduction", "cli", "coursework"]
 
 
 @pytest.fixture(scope="module")

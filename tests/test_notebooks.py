@@ -15,7 +15,7 @@ def test_all_notebooks_are_here():
     assert {"01_reproduce_paper.ipynb", "02_stability_margins.ipynb",
             "03_pole_placement_baseline.ipynb", "04_coursework.ipynb",
             "04_coursework_solutions.ipynb", "05_digital_control.ipynb",
-            "06_rig_validation.ipynb"} <= names
+            "06_rig_validation.ipynb", "07_output_feedback.ipynb"} <= names
 
 
 def _run(path):

@@ -12,7 +12,7 @@ from tlfmctl.cli import main
 from tlfmctl.reproduction import _spillover_section, reproduce
 
 QUICK = dict(tradeoff=False, mismatch=False, spillover=False, monte_carlo_draws=0,
-             digital=False)
+             digital=False, rig_sensors=False)
 
 
 def _fake_response():
@@ -46,7 +46,8 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     out = tmp_path / "rep"
     md = tmp_path / "copy.md"
     metrics = reproduce(str(out), controllers=("composite", "rigid_only"), markdown=str(md),
-                        progress=None, spillover=False, monte_carlo_draws=2)
+                        progress=None, spillover=False, monte_carlo_draws=2,
+                        rig_sensors=False)   # its own test below
     on_disk = json.loads((out / "metrics.json").read_text())
     for key in ("epsilon", "lambda", "k", "fast_closed_loop_poles", "runs"):
         assert key in on_disk

@@ -6,9 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from tlfmctl.params import TLFMParams
-from tlfmctl.rig import (COLUMNS, QUANSER_GAUGE_FILTER, apply_parameters, fit,
-                         identified_params, load_run, quanser_lqr, replay)
+from tlfmctl.params import GAUGE_NOISE_RMS, TLFMParams
+from tlfmctl.rig import (COLUMNS, QUANSER_GAUGE_FILTER, LoggedReference, RigRun,
+                         apply_parameters, design_params, fit, gauge_noise_rms,
+                         identified_params, load_run, quanser_lqr, raw_gauge, replay,
+                         sensor_study)
 from tlfmctl.sensors import encoder_resolution
 
 RUN = load_run("quanser_2dsfl_fsf")
@@ -201,3 +203,102 @@ def test_the_rig_command_refuses_to_overwrite_a_user_s_file(tmp_path, capsys):
     assert (tmp_path / "rig_report.md").read_text() == "my notes"
     with pytest.raises(SystemExit):
         main(["rig", "--out", str(tmp_path), "--jobs", "0"])
+
+
+# -- the gauges' noise, the logged references, the sensor study ---------------------------
+
+def _filtered(raw, ts=0.002):
+    """Quanser's forward-Euler 2 Hz gauge filter, as quanser_lqr runs it."""
+    w, z = 2 * math.pi * QUANSER_GAUGE_FILTER[0], QUANSER_GAUGE_FILTER[1]
+    out, f, df = np.empty_like(raw), 0.0, 0.0
+    for k, u in enumerate(raw):
+        out[k] = f
+        f, df = f + ts * df, df + ts * (w**2 * (u - f) - 2 * z * w * df)
+    return out
+
+
+def test_raw_gauge_inverts_quansers_filter_exactly():
+    """Filtering the rebuilt raw gauge angle again gives the logged deflection back (to
+    the CSV's ten digits, amplified by the inversion's second difference)."""
+    raw = raw_gauge(RUN)
+    for i in range(2):
+        logged = np.radians(RUN[f"defl{i + 1}_deg"])[:raw.shape[1]]
+        assert np.abs(_filtered(raw[i]) - logged).max() < 1e-12
+
+
+def test_the_noise_estimate_finds_white_noise_under_ringing():
+    """A synthetic run: the run's own references, each gauge a 2 and 5.6 Hz ringing of
+    3e-3 rad (the size of the real one) plus white noise of known RMS, logged through
+    Quanser's filter. gauge_noise_rms recovers the RMS within 5 % (eight stretches of
+    about 500 samples each: a few per cent of sampling error)."""
+    rng = np.random.default_rng(8)
+    data = {c: v.copy() for c, v in RUN.data.items()}
+    rms = (1.3e-4, 2.0e-4)
+    t = RUN.t
+    for i, f in enumerate((1.92, 5.6)):
+        raw = 3e-3 * np.sin(2 * math.pi * f * t) + rms[i] * rng.standard_normal(len(t))
+        data[f"defl{i + 1}_deg"] = np.degrees(_filtered(raw))
+    found, stretches = gauge_noise_rms(RigRun(data, "synthetic"))
+    assert len(stretches) == 8
+    assert found == pytest.approx(rms, rel=0.05)
+
+
+def test_the_shipped_noise_level_is_the_one_measured_in_the_run():
+    found, stretches = gauge_noise_rms(RUN)
+    assert tuple(np.round(found, 6)) == GAUGE_NOISE_RMS
+    for start, stop, _ in stretches:   # quiet: no reference moves inside
+        inside = (RUN.t >= start) & (RUN.t < stop)
+        assert np.ptp(RUN["theta1_ref_deg"][inside]) < 1e-9
+        assert np.ptp(RUN["theta2_ref_deg"][inside]) < 1e-9
+
+
+def test_logged_reference_rates_integrate_to_the_logged_angles():
+    """The trajectory's rate, integrated by the trapezoid rule over the run, gives the
+    logged reference back (to the rate limiters' second-order error), and it holds
+    after the run's end."""
+    ref = LoggedReference(RUN)
+    t = RUN.t
+    rates = np.array([ref(tk)[1] for tk in t])
+    theta = np.radians(np.stack([RUN["theta1_ref_deg"], RUN["theta2_ref_deg"]]))
+    integral = np.concatenate([np.zeros((1, 2)), np.cumsum(
+        (rates[1:] + rates[:-1]) / 2 * np.diff(t)[:, None], axis=0)])
+    assert np.abs(integral.T - theta).max() < 1e-3 * np.abs(theta).max()
+    end = ref(t[-1] + 1.0)
+    assert np.allclose(end[0], theta[:, -1]) and not np.any(end[1]) and not np.any(end[2])
+
+
+def test_design_params_leave_out_coulomb_and_take_the_drives_limits():
+    p = design_params()
+    assert p.joint_coulomb == (0.0, 0.0)
+    ident = identified_params()
+    for i in range(2):
+        assert p.torque_limit[i] == pytest.approx(ident.torque_per_amp[i]
+                                                  * ident.current_limit[i])
+    assert p.replace(joint_coulomb=ident.joint_coulomb,
+                     torque_limit=ident.torque_limit) == ident
+
+
+@pytest.mark.slow
+def test_sensor_study_compares_the_laws_with_quansers_on_the_same_sensors():
+    """The study on the run's first 5 s (two steps), composite only: each row carries
+    its metrics; Quanser's LQR and the composite read the same sensors (the same
+    readings: the same seed, the same plant at t = 0); the report's section states
+    each number of the table."""
+    from tlfmctl.reproduction import _rig_sensors_section
+
+    study = sensor_study(run=RUN.window(0.0, 5.0), controllers=("composite",),
+                         scenarios=("square_waves",), attribution=False)
+    labels = [r["label"] for r in study.rows]
+    assert labels == ["Quanser's LQR", "composite, output feedback"]
+    for row in study.rows:
+        assert row["error"] is None
+        assert len(row["settling"]) == 2 and len(row["tip_rms_m"]) == 2
+        assert 0 <= min(row["current_at_limit"]) <= max(row["current_at_limit"]) <= 1
+    q = study.responses[("square_waves", "Quanser's LQR")]
+    c = study.responses[("square_waves", "composite, output feedback")]
+    assert np.array_equal(np.asarray(q.outputs["defl_m[0]"])[0],
+                          np.asarray(c.outputs["defl_m[0]"])[0])
+    text = "\n".join(_rig_sensors_section({"setup": study.setup, "rows": study.rows}, ""))
+    comp = study.row("square_waves", "composite, output feedback")
+    assert f"{1e3 * comp['tip_rms_m'][0]:.3g} / {1e3 * comp['tip_rms_m'][1]:.3g}" in text
+    assert "## With the rig's sensors" in text

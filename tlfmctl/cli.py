@@ -118,7 +118,8 @@ def main(argv=None):
                          f"{args.jobs} and {args.draws}")
         options = dict(markdown=args.markdown, force=args.force,
                        monte_carlo_draws=min(args.draws, 8) if args.quick else args.draws,
-                       tradeoff=not args.quick, spillover=not args.quick)
+                       tradeoff=not args.quick, spillover=not args.quick,
+                       rig_sensors=not args.quick)
         try:
             if jobs == 1:
                 reproduce(args.out, **options)

@@ -31,6 +31,8 @@ from .controllers import (ConstantReference, disturbance_system, fast_controller
                           modal_map, modal_sensor_system, paper_reference, plant_system,
                           reference_system, roll_off_system, saturation_system,
                           signal_labels)
+from .estimation import Estimator, design_estimator
+from .sensors import Sensors, gauge_matrix
 from .interconnect import NonFiniteSignal, OrderedInterconnect
 from .model import COULOMB_SMOOTHING, SMALL_DEFLECTION_RANGE, TLFM
 from .params import TLFMParams, check_array, check_bool, check_real
@@ -602,7 +604,7 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
              gains=None, theta0=None, disturbance=True, saturate=False,
              trajectory=paper_reference, phi=1.0, method="Radau", rtol=2e-4, atol=None,
              ordered=True, plant=None, sensor_points=None, roll_off=None, sample_time=None,
-             delay=False, params=None, dt=None):
+             delay=False, sensors=None, params=None, dt=None):
     """Simulate a closed loop on the full nonlinear arm with `control.input_output_response`.
 
     The default is the paper's scenario: the composite LMI-SMC + LMI-SFC controller on the
@@ -618,8 +620,12 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
 
     Parameters
     ----------
-    controller : str
-        A name of `CONTROLLERS`.
+    controller : str or control.NonlinearIOSystem
+        A name of `CONTROLLERS`, or (with `sample_time`) a discrete-time controller of
+        one's own (say `tlfmctl.rig.quanser_lqr`), fed by its input names (``theta[i]``,
+        ``dtheta[i]``, ``eta[j]``, ``deta[j]``, ``defl[i]``, ``theta_d[i]`` or
+        ``theta_ref[i]``, ``dtheta_d[i]``, ``ddtheta_d[i]``) and read by ``tau[i]`` or,
+        through the drives, ``current_cmd[i]``.
     T : float
         Duration (s).
     arm : TLFM, TLFMParams or None
@@ -633,8 +639,13 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         Default `design_gains(arm, controller)`.
     theta0 : array_like, shape (2,), optional
         Initial joint angles (rad); default (0.05, 0).
-    disturbance, saturate, trajectory, phi
+    disturbance, trajectory, phi
         See `closed_loop`.
+    saturate : bool or "current"
+        Clip the torques to the plant's `torque_limit` (True), or (with `sample_time`)
+        run them through its drives ("current"): the controller's torque becomes the
+        current of its model's drives, clipped to the plant's current limits, then the
+        plant's torque (`TLFMParams.torque_per_amp`).
     method : str
         solve_ivp method; an implicit one ("Radau", "BDF") for this stiff loop.
     rtol : float
@@ -662,6 +673,15 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         T a whole number of samples.
     delay : bool
         With `sample_time`: apply each sample's torque one sample late.
+    sensors : tlfmctl.sensors.Sensors, optional
+        With `sample_time`: the controller sees only what the rig measures, the encoder
+        and gauge angles as these sensors read the plant (quantised, noisy, biased,
+        seeded); a controller of `CONTROLLERS` becomes its output-feedback form on a
+        Kalman filter designed on `arm` for these sensors' noise (for the rig's measured
+        level when they have none: a filter designed for exact gauges would trust them
+        exactly) (``digital_controller(feedback="output")``). The response adds the true gauge
+        angles ``defl[i]`` (always, with `sample_time`), the readings ``theta_m[i]``,
+        ``defl_m[i]`` and the controller's estimates.
     params, dt
         Deprecated names of `arm` and `output_dt` (0.1; removed in 0.3).
 
@@ -695,7 +715,22 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         arm = _deprecated_keyword("params", "arm", params)
     if dt is not None:
         output_dt = _deprecated_keyword("dt", "output_dt", dt)
-    spec = controller_spec(controller)
+    own = isinstance(controller, ct.InputOutputSystem)
+    if own:
+        if not ct.isdtime(controller, strict=True):
+            raise ValueError(f"controller {controller.name!r} must be discrete-time (a dt), "
+                             f"got dt = {controller.dt!r}")
+        if sample_time is None:
+            sample_time = controller.dt
+        elif abs(check_real("sample_time", sample_time) - controller.dt) > 1e-12:
+            raise ValueError(f"sample_time = {sample_time!r} is not the controller's "
+                             f"dt = {controller.dt!r}")
+        if delay:
+            raise ValueError("delay=True is for controllers of CONTROLLERS")
+        label = controller.name
+    else:
+        spec = controller_spec(controller)
+        label = spec.name
     T = check_real("T", T)
     if T <= 0:
         raise ValueError(f"T must be positive, got {T!r}")
@@ -710,23 +745,39 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         raise ValueError(f"method must be one of {list(_METHODS)}, got {method!r}")
     design = design_arm(arm, n_modes)
     plant = plant_arm(design, plant)
+    if sensors is not None and not isinstance(sensors, Sensors):
+        raise ValueError(f"sensors must be a tlfmctl.sensors.Sensors, got {sensors!r}")
     if sample_time is not None:
         if roll_off is not None:
             raise ValueError("roll_off= filters the continuous fast law; with sample_time= "
                              "design the roll-off into the digital law instead")
-        ctrl = digital_controller(design, spec.name, sample_time, gains, phi=phi,
-                                  delay=delay)
+        if saturate != "current":
+            saturate = check_bool("saturate", saturate)
+        if own:
+            if gains is not None:
+                raise ValueError("gains= designs a controller of CONTROLLERS; a controller "
+                                 "system brings its own")
+            ctrl = controller
+        elif sensors is not None:
+            noisy = min(sensors.gauge_noise) > 0
+            ctrl = digital_controller(design, spec.name, sample_time, gains, phi=phi,
+                                      feedback="output", sensors=sensors if noisy else None)
+        else:
+            ctrl = digital_controller(design, spec.name, sample_time, gains, phi=phi,
+                                      delay=delay)
         x0 = np.zeros(2 * plant.n_dof)
         x0[:2] = _initial_angles(theta0)
         response = _sampled_response(ctrl, design, plant, T=T, output_dt=output_dt, x0=x0,
                                      trajectory=trajectory, disturbance=disturbance,
-                                     saturate=check_bool("saturate", saturate),
-                                     sensor_points=sensor_points, name=spec.name)
+                                     saturate=saturate, sensor_points=sensor_points,
+                                     name=label, sensors=sensors)
         response.n_modes = plant.n_modes
         response.design_modes = design.n_modes
         return response
     if check_bool("delay", delay):
         raise ValueError("delay=True needs sample_time=: a continuous loop has no samples")
+    if sensors is not None:
+        raise ValueError("sensors= needs sample_time=: the rig's sensors are read at samples")
     gains = design_gains(design, spec.name) if gains is None else gains
     options = dict(controller=spec.name, disturbance=disturbance, saturate=saturate,
                    trajectory=trajectory, phi=phi, plant=plant, sensor_points=sensor_points,
@@ -920,7 +971,8 @@ with 40 Hz the largest stable reaching rate at 2 ms is about 5 1/s, which leaves
 
 
 def digital_controller(arm, controller="composite", sample_time=0.002, gains=None, *,
-                       phi=1.0, delay=False, rate_filter=None, name=None):
+                       phi=1.0, delay=False, rate_filter=None, feedback="state",
+                       estimator=None, sensors=None, name=None):
     """A controller of `CONTROLLERS` as a discrete-time `control.NonlinearIOSystem`.
 
     At each sample it computes tau = tau_s + tau_f from the joint angles and rates, the
@@ -932,6 +984,17 @@ def digital_controller(arm, controller="composite", sample_time=0.002, gains=Non
     rates through a `RATE_FILTER` low-pass); with the continuous design's gains
     (``design_gains(arm, controller)``) it is that design evaluated at the samples, eq.
     (34) and all, unfiltered.
+
+    With ``feedback="output"`` it reads what the rig measures instead, the encoder and
+    gauge angles, and runs the same law on the estimates of a Kalman filter designed on
+    `arm` (`tlfmctl.estimation.design_estimator`): at each sample the filter corrects
+    its prediction with the readings, the law acts on the corrected estimate, the
+    filter's estimate of the joints' input-disturbance torque (what the model leaves out:
+    Coulomb friction) is subtracted (tau = tau_s + tau_f - dist_hat, no steady offset
+    from a constant disturbance), the torque is clipped to `arm`'s torque limits (what
+    the controller knows its drives can give) and the filter predicts the next sample
+    from it. The system's ``estimator`` attribute is the filter; start its states at
+    ``estimator.initial_state(y0)`` (`simulate` does).
 
     Parameters
     ----------
@@ -948,21 +1011,32 @@ def digital_controller(arm, controller="composite", sample_time=0.002, gains=Non
         Boundary layer of eq. (34)'s tanh (continuous gains only).
     delay : bool
         Apply each sample's torque one sample late (a computation delay): states hold
-        the previous sample's outputs.
+        the previous sample's outputs (state feedback only).
     rate_filter : float or False, optional
         Corner (Hz) of a first-order low-pass on the joint rates the laws see
         (r(k) = a r(k-1) + (1 - a) theta'(k), a = exp(-2 pi f_c T)); default
         `RATE_FILTER` for a digital design, none (False) for continuous gains.
+    feedback : {"state", "output"}
+        What it reads: the arm's state, or its encoders and gauges.
+    estimator : tlfmctl.estimation.Estimator, optional
+        With ``feedback="output"``: default ``design_estimator(arm, sample_time,
+        sensors=sensors)``.
+    sensors : tlfmctl.sensors.Sensors, optional
+        The noise the default estimator is designed for (default the rig's).
     name : str, optional
-        Default "digital_<controller>".
+        Default "digital_<controller>" (state feedback), "output_<controller>" (output).
 
     Returns
     -------
     control.NonlinearIOSystem
-        ``dt == sample_time``; inputs ``theta[i], dtheta[i], eta[j], deta[j],
-        theta_d[i], dtheta_d[i], ddtheta_d[i]``; outputs ``tau[i], tau_s[i], tau_f[i],
-        s[i]``; states the filtered rates ``dtheta_f[i]`` (with a filter) and the
-        previous sample's outputs ``last_<output>`` (with `delay`).
+        ``dt == sample_time``. State feedback: inputs ``theta[i], dtheta[i], eta[j],
+        deta[j], theta_d[i], dtheta_d[i], ddtheta_d[i]``; outputs ``tau[i], tau_s[i],
+        tau_f[i], s[i]``; states the filtered rates ``dtheta_f[i]`` (with a filter) and
+        the previous sample's outputs ``last_<output>`` (with `delay`). Output feedback:
+        inputs ``theta[i]`` (encoder angle), ``defl[i]`` (gauge angle) and the
+        reference; outputs those four and the estimates ``theta_hat[i], eta_hat[j],
+        dtheta_hat[i], deta_hat[j], bias_hat[i]`` (and ``dist_hat[i]``); states the
+        estimator's prediction (the same names) and ``dtheta_f[i]``.
 
     Examples
     --------
@@ -970,6 +1044,9 @@ def digital_controller(arm, controller="composite", sample_time=0.002, gains=Non
     >>> ctrl = digital_controller(TLFM())
     >>> ctrl.dt, ctrl.ninputs, ctrl.output_labels[:2], ctrl.state_labels
     (0.002, 18, ['tau[0]', 'tau[1]'], ['dtheta_f[0]', 'dtheta_f[1]'])
+    >>> out = digital_controller(TLFM(), feedback="output")
+    >>> out.input_labels[:4], out.nstates
+    (['theta[0]', 'theta[1]', 'defl[0]', 'defl[1]'], 18)
     """
     spec = controller_spec(controller)
     if not isinstance(arm, TLFM):
@@ -978,6 +1055,15 @@ def digital_controller(arm, controller="composite", sample_time=0.002, gains=Non
     if ts <= 0:
         raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
     delay = check_bool("delay", delay)
+    if feedback not in ("state", "output"):
+        raise ValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
+    if feedback == "output":
+        if delay:
+            raise ValueError("delay=True is for state feedback; an output-feedback "
+                             "controller's estimator would need the delayed torque too")
+        estimator = _checked_estimator(arm, ts, estimator, sensors)
+    elif estimator is not None or sensors is not None:
+        raise ValueError("estimator= and sensors= are for feedback='output'")
     if gains is None:
         gains = design_gains(arm, spec.name, sample_time=ts)
     if rate_filter is None:
@@ -1007,6 +1093,10 @@ def digital_controller(arm, controller="composite", sample_time=0.002, gains=Non
         tau_f = fast(0.0, empty, np.concatenate([u[:4 + 2 * m], out[:2]]), None)
         return np.concatenate([out[:2] + tau_f, out[:2], tau_f, out[2:]])
 
+    if feedback == "output":
+        name = f"output_{spec.name}" if name is None else name
+        return _output_feedback(arm, law, rates, nf, estimator, name)
+
     def update(t, x, u, params):
         parts = [rates(x, u)] if filtered else []
         if delay:
@@ -1024,6 +1114,62 @@ def digital_controller(arm, controller="composite", sample_time=0.002, gains=Non
                         name=name)
     return ct.nlsys(update, output, inputs=_digital_inputs(m), outputs=outputs,
                     states=states, dt=ts, name=name)
+
+
+def _checked_estimator(arm, ts, estimator, sensors):
+    """`estimator` if it fits the controller (designed on `arm` at `ts`), or the default
+    one designed for `sensors`."""
+    if estimator is None:
+        return design_estimator(arm, ts, sensors=sensors)
+    if not isinstance(estimator, Estimator):
+        raise ValueError(f"estimator must be an Estimator, got {type(estimator).__name__}")
+    if estimator.arm is not arm and not _same_model(estimator.arm, arm):
+        raise ValueError("estimator was designed on another model than arm")
+    if abs(estimator.sample_time - ts) > 1e-12 * ts:
+        raise ValueError(f"estimator's sample time is {estimator.sample_time:g} s, the "
+                         f"controller's {ts:g} s")
+    return estimator
+
+
+def _output_feedback(arm, law, rates, nf, estimator, name):
+    """The state-feedback `law` on a Kalman filter's estimates (`digital_controller`)."""
+    n = arm.n_dof
+    nx = estimator.nstates
+    limit = np.asarray(arm.params.torque_limit)
+    est_labels = estimator.state_labels
+    cache = {}
+
+    def step(x, u):
+        key = (x.tobytes(), u.tobytes())
+        if cache.get("key") != key:
+            post = estimator.correct(x[:nx], u[:4])
+            full = np.concatenate([post[0:2], post[n:n + 2], post[2:n], post[n + 2:2 * n],
+                                   u[4:10]])
+            out = law(x[nx:], full)
+            if estimator.disturbance:   # cancel the torque the model leaves out
+                out[:2] -= post[-2:]
+            out[:2] = np.clip(out[:2], -limit, limit)
+            cache.update(key=key, post=post, full=full, out=out)
+        return cache["post"], cache["full"], cache["out"]
+
+    def output(t, x, u, params):
+        post, _, out = step(x, u)
+        return np.concatenate([out, post])
+
+    def update(t, x, u, params):
+        post, full, out = step(x, u)
+        parts = [estimator.predict(post, out[:2], u[1])]
+        if nf:
+            parts.append(rates(x[nx:], full))
+        return np.concatenate(parts)
+
+    inputs = (signal_labels("theta", 2) + signal_labels("defl", 2) + signal_labels("theta_d", 2)
+              + signal_labels("dtheta_d", 2) + signal_labels("ddtheta_d", 2))
+    system = ct.nlsys(update, output, inputs=inputs, outputs=_digital_outputs() + est_labels,
+                      states=est_labels + (signal_labels("dtheta_f", 2) if nf else []),
+                      dt=estimator.sample_time, name=name)
+    system.estimator = estimator
+    return system
 
 
 def sample_substeps(plant, sample_time, per_output=1):
@@ -1113,10 +1259,67 @@ def held_stepper(plant, h, rhs):
     return hold
 
 
+def _groups(labels, what, known):
+    """[(base, count)] of signal labels ``base[i]`` in order, each base from `known`."""
+    groups = []
+    for label in labels:
+        base, _, rest = label.partition("[")
+        index = int(rest[:-1]) if rest.endswith("]") and rest[:-1].isdigit() else None
+        if base not in known or index is None:
+            raise ValueError(f"the controller's {what} {label!r} is not a signal the "
+                             f"sampled-data driver knows ({sorted(known)}, as base[i])")
+        if groups and groups[-1][0] == base and index == groups[-1][1]:
+            groups[-1][1] += 1
+        elif index == 0 and base not in (g[0] for g in groups):
+            groups.append([base, 1])
+        else:
+            raise ValueError(f"the controller's {what} {label!r} is out of order")
+    return [tuple(g) for g in groups]
+
+
+_READS = ("theta", "dtheta", "eta", "deta", "defl", "theta_d", "dtheta_d", "ddtheta_d",
+          "theta_ref")
+"""What the sampled-data driver can feed a controller: the plant's joint angles and rates
+(the encoders' with `sensors`), modal coordinates and rates in the design model's
+modes, the gauge angles, and the reference (``theta_ref`` is ``theta_d``)."""
+
+def _torque_command(ctrl, design, plant, saturate):
+    """``command(out) -> (tau, current or None)``: the torque the plant gets from the
+    controller's output: its ``tau`` or, through the drives, its ``current_cmd``; with
+    ``saturate=True`` clipped to the plant's torque limits, with ``"current"`` to its
+    drives' current limits (a torque command becomes the current of the design model's
+    drives, then the plant's torque)."""
+    labels = list(ctrl.output_labels)
+    if "tau[0]" in labels:
+        start, current = labels.index("tau[0]"), False
+    elif "current_cmd[0]" in labels:
+        start, current = labels.index("current_cmd[0]"), True
+    else:
+        raise ValueError(f"the controller {ctrl.name!r} has neither tau[i] nor "
+                         f"current_cmd[i] among its outputs {labels}")
+    p, d = plant.params, design.params
+    gain = np.asarray(p.torque_per_amp)
+    limits = np.asarray(p.torque_limit)
+    amps = np.asarray(p.current_limit)
+    design_gain = np.asarray(d.torque_per_amp)
+
+    def command(out):
+        u = out[start:start + 2]
+        if saturate == "current":
+            amp = np.clip(u if current else u / design_gain, -amps, amps)
+            return gain * amp, amp
+        if current:
+            amp = np.clip(u, -amps, amps) if saturate else u
+            return gain * amp, amp
+        return (np.clip(u, -limits, limits) if saturate else u), None
+    return command
+
+
 def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, disturbance,
-                      saturate, sensor_points, name):
-    """The sampled-data run: the discrete controller at t = k T from the plant's signals,
-    its torque held, the arm integrated by RK4 in between (`SUBSTEP_PHASE`)."""
+                      saturate, sensor_points, name, sensors=None):
+    """The sampled-data run: the discrete controller at t = k T fed by name (`_READS`)
+    from the plant's signals or, with `sensors`, its readings, its torque held, the arm
+    integrated between samples (`held_stepper`, `SUBSTEP_PHASE`)."""
     ts = ctrl.dt
     n = plant.n_dof
     m_p = n - 2
@@ -1134,12 +1337,19 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
     samples = int(round(T / ts))
     if abs(samples * ts - T) > 1e-9 * T:
         raise ValueError(f"T = {T:g} s must be a whole number of samples of {ts:g} s")
+    reads = _groups(ctrl.input_labels, "input", _READS)
+    if sensors is not None and any(g in ("dtheta", "eta", "deta") for g, _ in reads):
+        raise ValueError(f"with sensors= the controller may read only theta[i], defl[i] and "
+                         f"the reference; {ctrl.name!r} reads "
+                         f"{[g for g, _ in reads]}: use digital_controller(feedback='output')")
+    command = _torque_command(ctrl, design, plant, saturate)
     sub = sample_substeps(plant, ts, per_output)
     h = ts / sub
-    record = sub // per_output           # RK4 steps between recorded points
+    record = sub // per_output           # steps between recorded points
     sensed = (sensor_points is not None or not _same_model(design, plant))
     tmap = modal_map(design, plant, sensor_points) if sensed else None
-    limits = np.asarray(plant.params.torque_limit) if saturate else None
+    gauge = gauge_matrix(plant)
+    read = None if sensors is None else sensors.reader(plant)
     block = _disturbance_block(disturbance)
     dist = None if block is None else block.outfcn
     empty = np.zeros(0)
@@ -1155,23 +1365,50 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
             [q[:2], qd[:2]]), None)
         return np.concatenate([qd, accelerations(q, qd, force, check=False)])
 
+    def signals(x, ref):
+        values = {"theta_d": ref[0], "dtheta_d": ref[1], "ddtheta_d": ref[2],
+                  "theta_ref": ref[0], "dtheta": x[n:n + 2]}
+        if read is None:
+            values["theta"], values["defl"] = x[:2], gauge @ x[:n]
+        else:
+            values["theta"], values["defl"] = read(x[:n])
+        eta, deta = x[2:n], x[n + 2:]
+        if tmap is not None:
+            eta, deta = tmap @ eta, tmap @ deta
+        values["eta"], values["deta"] = eta, deta
+        return values
+
     hold = held_stepper(plant, h, rhs)
     tip = np.zeros((2, n))
     m1, m2 = plant.modes
     tip[0, 2:2 + m1.n_modes] = m1.tip_value
     tip[1, 2 + m1.n_modes:n] = m2.tip_value
-    xc = np.zeros(ctrl.nstates)
+    extra = [i for i, label in enumerate(ctrl.output_labels) if not label.startswith("tau[")]
+    order = {"s": 0, "tau_s": 1, "tau_f": 2}
+    extra.sort(key=lambda i: order.get(ctrl.output_labels[i].partition("[")[0], 3))
+    measured = sensors is not None
     x = np.array(x0, dtype=float)
     times, rows, states, sample_times = [], [], [], ts * np.arange(samples)
-    held = None
+    first = signals(x, reference(0.0))
+    u0 = np.concatenate([first[g] for g, _ in reads])
+    estimator = getattr(ctrl, "estimator", None)
+    xc = np.zeros(ctrl.nstates)
+    if estimator is not None:
+        xc[:estimator.nstates] = estimator.initial_state(u0[:4])
+    current = None
 
-    def keep(t, x, held, ref):
+    def keep(t, x, out, tau, current, values, ref):
         d = (np.zeros(2) if dist is None
              else dist(t, empty, np.concatenate([x[:2], x[n:n + 2]]), None))
+        parts = [x[:2], x[n:n + 2], ref[0], x[2:n], x[n + 2:], tip @ x[:n], gauge @ x[:n],
+                 out[extra], tau]
+        if measured:
+            parts += [values["theta"], values["defl"]]
+        if current is not None:
+            parts.append(current)
         times.append(t)
         states.append(x.copy())
-        rows.append(np.concatenate([x[:2], x[n:n + 2], ref[0], x[2:n], x[n + 2:], tip @ x[:n],
-                                    held[6:8], held[2:4], held[4:6], held[:2], d]))
+        rows.append(np.concatenate(parts + [d]))
 
     with np.errstate(all="ignore"):
         for k in range(samples + 1):
@@ -1181,34 +1418,31 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
             if margin <= 0 or not np.all(np.isfinite(x)):
                 raise _out_of_range(f"sampled simulation of {name!r}", t,
                                     watch.signal or "state")
-            eta, deta = x[2:n], x[n + 2:]
-            if tmap is not None:
-                eta, deta = tmap @ eta, tmap @ deta
-            u = np.concatenate([x[:2], x[n:n + 2], eta, deta] + ref)
-            out = ctrl.outfcn(t, xc, u, None)
+            values = first if k == 0 else signals(x, ref)   # one reading per sample
+            u = np.concatenate([values[g] for g, _ in reads])
+            out = np.asarray(ctrl.outfcn(t, xc, u, None), dtype=float)
             if ctrl.nstates:
                 xc = ctrl.updfcn(t, xc, u, None)
             if not np.all(np.isfinite(out)):
                 raise SimulationDiverged(f"the digital controller {ctrl.name!r} produced a "
-                                         f"non-finite torque at t = {t:.4f} s", t, ctrl.name)
-            held = np.array(out, dtype=float)
-            if limits is not None:
-                held[:2] = np.clip(held[:2], -limits, limits)
+                                         f"non-finite output at t = {t:.4f} s", t, ctrl.name)
+            tau, current = command(out)
             if k == samples:
                 if (k % every) == 0:
-                    keep(t, x, held, ref)
+                    keep(t, x, out, tau, current, values, ref)
                 break
-            tau = held[:2]
             step = hold(t, x, tau)
             for j in range(sub):
                 tj = t + j * h
                 if (k % every) == 0 and j % record == 0:
-                    keep(tj, x, held, ref if j == 0 else reference(tj))
+                    keep(tj, x, out, tau, current, values, ref if j == 0 else reference(tj))
                 x = step(tj, x)
     labels = (signal_labels("theta", 2) + signal_labels("dtheta", 2)
               + signal_labels("theta_d", 2) + signal_labels("eta", m_p)
-              + signal_labels("deta", m_p) + signal_labels("tip", 2) + signal_labels("s", 2)
-              + signal_labels("tau_s", 2) + signal_labels("tau_f", 2) + signal_labels("tau", 2)
+              + signal_labels("deta", m_p) + signal_labels("tip", 2) + signal_labels("defl", 2)
+              + [ctrl.output_labels[i] for i in extra] + signal_labels("tau", 2)
+              + (signal_labels("theta_m", 2) + signal_labels("defl_m", 2) if measured else [])
+              + (signal_labels("current", 2) if current is not None else [])
               + signal_labels("d", 2))
     outputs = np.array(rows).T
     if dist is None:
@@ -1226,11 +1460,27 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
 
 def linearize_sampled_loop(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
                            controller="composite", sample_time=0.002, delay=False,
-                           rate_filter=None, plant=None, sensor_points=None, phi=1.0):
+                           rate_filter=None, plant=None, sensor_points=None, phi=1.0,
+                           feedback="state", estimator=None):
     """The sampled loop linearised at rest at a configuration: the plant's linearisation
     discretised with a zero-order hold (`control.sample_system`), closed by the digital
     controller's linearisation (`digital_controller`, central differences of its output
     and update at the rest point, the reference held there).
+
+    With ``feedback="output"`` the controller reads the plant's encoder and gauge angles
+    (exactly: the linearisation has no quantisation, noise or bias) through its Kalman
+    filter (`estimator`, default designed on `arm`), whose states, at rest with the arm,
+    are the controller's. When the filter's model is the plant's ZOH linearisation (the
+    plant is `arm`, at a theta2 of the filter's schedule) the poles are those of the
+    state-feedback loop and the filter's error poles (separation; tests/test_estimation.py).
+
+    Parameters
+    ----------
+    feedback : {"state", "output"}
+    estimator : tlfmctl.estimation.Estimator, optional
+        With ``feedback="output"``.
+
+    Other parameters are those of `simulate` and `digital_controller`.
 
     Returns
     -------
@@ -1247,7 +1497,8 @@ def linearize_sampled_loop(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
     """
     sampled, ctrl, jac, labels = _sampled_parts(
         arm, gains, theta, controller=controller, sample_time=sample_time, delay=delay,
-        rate_filter=rate_filter, plant=plant, sensor_points=sensor_points, phi=phi)
+        rate_filter=rate_filter, plant=plant, sensor_points=sensor_points, phi=phi,
+        feedback=feedback, estimator=estimator)
     n2 = sampled.nstates
     a = np.zeros((len(labels), len(labels)))
     a[:n2, :n2] = sampled.A + sampled.B @ jac[:2, :n2]
@@ -1258,7 +1509,8 @@ def linearize_sampled_loop(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
 
 
 def _sampled_parts(arm, gains, theta, *, controller, sample_time, delay=False,
-                   rate_filter=None, plant=None, sensor_points=None, phi=1.0):
+                   rate_filter=None, plant=None, sensor_points=None, phi=1.0,
+                   feedback="state", estimator=None):
     """The pieces of the sampled loop linearised at rest at theta: the plant's ZOH
     discretisation (A_d, B_d on its states q, q'), the digital controller, and the
     Jacobians of its torque and update with respect to [plant state, controller state]
@@ -1267,12 +1519,15 @@ def _sampled_parts(arm, gains, theta, *, controller, sample_time, delay=False,
     plant = plant_arm(arm, plant)
     if gains is None:
         gains = design_gains(arm, controller, sample_time=sample_time)
+    output = feedback == "output"
     ctrl = digital_controller(arm, controller, sample_time, gains, phi=phi, delay=delay,
-                              rate_filter=rate_filter)
+                              rate_filter=rate_filter, feedback=feedback,
+                              **({"estimator": estimator} if output else {}))
     n = plant.n_dof
     nc = ctrl.nstates
     x0 = np.zeros(2 * n)
     x0[:2] = theta
+    gauge = gauge_matrix(plant)
     lin = plant_system(plant).linearize(x0, np.zeros(4))
     sampled = ct.sample_system(ct.ss(lin.A, lin.B[:, :2], np.eye(2 * n), 0), ctrl.dt, "zoh")
     sensed = sensor_points is not None or not _same_model(arm, plant)
@@ -1281,12 +1536,18 @@ def _sampled_parts(arm, gains, theta, *, controller, sample_time, delay=False,
 
     def step(z):
         x, xc = z[:2 * n], z[2 * n:]
-        u = np.concatenate([x[:2], x[n:n + 2], tmap @ x[2:n], tmap @ x[n + 2:], ref])
+        if output:
+            u = np.concatenate([x[:2], gauge @ x[:n], ref])
+        else:
+            u = np.concatenate([x[:2], x[n:n + 2], tmap @ x[2:n], tmap @ x[n + 2:], ref])
         tau = ctrl.outfcn(0.0, xc, u, None)[:2]
         nxt = ctrl.updfcn(0.0, xc, u, None) if nc else np.zeros(0)
         return np.concatenate([tau, nxt])
 
-    z0 = np.concatenate([x0, np.zeros(nc)])
+    xc0 = np.zeros(nc)
+    if output:   # the estimator at rest with the arm: its prediction the arm's state
+        xc0[:2] = theta
+    z0 = np.concatenate([x0, xc0])
     jac = np.empty((2 + nc, 2 * n + nc))
     for i in range(2 * n + nc):
         h = 1e-6 if (i in (0, 1, n, n + 1) or i >= 2 * n) else 1e-9
@@ -1300,13 +1561,15 @@ def _sampled_parts(arm, gains, theta, *, controller, sample_time, delay=False,
 
 def sampled_loop_at_plant_input(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
                                 controller="composite", sample_time=0.002, delay=False,
-                                rate_filter=None, plant=None, sensor_points=None, phi=1.0):
+                                rate_filter=None, plant=None, sensor_points=None, phi=1.0,
+                                feedback="state", estimator=None):
     """The sampled loop broken at the plant input and linearised at rest at theta:
     L(z) from a held torque ``tau_in[i]`` through the zero-order-hold plant and the
     digital controller to the torque it commands, in the negative-feedback convention of
     `tlfmctl.analysis.loop_margins` (which gives its margins; its frequency grid ends at
     the Nyquist frequency pi / T). Closing L with unit negative feedback gives
-    `linearize_sampled_loop`.
+    `linearize_sampled_loop`; ``feedback="output"`` (and `estimator`) breaks the
+    observer-based loop there, as `linearize_sampled_loop` closes it.
 
     Returns
     -------
@@ -1322,7 +1585,8 @@ def sampled_loop_at_plant_input(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *
     """
     sampled, ctrl, jac, labels = _sampled_parts(
         arm, gains, theta, controller=controller, sample_time=sample_time, delay=delay,
-        rate_filter=rate_filter, plant=plant, sensor_points=sensor_points, phi=phi)
+        rate_filter=rate_filter, plant=plant, sensor_points=sensor_points, phi=phi,
+        feedback=feedback, estimator=estimator)
     n2, nz = sampled.nstates, len(labels)
     a = np.zeros((nz, nz))
     a[:n2, :n2] = sampled.A

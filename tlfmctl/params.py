@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["TLFMParams", "DE_LUCA_SICILIANO_EXAMPLE", "STEEL_YOUNGS_MODULUS", "check_real",
-           "check_bool", "check_array", "hub_inertia"]
+           "check_bool", "check_array", "hub_inertia", "GAUGE_NOISE_RMS", "GAUGE_BIAS"]
 
 INCH = 0.0254
 """One inch in metres (exact)."""
@@ -391,3 +391,16 @@ IDENTIFIED_PARAMS_COMMAND = ("tlfmctl.rig.fit(tlfmctl.rig.load_run('quanser_2dsf
                              "rig.HAND_CALIBRATION, 547 s on 2 cores, "
                              "'`xtol` termination condition is satisfied.'")
 """How `IDENTIFIED_PARAMS` was made; the values are that fit's, to full precision."""
+
+
+GAUGE_NOISE_RMS = (1.31e-4, 1.50e-4)
+"""RMS of the white noise on each gauge's deflection angle (rad), as measured in the
+shipped run's quiet stretches (`tlfmctl.rig.gauge_noise_rms`, which tests/test_rig.py
+holds these to): the raw gauge angle rebuilt by inverting Quanser's 2 Hz filter, then
+the second-difference estimate std(diff(x, 2)) / sqrt(6), median over the stretches. Its
+spectrum is a floor plus a 120 Hz line (mains, second harmonic): docs/rig.md."""
+
+GAUGE_BIAS = (5e-3, -5e-3)
+"""An offset on each gauge's deflection angle (rad) for the sensor scenarios: not a
+measurement (Quanser removes the gauges' bias before it logs them), a test of the
+estimators' bias handling about the size of the run's largest deflections (0.3 deg)."""

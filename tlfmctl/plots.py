@@ -17,7 +17,8 @@ from .params import TLFMParams
 
 __all__ = ["FIGURES", "sampled_pole_plot", "joint_tracking_plot", "modes_plot",
            "tip_deflection_plot", "sliding_surface_plot", "slow_torque_plot",
-           "fast_torque_plot", "composite_torque_plot", "rig_plot"]
+           "fast_torque_plot", "composite_torque_plot", "rig_plot", "sensor_plot",
+           "estimate_plot"]
 
 
 def _signal(response, name):
@@ -434,4 +435,94 @@ def rig_plot(measured, simulated, *, ax=None):
                 fits.append(f"{label} {fit:.1f} %")
             a.set_title(f"stage {i}: {name}  -  fit " + ", ".join(fits), fontsize=8)
             a.set_ylabel(unit)
+    return _finish(fig, grid)
+
+
+def sensor_plot(responses, *, ax=None):
+    """Closed-loop runs side by side: joint angles with the reference (deg), tip
+    deflections (mm) and the torques the joints got (N m), per joint.
+
+    Parameters
+    ----------
+    responses : dict of str to control.TimeResponseData
+        Label -> a run of `tlfmctl.closedloop.simulate` (sampled, with or without
+        sensors).
+    ax : array of matplotlib.axes.Axes, shape (3, 2), optional
+
+    Returns
+    -------
+    control.ControlPlot
+        ``axes`` has shape (3, 2): rows joint, tip, torque; columns the joints.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> from tlfmctl import simulate
+    >>> r = simulate("rigid_only", T=0.02, sample_time=0.002)
+    >>> sensor_plot({"rigid_only": r}).axes.shape
+    (3, 2)
+    """
+    if not isinstance(responses, dict) or not responses:
+        raise ValueError(f"responses must be a non-empty dict of label to response, got "
+                         f"{type(responses).__name__}")
+    fig, grid = _axes_grid(ax, (3, 2), (12, 8.5))
+    first = next(iter(responses.values()))
+    for i in range(2):
+        grid[0, i].plot(first.time, np.degrees(_signal(first, f"theta_d[{i}]")), color="0.6",
+                        ls="--", lw=0.8, label="reference")
+    for (label, r), color in zip(responses.items(), ("k", "C0", "C3", "C2", "C1")):
+        for i in range(2):
+            grid[0, i].plot(r.time, np.degrees(_signal(r, f"theta[{i}]")), color=color,
+                            lw=0.9, label=label)
+            grid[1, i].plot(r.time, 1e3 * _signal(r, f"tip[{i}]"), color=color, lw=0.8,
+                            label=label)
+            grid[2, i].plot(r.time, _signal(r, f"tau[{i}]"), color=color, lw=0.7, label=label)
+    for i in range(2):
+        grid[0, i].set_ylabel(f"theta{i + 1} (deg)")
+        grid[1, i].set_ylabel(f"tip {i + 1} (mm)")
+        grid[2, i].set_ylabel(f"torque {i + 1} (N m)")
+    return _finish(fig, grid)
+
+
+def estimate_plot(response, *, ax=None):
+    """An output-feedback run's estimates against the truth: each link's first modal
+    coordinate and each joint rate, true and estimated (``eta_hat``, ``dtheta_hat``).
+
+    Parameters
+    ----------
+    response : control.TimeResponseData
+        From `tlfmctl.closedloop.simulate` with ``sensors=``.
+    ax : array of matplotlib.axes.Axes, shape (2, 2), optional
+
+    Returns
+    -------
+    control.ControlPlot
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> from tlfmctl import simulate
+    >>> from tlfmctl.sensors import Sensors
+    >>> r = simulate(T=0.02, sample_time=0.002, sensors=Sensors())
+    >>> estimate_plot(r).axes.shape
+    (2, 2)
+    """
+    labels = list(response.output_labels)
+    if "eta_hat[0]" not in labels:
+        raise ValueError("response has no estimates (eta_hat[j]): run simulate with sensors=")
+    m = sum(1 for s in labels if s.startswith("eta_hat["))
+    first = (0, getattr(response, "design_modes", (m // 2, m // 2))[0])
+    fig, grid = _axes_grid(ax, (2, 2), (12, 6.4))
+    for i, j in enumerate(first):
+        a = grid[0, i]
+        a.plot(response.time, 1e3 * _signal(response, f"eta[{j}]"), "k-", lw=0.9,
+               label="true")
+        a.plot(response.time, 1e3 * _signal(response, f"eta_hat[{j}]"), "C0-", lw=0.8,
+               alpha=0.8, label="estimate")
+        a.set_ylabel(f"eta[{j}], link {i + 1} (mm)")
+        b = grid[1, i]
+        b.plot(response.time, _signal(response, f"dtheta[{i}]"), "k-", lw=0.9, label="true")
+        b.plot(response.time, _signal(response, f"dtheta_hat[{i}]"), "C0-", lw=0.8,
+               alpha=0.8, label="estimate")
+        b.set_ylabel(f"theta{i + 1}' (rad/s)")
     return _finish(fig, grid)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import time
 
@@ -28,18 +29,20 @@ from .closedloop import (SimulationDiverged, design_gains, linearize_loop,
 from .model import TLFM
 from .params import TLFMParams, check_bool
 from .perturbation import epsilon, fast_matrices
-from .plots import FIGURES, sampled_pole_plot
+from .plots import FIGURES, estimate_plot, sampled_pole_plot, sensor_plot
 from .registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER_RHO,
                        fast_design_grid)
 from .controllers import modal_map
 from .lmi import LMISolverError
+from .rig import sensor_study
 from .studies import (METRIC_FIELDS, MISMATCH_CASES, MONTE_CARLO_RANGES, PAPER_TIP_CLAIMS,
                       SPILLOVER_ROLL_OFF, SPILLOVER_SENSING, fast_design_tradeoff,
                       initial_fast_state, max_stable_sample_time, model_mismatch,
                       monte_carlo, run_metrics, spillover_study)
 
 __all__ = ["PAPER_CLAIMS", "PAPER_K", "MANIFEST", "INTEGRATION_CHECK", "reproduce",
-           "report_markdown", "RIG_FIGURES", "RIG_FLOORS", "rig_report", "rig_markdown"]
+           "report_markdown", "RIG_FIGURES", "RIG_FLOORS", "rig_report", "rig_markdown",
+           "SENSOR_FIGURES"]
 
 MANIFEST = ".tlfmctl-reproduce.json"
 """File in the output folder listing what `reproduce` wrote there, with SHA-256 hashes."""
@@ -162,7 +165,7 @@ rigid-only); ``fig16_sampled_poles`` is the pole map."""
 
 def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
               progress=print, force=False, tradeoff=True, mismatch=True, spillover=True,
-              monte_carlo_draws=64, digital=True, executor=None):
+              monte_carlo_draws=64, digital=True, rig_sensors=True, executor=None):
     """Run the paper's scenario and write metrics.json, Figures 2-8 and report.md.
 
     Parameters
@@ -197,6 +200,11 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
         Also run `controllers` digitally at the rig's 500 Hz (`DIGITAL_SAMPLE_TIME`,
         torques saturated at the rig's limits), with the paper's design sampled as it is
         and its largest stable sample time: a section and Figures 13-16.
+    rig_sensors : bool
+        Also run the output-feedback laws and Quanser's LQR on the identified arm with
+        the rig's sensors and drives (`tlfmctl.rig.sensor_study`, about 3 min; the
+        identified arm whatever `params`): a section "With the rig's sensors" and
+        Figures 17-19.
     executor : concurrent.futures.Executor, optional
         Runs the studies' cases (`tlfmctl reproduce --jobs`); serial when None.
 
@@ -215,7 +223,7 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     >>> import os, tempfile
     >>> out = tempfile.mkdtemp()
     >>> quick = dict(tradeoff=False, mismatch=False, spillover=False, monte_carlo_draws=0,
-    ...              digital=False)
+    ...              digital=False, rig_sensors=False)
     >>> metrics = reproduce(out, controllers=("composite",), progress=None, **quick)
     >>> sorted(f for f in os.listdir(out) if not f.endswith(".png"))
     ['.tlfmctl-reproduce.json', 'metrics.json', 'report.md']
@@ -238,6 +246,7 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     mismatch = check_bool("mismatch", mismatch)
     spillover = check_bool("spillover", spillover)
     digital = check_bool("digital", digital)
+    rig_sensors = check_bool("rig_sensors", rig_sensors)
     if (isinstance(monte_carlo_draws, bool) or not isinstance(monte_carlo_draws, (int, np.integer))
             or monte_carlo_draws < 0):
         raise ValueError(f"monte_carlo_draws must be a non-negative integer, got "
@@ -369,6 +378,14 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
         studies["fig16_sampled_poles"] = poles
         say(f"ran {len(digital_runs)} digital runs at {1 / DIGITAL_SAMPLE_TIME:g} Hz in "
             f"{time.perf_counter() - start:5.1f} s")
+    sensor_runs = None
+    if rig_sensors:
+        start = time.perf_counter()
+        sensor_runs = sensor_study(progress=say)
+        metrics["rig_sensors"] = {"setup": sensor_runs.setup, "rows": sensor_runs.rows,
+                                  "wall_time_s": time.perf_counter() - start}
+        say(f"ran {len(sensor_runs.rows)} runs with the rig's sensors in "
+            f"{time.perf_counter() - start:5.1f} s")
     path = outputs.path("metrics.json")
     with open(path, "w") as fh:
         json.dump(metrics, fh, indent=2)
@@ -392,6 +409,12 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
                         label="digital composite")
             path = outputs.path(f"{stem}.png")
             cplt.figure.savefig(path, dpi=110)
+            outputs.wrote(path)
+            plt.close(cplt.figure)
+    if sensor_runs is not None:
+        for stem, cplt in _sensor_figures(sensor_runs).items():
+            path = outputs.path(f"{stem}.png")
+            cplt.figure.savefig(path, dpi=100)
             outputs.wrote(path)
             plt.close(cplt.figure)
     for stem, result in studies.items():
@@ -540,6 +563,163 @@ def _digital_section(dg, image_prefix):
     diverged = [label for label, r in rows.items() if r["error"]]
     lines.append("- **Diverged:** " + (", ".join(diverged) if diverged else "none") + ".")
     lines.append("")
+    return lines
+
+
+SENSOR_FIGURES = {
+    "fig17_rig_sensors_square_waves": ("square_waves", ("Quanser's LQR",
+                                                        "composite, output feedback")),
+    "fig18_rig_sensors_paper": ("paper", ("Quanser's LQR", "composite, output feedback")),
+    "fig19_estimates": ("square_waves", ("composite, output feedback",))}
+"""The section "With the rig's sensors": (scenario, runs) per figure stem; Figure 19 is
+the composite's estimates against the truth."""
+
+
+def _sensor_figures(study):
+    figures = {}
+    for stem, (scenario, labels) in SENSOR_FIGURES.items():
+        runs = {label: study.responses[(scenario, label)] for label in labels
+                if (scenario, label) in study.responses}
+        if not runs:
+            continue
+        if stem == "fig19_estimates":
+            figures[stem] = estimate_plot(next(iter(runs.values())))
+        else:
+            figures[stem] = sensor_plot(runs)
+        figures[stem].figure.suptitle(f"{scenario.replace('_', ' ')}: identified arm, "
+                                      "rig's sensors, current limits")
+        figures[stem].figure.tight_layout(rect=(0, 0, 1, 0.97))
+    return figures
+
+
+def _mm(pair):
+    return "-" if pair is None else f"{1e3 * pair[0]:.3g} / {1e3 * pair[1]:.3g}"
+
+
+def _rig_sensors_section(rs, image_prefix):
+    setup, rows = rs["setup"], rs["rows"]
+    by = {(r["scenario"], r["label"]): r for r in rows}
+    noise = setup["sensors"]["gauge_noise"]
+    bias = setup["sensors"]["gauge_bias"]
+    band, within = math.degrees(setup["settle_band_rad"]), setup["settle_within_s"]
+    lines = [
+        "## With the rig's sensors",
+        "",
+        "The laws at the rig's 500 Hz on what the rig measures: quantised encoders "
+        f"(1.534e-5 and 3.068e-5 rad per count), gauges with white noise of "
+        f"{noise[0]:.3g} / {noise[1]:.3g} rad RMS (measured in the shipped run's quiet "
+        f"stretches, `rig.gauge_noise_rms`) and a bias of {bias[0]:.3g} / {bias[1]:.3g} rad, "
+        "the drives' current limits on. The plant is the identified arm (with its Coulomb "
+        "friction); the laws are designed on it without Coulomb friction "
+        "(`rig.design_params`) and read the sensors through a Kalman filter designed on "
+        "that model (`closedloop.digital_controller(feedback=\"output\")`, "
+        "`estimation.design_estimator`); Quanser's LQR (`rig.quanser_lqr`) reads the same "
+        "sensors. Square waves: the shipped run's logged references, "
+        f"{setup['square_wave_duration_s']:g} s from rest; paper: its scenario, 10 s. "
+        f"Settling: after every step of either reference, each joint within {band:g} deg "
+        f"of its final reference (target: within {within:g} s). "
+        f"`tlfmctl.rig.sensor_study()` reproduces it.",
+        "",
+        "| scenario | run | longest settling (s), joint 1 / 2 | tip RMS (mm), link 1 / 2 | "
+        "max joint error after 2 s (rad) | samples at the current limit | "
+        "tip estimate error RMS (mm) |",
+        "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r["error"]:
+            lines.append(f"| {r['scenario']} | {r['label']} | stopped: {r['error']} | | | | |")
+            continue
+        settle = r.get("max_settling_s")
+        lim = r.get("current_at_limit")
+        err = r["error_after_2s_rad"]
+        lines.append(
+            f"| {r['scenario']} | {r['label']} | "
+            + ("-" if settle is None else f"{settle[0]:.3g} / {settle[1]:.3g}")
+            + f" | {_mm(r['tip_rms_m'])} | {err[0]:.3g} / {err[1]:.3g} | "
+            + ("-" if lim is None else f"{100 * lim[0]:.2g} % / {100 * lim[1]:.2g} %")
+            + f" | {_mm(r.get('tip_estimate_error_rms_m'))} |")
+    lines += ["", "Square waves, where the tip vibration is and where the joints stop:", "",
+              "| run | tip RMS while a reference moves and 0.5 s after (mm) | tip RMS the "
+              "rest of the time (mm) | joint rate RMS the rest of the time (rad/s) | "
+              "largest offset just before the next step (deg), joint 1 / 2 |",
+              "|---|---|---|---|---|"]
+    for r in rows:
+        if r["scenario"] != "square_waves" or r["error"]:
+            continue
+        off = r["offset_before_next_step_rad"]
+        rate = r["rate_rms_still_rad_s"]
+        lines.append(f"| {r['label']} | {_mm(r['tip_rms_moving_m'])} | "
+                     f"{_mm(r['tip_rms_still_m'])} | {rate[0]:.2g} / {rate[1]:.2g} | "
+                     f"{math.degrees(off[0]):.3g} / {math.degrees(off[1]):.3g} |")
+    lines.append("")
+    comp = by.get(("square_waves", "composite, output feedback"))
+    quan = by.get(("square_waves", "Quanser's LQR"))
+    if comp and quan and not comp["error"] and not quan["error"]:
+        tracks = max(comp["max_settling_s"]) <= within
+        below = [c < q for c, q in zip(comp["tip_rms_m"], quan["tip_rms_m"])]
+        lines += [
+            f"- **Square waves, the composite on estimates**: longest settling "
+            f"{comp['max_settling_s'][0]:.3g} / {comp['max_settling_s'][1]:.3g} s "
+            + (f"(within {within:g} s: met)" if tracks else f"(target {within:g} s: missed)")
+            + f"; tip RMS {_mm(comp['tip_rms_m'])} mm against Quanser's LQR "
+            f"{_mm(quan['tip_rms_m'])} mm: "
+            + ("below it on both links (met)." if all(below) else
+               "not below it on " + " and ".join(f"link {i + 1}" for i, b in enumerate(below)
+                                                  if not b) + " (missed)."),
+            f"- **Where the tips' RMS comes from**: while a reference moves (and 0.5 s "
+            f"after) the composite's tips are at {_mm(comp['tip_rms_moving_m'])} mm RMS "
+            f"against Quanser's {_mm(quan['tip_rms_moving_m'])}, at rest "
+            f"{_mm(comp['tip_rms_still_m'])} against {_mm(quan['tip_rms_still_m'])}. The "
+            f"composite follows the rate-limited reference (largest joint error after 2 s "
+            f"{comp['error_after_2s_rad'][0]:.3g} / {comp['error_after_2s_rad'][1]:.3g} rad), "
+            f"Quanser's LQR lags it ({quan['error_after_2s_rad'][0]:.3g} / "
+            f"{quan['error_after_2s_rad'][1]:.3g} rad) and so accelerates the links less: a "
+            "link tracked closely through the reference's acceleration steps deflects with "
+            "them.",
+            f"- **At rest the composite's joint 2 chatters**: its rate RMS away from the "
+            f"moves is {comp['rate_rms_still_rad_s'][1]:.2g} rad/s against Quanser's "
+            f"{quan['rate_rms_still_rad_s'][1]:.2g} (a stick-slip cycle inside the 0.5 deg "
+            "band): the sensors' noise through the filter's "
+            "disturbance estimate, whose cancelling torque meets the joint's Coulomb "
+            "friction (docs/model.md, \"Output feedback\").",
+            f"- **Quanser's LQR** settles joint 1 / 2 within {quan['max_settling_s'][0]:.3g} / "
+            f"{quan['max_settling_s'][1]:.3g} s (an interval's whole length when a joint "
+            "never settles: its Coulomb friction holds joint 2 off by more than the band, as "
+            "on the real rig)."]
+        plain = by.get(("square_waves", "composite, output feedback, no disturbance estimate"))
+        full = by.get(("square_waves", "composite, full state"))
+        exact = by.get(("square_waves", "composite, exact sensors"))
+        smooth = by.get(("square_waves", "composite, plant without Coulomb friction"))
+        qsmooth = by.get(("square_waves", "Quanser's LQR, plant without Coulomb friction"))
+        three = by.get(("square_waves", "composite, 3-mode plant"))
+        parts = []
+        for label, r in (("without the filter's disturbance estimate", plain),
+                         ("with full state (no estimator, so no disturbance estimate)", full),
+                         ("with exact sensors", exact),
+                         ("on the plant without Coulomb friction", smooth),
+                         ("Quanser's LQR on that plant", qsmooth),
+                         ("on a 3-mode plant", three)):
+            if r is None:
+                continue
+            if r["error"]:
+                parts.append(f"{label}: stopped ({r['error']})")
+            else:
+                parts.append(f"{label} tip RMS {_mm(r['tip_rms_m'])} mm, settling "
+                             f"{r['max_settling_s'][0]:.3g} / {r['max_settling_s'][1]:.3g} s")
+        if parts:
+            lines.append("- **What limits it** (the composite's square-wave runs): "
+                         + "; ".join(parts) + ".")
+    paper = by.get(("paper", "composite, output feedback"))
+    if paper and not paper["error"]:
+        err = paper["error_after_2s_rad"]
+        lines.append(
+            f"- **Paper's scenario, the composite on estimates**: stable; joints within "
+            f"{err[0]:.3g} / {err[1]:.3g} rad after 2 s ("
+            + ("within 0.01 rad: met" if max(err) <= 0.01 else "target 0.01 rad: missed")
+            + ").")
+    lines += ["", f"![fig17_rig_sensors_square_waves]({image_prefix}"
+              "fig17_rig_sensors_square_waves.png)", "",
+              f"![fig18_rig_sensors_paper]({image_prefix}fig18_rig_sensors_paper.png)", "",
+              f"![fig19_estimates]({image_prefix}fig19_estimates.png)", ""]
     return lines
 
 
@@ -1088,6 +1268,8 @@ def report_markdown(metrics, image_prefix=""):
         lines += _monte_carlo_section(metrics["monte_carlo"], image_prefix)
     if "digital" in metrics:
         lines += _digital_section(metrics["digital"], image_prefix)
+    if "rig_sensors" in metrics:
+        lines += _rig_sensors_section(metrics["rig_sensors"], image_prefix)
     lines += [
         "## Figures",
         "",
@@ -1338,5 +1520,18 @@ def rig_markdown(result, image_prefix=""):
             "rest the smoothed friction linearises to F / v_s (hundreds of N m s/rad), so "
             "every design made on the rest linearisation treats the joints as locked. "
             "Designed without it (the friction left to the plant) the digital laws hold.")
+    smooth = rows.get("digital composite, designed on the identified arm without Coulomb "
+                      "friction")
+    if coulomb and not coulomb["error"] and smooth and not smooth["error"]:
+        worse, fine = coulomb["metrics"], smooth["metrics"]
+        lines.append(
+            "- **Coulomb friction does not belong in the design model:** designed on the "
+            "identified arm with its Coulomb friction, the digital composite leaves "
+            f"{_pair(worse['rms_tip_deflection_m'], 1e3)} mm tip RMS and "
+            f"{_pair(worse['max_abs_error_after_2s_rad'])} rad joint errors after 2 s, "
+            f"against {_pair(fine['rms_tip_deflection_m'], 1e3)} mm and "
+            f"{_pair(fine['max_abs_error_after_2s_rad'])} rad designed without it. At rest "
+            "the smoothed friction linearises to F / v_s (hundreds of N m s/rad), so every "
+            "design made on the rest linearisation treats the joints as locked.")
     lines.append("")
     return "\n".join(lines)

@@ -5,22 +5,25 @@ and each link with one strain gauge at its clamped base, read as a deflection an
 amplifiers turn a current command into a joint torque through the motor constant, the
 gearhead and its efficiency, within current limits (design notes section 6,
 docs/rig.md). Here are those maps as functions of the arm's coordinates and as static IO
-blocks with named signals. The filters and the law that use them are the controller's
-(`tlfmctl.rig.quanser_lqr`); noise is left to the caller.
+blocks with named signals, and `Sensors`, what a sampled controller reads of the arm
+(quantised encoders, gauges with noise and bias, seeded), which
+`tlfmctl.closedloop.simulate(sensors=)` feeds it. The filters, estimators and laws that
+use the readings are the controllers' (`tlfmctl.estimation`, `tlfmctl.rig.quanser_lqr`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import control as ct
 import numpy as np
 
 from .model import TLFM
-from .params import TLFMParams
+from .params import GAUGE_BIAS, GAUGE_NOISE_RMS, TLFMParams, check_array, check_bool
 
 __all__ = ["encoder_resolution", "quantise", "gauge_matrix", "encoder_system",
-           "gauge_system", "drive_system"]
+           "gauge_system", "drive_system", "Sensors"]
 
 
 def _labels(base, n):
@@ -134,3 +137,81 @@ def drive_system(params=None, name="drive"):
     limit = np.array(p.current_limit)
     return ct.nlsys(None, lambda t, x, u, q: gain * np.clip(u, -limit, limit),
                     inputs=_labels("current", 2), outputs=_labels("tau", 2), name=name)
+
+
+def _pair(name, value, *, positive=False):
+    values = check_array(name, value, (2,))
+    if positive and np.any(values < 0):
+        raise ValueError(f"{name} must not be negative, got {value!r}")
+    return tuple(float(v) for v in values)
+
+
+@dataclasses.dataclass(frozen=True)
+class Sensors:
+    """What a sampled controller reads of the arm at each sample.
+
+    Encoder angles, quantised to whole counts of the plant's encoders (`quantise` at
+    `encoder_resolution`); gauge deflection angles as the plant's gauges read them
+    (`gauge_matrix`, with the plant's `gauge_gain`) plus a constant bias and white
+    Gaussian noise, drawn from ``numpy.random.default_rng(seed)`` afresh for each run
+    (so a run is reproducible).
+
+    Parameters
+    ----------
+    quantised : bool
+        Quantise the encoder angles.
+    gauge_noise : pair of float
+        RMS of the noise on each gauge angle (rad); default the level measured in the
+        shipped rig run, `tlfmctl.params.GAUGE_NOISE_RMS`.
+    gauge_bias : pair of float
+        Offset of each gauge angle (rad); default `tlfmctl.params.GAUGE_BIAS`.
+    seed : int
+        Seed of the noise.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> arm = TLFM()
+    >>> read = Sensors(seed=1).reader(arm)
+    >>> theta, defl = read(np.zeros(arm.n_dof))
+    >>> theta.tolist(), bool(abs(defl[0] - 5e-3) < 1e-3)
+    ([0.0, 0.0], True)
+    >>> Sensors(gauge_noise=(-1e-4, 0.0))
+    Traceback (most recent call last):
+    ...
+    ValueError: gauge_noise must not be negative, got (-0.0001, 0.0)
+    """
+
+    quantised: bool = True
+    gauge_noise: tuple = GAUGE_NOISE_RMS
+    gauge_bias: tuple = GAUGE_BIAS
+    seed: int = 0
+
+    def __post_init__(self):
+        check_bool("quantised", self.quantised)
+        object.__setattr__(self, "gauge_noise", _pair("gauge_noise", self.gauge_noise,
+                                                      positive=True))
+        object.__setattr__(self, "gauge_bias", _pair("gauge_bias", self.gauge_bias))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
+            raise ValueError(f"seed must be an integer, got {self.seed!r}")
+
+    @classmethod
+    def exact(cls):
+        """Sensors that read the arm as it is: no quantisation, noise or bias."""
+        return cls(quantised=False, gauge_noise=(0.0, 0.0), gauge_bias=(0.0, 0.0))
+
+    def reader(self, plant):
+        """``read(q) -> (theta, defl)``: the readings of the plant at coordinates q, with
+        a fresh noise generator (one reader per run)."""
+        if not isinstance(plant, TLFM):
+            raise ValueError(f"plant must be a TLFM, got {type(plant).__name__}")
+        resolution = encoder_resolution(plant) if self.quantised else None
+        gauge = gauge_matrix(plant)
+        bias = np.array(self.gauge_bias)
+        rms = np.array(self.gauge_noise)
+        rng = np.random.default_rng(self.seed)
+
+        def read(q):
+            theta = q[:2] if resolution is None else quantise(q[:2], resolution)
+            return theta, gauge @ q + bias + rms * rng.standard_normal(2)
+        return read

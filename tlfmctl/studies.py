@@ -12,6 +12,7 @@ same numbers whichever runs it.
 from __future__ import annotations
 
 import dataclasses
+import math
 import warnings
 from concurrent.futures import Executor
 from dataclasses import dataclass
@@ -38,7 +39,8 @@ __all__ = ["SweepResult", "workspace_sweep", "CONTROLLER_MODELS", "closed_loop_s
            "fast_design_tradeoff", "tradeoff_plot", "SPILLOVER_SENSING", "SPILLOVER_ROLL_OFF",
            "SpilloverResult",
            "spillover_study", "spillover_plot", "MISMATCH_CASES", "MismatchResult",
-           "model_mismatch", "mismatch_plot", "SampleTimeResult", "max_stable_sample_time"]
+           "model_mismatch", "mismatch_plot", "SampleTimeResult", "max_stable_sample_time",
+           "step_settling", "reference_moves"]
 
 
 # -- sweeps over the workspace -----------------------------------------------------------
@@ -1757,3 +1759,67 @@ def max_stable_sample_time(arm=None, gains=None, *, controller="composite", thet
         else:
             unstable = mid
     return SampleTimeResult(float(stable), True, scan)
+
+
+def reference_moves(references, tolerance=1e-12):
+    """Where a reference moves: True at each sample at which any row of `references`,
+    shape (joints, samples), differs from the sample before by more than `tolerance`.
+
+    Examples
+    --------
+    >>> reference_moves([[0.0, 0.0, 1.0, 1.0], [0.0, 0.0, 0.0, 2.0]]).tolist()
+    [False, False, True, True]
+    """
+    ref = np.atleast_2d(np.asarray(references, dtype=float))
+    out = np.zeros(ref.shape[1], dtype=bool)
+    out[1:] = np.any(np.abs(np.diff(ref, axis=1)) > tolerance, axis=0)
+    return out
+
+
+def step_settling(response, tolerance=math.radians(0.5)):
+    """How long the joints take to settle after each step of a stepped reference (s).
+
+    A step is where either joint's reference starts to move; joint i has settled after
+    it once abs(theta_i - final_i) <= `tolerance` until the next step, final_i its reference
+    just before that next step (or the run's end).
+
+    Returns
+    -------
+    list of (float, list of float)
+        (step time, [settling time of joint 0, joint 1]); a joint that never settles
+        before the next step gets the whole interval.
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> t = np.arange(0.0, 4.0, 0.01)
+    >>> ref = np.where(t >= 1.0, 0.1, 0.0)
+    >>> theta = np.where(t >= 1.5, 0.1, 0.0)
+    >>> r = ct.TimeResponseData(t, np.array([theta, theta, ref, ref]),
+    ...     output_labels=["theta[0]", "theta[1]", "theta_d[0]", "theta_d[1]"],
+    ...     issiso=False)
+    >>> step_settling(r)
+    [(1.0, [0.5, 0.5])]
+    """
+    tolerance = check_real("tolerance", tolerance)
+    if tolerance <= 0:
+        raise ValueError(f"tolerance must be positive (rad), got {tolerance!r}")
+    labels = list(response.output_labels)
+    missing = [s for s in ("theta[0]", "theta_d[0]") if s not in labels]
+    if missing:
+        raise ValueError(f"response lacks the outputs {missing}")
+    t = np.asarray(response.time)
+    ref = np.array([response.outputs[labels.index(f"theta_d[{i}]")] for i in range(2)])
+    theta = np.array([response.outputs[labels.index(f"theta[{i}]")] for i in range(2)])
+    moving = reference_moves(ref)
+    starts = np.nonzero(moving & ~np.r_[False, moving[:-1]])[0]
+    out = []
+    for k, s0 in enumerate(starts):
+        s1 = starts[k + 1] if k + 1 < len(starts) else len(t)
+        times = []
+        for i in range(2):
+            off = np.nonzero(np.abs(theta[i, s0:s1] - ref[i, s1 - 1]) > tolerance)[0]
+            settled = s0 if not len(off) else min(s0 + off[-1] + 1, s1 - 1)
+            times.append(round(float(t[settled] - t[s0]), 6))
+        out.append((round(float(t[s0]), 6), times))
+    return out
