@@ -18,14 +18,18 @@ TS = 0.002
 
 
 @pytest.fixture(scope="module")
-def digital_gains():
-    return {c: design_gains(ARM, c, sample_time=TS) for c in CONTROLLERS
+def digital_gains(digital_composite_gains):
+    return {c: digital_composite_gains if c == "composite"
+            else design_gains(ARM, c, sample_time=TS) for c in CONTROLLERS
             if c != "computed_torque"}
 
 
 @pytest.mark.parametrize("controller", list(CONTROLLERS))
-def test_every_controller_is_a_discrete_time_system_with_the_named_signals(controller):
+def test_every_controller_is_a_discrete_time_system_with_the_named_signals(controller,
+                                                                          digital_gains):
     gains = None if controller != "computed_torque" else design_gains(ARM, controller)
+    if controller == "composite":
+        gains = digital_gains["composite"]
     ctrl = digital_controller(ARM, controller, TS, gains)
     assert isinstance(ctrl, ct.NonlinearIOSystem) and ctrl.isdtime(strict=True)
     assert ctrl.dt == TS

@@ -32,8 +32,8 @@ def single():
 
 
 @pytest.fixture(scope="module")
-def digital_gains():
-    return design_gains(ARM, "composite", sample_time=TS)
+def digital_gains(digital_composite_gains):
+    return digital_composite_gains
 
 
 def test_the_rest_linearisation_is_the_plant_systems_at_any_theta1():

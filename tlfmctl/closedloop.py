@@ -753,6 +753,10 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
                              "design the roll-off into the digital law instead")
         if saturate != "current":
             saturate = check_bool("saturate", saturate)
+        ts = check_real("sample_time", sample_time)
+        if ts <= 0:
+            raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+        _sample_grid(T, output_dt, ts)   # before a design that may take seconds
         if own:
             if gains is not None:
                 raise ValueError("gains= designs a controller of CONTROLLERS; a controller "
@@ -1041,10 +1045,10 @@ def digital_controller(arm, controller="composite", sample_time=0.002, gains=Non
     Examples
     --------
     >>> from tlfmctl import TLFM
-    >>> ctrl = digital_controller(TLFM())
+    >>> ctrl = digital_controller(TLFM(), "rigid_only")
     >>> ctrl.dt, ctrl.ninputs, ctrl.output_labels[:2], ctrl.state_labels
     (0.002, 18, ['tau[0]', 'tau[1]'], ['dtheta_f[0]', 'dtheta_f[1]'])
-    >>> out = digital_controller(TLFM(), feedback="output")
+    >>> out = digital_controller(TLFM(), "rigid_only", feedback="output")
     >>> out.input_labels[:4], out.nstates
     (['theta[0]', 'theta[1]', 'defl[0]', 'defl[1]'], 18)
     """
@@ -1315,14 +1319,9 @@ def _torque_command(ctrl, design, plant, saturate):
     return command
 
 
-def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, disturbance,
-                      saturate, sensor_points, name, sensors=None):
-    """The sampled-data run: the discrete controller at t = k T fed by name (`_READS`)
-    from the plant's signals or, with `sensors`, its readings, its torque held, the arm
-    integrated between samples (`held_stepper`, `SUBSTEP_PHASE`)."""
-    ts = ctrl.dt
-    n = plant.n_dof
-    m_p = n - 2
+def _sample_grid(T, output_dt, ts):
+    """(recorded points per sample, samples per recorded point, samples) of a sampled
+    run, or a ValueError when T, `output_dt` and the sample time do not fit together."""
     ratio = output_dt / ts
     if ratio < 1:
         per_output, every = int(round(1 / ratio)), 1
@@ -1337,6 +1336,18 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
     samples = int(round(T / ts))
     if abs(samples * ts - T) > 1e-9 * T:
         raise ValueError(f"T = {T:g} s must be a whole number of samples of {ts:g} s")
+    return per_output, every, samples
+
+
+def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, disturbance,
+                      saturate, sensor_points, name, sensors=None):
+    """The sampled-data run: the discrete controller at t = k T fed by name (`_READS`)
+    from the plant's signals or, with `sensors`, its readings, its torque held, the arm
+    integrated between samples (`held_stepper`, `SUBSTEP_PHASE`)."""
+    ts = ctrl.dt
+    n = plant.n_dof
+    m_p = n - 2
+    per_output, every, samples = _sample_grid(T, output_dt, ts)
     reads = _groups(ctrl.input_labels, "input", _READS)
     if sensors is not None and any(g in ("dtheta", "eta", "deta") for g, _ in reads):
         raise ValueError(f"with sensors= the controller may read only theta[i], defl[i] and "
@@ -1491,7 +1502,7 @@ def linearize_sampled_loop(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
     Examples
     --------
     >>> from tlfmctl import TLFM
-    >>> loop = linearize_sampled_loop(TLFM(), sample_time=0.002)
+    >>> loop = linearize_sampled_loop(TLFM(), controller="rigid_only", sample_time=0.002)
     >>> loop.dt, loop.nstates
     (0.002, 14)
     """
@@ -1579,7 +1590,7 @@ def sampled_loop_at_plant_input(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *
     Examples
     --------
     >>> from tlfmctl import TLFM
-    >>> L = sampled_loop_at_plant_input(TLFM(), sample_time=0.002)
+    >>> L = sampled_loop_at_plant_input(TLFM(), controller="rigid_only", sample_time=0.002)
     >>> L.dt, L.input_labels, L.nstates
     (0.002, ['tau_in[0]', 'tau_in[1]'], 14)
     """

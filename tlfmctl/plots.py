@@ -503,7 +503,7 @@ def estimate_plot(response, *, ax=None):
     >>> import matplotlib; matplotlib.use("Agg")
     >>> from tlfmctl import simulate
     >>> from tlfmctl.sensors import Sensors
-    >>> r = simulate(T=0.02, sample_time=0.002, sensors=Sensors())
+    >>> r = simulate("rigid_only", T=0.02, sample_time=0.002, sensors=Sensors())
     >>> estimate_plot(r).axes.shape
     (2, 2)
     """
