@@ -411,8 +411,9 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
             cplt.figure.savefig(path, dpi=110)
             outputs.wrote(path)
             plt.close(cplt.figure)
-    if sensor_runs is not None:
-        for stem, cplt in _sensor_figures(sensor_runs).items():
+    sensor_figures = {} if sensor_runs is None else _sensor_figures(sensor_runs)
+    if sensor_figures:
+        for stem, cplt in sensor_figures.items():
             path = outputs.path(f"{stem}.png")
             cplt.figure.savefig(path, dpi=100)
             outputs.wrote(path)
@@ -424,8 +425,9 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
                             bbox_inches="tight")
         outputs.wrote(path)
         plt.close(cplt.figure)
-    say(f"wrote {len(FIGURES) + len(studies) + (len(DIGITAL_FIGURES) if digital_runs else 0)} "
-        f"figures to {out}")
+    written = (len(FIGURES) + len(studies) + (len(DIGITAL_FIGURES) if digital_runs else 0)
+               + len(sensor_figures))
+    say(f"wrote {written} figures to {out}")
     path = outputs.write_report("report.md", lambda prefix: report_markdown(
         metrics, image_prefix=prefix), markdown)
     outputs.close()
