@@ -94,7 +94,7 @@ def bench_lmi_designs():
     import control as ct
 
     from tlfmctl import TLFM, TLFMParams
-    from tlfmctl.lmi import hinf_state_feedback, state_feedback
+    from tlfmctl.lmi import LMIError, hinf_state_feedback, state_feedback
     from tlfmctl.perturbation import fast_matrices, fast_subsystem
 
     times = []
@@ -118,14 +118,22 @@ def bench_lmi_designs():
     x0[0, 0], x0[1, 0], x0[2, 1], x0[3, 1] = 0.01, -0.01, 0.01, -0.01
     cz = np.vstack([np.eye(8), np.zeros((2, 8))])
     dzu = np.vstack([np.zeros((8, 2)), np.eye(2)])
-    new = interleaved({
+    designs = {
         "min_gain": lambda: state_feedback(a, b, decay=0.2, objective="min_gain"),
         "discrete": lambda: state_feedback(sampled.A, sampled.B, dt=0.01, decay=0.5),
         "input_bound": lambda: state_feedback(a, b, decay=0.1, input_bound=[8.39, 1.04],
                                               initial_states=x0),
         "hinf": lambda: hinf_state_feedback(a, b, b, cz, dzu),
-        "three_modes": lambda: state_feedback(a3, b3, decay=0.2, objective="min_gain")},
-        number=1, repeat=5)
+        "three_modes": lambda: state_feedback(a3, b3, decay=0.2, objective="min_gain")}
+    failed = {}
+    for name, design in list(designs.items()):
+        try:  # a design that fails on this machine is reported, not timed
+            design()
+        except LMIError as error:
+            failed[name] = str(error)
+            del designs[name]
+    new = interleaved(designs, number=1, repeat=5)
+    new.update({name: float("nan") for name in failed})
     print("LMI designs (issue grid: 780 designs, 8 states, 2 inputs)")
     print(f"  grid: median {np.median(times) * 1e3:6.1f} ms, max {max(times) * 1e3:6.1f} ms, "
           f"all {total:5.1f} s")
@@ -134,6 +142,8 @@ def bench_lmi_designs():
     print(f"  8-state input bound, 4 states {new['input_bound'] * 1e3:8.1f} ms")
     print(f"  8-state H-infinity            {new['hinf'] * 1e3:8.1f} ms")
     print(f"  12-state (3 modes) min-gain   {new['three_modes'] * 1e3:8.1f} ms")
+    for name, message in failed.items():
+        print(f"  {name} FAILED on this machine: {message}")
 
 
 def bench_simulation():
