@@ -1,6 +1,8 @@
 """LMI designs that must return a verified gain, and the new ones (discrete time,
 H-infinity, input bounds), each against an independent computation."""
 
+import pickle
+
 import control as ct
 import numpy as np
 import pytest
@@ -99,14 +101,32 @@ def test_feasibility_with_a_high_decay_on_a_small_plant():
     assert np.all(res.closed_loop_poles.real < -1000.0)
 
 
-def test_cvxopt_design_returns_a_verified_gain():
-    gains = closedloop.design_gains(TLFM(), solver="cvxopt")
+def test_cvxopt_design_returns_a_verified_gain_or_says_it_cannot():
+    # CVXOPT's interior-point method stalls on the default arm's ten-plant fast design on
+    # some machines and not on others (issue 19): what the toolbox owes is a verified gain
+    # or its own clear error, never CVXOPT's ZeroDivisionError
+    try:
+        gains = closedloop.design_gains(TLFM(), solver="cvxopt")
+    except LMISolverError as error:
+        message = str(error)
+        assert type(message) is str and "CVXOPT" in message and "clarabel" in message
+        assert not isinstance(error.__cause__, ArithmeticError)
+        pickle.loads(pickle.dumps(error))
+        return
     res = gains.results["k"]
     assert res.solver == "cvxopt" and res.margin > 0
     arm = TLFM()
     for theta in np.linspace(0, np.pi / 2, 4):
         a, b = fast_matrices(arm, theta, damping=True)
         assert np.all(np.linalg.eigvals(a - b @ gains.k).real < -0.2)
+
+
+def test_cvxopt_solves_a_well_conditioned_fast_design():
+    # one plant, one mode per link: CVXOPT returns a gain the NumPy check verifies
+    a, b = fast_matrices(TLFM(n_modes=1), 0.3, damping=True)
+    by_cvxopt = state_feedback(a, b, decay=0.2, solver="cvxopt")
+    assert by_cvxopt.solver == "cvxopt" and by_cvxopt.margin > 0
+    assert np.all(by_cvxopt.closed_loop_poles.real < -0.2)
 
 
 # -- more modes in the loop -----------------------------------------------------------------

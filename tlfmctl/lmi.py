@@ -282,10 +282,23 @@ def _solve_cvxopt(problem, max_iterations, tolerance, verbose):
                                  rel_dual_fsb_tol=tolerance, primals=None,
                                  abs_ipm_opt_tol=tolerance, rel_ipm_opt_tol=tolerance)
     except (picos.SolutionFailure, ArithmeticError, ValueError) as error:
-        # CVXOPT signals numerical breakdown by raising (ZeroDivisionError, ValueError
-        # "Rank(A) < p"), not by a status: report it as a failed solve.
-        raise LMISolverError(f"CVXOPT through PICOS failed: {type(error).__name__}: "
-                             f"{error}") from error
+        # CVXOPT signals numerical breakdown by raising, not by a status. On the arm's
+        # fast designs the chain is: PICOS's first attempt (CHOL KKT solver) ends with an
+        # unknown status, its primal residual stalled far above tolerance (the LMIs hold
+        # entries of order omega^2 ~ 1e5 beside P >= I); PICOS retries with LDL, whose
+        # scaling update meets an iterate on a cone's boundary and divides by zero
+        # (cvxopt.misc.update_scaling). It fails so on the minimum-gain problem of a single
+        # 4-state plant too. Only the message travels (plain str, no solver objects).
+        if isinstance(error, ArithmeticError):
+            why = ("its interior-point iteration broke down (" + type(error).__name__
+                   + " in CVXOPT's scaling update: an iterate reached the boundary of a "
+                   "cone), after its CHOL and LDL KKT solves both stalled")
+        else:
+            why = type(error).__name__ + ": " + str(error)
+        raise LMISolverError(
+            "CVXOPT through PICOS could not solve this problem: " + why + ". CVXOPT "
+            "cannot reach these LMIs at their conditioning; use solver='clarabel' (the "
+            "default), or a smaller design (fewer plants, a smaller decay)") from None
     elapsed = time.perf_counter() - start
     info = solution.info.get("cvxopt_sol", {}) if isinstance(solution.info, dict) else {}
     status = str(info.get("status", solution.claimedStatus))
