@@ -110,7 +110,10 @@ def test_cvxopt_design_returns_a_verified_gain_or_says_it_cannot():
     except LMISolverError as error:
         message = str(error)
         assert type(message) is str and "CVXOPT" in message and "clarabel" in message
-        assert not isinstance(error.__cause__, ArithmeticError)
+        cause = error
+        while cause is not None:   # no CVXOPT arithmetic error anywhere in the chain
+            assert not isinstance(cause, ArithmeticError)
+            cause = cause.__cause__
         pickle.loads(pickle.dumps(error))
         return
     res = gains.results["k"]
