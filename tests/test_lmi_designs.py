@@ -309,3 +309,17 @@ def test_unsolved_problem_says_which_mode_is_reached_least():
     a, b = fast_matrices(TLFM(), 0.0, damping=False)
     with pytest.raises(LMISolverError, match="reach the mode at"):
         state_feedback(a, b, decay=0.5, objective="min_gain", max_iterations=3)
+
+
+def test_hinf_on_the_arms_fast_subsystem_is_verified_and_tight():
+    # issue 19/20: as posed, the lemma on the fast subsystem at theta2 = 0 (||F|| ~ 2e7)
+    # failed the check on some BLAS kernels (a point 0.00125 outside it), or was returned
+    # with gamma 1.05 for a closed-loop norm of 1.04. Balanced and time-scaled, the bound
+    # is verified and within 1 % of the norm computed by the sweep.
+    a, b = fast_matrices(TLFM(), 0.0, damping=True)
+    cz = np.vstack([np.eye(8), np.zeros((2, 8))])
+    dzu = np.vstack([np.zeros((8, 2)), np.eye(2)])
+    res = hinf_state_feedback(a, b, b, cz, dzu)
+    assert res.margin > 0
+    assert res.closed_loop_norm <= res.gamma <= 1.01 * res.closed_loop_norm
+    assert np.all(np.linalg.eigvals(a - b @ res.gain).real < 0)

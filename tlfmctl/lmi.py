@@ -1317,9 +1317,11 @@ def hinf_state_feedback(A, Bw, Bu, Cz, Dzu=None, *, Dzw=None, dt=None, solver="c
     gamma is minimised with the LMI posed as <= -(margin + `TIGHTENING` gamma) I, so the
     solver's point lies strictly inside it; the returned ``gamma`` is the solver's, or
     the least of gamma (1 + c `TIGHTENING`), c = 1, 10, 100, at which the LMI holds
-    strictly when re-checked in NumPy. The problem is solved as posed (no scaling: the
-    gamma blocks fix the LMI's scale), so a badly scaled plant can end "AlmostSolved"
-    with a bound visibly above ``closed_loop_norm``: compare the two.
+    strictly when re-checked in NumPy. The problem is solved in the diagonally balanced
+    coordinates of A and, in continuous time, in time scaled by omega0 = ||A_b||_2,
+    which change neither the norm nor k; ``variables`` holds Q and Y of that problem
+    with ``scale`` (T = diag(scale)) and ``omega0``. A plant that stays badly scaled can
+    still end "AlmostSolved" with a bound above ``closed_loop_norm``: compare the two.
 
     Parameters
     ----------
@@ -1373,6 +1375,20 @@ def hinf_state_feedback(A, Bw, Bu, Cz, Dzu=None, *, Dzw=None, dt=None, solver="c
     margin = _positive("margin", margin)
     max_iterations = _check_iterations(max_iterations)
 
+    # Solved in the diagonally balanced coordinates x = T x_b of A (A_b = T^-1 A T,
+    # B_b = T^-1 B, C_b = C T) and, in continuous time, in time scaled by omega0 =
+    # ||A_b||_2 (A_b, B_b / omega0: T_zw(s) becomes T_zw(omega0 s)); neither changes
+    # ||T_zw||_inf or the static gain (k = k_b T^-1). As posed, the fast subsystem's
+    # lemma has ||F|| ~ 2e7 with Q's eigenvalues 4e-6 to 4e2, and Clarabel's point
+    # failed the check on some BLAS kernels (0.00125 above zero, gamma 1.06 for a
+    # closed-loop norm of 1.0); scaled, it is verified with gamma within 1e-4 of it.
+    a_plant, bw_plant, bu_plant, cz_plant = a, bw, bu, cz
+    _, (scale, _) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
+    scale = np.asarray(scale, dtype=float)
+    a, bw, bu, cz = ((a * scale) / scale[:, None], bw / scale[:, None], bu / scale[:, None],
+                     cz * scale)
+    omega0 = 1.0 if dt is not None else max(float(np.linalg.norm(a, 2)), 1e-12)
+    a, bw, bu = a / omega0, bw / omega0, bu / omega0
     problem = picos.Problem()
     qv = picos.SymmetricVariable("Q", n)
     y = picos.RealVariable("Y", (m, n))
@@ -1412,12 +1428,13 @@ def hinf_state_feedback(A, Bw, Bu, Cz, Dzu=None, *, Dzw=None, dt=None, solver="c
                 raise
     qm = np.atleast_2d(np.asarray(qv.np, dtype=float))
     ym = np.atleast_2d(np.asarray(y.np, dtype=float)).reshape(m, n)
-    k = np.linalg.solve(qm.T, ym.T).T
-    a_c, c_c = a - bu @ k, cz - dzu @ k
-    norm = _hinf_norm(a_c, bw, c_c, dzw, dt)
+    k = np.linalg.solve(qm.T, ym.T).T / scale
+    a_c, c_c = a_plant - bu_plant @ k, cz_plant - dzu @ k
+    norm = _hinf_norm(a_c, bw_plant, c_c, dzw, dt)
     return HinfResult(gain=k, status=sol.status, solver=sol.solver, iterations=sol.iterations,
                       solve_time=sol.solve_time, objective=gamma_bound,
-                      variables={"Q": qm, "Y": ym}, lmi_max_eigenvalues=eigenvalues[0],
+                      variables={"Q": qm, "Y": ym, "scale": scale, "omega0": omega0},
+                      lmi_max_eigenvalues=eigenvalues[0],
                       lmi_relative_margins=eigenvalues[1],
                       closed_loop_poles=np.linalg.eigvals(a_c), gamma=gamma_bound,
                       closed_loop_norm=norm,
