@@ -1054,10 +1054,13 @@ def _spillover_section(sp, image_prefix):
         rolled = [d for d in designs if "roll-off" in d]
         for d in rolled:
             ok = [m for m in modes if all(at[(d, s_, m)]["stable"] for s_ in sensing)]
+            cured = ", ".join(str(m) for m in ok if m > 2)
+            left = ", ".join(str(m) for m in modes if m not in ok)
+            verdict = (f"cures the spilled plants with {cured} modes per link"
+                       + (f" but not {left}" if left else "") if cured else
+                       f"cures none of the spilled plants ({left} modes per link)")
             lines.append(
-                f"- **Rolling the fast loop off** ({d}) cures the spilled plants with "
-                f"{', '.join(str(m) for m in ok if m > 2) or 'no'} modes per link but not "
-                f"{', '.join(str(m) for m in modes if m not in ok) or 'none'}. A first-order "
+                f"- **Rolling the fast loop off** ({d}) {verdict}. A first-order "
                 "roll-off attenuates the leaked modes (146-420 Hz) by only about f / f_c, "
                 "and a lower corner adds phase lag at them (docs/model.md, \"Spillover\").")
     else:
