@@ -1,4 +1,8 @@
-"""Every notebook runs top to bottom from a fresh kernel, headless, within two minutes."""
+"""Every notebook runs top to bottom from a fresh kernel, headless.
+
+How fast is measured in benchmarks/, not here: the per-cell timeout is a hang guard. At
+120 s it failed notebook 07 on a machine of the project's kind where its digital design
+cell takes 157 s alone (61 s where it was written); the notebooks' speed is issue 21's."""
 
 from pathlib import Path
 
@@ -6,6 +10,10 @@ import pytest
 
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
+
+CELL_TIMEOUT = 900
+"""Seconds a cell may run before the notebook counts as hung: about six times the slowest
+cell measured on the slowest machine seen (157 s)."""
 
 NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 
@@ -20,7 +28,7 @@ def test_all_notebooks_are_here():
 
 def _run(path):
     nb = nbformat.read(path, as_version=4)
-    client = nbclient.NotebookClient(nb, timeout=120, kernel_name="python3",
+    client = nbclient.NotebookClient(nb, timeout=CELL_TIMEOUT, kernel_name="python3",
                                      resources={"metadata": {"path": str(path.parent)}})
     client.execute()
     return nb
