@@ -12,8 +12,8 @@ nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 
 CELL_TIMEOUT = 900
-"""Seconds a cell may run before the notebook counts as hung: about six times the slowest
-cell measured on the slowest machine seen (157 s)."""
+"""Seconds a cell may run before the notebook counts as hung: the slowest cell seen took
+157 s alone and its notebook 371 s in the suite on two workers (this machine's kind)."""
 
 NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 
