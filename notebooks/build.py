@@ -123,8 +123,8 @@ is the balanced one, alpha = 1 / max |S - 1/2|.
     code("""
 arm = TLFM()
 gains = closedloop.design_gains(arm)
-fast = perturbation.fast_subsystem(arm, 0.0, damping=True)
-res = analysis.state_feedback_margins(fast, gains.k)
+fast = perturbation.fast_subsystem(arm, 0.0, damping=True)   # on the fast time scale
+res = analysis.state_feedback_margins(fast, gains.k, time_unit="fast time unit")
 print("gain margins:", res.gain_margin, "phase margins (deg):", res.phase_margin)
 print("disk margins:", res.disk_margin, "-> gain intervals", res.disk_gain_margin.round(3).tolist())
 res.plot();

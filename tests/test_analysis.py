@@ -148,6 +148,34 @@ def test_margin_plots_name_the_channels_of_the_loop_they_draw():
     assert "'L'" in cplt.figure.get_suptitle()
 
 
+def test_margin_plots_say_the_time_unit_and_keep_the_phase_in_one_window():
+    # issue 20 (POOR, notebook 02): the axis read "rad per time unit" for a loop in
+    # seconds, and the composite loop's joint-2 phase climbed to +600 deg unwrapped
+    from tlfmctl.analysis import loop_margins, readable_phase
+
+    # 12 lightly damped pole pairs: the unwrapped phase falls by 12 x 180 deg
+    poles = np.concatenate([[-0.01 * w + 1j * w, -0.01 * w - 1j * w]
+                            for w in np.geomspace(1, 100, 12)])
+    loop = ct.ss(ct.zpk([], poles, 1.0))
+    cplt = loop_margins(loop).plot()
+    phase_ax = cplt.axes[1, 0]
+    assert phase_ax.get_xlabel() == "frequency (rad/s)"
+    y = np.concatenate([line.get_ydata() for line in phase_ax.get_lines()
+                        if len(line.get_ydata()) > 2])
+    finite = y[np.isfinite(y)]
+    assert finite.min() > -315 - 1e-9 and finite.max() <= 45 + 1e-9
+    # the wrapped phase is the phase: same angle mod 360 wherever it is drawn
+    resp = ct.frequency_response(loop, np.geomspace(0.1, 1e3, 500)).complex.ravel()
+    wrapped = readable_phase(resp)
+    keep = np.isfinite(wrapped)
+    np.testing.assert_allclose(np.exp(1j * np.radians(wrapped[keep])),
+                               resp[keep] / np.abs(resp[keep]), atol=1e-9)
+    fast = state_feedback_margins(([[-1.0]], [[1.0]]), [[3.0]], time_unit="fast time unit")
+    assert fast.plot().axes[1, 0].get_xlabel() == "frequency (rad per fast time unit)"
+    with pytest.raises(ValueError, match="time_unit must be a non-empty string"):
+        state_feedback_margins(([[-1.0]], [[1.0]]), [[3.0]], time_unit="")
+
+
 def test_plots_draw_into_the_axes_they_are_given():
     import matplotlib.pyplot as plt
 

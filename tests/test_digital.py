@@ -207,3 +207,31 @@ def test_bad_controller_arguments():
                            rate_filter=-1.0)
     with pytest.raises(ValueError, match="low and high must satisfy"):
         max_stable_sample_time(ARM, low=0.1, high=0.01)
+
+
+def test_heavily_damped_arm_gets_the_substeps_its_fast_pole_needs():
+    # issue 20 (BAD): with modal_damping = 0.3 (the top of rig.fit's bounds) an
+    # overdamped mode's pole at -5,745 1/s outran the natural frequencies the RK4
+    # sub-steps were chosen by (874 rad/s): the sampled run diverged at 20 ms
+    from tlfmctl import TLFMParams
+    from tlfmctl.closedloop import _fastest_pole, sample_substeps
+
+    damped = TLFM(TLFMParams(modal_damping=0.3))
+    n = sample_substeps(damped, TS)
+    assert _fastest_pole(damped) * TS / n <= 0.5 and n > sample_substeps(ARM, TS)
+    # the free arm's fastest pole, independently: the state matrix at rest
+    assert _fastest_pole(damped) == pytest.approx(5745.4, rel=1e-3)
+    g = design_gains(ARM, "rigid_only", sample_time=TS)
+    res = simulate("rigid_only", arm=ARM, plant=damped, gains=g, sample_time=TS, T=0.5)
+    assert np.all(np.isfinite(res.outputs)) and res.time[-1] == pytest.approx(0.5)
+    # the replay of the rig's run on it (it diverged at 76 ms) takes the same rule
+    from tlfmctl import rig
+
+    run = rig.load_run(list(rig.SHIPPED_RUNS)[0]).window(0.0, 0.5)
+    replayed = rig.replay(run, damped.params)
+    assert all(np.all(np.isfinite(v)) for v in replayed.data.values())
+    assert replayed.data["t_s"][-1] == pytest.approx(run.data["t_s"][-1])
+    # an arm whose friction makes the held arm stiff keeps its ROS2 steps (L-stable):
+    # the damped pole adds none there
+    stiff = TLFM(rig.identified_params().replace(modal_damping=0.3))
+    assert sample_substeps(stiff, TS) == sample_substeps(TLFM(rig.identified_params()), TS)

@@ -217,3 +217,20 @@ def test_baselines_have_the_same_shape():
 def test_bad_inputs(call, words):
     with pytest.raises(ValueError, match=words):
         call()
+
+
+def test_robust_design_refuses_plants_of_mixed_timebases():
+    # issue 20 (BAD): one continuous and one discrete plant were both designed on as
+    # discrete, "Solved", with a gain that left the continuous one unstable
+    import control as ct
+
+    from tlfmctl.lmi import robust_state_feedback
+
+    c = ct.ss([[0.0, 1.0], [-1.0, -0.1]], [[0.0], [1.0]], np.eye(2), 0)
+    d = ct.sample_system(c, 0.01)
+    with pytest.raises(ValueError, match=r"mix timebases: systems\[0\] continuous"):
+        robust_state_feedback([c, d])
+    with pytest.raises(ValueError, match=r"dt=0.01 with continuous systems\[0\]"):
+        robust_state_feedback([c], dt=0.01)
+    both = robust_state_feedback([d, d])     # alike, they design
+    assert np.all(np.abs(np.linalg.eigvals(d.A - d.B @ both.gain)) < 1)

@@ -369,6 +369,16 @@ def test_warning_outside_the_small_deflection_range():
         arm.mass_matrix(q)
 
 
+def test_rates_whose_squares_overflow_are_an_error_naming_qd():
+    # issue 20 (BAD): a velocity of 1e200 returned NaN forces silently
+    arm = TLFM()
+    with pytest.warns(RuntimeWarning), pytest.raises(ValueError, match="qd holds rates up to 1e"):
+        arm.bias_forces(np.zeros(6), np.full(6, 1e200))
+    with pytest.warns(RuntimeWarning), pytest.raises(ValueError, match="qd holds rates"):
+        arm.accelerations(np.zeros(6), np.full(6, 1e200), [0.0, 0.0])
+    assert np.all(np.isfinite(arm.bias_forces(np.zeros(6), np.full(6, 1e100))))
+
+
 def test_public_seams_rebuild_the_mass_matrix_and_bias():
     arm = TLFM(n_modes=(2, 1))
     n0, p, q = arm.mass_matrix_terms()

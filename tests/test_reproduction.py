@@ -2,11 +2,14 @@
 
 import json
 import os
+from pathlib import Path
 
 import control as ct
 import numpy as np
 import pytest
 
+from tlfmctl import TLFM, simulate
+from tlfmctl.closedloop import design_gains
 from tlfmctl.studies import METRIC_FIELDS, run_metrics, spillover_study
 from tlfmctl.cli import main
 from tlfmctl.reproduction import _spillover_section, reproduce
@@ -125,6 +128,18 @@ def test_reproduce_never_overwrites_a_users_file(tmp_path):
     assert (tmp_path / "report.md").read_text() == "my own notes"
 
 
+@pytest.mark.parametrize("content", ["my own notes", '{"files": {}}', "[1, 2]"])
+def test_reproduce_never_replaces_a_users_file_named_like_its_manifest(tmp_path, content):
+    # issue 20 (BAD): a file of the user's named .tlfmctl-reproduce.json was replaced
+    # without --force (anything but a manifest of ours read as "no manifest")
+    from tlfmctl.reproduction import MANIFEST
+
+    (tmp_path / MANIFEST).write_text(content)
+    with pytest.raises(FileExistsError, match="not a manifest it wrote"):
+        reproduce(str(tmp_path), controllers=("composite",), progress=None, **QUICK)
+    assert (tmp_path / MANIFEST).read_text() == content
+
+
 def test_cli_reports_file_errors_as_messages_not_tracebacks(tmp_path, capsys):
     (tmp_path / "metrics.json").write_text("{}")
     with pytest.raises(SystemExit) as caught:
@@ -162,6 +177,17 @@ def test_spillover_section_says_what_the_study_found():
         for label, p in zip(res.sensing, sensing)}}
     text = "\n".join(_spillover_section(entry, ""))
     assert "**The default design is destabilised by spillover** when the deflections are " \
-           "sensed at points 0.25, 0.5 on plants with 3 modes per link" in text
+           "sensed at points 0.25, 0.5 on plants with 3 modes per link: linearised at " \
+           "rest the loop is stable" in text
     assert "**What fixes it: sensing.** With the deflections sensed whole field" in text
     assert "| default | points 0.25, 0.5 | " in text and "**diverges** at t = " in text
+    # a loop unstable at rest is not called stable at rest: the section said
+    # "linearised at rest the loop is stable (max Re 1.25 1/s)" of such a case (met
+    # with a fast gain of norm 16.6 through points 0.25, 0.5 on the 3-mode plant)
+    cases = [dict(c) for c in entry["cases"]]
+    for c in cases:
+        if not c["stable"]:
+            c["max_real"] = 1.25
+    text = "\n".join(_spillover_section({**entry, "cases": cases}, ""))
+    assert "its loop linearised at rest is already unstable (max Re 1.25 1/s)" in text
+    assert "linearised at rest the loop is stable" not in text

@@ -401,7 +401,7 @@ class MarginResult:
     disk_phase_margin : ndarray
         2 arctan(alpha / 2) (deg).
     frequencies : ndarray
-        The grid used (rad per time unit).
+        The grid used (rad per `time_unit`).
     loops : list of control.StateSpace
         The SISO channel loops.
     closed_loop_stable : bool
@@ -409,6 +409,9 @@ class MarginResult:
         Name of each channel (the input the loop is broken at).
     description : str
         Which loop this is, in words (used as the plot's title).
+    time_unit : str
+        The loop's unit of time: ``"s"`` (python-control's convention for a system,
+        and what ``dt`` is in), or e.g. the fast time scale's for the fast subsystem.
     """
 
     gain_margin: np.ndarray
@@ -423,6 +426,7 @@ class MarginResult:
     closed_loop_stable: bool = True
     channels: list = field(default_factory=list)
     description: str = ""
+    time_unit: str = "s"
 
     def plot(self, ax=None):
         """Draw with `margins_plot`."""
@@ -496,7 +500,14 @@ def _siso_margins(loop, omega, stable):
     return gm, pm, wgc, wpc, _disk_margin(loop, omega)
 
 
-def _margin_result(loops, omega, stable, channels, description):
+def _time_unit(time_unit):
+    if not isinstance(time_unit, str) or not time_unit.strip():
+        raise ValueError(f"time_unit must be a non-empty string (e.g. 's'), got "
+                         f"{time_unit!r}")
+    return time_unit
+
+
+def _margin_result(loops, omega, stable, channels, description, time_unit="s"):
     rows = np.array([_siso_margins(loop, omega, stable) for loop in loops], dtype=float)
     gm, pm, wg, wp, alpha = rows.T
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -507,10 +518,11 @@ def _margin_result(loops, omega, stable, channels, description):
                         disk_gain_margin=np.stack([low, high], axis=1),
                         disk_phase_margin=np.degrees(2 * np.arctan(alpha / 2)),
                         frequencies=omega, loops=list(loops), closed_loop_stable=stable,
-                        channels=list(channels), description=description)
+                        channels=list(channels), description=description,
+                        time_unit=time_unit)
 
 
-def state_feedback_margins(system, k, points=2000):
+def state_feedback_margins(system, k, points=2000, *, time_unit="s"):
     """Gain, phase and disk margins of each input channel of the loop u = -k x.
 
     Loop-at-a-time: channel i is opened with the other channels closed (`channel_loop`).
@@ -527,6 +539,9 @@ def state_feedback_margins(system, k, points=2000):
     k : array_like or GainResult
     points : int
         Grid points for the disk margin (at least 10).
+    time_unit : str
+        The plant's unit of time, for the frequencies' labels: ``"s"``, or for the
+        fast subsystem (15) its fast time scale (``"fast time unit"``).
 
     Returns
     -------
@@ -538,6 +553,7 @@ def state_feedback_margins(system, k, points=2000):
     >>> float(res.disk_margin[0].round(3)), bool(res.gain_margin[0] == np.inf)
     (2.0, True)
     """
+    time_unit = _time_unit(time_unit)
     a, b = plant_matrices(system)
     m = b.shape[1]
     kk = _gain_matrix(k, m, a.shape[0])
@@ -547,7 +563,7 @@ def state_feedback_margins(system, k, points=2000):
                 else [f"u[{i}]" for i in range(m)])
     return _margin_result([channel_loop((a, b), kk, i) for i in range(m)], omega, stable,
                           channels, "state feedback u = -k x broken at each plant input "
-                          "(other channels closed)")
+                          "(other channels closed)", time_unit)
 
 
 def stability_margins(system, k, points=2000):
@@ -568,7 +584,7 @@ def stability_margins(system, k, points=2000):
     return state_feedback_margins(system, k, points)
 
 
-def loop_margins(loop, points=2000):
+def loop_margins(loop, points=2000, *, time_unit="s"):
     """Loop-at-a-time margins of any square MIMO loop transfer L (negative feedback).
 
     Channel i's loop is L with the other channels closed through unit negative feedback,
@@ -583,6 +599,8 @@ def loop_margins(loop, points=2000):
     loop : control.StateSpace
         Square, m inputs and m outputs.
     points : int
+    time_unit : str
+        The loop's unit of time for the labels (``"s"``: python-control's convention).
 
     Returns
     -------
@@ -601,6 +619,7 @@ def loop_margins(loop, points=2000):
     >>> bool(res.closed_loop_stable), float(res.disk_margin[0].round(3))
     (True, 1.0)
     """
+    time_unit = _time_unit(time_unit)
     if not isinstance(loop, ct.StateSpace) or loop.ninputs != loop.noutputs:
         raise ValueError(f"loop must be a square StateSpace, got {loop!r}")
     if loop.dt is True:
@@ -618,7 +637,25 @@ def loop_margins(loop, points=2000):
                               with_others.D[[i]][:, [i]], loop.dt, name=f"L{i}"))
     omega = _frequency_grid(closed.A, points, loop.dt)
     return _margin_result(channels, omega, stable, list(loop.input_labels),
-                          f"loop {loop.name!r} broken at each input (other channels closed)")
+                          f"loop {loop.name!r} broken at each input (other channels closed)",
+                          time_unit)
+
+
+def readable_phase(response):
+    """The phase (deg) of a frequency response, wrapped into (-315, 45] with a break (NaN)
+    at each wrap: the -180 deg line, where the classical margins are read, lies inside
+    the window, and so does a phase near 0 (a loop's low-frequency end). Unwrapped, a loop through lightly damped flexible modes climbs by 360 deg
+    at each lost pair (the composite loop's joint-2 channel to +600 deg).
+
+    Examples
+    --------
+    >>> readable_phase(np.exp(1j * np.radians([10.0, -90.0, -200.0, -300.0, -330.0])))
+    array([  10.,  -90., -200., -300.,   nan])
+    """
+    phase = np.degrees(np.unwrap(np.angle(np.asarray(response, dtype=complex))))
+    wrapped = 45.0 - np.mod(45.0 - phase, 360.0)
+    wrapped[np.flatnonzero(np.abs(np.diff(wrapped)) > 180.0) + 1] = np.nan
+    return wrapped
 
 
 def margins_plot(result, ax=None):
@@ -650,7 +687,7 @@ def margins_plot(result, ax=None):
         mag_ax, ph_ax = axes[0, i], axes[1, i]
         mag_ax.loglog(w, np.abs(resp.complex).ravel(), color="C0")
         mag_ax.axhline(1.0, color="k", lw=0.8, ls=":")
-        ph_ax.semilogx(w, np.degrees(np.unwrap(np.angle(resp.complex).ravel())), color="C0")
+        ph_ax.semilogx(w, readable_phase(resp.complex.ravel()), color="C0")
         ph_ax.axhline(-180, color="k", lw=0.8, ls=":")
         gm, pm, dm = result.gain_margin[i], result.phase_margin[i], result.disk_margin[i]
         gm_text = "inf" if not np.isfinite(gm) else f"{20 * np.log10(gm):.1f}"
@@ -664,7 +701,11 @@ def margins_plot(result, ax=None):
                            label="phase crossover")
         mag_ax.set_ylabel("|L| (abs)")
         ph_ax.set_ylabel("phase L (deg)")
-        ph_ax.set_xlabel("frequency (rad per time unit)")
+        unit = result.time_unit
+        ph_ax.set_xlabel(f"frequency (rad/{unit})" if unit == "s"
+                         else f"frequency (rad per {unit})")
+        ph_ax.set_ylim(-320, 50)
+        ph_ax.set_yticks(np.arange(-270, 1, 90))
         for a in (mag_ax, ph_ax):
             a.grid(True, which="both", alpha=0.3)
         if ph_ax.get_legend_handles_labels()[0]:

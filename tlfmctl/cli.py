@@ -108,9 +108,9 @@ def main(argv=None):
             parser.error(str(error))
     elif args.command == "reproduce":
         import os
-        from concurrent.futures import ProcessPoolExecutor
 
         from .reproduction import reproduce
+        from .workers import process_pool
 
         jobs = (os.cpu_count() or 1) if args.jobs is None else args.jobs
         if jobs < 1 or args.draws < 0:
@@ -124,7 +124,7 @@ def main(argv=None):
             if jobs == 1:
                 reproduce(args.out, **options)
             else:
-                with ProcessPoolExecutor(jobs) as pool:
+                with process_pool(jobs) as pool:
                     reproduce(args.out, executor=pool, **options)
         except OSError as error:  # the output locations, checked before any work
             parser.exit(2, f"tlfmctl reproduce: error: {error}\n")

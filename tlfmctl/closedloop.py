@@ -37,6 +37,7 @@ from .interconnect import NonFiniteSignal, OrderedInterconnect
 from .model import COULOMB_SMOOTHING, SMALL_DEFLECTION_RANGE, TLFM
 from .params import TLFMParams, check_array, check_bool, check_real
 from . import registry
+from .workers import one_blas_thread
 from .lmi import LMISolverError
 from .registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER_RHO,
                        Gains, controller_spec, fast_design_grid)
@@ -109,6 +110,7 @@ def _digital_reaching(arm, gains, controller):
         + ", ".join(f"{q:.3g}: {r:.4g}" for q, r in scan) + "); try a shorter sample time")
 
 
+@one_blas_thread
 def design_gains(arm, controller="composite", **options):
     """`tlfmctl.registry.design_gains`, and for a fast gain designed on fewer modes than
     the arm has (`registry.FAST_DESIGN_MODES`) a proof that the whole loop holds: the
@@ -1176,10 +1178,23 @@ def _output_feedback(arm, law, rates, nf, estimator, name):
     return system
 
 
+def _fastest_pole(plant):
+    """|s| of the fastest pole of the free arm linearised at rest (theta2 = 0), damping
+    in: with heavy modal damping an overdamped mode's fast pole outruns every natural
+    frequency (modal_damping 0.3, the top of `rig.fit`'s bounds: -5,745 1/s against
+    874 rad/s, and RK4 at the frequencies' step diverged within 20 ms)."""
+    n = plant.n_dof
+    inverse = np.linalg.inv(plant.mass_matrix(np.zeros(n)))
+    a = np.block([[np.zeros((n, n)), np.eye(n)],
+                  [-inverse @ plant.stiffness_matrix, -inverse @ plant.damping_matrix]])
+    return float(np.abs(np.linalg.eigvals(a)).max())
+
+
 def sample_substeps(plant, sample_time, per_output=1):
     """Integration steps per sample of the sampled-data drivers: omega_max h <=
     `SUBSTEP_PHASE`, omega_max the plant's highest natural frequency (free or clamped
-    joints, theta2 = 0), and h <= `ROSENBROCK_STEP` when the joints' friction makes the
+    joints, theta2 = 0) or the modulus of its fastest damped pole at rest if larger,
+    and h <= `ROSENBROCK_STEP` when the joints' friction makes the
     held arm stiff (`held_stepper` then takes ROS2 steps); a multiple of `per_output`.
 
     Examples
@@ -1190,8 +1205,12 @@ def sample_substeps(plant, sample_time, per_output=1):
     w = max(plant.natural_frequencies(0.0, "free").max(),
             plant.natural_frequencies(0.0, "clamped").max())
     n = max(1, math.ceil(sample_time * w / SUBSTEP_PHASE))
-    if _friction_rate(plant) * sample_time / n > 2.0:
-        n = max(n, math.ceil(sample_time / ROSENBROCK_STEP - 1e-9))
+    rate = _friction_rate(plant)
+    ros2 = max(n, math.ceil(sample_time / ROSENBROCK_STEP - 1e-9))
+    if rate * sample_time / n > 2.0 and rate * sample_time / ros2 > 2.0:
+        n = ros2      # `held_stepper` takes L-stable ROS2 steps: no limit from the poles
+    else:             # RK4 steps: every pole within its reach, damped ones too
+        n = max(n, math.ceil(sample_time * _fastest_pole(plant) / SUBSTEP_PHASE))
     return per_output * math.ceil(n / per_output)
 
 
@@ -1659,6 +1678,7 @@ class SampledDesign:
     message: str
 
 
+@one_blas_thread
 def sampled_fast_gain(arm, gains, scales=None):
     """The fast gain of a digital design refined on the whole sampled loop.
 

@@ -29,6 +29,7 @@ import scipy.sparse as sp
 from scipy.optimize import minimize_scalar
 
 from .params import check_array, check_real
+from .workers import one_blas_thread
 
 __all__ = ["LMIError", "LMIInfeasibleError", "LMISolverError", "UnsupportedProblemError",
            "GainResult", "LMIResult", "BridgeSolution", "solve_clarabel", "solve",
@@ -320,6 +321,7 @@ _INFEASIBLE = {"clarabel": ("PrimalInfeasible", "AlmostPrimalInfeasible"),
                "cvxopt": ("primal infeasible",)}
 
 
+@one_blas_thread
 def solve(problem, solver="clarabel", *, max_iterations=DEFAULT_MAX_ITERATIONS,
           tolerance=1e-9, verbose=False):
     """Solve a PICOS problem with ``"clarabel"`` (the bridge) or ``"cvxopt"``, or raise.
@@ -1079,6 +1081,17 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
     dt = _sample_time(dt)
     own = {float(s.dt) for s in systems
            if isinstance(s, ct.StateSpace) and s.dt not in (0, None, True)}
+    continuous = [i for i, s in enumerate(systems)
+                  if isinstance(s, ct.StateSpace) and s.dt == 0]
+    if own and continuous:
+        # a continuous plant's (A, B) designed on as a z-plane plant gets a gain for
+        # another system (issue 20: "Solved", and its own loop unstable)
+        raise ValueError(f"systems mix timebases: systems{continuous} continuous (dt=0), "
+                         f"the others sampled (dt {sorted(own)}); discretise them "
+                         "alike (control.sample_system) or design them apart")
+    if continuous and dt is not None:
+        raise ValueError(f"dt={dt!r} with continuous systems{continuous} (dt=0): "
+                         "discretise them (control.sample_system) or leave dt out")
     if own:
         if len(own) > 1 or (dt is not None and own != {dt}):
             raise ValueError(f"systems have sample times {sorted(own)}, dt={dt!r}: give one")

@@ -333,7 +333,18 @@ class TLFM:
         >>> arm.bias_forces(np.zeros(6), np.zeros(6))  # quadratic in the rates
         array([0., 0., 0., 0., 0., 0.])
         """
-        return self._bias(*self._check_state(q, qd))
+        q, qd = self._check_state(q, qd)
+        return self._finite_bias(self._bias(q, qd), qd)
+
+    @staticmethod
+    def _finite_bias(h, qd):
+        """h, or a ValueError naming qd where its squares overflow (h is quadratic in the
+        rates: 1e200 squared is inf, and inf times a zero Christoffel symbol NaN)."""
+        if not np.all(np.isfinite(h)):
+            raise ValueError(f"qd holds rates up to {np.abs(qd).max():.3g}: their squares "
+                             "overflow the bias forces h(q, q') (not finite): no state "
+                             "of the arm moves that fast")
+        return h
 
     @property
     def input_matrix(self):
@@ -373,7 +384,10 @@ class TLFM:
                 raise ValueError(f"tau must have shape {q.shape[:-1] + (2,)} to match q, "
                                  f"got {tau.shape}")
         g = self._trig_terms(q)
-        rhs = -self._bias(q, qd, g) - self._k_diag * q - self._d_diag * qd
+        h = self._bias(q, qd, g)
+        if check:
+            h = self._finite_bias(h, qd)
+        rhs = -h - self._k_diag * q - self._d_diag * qd
         rhs[..., :2] += tau
         if self._coulomb is not None:
             rhs[..., :2] -= self._coulomb * np.tanh(qd[..., :2] / COULOMB_SMOOTHING)

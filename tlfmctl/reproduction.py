@@ -82,11 +82,23 @@ class _Outputs:
             raise PermissionError(f"out={out!r} is not writable")
         self.manifest_path = os.path.join(self.out, MANIFEST)
         self.written = {}
-        try:
-            with open(self.manifest_path) as fh:
-                self.known = json.load(fh).get("files", {})
-        except (OSError, ValueError, AttributeError):
-            self.known = {}
+        self.known = {}
+        if os.path.exists(self.manifest_path):
+            try:
+                with open(self.manifest_path, encoding="utf-8") as fh:
+                    manifest = json.load(fh)
+                ours = (isinstance(manifest, dict) and "tlfmctl_version" in manifest
+                        and isinstance(manifest.get("files"), dict))
+            except (OSError, ValueError):
+                ours = False
+            if ours:
+                self.known = manifest["files"]
+            elif not force:
+                # a file of the user's that happens to carry the manifest's name
+                raise FileExistsError(
+                    f"{command.split()[-1]} would overwrite {self.manifest_path}, which is "
+                    "not a manifest it wrote: choose another folder, or pass force=True "
+                    f"({command} --force)")
         targets = (["metrics.json", "report.md"] + [f"{stem}.png" for stem in FIGURES]
                    + [f"{stem}.png" for stem in (TRADEOFF_FIGURE, MISMATCH_FIGURE,
                                                  SPILLOVER_FIGURE, MONTE_CARLO_FIGURE)]
@@ -369,7 +381,7 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
             "unstable": [{"draw": d, "diverged": e, "max_real": float(r)}
                          for d, e, r, ok in zip(mc.draws, mc.diverged, mc.max_real,
                                                 mc.stable) if not ok],
-            "wall_time_s": wall, "workers": getattr(executor, "_max_workers", 1)}
+            "wall_time_s": wall, "workers": getattr(executor, "workers", None) if executor else 1}
         say(f"ran {len(mc.draws)} Monte-Carlo draws in {wall:5.1f} s")
     digital_runs = {}
     if digital:
@@ -1033,18 +1045,25 @@ def _spillover_section(sp, image_prefix):
     bad = [(s_, m) for s_ in sensing for m in modes if not at[(default, s_, m)]["stable"]]
     if bad:
         worst = at[(default, bad[0][0], bad[0][1])]
-        lines.append(
-            f"- **The default design is destabilised by spillover** when the deflections "
-            f"are sensed at {', '.join(sorted({s_ for s_, _ in bad}))} on plants with "
-            f"{', '.join(str(m) for m in sorted({m for _, m in bad}))} modes per link: "
-            "linearised at rest the loop is stable (max Re "
-            f"{worst['max_real']:.3g} 1/s), but its run diverges within milliseconds. At the "
-            "scenario's first instant (theta1 = 0.05 rad, the reference moving) the loop's "
-            f"Jacobian has a real eigenvalue at {worst['start_max_real']:.3g} 1/s. That loop "
-            "differs from the one at rest in the SMC's operating point (s != 0, where the "
-            "slope of rho tanh(s / phi), which dominates the fast real pole at rest, is "
-            "smaller); the leaked third-mode rate closes a fast loop from the joint torques "
-            "back to tau_f that it no longer dominates.")
+        where = (f"are sensed at {', '.join(sorted({s_ for s_, _ in bad}))} on plants with "
+                 f"{', '.join(str(m) for m in sorted({m for _, m in bad}))} modes per link")
+        if worst["max_real"] >= 0:
+            lines.append(
+                f"- **The default design is destabilised by spillover** when the "
+                f"deflections {where}: its loop linearised at rest is already unstable "
+                f"(max Re {worst['max_real']:.3g} 1/s): the leaked higher modes close a "
+                "loop from the joint torques back to tau_f that the design never saw.")
+        else:
+            lines.append(
+                f"- **The default design is destabilised by spillover** when the "
+                f"deflections {where}: linearised at rest the loop is stable (max Re "
+                f"{worst['max_real']:.3g} 1/s), but its run diverges. At the scenario's "
+                "first instant (theta1 = 0.05 rad, the reference moving) the loop's "
+                f"Jacobian has a real eigenvalue at {worst['start_max_real']:.3g} 1/s. That "
+                "loop differs from the one at rest in the SMC's operating point (s != 0, "
+                "where the slope of rho tanh(s / phi), which dominates the fast real pole "
+                "at rest, is smaller); the leaked third-mode rate closes a fast loop from "
+                "the joint torques back to tau_f that it no longer dominates.")
         fixes = [s_ for s_ in sensing if all(at[(default, s_, m)]["stable"] for m in modes)]
         if fixes:
             lines.append(f"- **What fixes it: sensing.** With the deflections sensed "

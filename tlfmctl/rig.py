@@ -695,8 +695,8 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
 
     executor = None
     if jobs > 1:
-        from concurrent.futures import ProcessPoolExecutor
-        executor = ProcessPoolExecutor(max_workers=int(jobs))
+        from .workers import process_pool
+        executor = process_pool(int(jobs))
 
     def jacobian(v):
         f0 = residuals(v)
@@ -768,8 +768,8 @@ def sensitivity(runs, params=None, *, parameters=tuple(FIT_PARAMETERS), n_modes=
     steps = diff_step * np.maximum(np.abs(v), 1e-2)
     options = (runs, base, names, v, f0, steps, n_modes, feedback, FIT_COLUMNS)
     if jobs > 1:
-        from concurrent.futures import ProcessPoolExecutor
-        with ProcessPoolExecutor(max_workers=int(jobs)) as pool:
+        from .workers import process_pool
+        with process_pool(int(jobs)) as pool:
             jac = _difference_jacobian(pool.map, *options)
     else:
         jac = _difference_jacobian(map, *options)
