@@ -99,7 +99,11 @@ def test_the_estimator_converges_on_the_noise_free_linear_model(single):
     noise-free linear model, driven by random torques: the error follows
     e(k+1) = A (I - M C) e(k) exactly (to round-off), and shrinks as the error poles
     predict: 30,000 samples at
-    spectral radius rho leave rho^30000 of it, here below 1e-8."""
+    spectral radius rho leave rho^30000 of it (here 6e-11), down to the round-off floor:
+    the linear model's joint angles drift to 1.4e4 rad under the random torques, and the
+    recursion sums each step's round-off eps |x| over 1 / (1 - rho) = 1270 steps (seen:
+    1e-10 to 9e-9 over the last 1,000 samples; the 1e-8 x 0.2 bound the test had before
+    sat inside that floor and failed on one machine at 2.2e-9)."""
     rng = np.random.default_rng(3)
     xs, priors = _linear_run(single, 0.0, 30000, rng, noise=0.0)
     err = xs - priors
@@ -109,7 +113,9 @@ def test_the_estimator_converges_on_the_noise_free_linear_model(single):
     assert np.abs(err[1:50] - err[:49] @ step.T).max() < 1e-12 * scale
     rho = np.abs(single.error_poles()).max()
     assert rho**len(err) < 1e-10
-    assert np.abs(err[-1]).max() < 1e-8 * scale
+    floor = 10 * np.finfo(float).eps * np.abs(xs).max() / (1 - rho)
+    assert floor < 1e-6 * scale      # so the check below still proves a decay
+    assert np.abs(err[-1]).max() < rho**len(err) * scale + floor
 
 
 def test_the_error_covariance_is_the_designed_one(single):
