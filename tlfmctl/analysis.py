@@ -644,8 +644,9 @@ def loop_margins(loop, points=2000, *, time_unit="s"):
 def readable_phase(response):
     """The phase (deg) of a frequency response, wrapped into (-315, 45] with a break (NaN)
     at each wrap: the -180 deg line, where the classical margins are read, lies inside
-    the window, and so does a phase near 0 (a loop's low-frequency end). Unwrapped, a loop through lightly damped flexible modes climbs by 360 deg
-    at each lost pair (the composite loop's joint-2 channel to +600 deg).
+    the window, and so does a phase near 0 (a loop's low-frequency end). Unwrapped, a
+    loop through lightly damped flexible modes climbs by 360 deg at each lost pair (the
+    composite loop's joint-2 channel to +600 deg).
 
     Examples
     --------

@@ -31,16 +31,16 @@ from .controllers import (ConstantReference, disturbance_system, fast_controller
                           modal_map, modal_sensor_system, paper_reference, plant_system,
                           reference_system, roll_off_system, saturation_system,
                           signal_labels)
-from .estimation import Estimator, design_estimator
+from .estimation import Estimator, design_estimator, rest_linearisation
 from .sensors import Sensors, gauge_matrix
 from .interconnect import NonFiniteSignal, OrderedInterconnect
 from .model import COULOMB_SMOOTHING, SMALL_DEFLECTION_RANGE, TLFM
 from .params import TLFMParams, check_array, check_bool, check_real
 from . import registry
-from .workers import one_blas_thread
 from .lmi import LMISolverError
 from .registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER_RHO,
                        Gains, controller_spec, fast_design_grid)
+from .workers import one_blas_thread
 
 # CONTROLLERS, PAPER_ALPHA, PAPER_RHO, FAST_DECAY and FAST_DAMPING are importable from
 # here as in 0.1; they live in (and are documented with) tlfmctl.registry.
@@ -1183,10 +1183,7 @@ def _fastest_pole(plant):
     in: with heavy modal damping an overdamped mode's fast pole outruns every natural
     frequency (modal_damping 0.3, the top of `rig.fit`'s bounds: -5,745 1/s against
     874 rad/s, and RK4 at the frequencies' step diverged within 20 ms)."""
-    n = plant.n_dof
-    inverse = np.linalg.inv(plant.mass_matrix(np.zeros(n)))
-    a = np.block([[np.zeros((n, n)), np.eye(n)],
-                  [-inverse @ plant.stiffness_matrix, -inverse @ plant.damping_matrix]])
+    a, _ = rest_linearisation(plant, 0.0)
     return float(np.abs(np.linalg.eigvals(a)).max())
 
 

@@ -381,7 +381,8 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
             "unstable": [{"draw": d, "diverged": e, "max_real": float(r)}
                          for d, e, r, ok in zip(mc.draws, mc.diverged, mc.max_real,
                                                 mc.stable) if not ok],
-            "wall_time_s": wall, "workers": getattr(executor, "workers", None) if executor else 1}
+            "wall_time_s": wall,
+            "workers": getattr(executor, "workers", None) if executor else 1}
         say(f"ran {len(mc.draws)} Monte-Carlo draws in {wall:5.1f} s")
     digital_runs = {}
     if digital:

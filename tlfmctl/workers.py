@@ -41,6 +41,7 @@ def one_blas_thread(function):
             return function(*args, **kwargs)
     return wrapper
 
+
 PARENT_POLL = 0.5
 """Seconds between a worker's checks that its parent is alive."""
 
