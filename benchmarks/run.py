@@ -251,6 +251,55 @@ def bench_rig(fit_time=True):
               "11-parameter fit: `tlfmctl rig --fit`, docs/rig.md)")
 
 
+def bench_engine(batch=256, serial=3):
+    """The batched sampled-data engine against the serial runs it replaces, per member,
+    and against the bare batched model evaluations it makes."""
+    import numpy as np
+
+    from tlfmctl import TLFM, simulate
+    from tlfmctl.closedloop import SimulationDiverged, design_gains, sample_substeps
+    from tlfmctl.engine import ArmBatch, DigitalLawBatch, sampled_batch_response
+    from tlfmctl.studies import monte_carlo_plant
+
+    arm = TLFM()
+    ts, T = 0.002, 10.0
+    gains = design_gains(arm, "composite", sample_time=ts)
+    rng = np.random.default_rng(0)
+    plants = [monte_carlo_plant(arm.params, {"payload_mass": rng.uniform(0.05, 0.2),
+                                             "modal_damping": rng.uniform(0.005, 0.05)})
+              for _ in range(batch)]
+    sub = max(sample_substeps(p, ts, 2) for p in plants)
+    law = DigitalLawBatch(arm, gains, "composite", ts, size=batch)
+    start = time.perf_counter()
+    runs = sampled_batch_response(law, ArmBatch(plants), T=T, substeps=sub)
+    batched = time.perf_counter() - start
+    start = time.perf_counter()
+    for p in plants[:serial]:
+        try:
+            simulate("composite", T=T, arm=arm, gains=gains, plant=p, sample_time=ts)
+        except SimulationDiverged:   # a plant the design does not hold: stopped early
+            pass
+    single = (time.perf_counter() - start) / serial
+    model = ArmBatch(plants)
+    n = model.n_dof
+    q, qd, tau = np.zeros((batch, n)), np.zeros((batch, n)), np.zeros((batch, 2))
+    q[:, 1] = 0.5
+    calls = round(T / ts) * sub * 4
+    start = time.perf_counter()
+    for _ in range(calls // 10):
+        model.accelerations(q, qd, tau)
+    bare = (time.perf_counter() - start) * 10
+    print(f"Batched sampled-data engine: {batch} plants (2 modes per link, payload and "
+          f"damping drawn), the {T:g} s digital composite at 500 Hz, {sub} RK4 steps a sample")
+    print(f"  batch of {batch}                  {batched:8.2f} s   "
+          f"({1e3 * batched / batch:.1f} ms per member; {sum(d is not None for d in runs.diverged)}"
+          f" diverged)")
+    print(f"  serial simulate(), {serial} members    {single:8.2f} s per member   "
+          f"(batched {single * batch / batched:.1f} x faster per member)")
+    print(f"  bare batched model, {calls} calls {bare:8.2f} s   "
+          f"(engine / model evaluations {batched / bare:.2f})")
+
+
 def bench_monte_carlo(draws=16, pool=True):
     from concurrent.futures import ProcessPoolExecutor
 
@@ -284,6 +333,7 @@ def main():
     bench_lmi_designs()
     bench_simulation()
     bench_rig(fit_time="--quick" not in sys.argv)
+    bench_engine(64 if "--quick" in sys.argv else 256)
     if "--quick" in sys.argv:
         bench_monte_carlo(4, pool=False)
     else:

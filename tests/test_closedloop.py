@@ -1,5 +1,7 @@
 """The closed loop: wiring, agreement of the two evaluation paths, runs, accuracy, energy."""
 
+import dataclasses
+
 import control as ct
 import numpy as np
 import pytest
@@ -218,3 +220,36 @@ def test_loop_broken_at_plant_input_closes_to_the_linearised_loop(controller, ga
     margins = loop_margins(loop)
     assert margins.closed_loop_stable
     assert np.all(margins.disk_margin > 0)
+
+
+def test_design_gains_remembers_a_design_and_hands_out_copies(monkeypatch):
+    from tlfmctl import closedloop
+    from tlfmctl.registry import controller_spec, register_controller
+
+    calls = []
+    real = closedloop._design_gains
+
+    def counted(*args, **kwargs):
+        calls.append(args[1:])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(closedloop, "_design_gains", counted)
+    closedloop.design_gains.cache_clear()
+    arm = TLFM(TLFMParams(payload_mass=0.123))
+    first = closedloop.design_gains(arm, "pole_placement")
+    first.k[:] = 0.0                     # the caller's copy
+    again = closedloop.design_gains(TLFM(TLFMParams(payload_mass=0.123)), "pole_placement")
+    assert len(calls) == 1 and np.linalg.norm(again.k) > 0
+    np.testing.assert_array_equal(again.k, closedloop.design_gains(arm, "pole_placement").k)
+    closedloop.design_gains(arm, "pole_placement", alpha=0.05)   # other options: designed
+    closedloop.design_gains(TLFM(TLFMParams(payload_mass=0.124)), "pole_placement")
+    assert len(calls) == 3
+    spec = controller_spec("pole_placement")
+    again_spec = dataclasses.replace(spec, design=lambda a, g, solver: spec.design(a, g, solver))
+    register_controller(again_spec, replace=True)
+    try:                                 # registered again with another design: designed
+        closedloop.design_gains(arm, "pole_placement")
+        assert len(calls) == 4
+    finally:
+        register_controller(spec, replace=True)
+    closedloop.design_gains.cache_clear()

@@ -11,8 +11,8 @@ sphinx = pytest.importorskip("sphinx")
 
 ROOT = Path(__file__).parent.parent
 MODULES = ["params", "modes", "model", "sensors", "perturbation", "lmi", "estimation",
-           "controllers", "registry", "interconnect", "closedloop", "analysis", "studies",
-           "rig", "plots", "reproduction", "cli", "coursework"]
+           "controllers", "registry", "interconnect", "closedloop", "engine", "export",
+           "analysis", "studies", "rig", "plots", "reproduction", "cli", "coursework"]
 
 
 @pytest.fixture(scope="module")

@@ -71,3 +71,69 @@ def test_hub_inertia_follows_the_gear_ratio_field():
     assert base.replace(gear_ratio=(50.0, 25.0)).hub_inertia == half.hub_inertia
     explicit = TLFMParams(hub_inertia=(0.1, 0.01))
     assert explicit.replace(gear_ratio=(50.0, 25.0)).hub_inertia == (0.1, 0.01)
+
+
+def test_a_parameters_file_round_trips_every_bit_and_keeps_its_provenance(tmp_path):
+    import json
+
+    from tlfmctl import rig
+    from tlfmctl.params import read_params_file
+
+    p = rig.identified_params().replace(payload_mass=0.1 + 0.2)   # 0.30000000000000004
+    path = p.to_file(tmp_path / "arm.json", provenance={"command": "by hand", "runs": []})
+    back, provenance = read_params_file(path)
+    assert back == p and back.payload_mass == 0.1 + 0.2 and back.hub_inertia == p.hub_inertia
+    assert provenance == {"command": "by hand", "runs": []}
+    document = json.loads(path.read_text())
+    assert document["units"]["flexural_rigidity"] == "N m^2"
+    with pytest.raises(FileExistsError, match="overwrite=True"):
+        p.to_file(path)                                  # never replaced unasked
+    assert TLFMParams.from_file(TLFMParams().to_file(path, overwrite=True)) == TLFMParams()
+    with pytest.raises(ValueError, match="provenance must hold JSON values"):
+        p.to_file(tmp_path / "b.json", provenance={"when": object()})
+    assert not (tmp_path / "b.json").exists()
+
+
+@pytest.mark.parametrize("text, words", [
+    ("not json", "is not JSON"),
+    ('{"format": "other/1", "params": {}}', "is not a tlfmctl parameters file"),
+    ('[1, 2]', "is not a tlfmctl parameters file"),
+    ('{"format": "tlfmctl.TLFMParams/1", "params": {"link_length": [0.2, 0.2]}}',
+     "misses"),
+])
+def test_a_bad_parameters_file_is_named_with_what_is_wrong(tmp_path, text, words):
+    path = tmp_path / "arm.json"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=words) as error:
+        TLFMParams.from_file(path)
+    assert "arm.json" in str(error.value)
+
+
+def test_a_parameters_file_with_an_unknown_or_bad_value_says_which(tmp_path):
+    import json
+
+    path = TLFMParams().to_file(tmp_path / "arm.json")
+    document = json.loads(path.read_text())
+    document["params"]["payload_mas"] = 0.2
+    path.write_text(json.dumps(document))
+    with pytest.raises(ValueError, match=r"unknown names \['payload_mas'\]"):
+        TLFMParams.from_file(path)
+    del document["params"]["payload_mas"]
+    document["params"]["modal_damping"] = -0.1
+    path.write_text(json.dumps(document))
+    with pytest.raises(ValueError, match="modal_damping must be non-negative"):
+        TLFMParams.from_file(path)
+    with pytest.raises(FileNotFoundError, match="no parameters file"):
+        TLFMParams.from_file(tmp_path / "none.json")
+
+
+def test_the_commands_take_an_arm_from_a_file(tmp_path, capsys):
+    from tlfmctl.cli import main
+
+    path = TLFMParams(payload_mass=0.345).to_file(tmp_path / "arm.json")
+    assert main(["info", "--params", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "parameters given" in out and "payload_mass         0.345" in out
+    with pytest.raises(SystemExit):
+        main(["info", "--params", str(tmp_path / "none.json")])
+    assert "--params: no parameters file" in capsys.readouterr().err

@@ -10,7 +10,7 @@ import pytest
 
 from tlfmctl import TLFM, simulate
 from tlfmctl.closedloop import design_gains
-from tlfmctl.studies import METRIC_FIELDS, run_metrics, spillover_study
+from tlfmctl.studies import METRIC_FIELDS, fast_design_family, run_metrics, spillover_study
 from tlfmctl.cli import main
 from tlfmctl.reproduction import _spillover_section, reproduce
 
@@ -48,9 +48,13 @@ def test_run_metrics_on_known_signals():
 def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     out = tmp_path / "rep"
     md = tmp_path / "copy.md"
+    # the trade-off over two designs (its physics: tests/test_studies.py; the full
+    # family of 13 is what `tlfmctl reproduce` maps)
+    family = {**fast_design_family(TLFM(), decays=(0.2,), bounded_decays=(), hinf_weights=()),
+              "none": np.zeros((2, 8))}
     metrics = reproduce(str(out), controllers=("composite", "rigid_only"), markdown=str(md),
                         progress=None, spillover=False, monte_carlo_draws=2,
-                        rig_sensors=False)   # its own test below
+                        rig_sensors=False, tradeoff=family)   # rig sensors: below
     on_disk = json.loads((out / "metrics.json").read_text())
     for key in ("epsilon", "lambda", "k", "fast_closed_loop_poles", "runs"):
         assert key in on_disk
@@ -68,6 +72,7 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     # the trade-off: every design of the family in the table, its verdict from the numbers
     trade = on_disk["fast_design_tradeoff"]
     assert "## Can the paper's claims be met?" in report
+    assert [row["name"] for row in trade["designs"]] == list(family)
     for row in trade["designs"]:
         assert f"| {row['name']} |" in report
         if not row["error"]:

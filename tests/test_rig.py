@@ -181,8 +181,74 @@ def test_load_run_checks_what_a_hand_made_file_gets_wrong(tmp_path):
         r[3] = math.radians(r[3])
     with pytest.warns(UserWarning, match="column 'defl1_deg' peaks at .* looks like radians"):
         load_run(_write(tmp_path, "rad_defl.csv", COLUMNS, rows))
-    with pytest.raises(ValueError, match="path must be a CSV file or one of"):
+    with pytest.raises(ValueError, match="path must be a CSV or .mat file or one of"):
         load_run(tmp_path / "nothing.csv")
+
+
+def test_a_users_csv_comes_in_through_a_column_map_and_units(tmp_path):
+    """Other names, radians, milliseconds and milliamps: mapped back to the run."""
+    part = RUN.window(0.0, 0.4)
+    theirs = {c: "log." + c.replace("_", ".") for c in COLUMNS}
+    scale = {"t_s": 1e3, "current1_A": 1e3}
+    scale.update({c: math.pi / 180 for c in COLUMNS if c.endswith("_deg")})
+    rows = np.column_stack([part[c] * scale.get(c, 1.0) for c in COLUMNS])
+    path = _write(tmp_path, "mine.csv", [theirs[c] for c in COLUMNS],
+                  [[repr(float(v)) for v in row] for row in rows])
+    units = {"t_s": "ms", "current1_A": "mA", **{c: "rad" for c in COLUMNS
+                                                 if c.endswith("_deg")}}
+    run = load_run(path, columns=theirs, units=units, name="mine")
+    assert run.name == "mine" and run.sample_time == RUN.sample_time
+    for c in COLUMNS:
+        np.testing.assert_allclose(run[c], part[c], rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match=r"missing column\(s\) \['t_s'\]"):
+        load_run(path, columns={**theirs, "t_s": "time"})
+    with pytest.raises(ValueError, match=r"units\['t_s'\] = 'min' is not a unit"):
+        load_run(path, columns=theirs, units={"t_s": "min"})
+    with pytest.raises(ValueError, match=r"columns names \['theta3_deg'\]"):
+        load_run(path, columns={"theta3_deg": "x"})
+    latin = tmp_path / "latin.csv"
+    latin.write_bytes("t_s,\xb0\n".encode("latin-1"))
+    with pytest.raises(ValueError, match="not UTF-8 text"):
+        load_run(latin)
+
+
+def test_quarc_mat_logs_of_a_model_run_under_other_names_come_back(tmp_path):
+    """The model's own replay written as QUARC logs: two To File matrices (time first,
+    radians) in one file, a To Workspace structure with time (mA) in another."""
+    from scipy.io import savemat
+
+    sim = replay(RUN.window(0.0, 0.6), identified_params())
+    t = sim.t
+    rad = [math.radians(1.0)]
+    joints = np.vstack([t] + [sim[c] * rad[0] for c in ("theta1_ref_deg", "theta1_deg",
+                                                        "theta2_ref_deg", "theta2_deg")])
+    gauges = np.vstack([t, sim["defl1_deg"] * rad[0], sim["defl2_deg"] * rad[0]])
+    currents = np.column_stack([sim[c] * 1e3 for c in ("current1_cmd_A", "current1_A",
+                                                      "current2_cmd_A", "current2_A")])
+    savemat(tmp_path / "angles.mat", {"joints": joints, "gauges": gauges})
+    savemat(tmp_path / "drives.mat", {"amps": {"time": t[:, None],
+                                               "signals": {"values": currents}}})
+    columns = {"theta1_ref_deg": "joints[0]", "theta1_deg": "joints[1]",
+               "theta2_ref_deg": "joints[2]", "theta2_deg": "joints[3]",
+               "defl1_deg": "gauges[0]", "defl2_deg": "gauges[1]",
+               "current1_cmd_A": "amps[0]", "current1_A": "amps[1]",
+               "current2_cmd_A": "amps[2]", "current2_A": "amps[3]"}
+    units = {c: "rad" if c.endswith("_deg") else "mA" for c in columns}
+    run = load_run([tmp_path / "angles.mat", tmp_path / "drives.mat"], columns=columns,
+                   units=units)
+    for c in COLUMNS:
+        np.testing.assert_allclose(run[c], sim[c], rtol=1e-12, atol=1e-12)
+    assert run.checksum != RUN.checksum
+    with pytest.raises(ValueError, match="no variable 'joint'; the logs hold"):
+        load_run(tmp_path / "angles.mat", columns={**columns, "theta1_deg": "joint[1]"})
+    with pytest.raises(ValueError, match=r"'joints' .* holds 4 signals \(0 to 3\)"):
+        load_run(tmp_path / "angles.mat", columns={**columns, "theta1_deg": "joints[4]"})
+    with pytest.raises(ValueError, match="holds 4 signals; say which"):
+        load_run(tmp_path / "angles.mat", columns={**columns, "theta1_deg": "joints"})
+    savemat(tmp_path / "short.mat", {"joints": joints[:, :-1], "gauges": gauges})
+    with pytest.raises(ValueError, match="not logged at the same times"):
+        load_run([tmp_path / "short.mat", tmp_path / "drives.mat"], columns=columns,
+                 units=units)
 
 
 def test_to_csv_round_trips_and_never_overwrites_unasked(tmp_path):

@@ -42,10 +42,10 @@ def info_text(params=None, n_modes=2):
     >>> print(info_text().splitlines()[0])
     tlfmctl: two-link flexible arm (Quanser 2DSFL defaults), 2 modes per link
     """
+    source = "Quanser 2DSFL defaults" if params is None else "parameters given"
     params = TLFMParams() if params is None else params
     arm = TLFM(params, n_modes)
-    lines = [f"tlfmctl: two-link flexible arm (Quanser 2DSFL defaults), "
-             f"{n_modes} modes per link", "",
+    lines = [f"tlfmctl: two-link flexible arm ({source}), {n_modes} modes per link", "",
              f"{'parameter':<20} {'value (link 1, link 2)':<28} unit"]
     for name, value, unit in params.table():
         lines.append(f"{name:<20} {_format_value(value):<28} {unit}")
@@ -68,6 +68,24 @@ def _output_arguments(parser):
                         help="overwrite files in the output folder that it did not write")
 
 
+def _params_argument(parser):
+    parser.add_argument("--params", default=None, metavar="FILE",
+                        help="the arm from a parameters file (TLFMParams.to_file; "
+                             "tlfmctl rig writes one) instead of the datasheet's")
+
+
+def _read_params(parser, path):
+    """The TLFMParams of --params FILE (None without it), or the parser's error."""
+    if path is None:
+        return None
+    from .params import read_params_file
+
+    try:
+        return read_params_file(path)[0]
+    except (OSError, ValueError) as error:
+        parser.error(f"--params: {error}")
+
+
 def main(argv=None):
     """Entry point of the ``tlfmctl`` console script.
 
@@ -82,9 +100,11 @@ def main(argv=None):
     sub = parser.add_subparsers(dest="command", required=True)
     info = sub.add_parser("info", help="print the arm's parameters and natural frequencies")
     info.add_argument("--modes", type=int, default=2, help="modes per link (default 2)")
+    _params_argument(info)
     rep = sub.add_parser("reproduce", help="run the paper's scenario and write metrics.json, "
                                            "Figures 2-8 and report.md")
     _output_arguments(rep)
+    _params_argument(rep)
     rep.add_argument("--draws", type=int, default=64,
                      help="Monte-Carlo draws (default 64, about 2.5 s of work each; 0: none)")
     rep.add_argument("--quick", action="store_true",
@@ -96,6 +116,7 @@ def main(argv=None):
     rig = sub.add_parser("rig", help="the model against the shipped Quanser run: fit "
                                      "tables, overlays, sensitivity (docs/rig.md)")
     _output_arguments(rig)
+    _params_argument(rig)
     rig.add_argument("--fit", action="store_true",
                      help="identify the parameters again first (about 9 min on 2 cores)")
     rig.add_argument("--jobs", type=int, default=None,
@@ -103,7 +124,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if args.command == "info":
         try:
-            print(info_text(n_modes=args.modes))
+            print(info_text(_read_params(parser, args.params), n_modes=args.modes))
         except ValueError as error:
             parser.error(str(error))
     elif args.command == "reproduce":
@@ -117,6 +138,7 @@ def main(argv=None):
             parser.error(f"--jobs must be at least 1 and --draws at least 0, got "
                          f"{args.jobs} and {args.draws}")
         options = dict(markdown=args.markdown, force=args.force,
+                       params=_read_params(parser, args.params),
                        monte_carlo_draws=min(args.draws, 8) if args.quick else args.draws,
                        tradeoff=not args.quick, spillover=not args.quick,
                        rig_sensors=not args.quick)
@@ -138,7 +160,7 @@ def main(argv=None):
             parser.error(f"--jobs must be at least 1, got {args.jobs}")
         try:
             rig_report(args.out, markdown=args.markdown, force=args.force, refit=args.fit,
-                       jobs=jobs)
+                       jobs=jobs, params=_read_params(parser, args.params))
         except OSError as error:
             parser.exit(2, f"tlfmctl rig: error: {error}\n")
     return 0

@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import threading
 import warnings
 
 import control as ct
@@ -110,7 +111,36 @@ def _digital_reaching(arm, gains, controller):
         + ", ".join(f"{q:.3g}: {r:.4g}" for q, r in scan) + "); try a shorter sample time")
 
 
-@one_blas_thread
+DESIGN_MEMO_SIZE = 32
+"""How many designs `design_gains` remembers (most recently used kept)."""
+
+_DESIGN_MEMO = {}
+_DESIGN_MEMO_LOCK = threading.Lock()
+
+
+def _memo_key(arm, controller, options):
+    """The memo key of a design, or None when an argument cannot be hashed (it is then
+    designed afresh). The controller's spec is part of it: a controller registered again
+    under the same name is a new design."""
+    if not isinstance(arm, TLFM):
+        return None
+    try:
+        key = (arm.params, arm.n_modes, controller_spec(controller),
+               tuple(sorted(options.items())))
+        hash(key)
+    except (TypeError, ValueError):
+        return None
+    return key
+
+
+def _gains_copy(gains):
+    """A copy the caller may change without changing the remembered design."""
+    def copy(a):
+        return None if a is None else np.array(a, dtype=float)
+    return dataclasses.replace(gains, lam=copy(gains.lam), k=copy(gains.k), kp=copy(gains.kp),
+                               kd=copy(gains.kd), results=dict(gains.results))
+
+
 def design_gains(arm, controller="composite", **options):
     """`tlfmctl.registry.design_gains`, and for a fast gain designed on fewer modes than
     the arm has (`registry.FAST_DESIGN_MODES`) a proof that the whole loop holds: the
@@ -128,6 +158,11 @@ def design_gains(arm, controller="composite", **options):
     alone (tau_f = 0, as digital rigid-only) and the fast gain is then refined on the
     whole sampled loop from the LMI gain (`sampled_fast_gain`; the LMI gain stays in
     ``gains.results["k"]``, the refinement in ``gains.results["k_sampled"]``).
+
+    A design is remembered: the last `DESIGN_MEMO_SIZE` by the arm's parameters and
+    mode count, the controller's spec and the options; a repeated design returns a copy
+    of the first one (a digital design takes about 12 s). ``design_gains.cache_clear()``
+    forgets them.
 
     Parameters
     ----------
@@ -147,6 +182,28 @@ def design_gains(arm, controller="composite", **options):
     >>> g.design_modes, g.k.shape
     ((2, 2), (2, 12))
     """
+    key = _memo_key(arm, controller, options)
+    if key is not None:
+        with _DESIGN_MEMO_LOCK:
+            gains = _DESIGN_MEMO.pop(key, None)
+            if gains is not None:
+                _DESIGN_MEMO[key] = gains          # now the most recently used
+                return _gains_copy(gains)
+    gains = _design_gains(arm, controller, **options)
+    if key is not None:
+        with _DESIGN_MEMO_LOCK:
+            _DESIGN_MEMO[key] = _gains_copy(gains)
+            while len(_DESIGN_MEMO) > DESIGN_MEMO_SIZE:
+                _DESIGN_MEMO.pop(next(iter(_DESIGN_MEMO)))
+    return gains
+
+
+design_gains.cache_clear = _DESIGN_MEMO.clear
+
+
+@one_blas_thread
+def _design_gains(arm, controller="composite", **options):
+    """The design behind `design_gains`, made afresh."""
     gains = registry.design_gains(arm, controller, **options)
     if gains.reaching is not None and controller_spec(gains.controller).sampled_design:
         start = gains.k
@@ -1234,6 +1291,20 @@ def _friction_rate(plant):
     return float(np.max(slope * inverse))
 
 
+def _rk4_hold(h, rhs):
+    """``hold(t, x, tau) -> step(tj, x)``: classical RK4 steps of h under a held torque,
+    for one state or a batch (whatever shape ``rhs`` takes)."""
+    def hold(t, x, tau):
+        def step(tj, x):
+            k1 = rhs(tj, x, tau)
+            k2 = rhs(tj + h / 2, x + h / 2 * k1, tau)
+            k3 = rhs(tj + h / 2, x + h / 2 * k2, tau)
+            k4 = rhs(tj + h, x + h * k3, tau)
+            return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return step
+    return hold
+
+
 def held_stepper(plant, h, rhs):
     """How the sampled-data drivers step the arm under a held torque: ``hold(t, x, tau)``
     returns ``step(t, x) -> x(t + h)`` for that sample.
@@ -1246,15 +1317,7 @@ def held_stepper(plant, h, rhs):
     order) and one LU factorisation per sample.
     """
     if _friction_rate(plant) * h <= 2.0:
-        def hold(t, x, tau):
-            def step(tj, x):
-                k1 = rhs(tj, x, tau)
-                k2 = rhs(tj + h / 2, x + h / 2 * k1, tau)
-                k3 = rhs(tj + h / 2, x + h / 2 * k2, tau)
-                k4 = rhs(tj + h, x + h * k3, tau)
-                return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            return step
-        return hold
+        return _rk4_hold(h, rhs)
 
     from scipy.linalg import lu_factor, lu_solve
     g = ROSENBROCK_GAMMA

@@ -465,6 +465,23 @@ class TLFM:
         return np.stack([q[..., self._d1] @ m1.tip_value, q[..., self._d2] @ m2.tip_value],
                         axis=-1)
 
+    @property
+    def tip_matrix(self):
+        """T, shape (2, n_dof): the tip deflections are T q (`tip_deflections` as a
+        matrix, for batched and linear uses).
+
+        Examples
+        --------
+        >>> arm = TLFM()
+        >>> q = np.zeros(6); q[2] = 1e-3
+        >>> bool(np.allclose(arm.tip_matrix @ q, arm.tip_deflections(q)))
+        True
+        """
+        t = np.zeros((2, self.n_dof))
+        t[0, self._d1] = self.modes[0].tip_value
+        t[1, self._d2] = self.modes[1].tip_value
+        return t
+
     def tip_position(self, q):
         """Position (x, y) of the payload in the base frame (m), exact planar kinematics.
 

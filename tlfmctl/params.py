@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["TLFMParams", "DE_LUCA_SICILIANO_EXAMPLE", "STEEL_YOUNGS_MODULUS", "check_real",
-           "check_bool", "check_array", "hub_inertia", "GAUGE_NOISE_RMS", "GAUGE_BIAS"]
+           "check_bool", "check_array", "hub_inertia", "GAUGE_NOISE_RMS", "GAUGE_BIAS",
+           "PARAMS_FILE_FORMAT", "read_params_file"]
 
 INCH = 0.0254
 """One inch in metres (exact)."""
@@ -234,6 +235,67 @@ class TLFMParams:
         """m_i = rho_i l_i, mass of each bare link (kg)."""
         return tuple(r * l for r, l in zip(self.link_density, self.link_length))
 
+    def to_file(self, path, *, provenance=None, overwrite=False):
+        """Write the parameters to a JSON file (`PARAMS_FILE_FORMAT`) that `from_file`
+        reads back exactly (every float to its last bit).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+        provenance : dict, optional
+            Where the values came from, kept beside them as given (JSON types only): the
+            runs' checksums, the command that made them, the fit's table and spreads
+            (`tlfmctl.rig.fit_provenance` builds one from a fit).
+        overwrite : bool
+            Replace an existing file; without it an existing file is a FileExistsError.
+
+        Returns
+        -------
+        pathlib.Path
+
+        Examples
+        --------
+        >>> import tempfile, os
+        >>> path = os.path.join(tempfile.mkdtemp(), "arm.json")
+        >>> p = TLFMParams(payload_mass=0.3)
+        >>> TLFMParams.from_file(p.to_file(path, provenance={"by": "hand"})) == p
+        True
+        """
+        import json
+        from pathlib import Path
+
+        path = Path(path)
+        if path.exists() and not overwrite:
+            raise FileExistsError(f"{str(path)!r} exists: pass overwrite=True to replace it")
+        units = {name: unit for name, _, unit in self.table()}
+        document = {"format": PARAMS_FILE_FORMAT,
+                    "params": {f.name: (list(getattr(self, f.name)) if f.name in _PAIRS
+                                        else getattr(self, f.name))
+                               for f in dataclasses.fields(self)},
+                    "units": units, "provenance": {} if provenance is None else provenance}
+        try:
+            text = json.dumps(document, indent=2, allow_nan=False)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"provenance must hold JSON values only (str, numbers, lists, "
+                             f"dicts; finite): {error}") from None
+        path.write_text(text + "\n", encoding="utf-8")
+        return path
+
+    @classmethod
+    def from_file(cls, path):
+        """The parameters of a file written by `to_file` (`read_params_file` gives its
+        provenance too).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+
+        Returns
+        -------
+        TLFMParams
+        """
+        return read_params_file(path)[0]
+
     def table(self):
         """Rows ``(field, value, unit)`` of every parameter, for printing.
 
@@ -251,6 +313,63 @@ class TLFMParams:
                  "encoder_counts": "1/rev", "gauge_gain": "-"}
         return [(f.name, getattr(self, f.name), units[f.name])
                 for f in dataclasses.fields(self)]
+
+
+PARAMS_FILE_FORMAT = "tlfmctl.TLFMParams/1"
+"""The ``format`` entry of a parameters file: a JSON object with ``format``, ``params``
+(every field of `TLFMParams`, pairs as two-element lists, SI units), ``units`` (for the
+reader; not read back) and ``provenance`` (free JSON)."""
+
+
+def read_params_file(path):
+    """(TLFMParams, provenance dict) of a parameters file (`TLFMParams.to_file`).
+
+    Every field must be there, and nothing else: a missing or unknown name is a
+    ValueError naming it and the file, as is a value out of range.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> path = os.path.join(tempfile.mkdtemp(), "arm.json")
+    >>> _ = TLFMParams().to_file(path, provenance={"command": "by hand"})
+    >>> read_params_file(path)[1]
+    {'command': 'by hand'}
+    """
+    import json
+    from pathlib import Path
+
+    if not isinstance(path, (str, bytes)) and not hasattr(path, "__fspath__"):
+        raise ValueError(f"path must be a file name, got {path!r}")
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no parameters file {str(path)!r}")
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{str(path)!r} is not UTF-8 text: {error}") from None
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{str(path)!r} is not JSON: {error}") from None
+    if not isinstance(document, dict) or document.get("format") != PARAMS_FILE_FORMAT:
+        found = document.get("format") if isinstance(document, dict) else type(document).__name__
+        raise ValueError(f"{str(path)!r} is not a tlfmctl parameters file (format "
+                         f"{PARAMS_FILE_FORMAT!r} expected, found {found!r})")
+    values = document.get("params")
+    if not isinstance(values, dict):
+        raise ValueError(f"{str(path)!r} has no 'params' object")
+    names = [f.name for f in dataclasses.fields(TLFMParams)]
+    missing = [n for n in names if n not in values]
+    unknown = sorted(set(values) - set(names))
+    if missing or unknown:
+        raise ValueError(f"{str(path)!r}: params " + "; ".join(
+            part for part in (f"misses {missing}" if missing else "",
+                              f"has unknown names {unknown}" if unknown else "") if part))
+    try:
+        params = TLFMParams(**{n: tuple(values[n]) if isinstance(values[n], list)
+                               else values[n] for n in names})
+    except ValueError as error:
+        raise ValueError(f"{str(path)!r}: {error}") from None
+    provenance = document.get("provenance", {})
+    return params, provenance if isinstance(provenance, dict) else {"provenance": provenance}
 
 
 def check_real(name, value):

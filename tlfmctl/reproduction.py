@@ -42,10 +42,15 @@ from .studies import (METRIC_FIELDS, MISMATCH_CASES, MONTE_CARLO_RANGES, PAPER_T
 
 __all__ = ["PAPER_CLAIMS", "PAPER_K", "MANIFEST", "INTEGRATION_CHECK", "reproduce",
            "report_markdown", "RIG_FIGURES", "RIG_FLOORS", "rig_report", "rig_markdown",
-           "SENSOR_FIGURES"]
+           "SENSOR_FIGURES", "PARAMS_FILE"]
 
 MANIFEST = ".tlfmctl-reproduce.json"
 """File in the output folder listing what `reproduce` wrote there, with SHA-256 hashes."""
+
+PARAMS_FILE = "identified_params.json"
+"""The arm `rig_report` stands on (the stored identified arm, or with ``refit`` the new
+fit), written as a `TLFMParams.to_file` file with its provenance: ``tlfmctl ... --params
+out/identified_params.json`` uses it."""
 
 INTEGRATION_CHECK = {"rtol": 1e-7, "atol": 1e-11}
 """Tolerances of the reference run the default composite run is checked against."""
@@ -194,10 +199,12 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
         Called with a line of text after each step.
     force : bool
         Overwrite files in `out` (and `markdown`) that `reproduce` did not write.
-    tradeoff : bool
+    tradeoff : bool or dict
         Also map tip vibration against peak torque over the fast designs of
-        `tlfmctl.studies.fast_design_family` (about 30 s): a report section, a table and
-        ``fig9_fast_design_tradeoff.png``.
+        `tlfmctl.studies.fast_design_family` (13 designs, each a 10 s run: about 4 min
+        serially, half that on two workers): a report section, a table and
+        ``fig9_fast_design_tradeoff.png``; a dict (name to fast gain) maps those designs
+        instead.
     mismatch : bool
         Also run `controllers` on plants they do not know (`tlfmctl.studies.model_mismatch`:
         a 0.5 kg payload, unknown and known, and three modes per link): a section, a table
@@ -254,7 +261,8 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     import matplotlib.pyplot as plt
 
     say = progress or (lambda text: None)
-    tradeoff = check_bool("tradeoff", tradeoff)
+    if not isinstance(tradeoff, dict):
+        tradeoff = check_bool("tradeoff", tradeoff)
     mismatch = check_bool("mismatch", mismatch)
     spillover = check_bool("spillover", spillover)
     digital = check_bool("digital", digital)
@@ -341,7 +349,8 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     trade = None
     if tradeoff:
         start = time.perf_counter()
-        trade = fast_design_tradeoff(arm)
+        trade = fast_design_tradeoff(arm, None if tradeoff is True else tradeoff,
+                                     executor=executor)
         metrics["fast_design_tradeoff"] = {
             "claims_m": trade.claims.tolist(), "torque_limits_Nm": trade.limits.tolist(),
             "after_s": trade.after, "best": None if trade.best is None
@@ -1319,7 +1328,8 @@ RIG_FLOORS = {"theta1_deg": 95.0, "theta2_deg": 95.0, "defl1_deg": 70.0, "defl2_
 """The NRMSE fits (%) the identified arm is asked to reach on the shipped run (issue 11)."""
 
 
-def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress=print):
+def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress=print,
+               params=None):
     """The model against the shipped rig run: fit tables, overlays, the sensitivity of
     the fit, and what the identified arm changes for the paper's and the digital designs.
 
@@ -1337,6 +1347,12 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     jobs : int
         Processes for the sensitivity's (and the fit's) Jacobian columns.
     progress : callable or None
+    params : TLFMParams, optional
+        An arm of one's own (``--params FILE``), replayed beside the others.
+
+    The arm the report stands on (the stored identified one, or the refit) is written to
+    `PARAMS_FILE` in `out`, with the run's checksum, the command and (refit) the fit's
+    table (`tlfmctl.rig.fit_provenance`).
 
     Returns
     -------
@@ -1350,23 +1366,31 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
 
     from .plots import rig_plot
     from .rig import (DEFAULT_FIT, FIT_COLUMNS, HAND_CALIBRATION, apply_parameters, fit,
-                      identified_params, load_run, replay, sensitivity)
+                      fit_provenance, identified_params, load_run, replay, sensitivity)
     from .params import IDENTIFIED_PARAMS_COMMAND
 
     say = progress or (lambda text: None)
     refit = check_bool("refit", refit)
+    if params is not None and not isinstance(params, TLFMParams):
+        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
     outputs = _Outputs(out, markdown, force,
-                       names=["rig.json", "rig_report.md"] + [f"{s}.png" for s in RIG_FIGURES],
-                       command="tlfmctl rig")
+                       names=["rig.json", "rig_report.md", PARAMS_FILE]
+                       + [f"{s}.png" for s in RIG_FIGURES], command="tlfmctl rig")
     run = load_run("quanser_2dsfl_fsf")
     sheet, ident = TLFMParams(), identified_params()
     arms = {"datasheet": sheet, "hand calibration": apply_parameters(sheet, HAND_CALIBRATION),
             "identified": ident}
     result = {"run": run.name, "samples": int(len(run.t)), "floors": RIG_FLOORS,
               "identified_command": IDENTIFIED_PARAMS_COMMAND}
+    if params is not None:
+        arms["yours (--params)"] = params
+    provenance = {"command": IDENTIFIED_PARAMS_COMMAND,
+                  "runs": [{"name": run.name, "source": run.source, "samples": int(len(run.t)),
+                            "sha256": run.checksum}]}
     if refit:
         start = time.perf_counter()
         res = fit(run, jobs=jobs)
+        provenance = fit_provenance(res, run, f"tlfmctl rig --fit --jobs {jobs}")
         arms["refit"] = res.params
         result["refit"] = {"values": res.values, "std": res.std, "nfev": res.nfev,
                            "seconds": res.seconds, "message": res.message,
@@ -1412,6 +1436,12 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     path = outputs.path("rig.json")
     with open(path, "w") as fh:
         json.dump(result, fh, indent=1, default=float)
+    outputs.wrote(path)
+    path = outputs.path(PARAMS_FILE)     # the arm the report stands on, as a file
+    fitted = arms["refit"] if refit else ident
+    fitted.to_file(path, provenance={**provenance, "fits": fits["refit" if refit
+                                                              else "identified"]},
+                   overwrite=True)
     outputs.wrote(path)
     path = outputs.write_report("rig_report.md", lambda prefix: rig_markdown(
         result, image_prefix=prefix), markdown)

@@ -23,19 +23,21 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
-from .closedloop import (SimulationDiverged, design_gains, digital_controller, held_stepper,
+from .closedloop import (SimulationDiverged, _friction_rate, design_gains, digital_controller,
                          sample_substeps, simulate)
 from .controllers import paper_reference
+from .engine import ArmBatch, held_batch_stepper
 from .estimation import design_estimator
 from .model import SMALL_DEFLECTION_RANGE, TLFM
 from .params import IDENTIFIED_PARAMS, TLFMParams, check_bool, check_real
-from .sensors import Sensors, drive_system, encoder_resolution, gauge_matrix, quantise
+from .sensors import Sensors, encoder_resolution, gauge_matrix, quantise
 from .studies import reference_moves, step_settling
 
-__all__ = ["COLUMNS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GAINS",
+__all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GAINS",
            "QUANSER_RATE_FILTER", "QUANSER_GAUGE_FILTER", "QUANSER_BIAS_WINDOW",
-           "QUANSER_SAMPLE_TIME", "quanser_lqr", "replay", "FIT_PARAMETERS", "FIT_COLUMNS",
-           "FitResult", "fit", "apply_parameters", "identified_params", "DEFAULT_FIT",
+           "QUANSER_SAMPLE_TIME", "quanser_lqr", "replay", "replay_batch", "FIT_PARAMETERS", "FIT_COLUMNS",
+           "FitResult", "fit", "fit_provenance", "apply_parameters", "identified_params",
+           "DEFAULT_FIT",
            "HAND_CALIBRATION", "SEPARABLE", "sensitivity", "FIT_STEP", "raw_gauge",
            "gauge_noise_rms", "QUIET_AFTER", "LoggedReference", "design_params",
            "SENSOR_SCENARIOS", "SensorStudy", "sensor_study", "SETTLE_BAND", "SETTLE_WITHIN"]
@@ -85,6 +87,24 @@ class RigRun:
     def t(self):
         """Time (s)."""
         return self.data["t_s"]
+
+    @property
+    def checksum(self):
+        """SHA-256 of the run's numbers (every column of `COLUMNS` in order, as float64),
+        hex: the same run gives the same checksum whatever file it was read from.
+
+        Examples
+        --------
+        >>> len(load_run("quanser_2dsfl_fsf").checksum)
+        64
+        """
+        import hashlib
+
+        digest = hashlib.sha256()
+        for column in COLUMNS:
+            digest.update(column.encode())
+            digest.update(np.ascontiguousarray(self.data[column], dtype="<f8").tobytes())
+        return digest.hexdigest()
 
     @property
     def sample_time(self):
@@ -147,14 +167,44 @@ joint by more than 1 deg is taken as written in radians: the shipped run's defle
 reach 1.3 and 2.0 deg for 25 and 10 deg moves; 1 deg of motion in 0.02 rad is 1.15 deg."""
 
 
-def load_run(path):
-    """Read a rig run from a CSV file with the columns of `COLUMNS`, or a shipped run
-    by name (`SHIPPED_RUNS`).
+UNITS = {"t_s": {"s": 1.0, "ms": 1e-3},
+         "angle": {"deg": 1.0, "rad": 180.0 / math.pi},
+         "current": {"A": 1.0, "mA": 1e-3}}
+"""The units `load_run` converts from: time (to s), the angles (to deg), the currents
+(to A)."""
+
+
+def _unit_kind(column):
+    return "t_s" if column == "t_s" else "current" if column.endswith("_A") else "angle"
+
+
+def load_run(path, columns=None, units=None, *, name=None):
+    """Read a rig run: a CSV file, QUARC ``.mat`` logs, or a shipped run by name.
+
+    A user's own logs come in through `columns` (where each of `COLUMNS` is in the file)
+    and `units` (what unit it is written in); docs/rig.md ("Your own logs") describes
+    both formats.
+
+    - **CSV**: a header row, then one row per sample. ``columns`` maps a column of
+      `COLUMNS` to the file's header name for it (default: the same name).
+    - **QUARC .mat** (one file or several): each Simulink "To File" block saves one
+      matrix, time in its first row and its signals in the others, as Quanser's own
+      Results folder holds them; or a "To Workspace" structure with time
+      (``.time``, ``.signals.values``). ``columns`` maps a column to ``"variable[i]"``,
+      signal i (from 0) of that variable (``"variable"`` alone for its only signal).
+      Time is the variables' own (all must share it); ``t_s`` need not be mapped.
+      MATLAB files of version 7.3 (HDF5) are not read: save with ``-v7``.
 
     Parameters
     ----------
-    path : str or path-like
-        A file, or a name of `SHIPPED_RUNS`.
+    path : str, path-like, or sequence of them
+        A CSV file, one or several .mat files, or a name of `SHIPPED_RUNS`.
+    columns : dict, optional
+        Column of `COLUMNS` -> where it is in the file.
+    units : dict, optional
+        Column -> its unit in the file, one of `UNITS` (default s, deg and A).
+    name : str, optional
+        The run's name (default the file's stem).
 
     Returns
     -------
@@ -163,10 +213,11 @@ def load_run(path):
     Raises
     ------
     ValueError
-        A missing or misnamed column (named, with the columns found), a non-numeric or
-        NaN entry (column and row), time not uniformly spaced (where), an angle column in
-        radians (which, and why it looks so). A deflection column that looks like radians
-        warns instead (a run that barely moves is possible).
+        A column it cannot place (named, with what the file holds), a unit it does not
+        know, a non-numeric or NaN entry (column and row), time not uniformly spaced
+        (where), an angle column in radians (which, and why it looks so). A deflection
+        column that looks like radians warns instead (a run that barely moves is
+        possible).
 
     Examples
     --------
@@ -174,44 +225,163 @@ def load_run(path):
     >>> len(run.t), run.name
     (9719, 'quanser_2dsfl_fsf')
     """
+    columns = {} if columns is None else columns
+    units = {} if units is None else units
+    for label, given in (("columns", columns), ("units", units)):
+        if not isinstance(given, dict):
+            raise ValueError(f"{label} must be a dict keyed by the columns of COLUMNS, got "
+                             f"{given!r}")
+        unknown = sorted(set(given) - set(COLUMNS))
+        if unknown:
+            raise ValueError(f"{label} names {unknown}, which are not run columns; the "
+                             f"columns are {list(COLUMNS)}")
+    for column, unit in units.items():
+        known = UNITS[_unit_kind(column)]
+        if unit not in known:
+            raise ValueError(f"units[{column!r}] = {unit!r} is not a unit load_run knows "
+                             f"for that column; use one of {list(known)}")
     if isinstance(path, str) and path in SHIPPED_RUNS:
-        name, file = path, _DATA / SHIPPED_RUNS[path]
+        stem, files = path, [_DATA / SHIPPED_RUNS[path]]
     else:
-        file = Path(path)
-        name = file.stem
-        if not file.is_file():
-            raise ValueError(f"path must be a CSV file or one of {list(SHIPPED_RUNS)}, got "
-                             f"{str(path)!r} (no such file)")
-    with open(file, newline="") as f:
-        rows = list(csv.reader(f))
+        many = isinstance(path, (list, tuple))
+        files = [Path(p) for p in (path if many else [path])]
+        if not files:
+            raise ValueError("path must name at least one file")
+        for file in files:
+            if not file.is_file():
+                raise ValueError(f"path must be a CSV or .mat file or one of "
+                                 f"{list(SHIPPED_RUNS)}, got {str(file)!r} (no such file)")
+        stem = files[0].stem
+    mat = [f.suffix.lower() == ".mat" for f in files]
+    if any(mat) and not all(mat) or (len(files) > 1 and not all(mat)):
+        raise ValueError(f"path: several files must all be .mat logs, got "
+                         f"{[str(f) for f in files]}")
+    where = ", ".join(str(f) for f in files)
+    data = _read_mat(files, columns) if all(mat) else _read_csv(files[0], columns)
+    for column, unit in units.items():
+        data[column] = data[column] * UNITS[_unit_kind(column)][unit]
+    _check_time(where, data["t_s"])
+    _check_units(where, data)
+    return RigRun(data, stem if name is None else str(name), where)
+
+
+def _read_csv(file, columns):
+    """The run's columns (in the file's units) from a CSV file with a header."""
+    try:
+        with open(file, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{file}: not UTF-8 text (a CSV file of numbers is): {error}") from None
     if not rows:
         raise ValueError(f"{file}: empty file")
     header = [h.strip() for h in rows[0]]
-    missing = [c for c in COLUMNS if c not in header]
-    extra = [c for c in header if c not in COLUMNS]
+    wanted = {c: columns.get(c, c) for c in COLUMNS}
+    missing = [c for c, h in wanted.items() if h not in header]
     if missing:
+        mapped = {c: wanted[c] for c in missing if c in columns}
+        extra = [h for h in header if h not in wanted.values()]
         raise ValueError(f"{file}: missing column(s) {missing}"
+                         + (f" (mapped to {mapped}, not in the header)" if mapped else "")
                          + (f"; found unknown column(s) {extra}" if extra else "")
-                         + f"; expected {list(COLUMNS)}")
-    index = {c: header.index(c) for c in COLUMNS}
+                         + f"; expected {list(COLUMNS)}, or map them with columns=")
     data = {}
     for c in COLUMNS:
+        at = header.index(wanted[c])
         values = np.empty(len(rows) - 1)
         for r, row in enumerate(rows[1:]):
             try:
-                values[r] = float(row[index[c]])
+                values[r] = float(row[at])
             except (ValueError, IndexError):
-                raise ValueError(f"{file}: column {c!r}, data row {r + 1}: not a number "
-                                 f"({row[index[c]] if index[c] < len(row) else 'missing'!r})"
+                raise ValueError(f"{file}: column {wanted[c]!r}, data row {r + 1}: not a "
+                                 f"number ({row[at] if at < len(row) else 'missing'!r})"
                                  ) from None
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            raise ValueError(f"{file}: column {c!r} has {bad.size} NaN or infinite "
-                             f"value(s), first at data row {bad[0] + 1}")
+        _check_finite(file, wanted[c], values)
         data[c] = values
-    _check_time(file, data["t_s"])
-    _check_units(file, data)
-    return RigRun(data, name, str(file))
+    return data
+
+
+def _check_finite(file, column, values):
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        raise ValueError(f"{file}: column {column!r} has {bad.size} NaN or infinite "
+                         f"value(s), first at data row {bad[0] + 1}")
+
+
+def _mat_variables(files):
+    """name -> (time, signals (n_signals, samples), file) of every matrix or structure
+    with time in the .mat files."""
+    from scipy.io import loadmat
+
+    found = {}
+    for file in files:
+        try:
+            contents = loadmat(file, squeeze_me=False, struct_as_record=False)
+        except NotImplementedError:
+            raise ValueError(f"{file}: a MATLAB 7.3 (HDF5) file, which scipy.io.loadmat "
+                             "cannot read: save it with save(..., '-v7')") from None
+        except (ValueError, TypeError, OSError) as error:
+            raise ValueError(f"{file}: not a MATLAB .mat file ({error})") from None
+        for key, value in contents.items():
+            if key.startswith("__"):
+                continue
+            if isinstance(value, np.ndarray) and value.dtype.kind in "fiu" and value.ndim == 2:
+                if value.shape[0] >= 2 and value.shape[1] >= 2:   # time-first matrix
+                    found[key] = (value[0].astype(float), value[1:].astype(float), file)
+            elif isinstance(value, np.ndarray) and value.dtype == object and value.size == 1:
+                record = value.flat[0]
+                t = getattr(record, "time", None)
+                signals = getattr(record, "signals", None)
+                if t is None or signals is None:
+                    continue
+                signals = np.asarray(signals).flat[0]
+                values = np.asarray(getattr(signals, "values", None), dtype=float)
+                t = np.asarray(t, dtype=float).ravel()
+                values = values.reshape(t.size, -1) if values.size else values
+                found[key] = (t, values.T, file)
+    return found
+
+
+def _read_mat(files, columns):
+    """The run's columns (in the log's units) from QUARC .mat logs."""
+    variables = _mat_variables(files)
+    where = ", ".join(str(f) for f in files)
+    if not variables:
+        raise ValueError(f"{where}: no time-first matrix or structure with time in the file(s)")
+    data, time_of = {}, None
+    for c in COLUMNS:
+        if c == "t_s" and c not in columns:
+            continue
+        spec = str(columns.get(c, c))
+        base, _, rest = spec.partition("[")
+        if base not in variables:
+            raise ValueError(f"{where}: column {c!r} is mapped to {spec!r}, but there is no "
+                             f"variable {base!r}; the logs hold {sorted(variables)} (map "
+                             f"columns with columns={{{c!r}: 'variable[i]'}})")
+        t, signals, file = variables[base]
+        if rest:
+            if not rest.endswith("]") or not rest[:-1].strip().isdigit():
+                raise ValueError(f"columns[{c!r}] = {spec!r}: write 'variable[i]', i a "
+                                 "signal index from 0")
+            index = int(rest[:-1])
+        elif signals.shape[0] == 1:
+            index = 0
+        else:
+            raise ValueError(f"columns[{c!r}] = {spec!r}: {base!r} holds {signals.shape[0]} "
+                             f"signals; say which with '{base}[i]'")
+        if index >= signals.shape[0]:
+            raise ValueError(f"columns[{c!r}] = {spec!r}: {base!r} ({file}) holds "
+                             f"{signals.shape[0]} signals (0 to {signals.shape[0] - 1})")
+        if time_of is None:
+            time_of = (base, t)
+        elif t.shape != time_of[1].shape or not np.allclose(t, time_of[1], rtol=0,
+                                                               atol=1e-9):
+            raise ValueError(f"{where}: {base!r} and {time_of[0]!r} are not logged at the "
+                             "same times (each To File block must share the model's step)")
+        _check_finite(file, spec, signals[index])
+        data[c] = signals[index].copy()
+    if "t_s" not in data:
+        data["t_s"] = time_of[1].copy()
+    return {c: data[c] for c in COLUMNS}
 
 
 def _check_time(file, t):
@@ -275,6 +445,36 @@ def _check_feedback(feedback):
     return feedback
 
 
+def _quanser_law(k, limit, ts):
+    """(output, update) of Quanser's loop as array kernels: x (10,) or (10, B), u (6,)
+    or (6, B), `limit` (2,) or (2, B); `quanser_lqr` is a batch of one, `replay_batch`
+    a batch of B. States: rate filter (position, rate) x 2, gauge filter (output, rate)
+    x 2, bias sums x 2."""
+    wr, zr = 2 * math.pi * QUANSER_RATE_FILTER[0], QUANSER_RATE_FILTER[1]
+    wg, zg = 2 * math.pi * QUANSER_GAUGE_FILTER[0], QUANSER_GAUGE_FILTER[1]
+    counts = np.round(np.asarray(QUANSER_BIAS_WINDOW, dtype=float) / ts)
+
+    def output(t, x, u):
+        theta, ref = u[0:2], u[4:6]
+        rate, defl, ddefl = x[2:4], x[4:6], x[6:8]
+        err = np.stack([ref - theta, -defl, -rate, -ddefl])
+        current = np.clip(np.einsum("ij,ji...->i...", k, err), -limit, limit)
+        return np.concatenate([current, rate, defl, ddefl])
+
+    def update(t, x, u):
+        theta, gauge = u[0:2], u[2:4]
+        pos, rate, defl, ddefl, total = x[0:2], x[2:4], x[4:6], x[6:8], x[8:10]
+        window = counts.reshape((2,) + (1,) * (u.ndim - 1))
+        inside = np.round(t / ts) < window
+        removed = np.where(inside, 0.0, gauge - total / window)
+        return np.concatenate([
+            pos + ts * rate, rate + ts * (wr**2 * (theta - pos) - 2 * zr * wr * rate),
+            defl + ts * ddefl, ddefl + ts * (wg**2 * (removed - defl) - 2 * zg * wg * ddefl),
+            np.where(inside, total + gauge, total)])
+
+    return output, update
+
+
 def quanser_lqr(params=None, *, sample_time=QUANSER_SAMPLE_TIME, feedback="full",
                 gains=QUANSER_GAINS, name="quanser_lqr"):
     """Quanser's lab controller for the 2DSFL as a discrete-time python-control system.
@@ -327,35 +527,13 @@ def quanser_lqr(params=None, *, sample_time=QUANSER_SAMPLE_TIME, feedback="full"
         raise ValueError(f"gains must have shape (2, 4), got shape {k.shape}")
     if feedback == "partial":
         k = k * np.array([1.0, 0.0, 1.0, 0.0])
-    limit = np.asarray(p.current_limit, dtype=float)
-    wr, zr = 2 * math.pi * QUANSER_RATE_FILTER[0], QUANSER_RATE_FILTER[1]
-    wg, zg = 2 * math.pi * QUANSER_GAUGE_FILTER[0], QUANSER_GAUGE_FILTER[1]
-    window = np.asarray(QUANSER_BIAS_WINDOW, dtype=float)
-    counts = np.round(window / ts)
-    # states: rate filter (position, rate) x 2, gauge filter (output, rate) x 2, bias sums x 2
-
-    def output(t, x, u, params_):
-        theta, ref = u[0:2], u[4:6]
-        rate, defl, ddefl = x[2:4], x[4:6], x[6:8]
-        err = np.stack([ref - theta, -defl, -rate, -ddefl])
-        current = np.clip(np.einsum("ij,ji->i", k, err), -limit, limit)
-        return np.concatenate([current, rate, defl, ddefl])
-
-    def update(t, x, u, params_):
-        theta, gauge = u[0:2], u[2:4]
-        pos, rate, defl, ddefl, total = x[0:2], x[2:4], x[4:6], x[6:8], x[8:10]
-        sample = np.round(t / ts)
-        inside = sample < counts
-        removed = np.where(inside, 0.0, gauge - total / counts)
-        return np.concatenate([
-            pos + ts * rate, rate + ts * (wr**2 * (theta - pos) - 2 * zr * wr * rate),
-            defl + ts * ddefl, ddefl + ts * (wg**2 * (removed - defl) - 2 * zg * wg * ddefl),
-            np.where(inside, total + gauge, total)])
+    output, update = _quanser_law(k, np.asarray(p.current_limit, dtype=float), ts)
 
     def labels(base):
         return [f"{base}[{i}]" for i in range(2)]
 
-    return ct.nlsys(update, output, dt=ts, name=name,
+    return ct.nlsys(lambda t, x, u, params_: update(t, x, u),
+                    lambda t, x, u, params_: output(t, x, u), dt=ts, name=name,
                     inputs=labels("theta") + labels("defl") + labels("theta_ref"),
                     outputs=labels("current_cmd") + labels("dtheta_f") + labels("defl_f")
                     + labels("ddefl_f"),
@@ -371,8 +549,9 @@ def replay(run, params=None, *, n_modes=2, feedback="full"):
     At each sample of the run the controller reads the model's encoder angles
     (`tlfmctl.sensors.quantise`) and gauge angles (`tlfmctl.sensors.gauge_matrix`) and
     the run's logged references; its current command, held, drives the arm through the
-    drives (`tlfmctl.sensors.drive_system`: torque per amp, current limits); the arm,
-    from rest, is integrated between samples (`tlfmctl.closedloop.held_stepper`).
+    drives (as `tlfmctl.sensors.drive_system`: torque per amp, current limits); the arm,
+    from rest, is integrated between samples (`tlfmctl.engine.held_batch_stepper`, the
+    rules of `tlfmctl.closedloop.held_stepper`). It is `replay_batch` with one member.
 
     Parameters
     ----------
@@ -405,63 +584,135 @@ def replay(run, params=None, *, n_modes=2, feedback="full"):
     >>> list(sim.data) == list(COLUMNS), len(sim.t)
     (True, 100)
     """
+    params = TLFMParams() if params is None else params
+    result = replay_batch(run, [params], n_modes=n_modes, feedback=feedback)[0]
+    if isinstance(result, SimulationDiverged):
+        raise result
+    return result
+
+
+def replay_batch(run, params, *, n_modes=2, feedback="full"):
+    """`replay` of one run on many arms at once, through the batched engine
+    (`tlfmctl.engine.ArmBatch`, `tlfmctl.engine.held_batch_stepper`, Quanser's loop as
+    one array kernel): member i is ``replay(run, params[i])`` (bit for bit on RK4 and
+    on ROS2 steps; the tests hold it to 1e-12). Members are grouped by the sub-steps
+    their single replays take.
+
+    Parameters
+    ----------
+    run : RigRun
+    params : sequence of TLFMParams
+    n_modes, feedback
+        As in `replay`, the same for every member.
+
+    Returns
+    -------
+    list of RigRun or SimulationDiverged
+        In the members' order; a member whose arm left its range is its
+        `SimulationDiverged` (the others run on).
+
+    Examples
+    --------
+    >>> short = load_run("quanser_2dsfl_fsf").window(0.0, 0.2)
+    >>> sims = replay_batch(short, [identified_params(), TLFMParams()])
+    >>> [len(s.t) for s in sims]
+    [100, 100]
+    """
     if not isinstance(run, RigRun):
         raise ValueError(f"run must be a RigRun, got {type(run).__name__}")
-    params = TLFMParams() if params is None else params
-    if not isinstance(params, TLFMParams):
-        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    params = list(params) if isinstance(params, (list, tuple)) else None
+    if not params:
+        raise ValueError("params must be a non-empty list of TLFMParams")
+    for i, p in enumerate(params):
+        if not isinstance(p, TLFMParams):
+            raise ValueError(f"params[{i}] must be a TLFMParams, got {type(p).__name__}")
     feedback = _check_feedback(feedback)
     ts = run.sample_time
     if abs(ts - QUANSER_SAMPLE_TIME) > 1e-9:
         raise ValueError(f"run's sample time is {ts:g} s; the rig's loop runs at "
                          f"{QUANSER_SAMPLE_TIME:g} s")
-    arm = TLFM(params, n_modes)
-    ctrl = quanser_lqr(params, sample_time=ts, feedback=feedback)
-    n = arm.n_dof
-    resolution = encoder_resolution(params)
-    gauge = gauge_matrix(arm)
-    drive = drive_system(params).outfcn
+    arms = [TLFM(p, n_modes) for p in params]
+    groups = {}
+    for i, arm in enumerate(arms):
+        sub = sample_substeps(arm, ts)
+        groups.setdefault((sub, _friction_rate(arm) * ts / sub > 2.0), []).append(i)
+    results = [None] * len(params)
+    for (sub, _), members in groups.items():
+        for i, r in zip(members, _replay_group(run, [params[i] for i in members],
+                                               [arms[i] for i in members], sub, feedback)):
+            results[i] = r
+    return results
+
+
+def _replay_group(run, params, arms, sub, feedback):
+    """`replay_batch` for members that take the same sub-steps."""
+    ts = run.sample_time
+    b = len(arms)
+    batch = ArmBatch(arms)
+    n = batch.n_dof
+    gains = np.asarray(QUANSER_GAINS, dtype=float)
+    if feedback == "partial":
+        gains = gains * np.array([1.0, 0.0, 1.0, 0.0])
+    output, update = _quanser_law(gains, np.array([p.current_limit for p in params]).T, ts)
+    resolution = np.array([encoder_resolution(p) for p in params])
+    gauge = np.stack([gauge_matrix(a) for a in arms])
+    gain = np.array([p.torque_per_amp for p in params])
+    amps = np.array([p.current_limit for p in params])
+    limit_tip = SMALL_DEFLECTION_RANGE * np.array([p.link_length for p in params])
+    tip = np.stack([arm.tip_matrix for arm in arms])
     refs = np.radians(np.stack([run["theta1_ref_deg"], run["theta2_ref_deg"]]))
-    sub = sample_substeps(arm, ts)
     h = ts / sub
-    accelerations = arm.accelerations
-    limit_tip = SMALL_DEFLECTION_RANGE * np.asarray(params.link_length)
 
     def rhs(t, x, tau):
-        return np.concatenate([x[n:], accelerations(x[:n], x[n:], tau, check=False)])
+        return np.concatenate([x[:, n:], batch.accelerations(x[:, :n], x[:, n:], tau)], 1)
 
-    hold = held_stepper(arm, h, rhs)
-    x = np.zeros(2 * n)
-    xc = np.zeros(ctrl.nstates)
+    hold = held_batch_stepper(batch, h, rhs)
+    x = np.zeros((b, 2 * n))
+    xc = np.zeros((10, b))
     samples = len(run.t)
-    out = np.empty((samples, 6))
+    out = np.full((samples, 6, b), np.nan)
+    failed = [None] * b
+    stopped = np.zeros(b, dtype=bool)
     with np.errstate(all="ignore"):
         for k in range(samples):
             t = k * ts
-            if not (np.all(np.isfinite(x)) and np.all(np.abs(x[:2]) < 2 * np.pi)
-                    and np.all(np.abs(arm.tip_deflections(x[:n])) < limit_tip)):
-                raise SimulationDiverged(
+            q = x[:, :n]
+            bad = ~(np.all(np.isfinite(x), axis=1) & np.all(np.abs(x[:, :2]) < 2 * np.pi, 1)
+                    & np.all(np.abs((tip @ q[..., None])[..., 0]) < limit_tip, 1)) & ~stopped
+            for i in np.nonzero(bad)[0]:
+                failed[i] = SimulationDiverged(
                     f"replay of {run.name!r} on the model diverged at t = {t:.4f} s "
                     "(joint angle beyond 2 pi rad or tip beyond 0.2 l)", t, "state")
-            enc = quantise(x[:2], resolution)
-            u = np.concatenate([enc, gauge @ x[:n], refs[:, k]])
-            y = ctrl.outfcn(t, xc, u, None)
-            xc = ctrl.updfcn(t, xc, u, None)
+            if bad.any():
+                stopped |= bad
+                x[stopped] = 0.0
+                xc[:, stopped] = 0.0
+            enc = quantise(x[:, :2], resolution)
+            u = np.concatenate([enc.T, (gauge @ q[..., None])[..., 0].T,
+                                np.broadcast_to(refs[:, k:k + 1], (2, b))])
+            y = output(t, xc, u)
+            xc = update(t, xc, u)
             current = y[:2]
-            out[k] = np.concatenate([enc, y[4:6], current])
-            step = hold(t, x, drive(t, None, current, None))
+            out[k] = np.concatenate([enc.T, y[4:6], current])
+            step = hold(t, x, gain * np.clip(current.T, -amps, amps))
             for j in range(sub):
                 x = step(t + j * h, x)
-    limits = np.asarray(params.current_limit)
     deg = np.degrees
-    data = {"t_s": run.t.copy(), "theta1_ref_deg": run["theta1_ref_deg"].copy(),
-            "theta1_deg": deg(out[:, 0]), "defl1_deg": deg(out[:, 2]),
-            "theta2_ref_deg": run["theta2_ref_deg"].copy(), "theta2_deg": deg(out[:, 1]),
-            "defl2_deg": deg(out[:, 3]), "current1_cmd_A": out[:, 4],
-            "current1_A": np.clip(out[:, 4], -limits[0], limits[0]),
-            "current2_cmd_A": out[:, 5],
-            "current2_A": np.clip(out[:, 5], -limits[1], limits[1])}
-    return RigRun(data, f"replay of {run.name}", f"replay ({feedback} feedback)")
+    results = []
+    for i, p in enumerate(params):
+        if failed[i] is not None:
+            results.append(failed[i])
+            continue
+        o, limits = out[:, :, i], amps[i]
+        data = {"t_s": run.t.copy(), "theta1_ref_deg": run["theta1_ref_deg"].copy(),
+                "theta1_deg": deg(o[:, 0]), "defl1_deg": deg(o[:, 2]),
+                "theta2_ref_deg": run["theta2_ref_deg"].copy(), "theta2_deg": deg(o[:, 1]),
+                "defl2_deg": deg(o[:, 3]), "current1_cmd_A": o[:, 4],
+                "current1_A": np.clip(o[:, 4], -limits[0], limits[0]),
+                "current2_cmd_A": o[:, 5],
+                "current2_A": np.clip(o[:, 5], -limits[1], limits[1])}
+        results.append(RigRun(data, f"replay of {run.name}", f"replay ({feedback} feedback)"))
+    return results
 
 
 # -- identification ----------------------------------------------------------------------
@@ -587,24 +838,37 @@ class FitResult:
 
 
 def _residuals(runs, base, names, v, n_modes, feedback, columns=FIT_COLUMNS):
-    params = apply_parameters(base, dict(zip(names, v)))
-    out = []
+    return _batch_residuals(runs, base, names, [v], n_modes, feedback, columns)[0]
+
+
+def _batch_residuals(runs, base, names, vs, n_modes, feedback, columns=FIT_COLUMNS):
+    """The fit's residual vector at each parameter vector of `vs` (None where a replay
+    diverges), every run replayed for all of them in one batch (`replay_batch`)."""
+    params = [apply_parameters(base, dict(zip(names, v))) for v in vs]
+    out = [[] for _ in vs]
     for run in runs:
-        try:
-            sim = replay(run, params, n_modes=n_modes, feedback=feedback)
-        except SimulationDiverged:
-            return None
-        for c in columns:
-            spread = np.std(run[c]) or 1.0
-            out.append((sim[c] - run[c]) / (spread * math.sqrt(len(run.t))))
-    return np.concatenate(out)
+        spreads = [np.std(run[c]) or 1.0 for c in columns]
+        for i, sim in enumerate(replay_batch(run, params, n_modes=n_modes,
+                                             feedback=feedback)):
+            if out[i] is None:
+                continue
+            if isinstance(sim, SimulationDiverged):
+                out[i] = None
+                continue
+            out[i] += [(sim[c] - run[c]) / (s * math.sqrt(len(run.t)))
+                       for c, s in zip(columns, spreads)]
+    return [None if r is None else np.concatenate(r) for r in out]
 
 
-def _column(args):
-    runs, base, names, v, j, step, n_modes, feedback, columns = args
-    w = np.array(v, dtype=float)
-    w[j] += step
-    return _residuals(runs, base, names, w, n_modes, feedback, columns)
+def _columns(args):
+    """The residuals of a chunk of the Jacobian's columns, one batch."""
+    runs, base, names, v, js, steps, n_modes, feedback, columns = args
+    vs = []
+    for j, step in zip(js, steps):
+        w = np.array(v, dtype=float)
+        w[j] += step
+        vs.append(w)
+    return _batch_residuals(runs, base, names, vs, n_modes, feedback, columns)
 
 
 def _diverged(runs):
@@ -614,12 +878,14 @@ def _diverged(runs):
 
 
 def _difference_jacobian(mapper, runs, base, names, v, f0, steps, n_modes, feedback,
-                         columns):
-    """Forward differences of `_residuals` at v with `steps`, a column per parameter,
-    the replays run by ``mapper`` (`map`, or an executor's)."""
-    tasks = [(runs, base, names, v, j, steps[j], n_modes, feedback, columns)
-             for j in range(len(v))]
-    cols = list(mapper(_column, tasks))
+                         columns, chunks=1):
+    """Forward differences of `_residuals` at v with `steps`, a column per parameter:
+    the columns in `chunks` batches (`replay_batch`), run by ``mapper`` (`map`, or an
+    executor's, one chunk per worker)."""
+    order = np.array_split(np.arange(len(v)), max(1, min(int(chunks), len(v))))
+    tasks = [(runs, base, names, v, list(js), [steps[j] for j in js], n_modes, feedback,
+              columns) for js in order if len(js)]
+    cols = [c for part in mapper(_columns, tasks) for c in part]
     return np.stack([(np.full_like(f0, _diverged(runs)) if c is None else c) - f0
                      for c in cols], axis=1) / steps
 
@@ -633,7 +899,8 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
     cost is the NRMSE's square, summed); `scipy.optimize.least_squares` (trust-region
     reflective, within the bounds of `FIT_PARAMETERS`) moves the parameters, with a
     forward-difference Jacobian of relative step `diff_step` (friction makes the cost
-    rough at small steps: `FIT_STEP`), its columns on `jobs` processes.
+    rough at small steps: `FIT_STEP`), its columns replayed as one batch
+    (`replay_batch`), or as `jobs` batches on as many processes.
 
     Parameters
     ----------
@@ -686,11 +953,14 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
     state = {}
 
     def residuals(v):
+        key = np.asarray(v, dtype=float).tobytes()
+        if state.get("key") == key:       # least_squares asks f(v), then J(v): once
+            return state["value"]
         r = _residuals(runs, base, names, v, n_modes, feedback, columns)
         if r is None:  # a diverging replay: a fit far worse than any converging one
             r = np.full(state.get("size", sum(len(x.t) for x in runs) * len(columns)),
                         _diverged(runs))
-        state["size"] = r.size
+        state.update(size=r.size, key=key, value=r)
         return r
 
     executor = None
@@ -703,7 +973,8 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
         steps = diff_step * np.maximum(np.abs(v), 1e-2)
         steps = np.where(v + steps > upper, -steps, steps)
         return _difference_jacobian(executor.map if executor else map, runs, base, names,
-                                    v, f0, steps, n_modes, feedback, columns)
+                                    v, f0, steps, n_modes, feedback, columns,
+                                    chunks=int(jobs))
 
     try:
         res = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper),
@@ -770,7 +1041,7 @@ def sensitivity(runs, params=None, *, parameters=tuple(FIT_PARAMETERS), n_modes=
     if jobs > 1:
         from .workers import process_pool
         with process_pool(int(jobs)) as pool:
-            jac = _difference_jacobian(pool.map, *options)
+            jac = _difference_jacobian(pool.map, *options, chunks=int(jobs))
     else:
         jac = _difference_jacobian(map, *options)
     sd, corr, pairs = _spread(jac, f0, names)
@@ -781,6 +1052,41 @@ def _current(base, name):
     field, index, kind, _ = FIT_PARAMETERS[name]
     value = getattr(base, field)
     return float(value if index is None else value[index])
+
+
+def fit_provenance(result, runs, command):
+    """The provenance of a fitted arm, for `TLFMParams.to_file`: the runs it was fitted
+    on (name, source, samples, `RigRun.checksum`), the command, and the fit's table
+    (values, one-sigma spreads, start, NRMSE fits before and after per run, cost,
+    evaluations, the optimiser's message, inseparable pairs).
+
+    Parameters
+    ----------
+    result : FitResult
+    runs : RigRun or sequence of RigRun
+    command : str
+        What made it, as a user would type it again.
+
+    Returns
+    -------
+    dict
+    """
+    if not isinstance(result, FitResult):
+        raise ValueError(f"result must be a FitResult, got {type(result).__name__}")
+    runs = [runs] if isinstance(runs, RigRun) else list(runs)
+    for i, run in enumerate(runs):
+        if not isinstance(run, RigRun):
+            raise ValueError(f"runs[{i}] must be a RigRun, got {type(run).__name__}")
+    return {"command": str(command),
+            "runs": [{"name": r.name, "source": r.source, "samples": int(len(r.t)),
+                      "sha256": r.checksum} for r in runs],
+            "fit": {"values": {k: float(v) for k, v in result.values.items()},
+                    "std": {k: float(v) for k, v in result.std.items()},
+                    "start": {k: float(v) for k, v in result.start.items()},
+                    "fit_before": result.fit_before, "fit_after": result.fit_after,
+                    "cost": float(result.cost), "nfev": int(result.nfev),
+                    "seconds": float(result.seconds), "message": str(result.message),
+                    "inseparable": [[a, b, float(c)] for a, b, c in result.inseparable]}}
 
 
 def identified_params():

@@ -24,7 +24,9 @@ from . import lmi
 from .analysis import (GainResult, _axes_grid, _control_plot, closed_loop_poles,
                        controllability, loop_margins, state_feedback_margins)
 from .closedloop import (PAPER_INITIAL_ANGLE, FusedClosedLoop, SimulationDiverged,
-                         design_gains, linearize_loop, loop_at_plant_input, simulate)
+                         design_gains, linearize_loop, linearize_sampled_loop,
+                         loop_at_plant_input, simulate)
+from .engine import sampled_runs
 from .model import TLFM
 from .modes import MAX_MODES
 from .params import TLFMParams, check_bool, check_real
@@ -586,6 +588,10 @@ class MonteCarloResult:
         The nominal gains, kept for every draw.
     controller_model : str
         What the controller knew (`CONTROLLER_MODELS`).
+    sample_time : float or None
+        The digital controller's sample time (s), None for the continuous loop.
+    delay : bool
+        Digital runs with one sample of computation delay.
     """
 
     draws: list
@@ -598,6 +604,8 @@ class MonteCarloResult:
     n_modes: tuple = (2, 2)
     gains: object = None
     controller_model: str = "nominal"
+    sample_time: float = None
+    delay: bool = False
 
     def column(self, name, index):
         """One metric of one joint/link over the draws (NaN where the run diverged)."""
@@ -687,6 +695,31 @@ def _monte_carlo_draw(params, n_modes, draw, gains, controller, T, controller_mo
     return run_metrics(response, plant.params), None, max_real
 
 
+def _monte_carlo_chunk(params, n_modes, draws, gains, controller, T, controller_model,
+                       sample_time, delay, chunk):
+    """The digital draws of one chunk through the batched engine: (metrics, diverged,
+    max_real) per draw, as `_monte_carlo_draw` gives them."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        plants = [monte_carlo_plant(params, draw) for draw in draws]
+        nominal = TLFM(params, n_modes)
+        designs = [nominal if controller_model == "nominal" else TLFM(p.params, n_modes)
+                   for p in plants]
+        rates = []
+        for design, plant in zip(designs, plants):
+            try:
+                loop = linearize_sampled_loop(design, gains, (np.pi / 4, np.pi / 6),
+                                              controller=controller, sample_time=sample_time,
+                                              delay=delay, plant=plant)
+                rates.append(float(np.log(np.abs(loop.poles()).max()) / sample_time))
+            except (ValueError, np.linalg.LinAlgError):
+                rates.append(float("nan"))
+        runs = sampled_runs(controller, plants, arm=designs, gains=gains,
+                            sample_time=sample_time, T=T, delay=delay, chunk=chunk)
+    return [({}, str(run), rate) if isinstance(run, SimulationDiverged)
+            else (run_metrics(run, plant.params), None, rate)
+            for run, plant, rate in zip(runs, plants, rates)]
+
+
 def _monte_carlo_bounds(ranges):
     bounds = dict(MONTE_CARLO_RANGES)
     for key, value in (ranges or {}).items():
@@ -716,7 +749,7 @@ def _monte_carlo_bounds(ranges):
 
 def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10.0,
                 params=None, n_modes=2, gains=None, executor=None,
-                controller_model="nominal"):
+                controller_model="nominal", sample_time=None, delay=False, chunk=64):
     """Robustness of a controller designed on the nominal arm, over random plants.
 
     The controller is designed once on the nominal arm (`params`, `n_modes`) and kept:
@@ -753,6 +786,17 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
     controller_model : {"nominal", "plant"}
         ``"plant"`` builds each draw's controller on the drawn parameters (the gains stay
         nominal): the optimistic reading of 0.1, for comparison (`CONTROLLER_MODELS`).
+    sample_time : float, optional
+        Run the controller digitally at this sample time (s), the rig's question: draw i
+        is then ``simulate(..., sample_time=sample_time, delay=delay)`` (default gains:
+        the digital design), run by the batched engine (`tlfmctl.engine.sampled_runs`)
+        `chunk` draws at a time, and ``max_real`` is log(max abs(z)) / T of the sampled loop
+        linearised at rest (`linearize_sampled_loop`: negative when it is stable).
+    delay : bool
+        With `sample_time`: one sample of computation delay.
+    chunk : int
+        With `sample_time`: draws per batch, and per job given to `executor` (the same
+        numbers whatever runs them).
 
     Returns
     -------
@@ -776,9 +820,17 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
     params = TLFMParams() if params is None else params
     if not isinstance(params, TLFMParams):
         raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    if sample_time is not None:
+        sample_time = check_real("sample_time", sample_time)
+        if sample_time <= 0:
+            raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+    elif check_bool("delay", delay):
+        raise ValueError("delay=True needs sample_time=: a continuous loop has no samples")
+    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
     design = TLFM(params, n_modes)
     if gains is None:
-        gains = design_gains(design, controller)
+        gains = design_gains(design, controller, sample_time=sample_time)
     for key, c in zip(_MODE_KEYS, design.n_modes):
         if bounds[key][0] < c:
             raise ValueError(f"ranges[{key!r}] = {bounds[key]} allows plants with fewer modes "
@@ -792,18 +844,31 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
             draw[key] = (int(rng.integers(int(low), int(high) + 1)) if key in _MODE_KEYS
                          else float(rng.uniform(low, high)))
         draws.append(draw)
-    jobs = [(params, design.n_modes, draw, gains, controller, T, controller_model)
-            for draw in draws]
-    # a draw whose worker fails (not a diverged run: a crash, a lost worker) is reported
-    # in its place; the finished draws are kept
-    results = [({}, f"the draw failed: {type(r).__name__}: {r}", float("nan"))
-               if isinstance(r, Exception) else r
-               for r in _run_jobs(_monte_carlo_draw, jobs, executor, keep_errors=True)]
+    if sample_time is None:
+        jobs = [(params, design.n_modes, draw, gains, controller, T, controller_model)
+                for draw in draws]
+        # a draw whose worker fails (not a diverged run: a crash, a lost worker) is
+        # reported in its place; the finished draws are kept
+        results = [({}, f"the draw failed: {type(r).__name__}: {r}", float("nan"))
+                   if isinstance(r, Exception) else r
+                   for r in _run_jobs(_monte_carlo_draw, jobs, executor, keep_errors=True)]
+    else:
+        jobs = [(params, design.n_modes, draws[i:i + chunk], gains, controller, T,
+                 controller_model, sample_time, delay, chunk)
+                for i in range(0, len(draws), chunk)]
+        results = []
+        for job, rows in zip(jobs, _run_jobs(_monte_carlo_chunk, jobs, executor,
+                                              keep_errors=True)):
+            if isinstance(rows, Exception):
+                rows = [({}, f"the draw failed: {type(rows).__name__}: {rows}",
+                         float("nan"))] * len(job[2])
+            results.extend(rows)
     return MonteCarloResult(draws=draws, metrics=[r[0] for r in results],
                             diverged=[r[1] for r in results], controller=controller,
                             seed=seed, max_real=np.array([r[2] for r in results]),
                             params=params, n_modes=design.n_modes, gains=gains,
-                            controller_model=controller_model)
+                            controller_model=controller_model, sample_time=sample_time,
+                            delay=bool(delay))
 
 
 def monte_carlo_plot(result, ax=None):

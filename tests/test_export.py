@@ -1,0 +1,86 @@
+"""The exported C controller, compiled with the system's C compiler, steps as the Python
+controller does on a recorded 10 s run."""
+
+import ctypes
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from tlfmctl import TLFM, simulate
+from tlfmctl.closedloop import design_gains, digital_controller
+from tlfmctl.controllers import paper_reference
+from tlfmctl.export import controller_c_code, write_controller_c
+
+TS = 0.002
+CC = shutil.which("cc") or shutil.which("gcc")
+needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler on this machine")
+
+
+def _compile(tmp_path, arm, controller, gains, **options):
+    header, source = write_controller_c(tmp_path, arm, controller, TS, gains, **options)
+    library = tmp_path / f"{source.stem}.so"
+    subprocess.run([CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic",
+                    "-shared", "-fPIC", "-o", str(library), str(source), "-lm"], check=True,
+                   capture_output=True, text=True)
+    lib = ctypes.CDLL(str(library))
+    prefix = source.stem
+    nx = int(header.read_text().split(f"{prefix.upper()}_N_STATES ")[1].split()[0])
+    state = (ctypes.c_double * max(nx, 1))()
+    getattr(lib, f"{prefix}_init")(ctypes.byref(state))
+    step = getattr(lib, f"{prefix}_step")
+    return state, step
+
+
+def _recorded_inputs(arm, controller, gains, delay):
+    """The controller's inputs at every sample of a 10 s digital run of the paper's
+    scenario (the plant's states at the samples, the reference)."""
+    run = simulate(controller, T=10.0, arm=arm, gains=gains, sample_time=TS, output_dt=TS,
+                   delay=delay)
+    n = arm.n_dof
+    x = run.states
+    ref = [np.concatenate([np.ravel(v) for v in paper_reference(t)]) for t in run.time]
+    readings = np.vstack([x[:2], x[n:n + 2], x[2:n], x[n + 2:]]).T
+    return run.time, readings, np.array(ref)
+
+
+@needs_cc
+@pytest.mark.parametrize("controller, delay", [("composite", False), ("rigid_only", True),
+                                               ("computed_torque", False)])
+def test_the_c_controller_steps_as_the_python_one(tmp_path, controller, delay):
+    arm = TLFM()
+    gains = design_gains(arm, controller, sample_time=TS)
+    if controller == "rigid_only":    # a delay the design holds (the composite's does not)
+        assert simulate(controller, T=0.5, arm=arm, gains=gains, sample_time=TS, delay=True)
+    times, readings, refs = _recorded_inputs(arm, controller, gains, delay)
+    ctrl = digital_controller(arm, controller, TS, gains, delay=delay)
+    state, step = _compile(tmp_path, arm, controller, gains, delay=delay)
+    xc = np.zeros(ctrl.nstates)
+    command = (ctypes.c_double * 8)()
+    worst = 0.0
+    python = []
+    for t, r, ref in zip(times, readings, refs):
+        u = np.concatenate([r, ref])
+        out = np.asarray(ctrl.output(t, xc, u))
+        xc = ctrl.dynamics(t, xc, u) if ctrl.nstates else xc
+        step(ctypes.byref(state), (ctypes.c_double * len(r))(*r),
+             (ctypes.c_double * 6)(*ref), command)
+        python.append(out)
+        worst = max(worst, float(np.max(np.abs(np.array(command[:]) - out))))
+    scale = np.abs(np.array(python)).max()
+    assert scale > 0.1                    # a run that moves the joints
+    assert worst <= 1e-9 * scale, (worst, scale)   # measured: about 1e-15 of the scale
+
+
+def test_the_exported_source_is_self_contained_and_names_are_checked(tmp_path):
+    arm = TLFM()
+    gains = design_gains(arm, "rigid_only", sample_time=TS)
+    header, source = controller_c_code(arm, "rigid_only", TS, gains, name="lab_arm")
+    assert "malloc" not in source and source.count("#include") == 2
+    assert "void lab_arm_step(lab_arm_state *state, const double readings[12]" in header
+    with pytest.raises(ValueError, match="name must be a C identifier"):
+        controller_c_code(arm, "rigid_only", TS, gains, name="2fast")
+    write_controller_c(tmp_path, arm, "rigid_only", TS, gains)
+    with pytest.raises(FileExistsError, match="overwrite=True"):
+        write_controller_c(tmp_path, arm, "rigid_only", TS, gains)

@@ -1,0 +1,690 @@
+"""The batched sampled-data engine: B digital closed loops advanced together.
+
+A rig-world question (is this design stable on 1,000 plants it does not know? where is
+the trade-off front?) needs many runs of one loop. `simulate(sample_time=...)` runs one
+at a time, a Python loop over samples that calls the arm's model once per integration
+stage; here the same loop advances B members at once, every model evaluation one
+batched call over a leading member axis:
+
+- `ArmBatch` stacks the model tables of B arms of one mode count (each with its own
+  parameters) and evaluates q'' for all of them, for one state each or several;
+- `DigitalLawBatch` is the digital state-feedback law of a controller of `CONTROLLERS`
+  (its sliding-mode or computed-torque slow law, its fast gain, the rate filter, the
+  computation delay) as one array kernel over the members, each with its own design
+  model and gains;
+- `sampled_batch_response` runs them: the same zero-order hold, saturation (torque or
+  current), disturbance, RK4 or ROS2 sub-steps (`tlfmctl.closedloop.held_stepper`'s
+  rules) and divergence watch as `tlfmctl.closedloop.simulate`. A member that diverges is
+  stopped and reported, the others go on. Each member's result is its single run's to
+  round-off (the tests hold it to 1e-9 relative; it is not bit for bit: batched matrix
+  products sum in another order).
+
+What it does not do yet: output feedback (the Kalman filter on the rig's sensors), a
+controller system of one's own (say `tlfmctl.rig.quanser_lqr`), and a slow or fast law
+registered by a user; those run through `simulate` one at a time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import control as ct
+import numpy as np
+
+from .closedloop import (DIVERGENCE_LIMITS, RATE_FILTER, ROSENBROCK_GAMMA, SimulationDiverged,
+                         _friction_rate, _initial_angles, _rk4_hold, _same_model, _sample_grid,
+                         design_arm, design_gains, sample_substeps)
+from .controllers import disturbance_system, modal_map, paper_reference, signal_labels
+from .model import COULOMB_SMOOTHING, SMALL_DEFLECTION_RANGE, TLFM
+from .params import check_bool, check_real
+from .perturbation import epsilon, scaled_stiffness
+from . import registry
+from .registry import Gains, controller_spec
+from .sensors import gauge_matrix
+
+__all__ = ["ArmBatch", "DigitalLawBatch", "BatchResponse", "held_batch_stepper",
+           "sampled_batch_response", "sampled_runs"]
+
+
+def _arms(name, arms):
+    arms = tuple(arms) if isinstance(arms, (list, tuple)) else (arms,)
+    if not arms:
+        raise ValueError(f"{name} must hold at least one TLFM")
+    for i, arm in enumerate(arms):
+        if not isinstance(arm, TLFM):
+            raise ValueError(f"{name}[{i}] must be a TLFM, got {type(arm).__name__}")
+    modes = arms[0].n_modes
+    for i, arm in enumerate(arms):
+        if arm.n_modes != modes:
+            raise ValueError(f"{name}[{i}] has n_modes={arm.n_modes}, {name}[0] {modes}: "
+                             "a batch holds arms of one mode count (group them, as "
+                             "sampled_runs does)")
+    return arms
+
+
+class ArmBatch:
+    """B arms of one mode count, their model tables stacked on a leading member axis.
+
+    `accelerations` is `TLFM.accelerations` for every member at once: member b's state
+    goes through member b's parameters (mass, stiffness, damping, friction), with the
+    same tables and the same operations as the single call.
+
+    Parameters
+    ----------
+    arms : sequence of TLFM
+        The same ``n_modes`` for all.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM, TLFMParams
+    >>> arms = [TLFM(), TLFM(TLFMParams(payload_mass=0.5))]
+    >>> batch = ArmBatch(arms)
+    >>> q = np.zeros((2, 6)); q[:, 1] = 0.3
+    >>> qdd = batch.accelerations(q, np.zeros((2, 6)), np.ones((2, 2)))
+    >>> bool(np.allclose(qdd[1], arms[1].accelerations(q[1], np.zeros(6), [1.0, 1.0])))
+    True
+    """
+
+    def __init__(self, arms):
+        self.arms = _arms("arms", arms)
+        first = self.arms[0]
+        self.size = len(self.arms)
+        self.n_dof = first.n_dof
+        self.n_modes = first.n_modes
+        self._n0 = np.stack([a._n0 for a in self.arms])
+        self._n_table = np.stack([a._n_table for a in self.arms])
+        self._h_table = np.stack([a._h_table for a in self.arms])
+        self._k = np.stack([a._k_diag for a in self.arms])[:, None]
+        self._d = np.stack([a._d_diag for a in self.arms])[:, None]
+        friction = [a._coulomb for a in self.arms]
+        self._coulomb = (None if all(c is None for c in friction) else
+                         np.stack([np.zeros(2) if c is None else c for c in friction])[:, None])
+
+    def accelerations(self, q, qd, tau):
+        """q'' of every member: q, qd of shape (B, n_dof) or (B, M, n_dof) (M states per
+        member), tau (B, 2) or (B, M, 2). Unchecked: the engine's inner loop passes float
+        arrays of the right shapes."""
+        one = q.ndim == 2
+        if one:
+            q, qd, tau = q[:, None], qd[:, None], tau[:, None]
+        b, m, n = q.shape
+        g = TLFM._trig_terms(q)
+        mass = self._n0[:, None] + (g @ self._n_table).reshape(b, m, n, n)
+        quadratic = (qd[..., :, None] * qd[..., None, :]).reshape(b, m, n * n)
+        forms = (quadratic @ self._h_table).reshape(b, m, -1, n)
+        h = (g[..., None, :] @ forms)[..., 0, :]
+        rhs = -h - self._k * q - self._d * qd
+        rhs[..., :2] += tau
+        if self._coulomb is not None:
+            rhs[..., :2] -= self._coulomb * np.tanh(qd[..., :2] / COULOMB_SMOOTHING)
+        out = np.linalg.solve(mass, rhs[..., None])[..., 0]
+        return out[:, 0] if one else out
+
+
+def _slow_kind(spec, gains):
+    """How a controller's slow law enters the kernel: "sliding" (eq. 34), "reaching"
+    (Gao's reaching law) or "computed_torque"; a user's block has no kernel."""
+    if spec.slow_block is registry._smc_block:
+        return "sliding" if gains.reaching is None else "reaching"
+    if spec.slow_block is registry._computed_torque_block:
+        return "computed_torque"
+    raise ValueError(f"controller {spec.name!r} has a slow law the batched engine has no "
+                     "kernel for (a registered block of one's own): run it with simulate()")
+
+
+class DigitalLawBatch:
+    """The digital state-feedback law of a controller of `CONTROLLERS` for B members, as
+    one array kernel: `tlfmctl.closedloop.digital_controller`'s law (state feedback),
+    member b with its own design model and gains.
+
+    Per member: s = e' + lambda e on the rates the law sees (filtered or not),
+    tau_s = M_s (theta_d'' - G_1 e' - G_2 e - a(s)) + h_s + D_1 theta' - r(s) with
+    (G_1, G_2, a, r) = (lambda, 0, 0, rho tanh(s / phi)) for eq. (34),
+    (lambda, 0, q s + eps sat(s / boundary), 0) for the digital reaching law and
+    (k_d, k_p, 0, 0) for computed torque; tau_f = k_1 delta-bar - k x_f measured
+    (`tlfmctl.controllers.fast_controller_system`), zero without a fast loop.
+
+    Parameters
+    ----------
+    designs : TLFM or sequence of TLFM
+        The design models (one for all, or one per member; one mode count).
+    gains : Gains or sequence of Gains
+        One for all or one per member, all digital designs or all continuous ones.
+    controller : str
+        A name of `CONTROLLERS`.
+    sample_time : float
+    phi : float
+        Boundary layer of eq. (34)'s tanh.
+    delay : bool
+        Each sample's torque applied one sample late.
+    rate_filter : float or False, optional
+        As in `digital_controller` (default `RATE_FILTER` for digital gains).
+    size : int, optional
+        B, when both designs and gains are one for all.
+    """
+
+    def __init__(self, designs, gains, controller="composite", sample_time=0.002, *,
+                 phi=1.0, delay=False, rate_filter=None, size=None):
+        spec = controller_spec(controller)
+        designs = _arms("designs", designs)
+        gains = tuple(gains) if isinstance(gains, (list, tuple)) else (gains,)
+        for i, g in enumerate(gains):
+            if not isinstance(g, Gains):
+                raise ValueError(f"gains[{i}] must be a Gains (from design_gains), got "
+                                 f"{type(g).__name__}")
+        counts = {len(designs), len(gains), 1 if size is None else int(size)} - {1}
+        if len(counts) > 1:
+            raise ValueError(f"designs ({len(designs)}), gains ({len(gains)}) and size "
+                             f"({size}) must agree on the number of members (or be one)")
+        b = counts.pop() if counts else 1
+        self.size = b
+        self.sample_time = ts = check_real("sample_time", sample_time)
+        if ts <= 0:
+            raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+        self.delay = check_bool("delay", delay)
+        if not np.isfinite(phi) or phi <= 0:
+            raise ValueError(f"phi must be positive and finite, got {phi!r}")
+        digital = {g.sample_time is not None for g in gains}
+        if len(digital) > 1:
+            raise ValueError("gains mix digital and continuous designs: the rate filter "
+                             "would differ between members")
+        if rate_filter is None:
+            rate_filter = RATE_FILTER if digital.pop() else False
+        if rate_filter is not False:
+            rate_filter = check_real("rate_filter", rate_filter)
+            if rate_filter <= 0:
+                raise ValueError(f"rate_filter must be a positive corner (Hz) or False, "
+                                 f"got {rate_filter!r}")
+        self.filtered = rate_filter is not False
+        self._a = math.exp(-2 * math.pi * rate_filter * ts) if self.filtered else 0.0
+        designs = designs * b if len(designs) == 1 else designs
+        gains = gains * b if len(gains) == 1 else gains
+        self.designs = designs
+        n = self.n_dof = designs[0].n_dof
+        m = self.n_flex = n - 2
+        shape = (2, 2 * m)
+        kinds = {_slow_kind(spec, g) for g in gains}
+        if len(kinds) > 1:
+            raise ValueError(f"gains mix slow laws {sorted(kinds)}")
+        self.kind = kinds.pop()
+        eye = np.eye(2)
+        lam, g1, g2, rho, rate, eps_r, boundary = [], [], [], [], [], [], []
+        k1, kmeas, n0, p, t, d1, ks = [], [], [], [], [], [], []
+        for i, (arm, g) in enumerate(zip(designs, gains)):
+            lam_i = np.asarray(g.lam, dtype=float) * (eye if np.ndim(g.lam) == 0 else 1)
+            lam.append(lam_i)
+            if self.kind == "computed_torque":
+                g1.append(np.asarray(g.kd, dtype=float) * np.ones((2, 2)) if np.ndim(g.kd) else
+                          g.kd * eye)
+                g2.append(np.asarray(g.kp, dtype=float) * np.ones((2, 2)) if np.ndim(g.kp) else
+                          g.kp * eye)
+            else:
+                g1.append(lam_i)
+                g2.append(np.zeros((2, 2)))
+            rho.append(np.broadcast_to(g.rho, (2,)) if self.kind == "sliding" else np.zeros(2))
+            q, e, bd = g.reaching if self.kind == "reaching" else (0.0, 0.0, 1.0)
+            rate.append(q)
+            eps_r.append(e)
+            boundary.append(bd)
+            fast = spec.fast_block is not None
+            if fast and spec.fast_block is not registry._sfc_block:
+                raise ValueError(f"controller {spec.name!r} has a fast law the batched "
+                                 "engine has no kernel for: run it with simulate()")
+            if fast and g.k is None:
+                raise ValueError(f"gains[{i}] has no fast gain (k is None) for "
+                                 f"{spec.name!r}")
+            k = np.zeros(shape) if not fast else np.asarray(getattr(g.k, "gain", g.k), float)
+            if k.shape != shape:
+                raise ValueError(f"gains[{i}] has a fast gain of shape {k.shape}; the design "
+                                 f"model has n_modes={arm.n_modes} (shape {shape})")
+            ep = epsilon(arm)
+            k1.append(k[:, :m])
+            kmeas.append(np.hstack([k[:, :m] / ep, k[:, m:] / np.sqrt(ep)]))
+            cols, pm, _ = arm.mass_matrix_terms()
+            n0.append(cols[:, :2])
+            p.append(pm[:, :2])
+            t.append(arm.rest_bias_tensor()[:, :2, :2].reshape(n, 4))
+            d1.append(np.diag(arm.damping_matrix)[:2])
+            ks.append(np.diag(scaled_stiffness(arm)))
+        stack = np.stack
+        self._lam, self._g1, self._g2 = stack(lam), stack(g1), stack(g2)
+        self._rho, self._phi = stack(rho), float(phi)
+        self._rate = np.array(rate)[:, None]
+        self._eps = np.array(eps_r)[:, None]
+        self._boundary = np.array(boundary)[:, None]
+        self._k1, self._kmeas = stack(k1), stack(kmeas)
+        self._n0, self._p, self._t = stack(n0), stack(p), stack(t)
+        self._d1, self._ks = stack(d1), stack(ks)
+        self.n_states = (2 if self.filtered else 0) + (8 if self.delay else 0)
+
+    def initial_state(self):
+        """The law's states at t = 0: filtered rates and (with delay) last outputs, zero."""
+        return np.zeros((self.size, self.n_states))
+
+    def law(self, xf, theta, dtheta, x_fast, ref):
+        """(rates seen, [tau, tau_s, tau_f, s]) of every member: xf the filter states
+        (B, 2), theta and dtheta (B, 2), x_fast = [eta; eta'] in the design model's modes
+        (B, 2 m), ref the reference (theta_d, theta_d', theta_d'') each (2,) or (B, 2)."""
+        r = self._a * xf + (1 - self._a) * dtheta if self.filtered else dtheta
+        e = theta - ref[0]
+        de = r - ref[1]
+        s = de + _mv(self._lam, e)
+        c, sn = np.cos(theta[:, 1:2, None]), np.sin(theta[:, 1:2])
+        cols = self._n0 + c * self._p
+        a, bb = r[:, 0:1], r[:, 1:2]
+        h = sn * _mv(self._t, np.concatenate([a * a, a * bb, a * bb, bb * bb], axis=1))
+        wanted = ref[2] - _mv(self._g1, de) - _mv(self._g2, e)
+        wanted = wanted - (self._rate * s + self._eps * np.clip(s / self._boundary, -1, 1))
+        tau_s = _mv(cols[:, :2], wanted) + h[:, :2] + self._d1 * r
+        tau_s = tau_s - self._rho * np.tanh(s / self._phi)
+        inner = _solve2(cols[:, :2], self._d1 * r + h[:, :2] - tau_s)
+        dbar = (_mv(cols[:, 2:], inner) - h[:, 2:]) / self._ks
+        tau_f = _mv(self._k1, dbar) - _mv(self._kmeas, x_fast)
+        return r, np.concatenate([tau_s + tau_f, tau_s, tau_f, s], axis=1)
+
+    def step(self, xc, theta, dtheta, x_fast, ref):
+        """(outputs at this sample, next states), as the controller system's output and
+        update functions."""
+        xf = xc[:, :2] if self.filtered else None
+        r, out = self.law(xf, theta, dtheta, x_fast, ref)
+        parts = [r] if self.filtered else []
+        if self.delay:
+            parts.append(out)
+            out = xc[:, -8:]
+        return out, (np.concatenate(parts, axis=1) if parts else xc)
+
+
+def _mv(a, v):
+    """a[b] @ v[b] for every member."""
+    return (a @ v[..., None])[..., 0]
+
+
+def _solve2(m, v):
+    """`tlfmctl.perturbation._solve2` over members: m (B, 2, 2), v (B, 2)."""
+    det = m[:, 0, 0] * m[:, 1, 1] - m[:, 0, 1] * m[:, 1, 0]
+    return np.stack([m[:, 1, 1] * v[:, 0] - m[:, 0, 1] * v[:, 1],
+                     m[:, 0, 0] * v[:, 1] - m[:, 1, 0] * v[:, 0]], axis=1) / det[:, None]
+
+
+@dataclasses.dataclass
+class BatchResponse:
+    """The runs of one batch, arrays with a leading member axis.
+
+    Attributes
+    ----------
+    time : ndarray, shape (n_t,)
+    outputs : ndarray, shape (B, n_outputs, n_t)
+        ``output_labels`` in `simulate`'s order; a diverged member's columns after it
+        stopped are NaN.
+    states : ndarray, shape (B, 2 n_dof, n_t) or None
+    output_labels, state_labels : list of str
+    diverged : list of SimulationDiverged or None
+        Per member: why and when it stopped, None for a member that ran to the end.
+    sysname : str
+    sample_time : float
+    substeps : int
+    """
+
+    time: np.ndarray
+    outputs: np.ndarray
+    states: np.ndarray | None
+    output_labels: list
+    state_labels: list
+    diverged: list
+    sysname: str
+    sample_time: float
+    substeps: int
+
+    @property
+    def size(self):
+        return self.outputs.shape[0]
+
+    def response(self, i):
+        """Member i as a `control.TimeResponseData`, as `simulate` returns it; a
+        diverged member raises its `SimulationDiverged`."""
+        if self.diverged[i] is not None:
+            raise self.diverged[i]
+        states = None if self.states is None else self.states[i]
+        response = ct.TimeResponseData(self.time, self.outputs[i], states,
+                                       output_labels=self.output_labels,
+                                       state_labels=self.state_labels if states is not None
+                                       else None, sysname=self.sysname, issiso=False)
+        response.sample_time = self.sample_time
+        response.substeps = self.substeps
+        return response
+
+
+def held_batch_stepper(plants, h, rhs):
+    """`tlfmctl.closedloop.held_stepper` over the members of an `ArmBatch`:
+    ``hold(t, x, tau)`` (x of shape (B, 2 n_dof), tau (B, 2)) returns
+    ``step(t, x) -> x(t + h)``. RK4, or ROS2 when the joints' friction is stiff at h
+    (one rule for the whole batch: group members by it, as `sampled_runs` and
+    `tlfmctl.rig.replay_batch` do), with one batched Jacobian per sample and the same
+    LAPACK calls as the single stepper, so each member steps as its single run does."""
+    if max(_friction_rate(p) for p in plants.arms) * h <= 2.0:
+        return _rk4_hold(h, rhs)
+
+    g = ROSENBROCK_GAMMA
+    n = plants.n_dof
+    eye = np.eye(2 * n)
+
+    def hold(t, x, tau):
+        b, size = x.shape
+        e = 1e-7 * np.maximum(1.0, np.abs(x))
+        diag = e[:, :, None] * np.eye(size)
+        points = np.concatenate([x[:, None] + diag, x[:, None] - diag], axis=1)
+        qdd = plants.accelerations(points[..., :n], points[..., n:],
+                                   np.broadcast_to(tau[:, None], (b, 2 * size, 2)).copy())
+        jac = np.zeros((b, 2 * n, 2 * n))
+        jac[:, :n, n:] = np.eye(n)
+        jac[:, n:] = np.swapaxes((qdd[:, :size] - qdd[:, size:]) / (2 * e[:, :, None]), 1, 2)
+        matrix = eye - g * h * jac
+
+        def solve(v):      # getrf + getrs, as lu_factor and lu_solve in the single stepper
+            return np.linalg.solve(matrix, v[..., None])[..., 0]
+
+        def step(tj, x):
+            k1 = solve(rhs(tj, x, tau))
+            k2 = solve(rhs(tj + h, x + h * k1, tau) - 2 * k1)
+            return x + h * (1.5 * k1 + 0.5 * k2)
+        return step
+    return hold
+
+
+def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
+                           trajectory=paper_reference, disturbance=True, saturate=False,
+                           sensor_points=None, substeps=None, keep_states=False,
+                           name=None):
+    """Run B digital closed loops together: `law` (a `DigitalLawBatch`) on `plants` (an
+    `ArmBatch`), as `simulate(sample_time=law.sample_time)` runs each one.
+
+    Parameters
+    ----------
+    law : DigitalLawBatch
+    plants : ArmBatch
+        One plant per member (its parameters; one mode count, at least the design's).
+    T, output_dt, trajectory, saturate, sensor_points
+        As in `simulate`; the trajectory is shared.
+    theta0 : array_like, shape (2,) or (B, 2), optional
+        Initial joint angles, default the paper's.
+    disturbance : bool
+        The paper's disturbance (the same block as `simulate`'s) or none.
+    substeps : int, optional
+        Integration steps per sample, default the largest `sample_substeps` of the
+        members (a member's single run takes its own: `sampled_runs` groups by it).
+    keep_states : bool
+        Return the plant's states too.
+    name : str, optional
+
+    Returns
+    -------
+    BatchResponse
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM, TLFMParams
+    >>> from tlfmctl.closedloop import design_gains
+    >>> arm = TLFM()
+    >>> law = DigitalLawBatch(arm, design_gains(arm, "rigid_only", sample_time=0.002),
+    ...                       "rigid_only", 0.002, size=2)
+    >>> plants = ArmBatch([arm, TLFM(TLFMParams(payload_mass=0.3))])
+    >>> runs = sampled_batch_response(law, plants, T=0.1, theta0=[[0.05, 0], [0.1, 0]])
+    >>> runs.outputs.shape, runs.diverged
+    ((2, 28, 101), [None, None])
+    """
+    if not isinstance(law, DigitalLawBatch):
+        raise ValueError(f"law must be a DigitalLawBatch, got {type(law).__name__}")
+    if not isinstance(plants, ArmBatch):
+        raise ValueError(f"plants must be an ArmBatch, got {type(plants).__name__}")
+    if plants.size != law.size:
+        raise ValueError(f"plants hold {plants.size} members, law {law.size}")
+    for i, (d, p) in enumerate(zip(law.designs, plants.arms)):
+        if any(cp < cd for cp, cd in zip(p.n_modes, d.n_modes)):
+            raise ValueError(f"plants[{i}] has n_modes={p.n_modes}, fewer than its design "
+                             f"model's {d.n_modes}")
+    T = check_real("T", T)
+    if T <= 0:
+        raise ValueError(f"T must be positive, got {T!r}")
+    output_dt = check_real("output_dt", output_dt)
+    if output_dt <= 0 or output_dt > T:
+        raise ValueError(f"output_dt must be positive and at most T = {T:g}, got {output_dt!r}")
+    if saturate != "current":
+        saturate = check_bool("saturate", saturate)
+    disturbance = check_bool("disturbance", disturbance)
+    ts = law.sample_time
+    per_output, every, samples = _sample_grid(T, output_dt, ts)
+    b, n = plants.size, plants.n_dof
+    m_p, m_d = n - 2, law.n_flex
+    if substeps is None:
+        sub = max(sample_substeps(p, ts, per_output) for p in plants.arms)
+    else:
+        sub = int(substeps)
+        if sub < 1 or sub != substeps or sub % per_output:
+            raise ValueError(f"substeps must be a positive multiple of {per_output}, got "
+                             f"{substeps!r}")
+    h = ts / sub
+    record = sub // per_output
+    theta0 = np.broadcast_to(_initial_angles(None) if theta0 is None else
+                             np.asarray(theta0, dtype=float), (b, 2))
+    if not np.all(np.isfinite(theta0)):
+        raise ValueError(f"theta0 must be finite, got {theta0!r}")
+    maps = []
+    for d, p in zip(law.designs, plants.arms):
+        sensed = sensor_points is not None or not _same_model(d, p)
+        maps.append(modal_map(d, p, sensor_points) if sensed else np.eye(m_d))
+    tmap = np.stack(maps)
+    gauge = np.stack([gauge_matrix(p) for p in plants.arms])
+    tip = np.stack([p.tip_matrix for p in plants.arms])
+    limits = np.concatenate([np.full((b, 2), DIVERGENCE_LIMITS["theta"]),
+                             np.full((b, 2), DIVERGENCE_LIMITS["dtheta"]),
+                             SMALL_DEFLECTION_RANGE * np.array([p.params.link_length
+                                                                for p in plants.arms])], 1)
+    torque_limit = np.array([p.params.torque_limit for p in plants.arms], dtype=float)
+    amps = np.array([p.params.current_limit for p in plants.arms], dtype=float)
+    gain = np.array([p.params.torque_per_amp for p in plants.arms], dtype=float)
+    design_gain = np.array([d.params.torque_per_amp for d in law.designs], dtype=float)
+    dist = disturbance_system().outfcn if disturbance else None
+    empty = np.zeros(0)
+
+    def push(q, qd):
+        return dist(0.0, empty, np.concatenate([q, qd], axis=1).T, None).T
+
+    def rhs(t, x, tau):
+        q, qd = x[:, :n], x[:, n:]
+        force = tau if dist is None else tau + push(q[:, :2], qd[:, :2])
+        return np.concatenate([qd, plants.accelerations(q, qd, force)], axis=1)
+
+    def command(out):
+        u = out[:, :2]
+        if saturate == "current":
+            amp = np.clip(u / design_gain, -amps, amps)
+            return gain * amp, amp
+        return (np.clip(u, -torque_limit, torque_limit) if saturate else u), None
+
+    hold = held_batch_stepper(plants, h, rhs)
+    x0 = np.zeros((b, 2 * n))
+    x0[:, :2] = theta0
+    x = x0.copy()
+    xc = law.initial_state()
+    n_rec = sum(per_output for k in range(samples) if k % every == 0) + (samples % every == 0)
+    labels = (signal_labels("theta", 2) + signal_labels("dtheta", 2)
+              + signal_labels("theta_d", 2) + signal_labels("eta", m_p)
+              + signal_labels("deta", m_p) + signal_labels("tip", 2) + signal_labels("defl", 2)
+              + signal_labels("s", 2) + signal_labels("tau_s", 2) + signal_labels("tau_f", 2)
+              + signal_labels("tau", 2) + (signal_labels("current", 2)
+                                          if saturate == "current" else [])
+              + (signal_labels("d", 2) if dist is not None else []))
+    outputs = np.full((b, len(labels), n_rec), np.nan)
+    states = np.full((b, 2 * n, n_rec), np.nan) if keep_states else None
+    times = np.empty(n_rec)
+    stopped = np.zeros(b, dtype=bool)
+    diverged = [None] * b
+    what = f"sampled simulation of {name or 'batch'!r}"
+    column = [0]
+
+    def reference(t):
+        return [np.asarray(v, dtype=float).ravel() for v in trajectory(t)]
+
+    def keep(t, x, out, tau, current, ref):
+        i = column[0]
+        q, qd = x[:, :n], x[:, n:]
+        parts = [q[:, :2], qd[:, :2], np.broadcast_to(ref[0], (b, 2)), q[:, 2:], qd[:, 2:],
+                 _mv(tip, q), _mv(gauge, q), out[:, 6:8], out[:, 2:4], out[:, 4:6], tau]
+        if current is not None:
+            parts.append(current)
+        if dist is not None:
+            parts.append(push(q[:, :2], qd[:, :2]))
+        row = np.concatenate(parts, axis=1)
+        row[stopped] = np.nan
+        outputs[:, :, i] = row
+        if states is not None:
+            states[:, :, i] = np.where(stopped[:, None], np.nan, x)
+        times[i] = t
+        column[0] += 1
+
+    def stop(members, t, signal):
+        for i in members:
+            diverged[i] = SimulationDiverged(
+                f"{what} diverged at t = {t:.4f} s: member {i}: {signal[i]} left its range "
+                f"(|theta| < 2 pi rad, |dtheta| < 100 rad/s, |tip| < "
+                f"{SMALL_DEFLECTION_RANGE:g} l)", t, signal[i])
+        stopped[members] = True
+
+    names = ["theta[0]", "theta[1]", "dtheta[0]", "dtheta[1]", "tip[0]", "tip[1]"]
+    with np.errstate(all="ignore"):
+        for k in range(samples + 1):
+            t = k * ts
+            ref = reference(t)
+            q, qd = x[:, :n], x[:, n:]
+            ratio = np.abs(np.concatenate([q[:, :2], qd[:, :2], _mv(tip, q)], 1)) / limits
+            ratio = np.where(np.isfinite(ratio), ratio, np.inf)
+            bad = ((ratio.max(axis=1) >= 1.0) | ~np.all(np.isfinite(x), axis=1)) & ~stopped
+            if bad.any():
+                stop(np.nonzero(bad)[0], t, [names[j] for j in ratio.argmax(axis=1)])
+            if stopped.any():          # a stopped member holds a harmless state
+                x[stopped] = x0[stopped]
+                xc[stopped] = 0.0
+            x_fast = np.concatenate([_mv(tmap, q[:, 2:]), _mv(tmap, qd[:, 2:])], axis=1)
+            out, xc_next = law.step(xc, q[:, :2], qd[:, :2], x_fast, ref)
+            bad = ~np.all(np.isfinite(out), axis=1) & ~stopped
+            if bad.any():
+                for i in np.nonzero(bad)[0]:
+                    diverged[i] = SimulationDiverged(
+                        f"the digital controller of member {i} produced a non-finite output "
+                        f"at t = {t:.4f} s", t, "controller")
+                stopped[bad] = True
+                out[bad] = 0.0
+            xc = xc_next
+            tau, current = command(out)
+            if k == samples:
+                if k % every == 0:
+                    keep(t, x, out, tau, current, ref)
+                break
+            step = hold(t, x, tau)
+            for j in range(sub):
+                tj = t + j * h
+                if k % every == 0 and j % record == 0:
+                    keep(tj, x, out, tau, current, ref if j == 0 else reference(tj))
+                x = step(tj, x)
+    state_labels = (list(plants.arms[0].state_names) + signal_labels("dtheta", 2)
+                    + signal_labels("deta", m_p))
+    return BatchResponse(times, outputs, states, labels, state_labels, diverged,
+                         name or "batch", ts, sub)
+
+
+def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
+                 sample_time=0.002, T=10.0, output_dt=1e-3, theta0=None,
+                 trajectory=paper_reference, disturbance=True, saturate=False, delay=False,
+                 phi=1.0, sensor_points=None, chunk=64):
+    """Many digital runs of one controller, batched: member i is
+    ``simulate(controller, T=T, arm=arm, gains=gains, plant=plants[i],
+    sample_time=sample_time, ...)`` to round-off.
+
+    Members are grouped by what their single runs take (mode count, sub-steps, RK4 or
+    ROS2) and each group is advanced in batches of at most `chunk`.
+
+    Parameters
+    ----------
+    controller : str
+        A name of `CONTROLLERS` (state feedback).
+    plants : sequence of TLFM
+        One per member.
+    arm : TLFM or sequence of TLFM, optional
+        The design model, default the rig with 2 modes per link; one per member allowed
+        (one mode count).
+    gains : Gains or sequence of Gains, optional
+        Default the digital design on `arm` (one arm only) for `sample_time`; one per
+        member allowed.
+    theta0 : array_like, (2,) or (B, 2), optional
+    chunk : int
+        Largest batch advanced at once (memory: about 30 x 8 bytes x the recorded points
+        per member).
+
+    Returns
+    -------
+    list of control.TimeResponseData or SimulationDiverged
+        In the members' order; a member that diverged is its `SimulationDiverged`.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM, TLFMParams
+    >>> runs = sampled_runs("rigid_only", [TLFM(), TLFM(TLFMParams(payload_mass=0.4))],
+    ...                     T=0.2)
+    >>> [r.outputs.shape for r in runs]
+    [(28, 201), (28, 201)]
+    """
+    designs = (_arms("arm", arm) if isinstance(arm, (list, tuple))
+               else (design_arm(arm, None),))
+    if plants is None:
+        plants = designs
+    plants = tuple(plants) if isinstance(plants, (list, tuple)) else (plants,)
+    for i, p in enumerate(plants):
+        if not isinstance(p, TLFM):
+            raise ValueError(f"plants[{i}] must be a TLFM, got {type(p).__name__}")
+    b = len(plants)
+    if len(designs) not in (1, b):
+        raise ValueError(f"arm must be one TLFM or one per plant ({b}), got {len(designs)}")
+    designs = designs * b if len(designs) == 1 else designs
+    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
+    spec = controller_spec(controller)
+    ts = check_real("sample_time", sample_time)
+    if ts <= 0:
+        raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+    per_output, _, _ = _sample_grid(check_real("T", T), check_real("output_dt", output_dt), ts)
+    if gains is None:
+        if len(set(map(id, designs))) > 1:
+            raise ValueError("gains must be given when each plant has its own design model")
+        gains = design_gains(designs[0], spec.name, sample_time=ts)
+    gains = tuple(gains) if isinstance(gains, (list, tuple)) else (gains,) * b
+    if len(gains) != b:
+        raise ValueError(f"gains must be one Gains or one per plant ({b}), got {len(gains)}")
+    theta0 = np.broadcast_to(_initial_angles(None) if theta0 is None else
+                             np.asarray(theta0, dtype=float), (b, 2))
+    groups = {}
+    for i, p in enumerate(plants):
+        sub = sample_substeps(p, ts, per_output)
+        stiff = _friction_rate(p) * ts / sub > 2.0
+        groups.setdefault((p.n_modes, designs[i].n_modes, sub, stiff), []).append(i)
+    results = [None] * b
+    for (_, _, sub, _), members in groups.items():
+        for start in range(0, len(members), chunk):
+            part = members[start:start + chunk]
+            law = DigitalLawBatch([designs[i] for i in part], [gains[i] for i in part],
+                                  spec.name, ts, phi=phi, delay=delay)
+            batch = sampled_batch_response(
+                law, ArmBatch([plants[i] for i in part]), T=T, output_dt=output_dt,
+                theta0=theta0[part], trajectory=trajectory, disturbance=disturbance,
+                saturate=saturate, sensor_points=sensor_points, substeps=sub,
+                keep_states=True, name=spec.name)
+            for j, i in enumerate(part):
+                try:
+                    response = batch.response(j)
+                except SimulationDiverged as error:
+                    results[i] = error
+                    continue
+                response.n_modes = plants[i].n_modes
+                response.design_modes = designs[i].n_modes
+                results[i] = response
+    return results
