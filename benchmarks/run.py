@@ -300,6 +300,27 @@ def bench_engine(batch=256, serial=3):
           f"(engine / model evaluations {batched / bare:.2f})")
 
 
+def bench_digital_monte_carlo(draws=1000, workers=2):
+    """The rig's robustness question: the digital composite at 500 Hz on `draws` plants
+    with 2 modes per link, through the batched engine on `workers` processes."""
+    from tlfmctl import TLFM
+    from tlfmctl.closedloop import design_gains
+    from tlfmctl.studies import monte_carlo
+    from tlfmctl.workers import process_pool
+
+    gains = design_gains(TLFM(), "composite", sample_time=0.002)
+    ranges = {"modes_1": (2, 2), "modes_2": (2, 2)}
+    start = time.perf_counter()
+    with process_pool(workers) as pool:
+        mc = monte_carlo(draws, seed=0, ranges=ranges, gains=gains, sample_time=0.002,
+                         executor=pool, chunk=-(-draws // (2 * workers)))
+    took = time.perf_counter() - start
+    print(f"Digital Monte Carlo: {draws} draws of the 10 s digital composite at 500 Hz, 2 "
+          f"modes per link, {workers} workers")
+    print(f"  batched engine                {took:8.1f} s   ({took / draws:.3f} s per draw; "
+          f"stable {mc.stable_fraction:.3f})")
+
+
 def bench_monte_carlo(draws=16, pool=True):
     from concurrent.futures import ProcessPoolExecutor
 
@@ -338,6 +359,7 @@ def main():
         bench_monte_carlo(4, pool=False)
     else:
         bench_monte_carlo()
+        bench_digital_monte_carlo()
     return 0
 
 

@@ -80,6 +80,7 @@ def test_each_member_is_its_single_run(arm, digital, plants, controller, options
             continue
         assert run.output_labels == single.output_labels
         assert np.array_equal(run.time, single.time)
+        assert np.array_equal(run.sample_times, single.sample_times)
         # measured: 0 (RK4 members are their single runs bit for bit on this machine)
         assert _relative(run, single) <= 1e-9
         np.testing.assert_allclose(run.states, single.states, rtol=0, atol=1e-9 * np.abs(
@@ -147,6 +148,9 @@ def test_bad_batches_say_what_is_wrong(arm, digital):
         sampled_runs("rigid_only", [arm], arm=arm, gains=gains, T=0.1, chunk=0)
     with pytest.raises(ValueError, match=r"gains must be one Gains or one per plant \(2\)"):
         sampled_runs("rigid_only", [arm, arm], arm=arm, gains=[gains] * 3, T=0.1)
+    with pytest.raises(ValueError, match=r"theta0 must be one pair .* \(2, 2\)"):
+        sampled_runs("rigid_only", [arm, arm], arm=arm, gains=gains, T=0.1,
+                     theta0=[0.1, 0.2, 0.3])
     with pytest.raises(ValueError, match="mix digital and continuous"):
         DigitalLawBatch(arm, [gains, design_gains(arm, "rigid_only")], "rigid_only", TS)
     own = controller_spec("rigid_only")

@@ -295,6 +295,21 @@ class DigitalLawBatch:
         return out, (np.concatenate(parts, axis=1) if parts else xc)
 
 
+def _member_angles(theta0, b):
+    """theta(0) of each of b members, shape (b, 2): the paper's by default, one pair for
+    all or one per member."""
+    if theta0 is None:
+        return np.broadcast_to(_initial_angles(None), (b, 2))
+    try:
+        angles = np.broadcast_to(np.asarray(theta0, dtype=float), (b, 2))
+    except (TypeError, ValueError):
+        raise ValueError(f"theta0 must be one pair of angles (rad) or one per member, shape "
+                         f"(2,) or ({b}, 2), got {theta0!r}") from None
+    if not np.all(np.isfinite(angles)):
+        raise ValueError(f"theta0 must be finite, got {theta0!r}")
+    return angles
+
+
 def _mv(a, v):
     """a[b] @ v[b] for every member."""
     return (a @ v[..., None])[..., 0]
@@ -324,6 +339,8 @@ class BatchResponse:
     sysname : str
     sample_time : float
     substeps : int
+    samples : int
+        Controller samples in the run (the last at t = T excluded).
     """
 
     time: np.ndarray
@@ -335,6 +352,7 @@ class BatchResponse:
     sysname: str
     sample_time: float
     substeps: int
+    samples: int = 0
 
     @property
     def size(self):
@@ -351,6 +369,7 @@ class BatchResponse:
                                        state_labels=self.state_labels if states is not None
                                        else None, sysname=self.sysname, issiso=False)
         response.sample_time = self.sample_time
+        response.sample_times = self.sample_time * np.arange(self.samples)
         response.substeps = self.substeps
         return response
 
@@ -465,10 +484,7 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
                              f"{substeps!r}")
     h = ts / sub
     record = sub // per_output
-    theta0 = np.broadcast_to(_initial_angles(None) if theta0 is None else
-                             np.asarray(theta0, dtype=float), (b, 2))
-    if not np.all(np.isfinite(theta0)):
-        raise ValueError(f"theta0 must be finite, got {theta0!r}")
+    theta0 = _member_angles(theta0, b)
     maps = []
     for d, p in zip(law.designs, plants.arms):
         sensed = sensor_points is not None or not _same_model(d, p)
@@ -590,13 +606,13 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
     state_labels = (list(plants.arms[0].state_names) + signal_labels("dtheta", 2)
                     + signal_labels("deta", m_p))
     return BatchResponse(times, outputs, states, labels, state_labels, diverged,
-                         name or "batch", ts, sub)
+                         name or "batch", ts, sub, samples)
 
 
 def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
                  sample_time=0.002, T=10.0, output_dt=1e-3, theta0=None,
                  trajectory=paper_reference, disturbance=True, saturate=False, delay=False,
-                 phi=1.0, sensor_points=None, chunk=64):
+                 phi=1.0, sensor_points=None, chunk=64, keep_states=True):
     """Many digital runs of one controller, batched: member i is
     ``simulate(controller, T=T, arm=arm, gains=gains, plant=plants[i],
     sample_time=sample_time, ...)`` to round-off.
@@ -618,8 +634,10 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
         member allowed.
     theta0 : array_like, (2,) or (B, 2), optional
     chunk : int
-        Largest batch advanced at once (memory: about 30 x 8 bytes x the recorded points
-        per member).
+        Largest batch advanced at once (memory: about 8 bytes x (30 outputs + 2 n_dof
+        states) x the recorded points per member: 200 MB for 64 members of 10 s).
+    keep_states : bool
+        Give each response the plant's states too (False: outputs only, less memory).
 
     Returns
     -------
@@ -660,8 +678,7 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
     gains = tuple(gains) if isinstance(gains, (list, tuple)) else (gains,) * b
     if len(gains) != b:
         raise ValueError(f"gains must be one Gains or one per plant ({b}), got {len(gains)}")
-    theta0 = np.broadcast_to(_initial_angles(None) if theta0 is None else
-                             np.asarray(theta0, dtype=float), (b, 2))
+    theta0 = _member_angles(theta0, b)
     groups = {}
     for i, p in enumerate(plants):
         sub = sample_substeps(p, ts, per_output)
@@ -677,7 +694,7 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
                 law, ArmBatch([plants[i] for i in part]), T=T, output_dt=output_dt,
                 theta0=theta0[part], trajectory=trajectory, disturbance=disturbance,
                 saturate=saturate, sensor_points=sensor_points, substeps=sub,
-                keep_states=True, name=spec.name)
+                keep_states=keep_states, name=spec.name)
             for j, i in enumerate(part):
                 try:
                     response = batch.response(j)

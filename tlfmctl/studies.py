@@ -714,7 +714,8 @@ def _monte_carlo_chunk(params, n_modes, draws, gains, controller, T, controller_
             except (ValueError, np.linalg.LinAlgError):
                 rates.append(float("nan"))
         runs = sampled_runs(controller, plants, arm=designs, gains=gains,
-                            sample_time=sample_time, T=T, delay=delay, chunk=chunk)
+                            sample_time=sample_time, T=T, delay=delay, chunk=chunk,
+                            keep_states=False)
     return [({}, str(run), rate) if isinstance(run, SimulationDiverged)
             else (run_metrics(run, plant.params), None, rate)
             for run, plant, rate in zip(runs, plants, rates)]
