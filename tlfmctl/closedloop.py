@@ -604,10 +604,7 @@ class _DivergenceWatch:
 
     def __init__(self, arm):
         n = arm.n_dof
-        m1, m2 = arm.modes
-        self._tip = np.zeros((2, 2 * n))
-        self._tip[0, 2:2 + m1.n_modes] = m1.tip_value
-        self._tip[1, 2 + m1.n_modes:n] = m2.tip_value
+        self._tip = np.hstack([arm.tip_matrix, np.zeros((2, n))])
         self._index = np.r_[0:2, n:n + 2]
         self._limits = np.concatenate([[DIVERGENCE_LIMITS["theta"]] * 2,
                                        [DIVERGENCE_LIMITS["dtheta"]] * 2,
@@ -790,12 +787,7 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
     else:
         spec = controller_spec(controller)
         label = spec.name
-    T = check_real("T", T)
-    if T <= 0:
-        raise ValueError(f"T must be positive, got {T!r}")
-    output_dt = check_real("output_dt", output_dt)
-    if output_dt <= 0 or output_dt > T:
-        raise ValueError(f"output_dt must be positive and at most T = {T:g}, got {output_dt!r}")
+    T, output_dt = _run_times(T, output_dt)
     rtol = check_real("rtol", rtol)
     if not 1e-10 <= rtol < 0.1:
         raise ValueError(f"rtol must be in [1e-10, 0.1), got {rtol!r} (a smaller one "
@@ -1256,16 +1248,29 @@ def sample_substeps(plant, sample_time, per_output=1):
     >>> sample_substeps(TLFM(), 0.002)
     4
     """
+    return _stepping(plant, sample_time, per_output)[0]
+
+
+def _stepping(plant, sample_time, per_output=1):
+    """(`sample_substeps`, whether `held_stepper` takes ROS2 steps at them): the two
+    decisions from one look at the plant's friction."""
     w = max(plant.natural_frequencies(0.0, "free").max(),
             plant.natural_frequencies(0.0, "clamped").max())
     n = max(1, math.ceil(sample_time * w / SUBSTEP_PHASE))
     rate = _friction_rate(plant)
     ros2 = max(n, math.ceil(sample_time / ROSENBROCK_STEP - 1e-9))
-    if rate * sample_time / n > 2.0 and rate * sample_time / ros2 > 2.0:
+    if _stiff(rate, sample_time / n) and _stiff(rate, sample_time / ros2):
         n = ros2      # `held_stepper` takes L-stable ROS2 steps: no limit from the poles
     else:             # RK4 steps: every pole within its reach, damped ones too
         n = max(n, math.ceil(sample_time * _fastest_pole(plant) / SUBSTEP_PHASE))
-    return per_output * math.ceil(n / per_output)
+    n = per_output * math.ceil(n / per_output)
+    return n, _stiff(rate, sample_time / n)
+
+
+def _stiff(rate, h):
+    """Whether friction of `rate` (1/s, `_friction_rate`) is stiff for RK4 steps of h:
+    rate x h beyond 2 (RK4 is stable on the negative real axis to 2.79)."""
+    return rate * h > 2.0
 
 
 ROSENBROCK_STEP = 2.5e-4
@@ -1316,7 +1321,7 @@ def held_stepper(plant, h, rhs):
     `TLFM.accelerations`; a disturbance in ``rhs`` is left out of it, which costs ROS2 no
     order) and one LU factorisation per sample.
     """
-    if _friction_rate(plant) * h <= 2.0:
+    if not _stiff(_friction_rate(plant), h):
         return _rk4_hold(h, rhs)
 
     from scipy.linalg import lu_factor, lu_solve
@@ -1398,6 +1403,17 @@ def _torque_command(ctrl, design, plant, saturate):
     return command
 
 
+def _run_times(T, output_dt):
+    """(T, output_dt) of a run checked: T positive, output_dt in (0, T]."""
+    T = check_real("T", T)
+    if T <= 0:
+        raise ValueError(f"T must be positive, got {T!r}")
+    output_dt = check_real("output_dt", output_dt)
+    if output_dt <= 0 or output_dt > T:
+        raise ValueError(f"output_dt must be positive and at most T = {T:g}, got {output_dt!r}")
+    return T, output_dt
+
+
 def _sample_grid(T, output_dt, ts):
     """(recorded points per sample, samples per recorded point, samples) of a sampled
     run, or a ValueError when T, `output_dt` and the sample time do not fit together."""
@@ -1469,10 +1485,7 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
         return values
 
     hold = held_stepper(plant, h, rhs)
-    tip = np.zeros((2, n))
-    m1, m2 = plant.modes
-    tip[0, 2:2 + m1.n_modes] = m1.tip_value
-    tip[1, 2 + m1.n_modes:n] = m2.tip_value
+    tip = plant.tip_matrix
     extra = [i for i, label in enumerate(ctrl.output_labels) if not label.startswith("tau[")]
     order = {"s": 0, "tau_s": 1, "tau_f": 2}
     extra.sort(key=lambda i: order.get(ctrl.output_labels[i].partition("[")[0], 3))
@@ -1803,10 +1816,7 @@ def sampled_fast_gain(arm, gains, scales=None):
     free = (np.ones_like(gains.k, dtype=bool) if gains.design_modes is None
             else registry._embed_fast_gain(np.ones((2, 2 * sum(gains.design_modes))),
                                            gains.design_modes, arm.n_modes) != 0)
-    tip = np.zeros((2, n))
-    m1, m2 = arm.modes
-    tip[0, 2:2 + m1.n_modes] = m1.tip_value
-    tip[1, 2 + m1.n_modes:n] = m2.tip_value
+    tip = arm.tip_matrix
     q, eps, _ = gains.reaching
     parts = []
     for theta2, rate in itertools.product(_mirrored_grid(arm),

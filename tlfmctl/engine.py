@@ -33,8 +33,9 @@ import control as ct
 import numpy as np
 
 from .closedloop import (DIVERGENCE_LIMITS, RATE_FILTER, ROSENBROCK_GAMMA, SimulationDiverged,
-                         _friction_rate, _initial_angles, _rk4_hold, _same_model, _sample_grid,
-                         design_arm, design_gains, sample_substeps)
+                         _friction_rate, _initial_angles, _rk4_hold, _run_times, _same_model,
+                         _sample_grid, _stepping, _stiff, design_arm, design_gains,
+                         sample_substeps)
 from .controllers import disturbance_system, modal_map, paper_reference, signal_labels
 from .model import COULOMB_SMOOTHING, SMALL_DEFLECTION_RANGE, TLFM
 from .params import check_bool, check_real
@@ -211,6 +212,7 @@ class DigitalLawBatch:
         eye = np.eye(2)
         lam, g1, g2, rho, rate, eps_r, boundary = [], [], [], [], [], [], []
         k1, kmeas, n0, p, t, d1, ks = [], [], [], [], [], [], []
+        terms = {}
         for i, (arm, g) in enumerate(zip(designs, gains)):
             lam_i = np.asarray(g.lam, dtype=float) * (eye if np.ndim(g.lam) == 0 else 1)
             lam.append(lam_i)
@@ -238,15 +240,20 @@ class DigitalLawBatch:
             if k.shape != shape:
                 raise ValueError(f"gains[{i}] has a fast gain of shape {k.shape}; the design "
                                  f"model has n_modes={arm.n_modes} (shape {shape})")
-            ep = epsilon(arm)
+            if id(arm) not in terms:      # each design model's terms once
+                cols, pm, _ = arm.mass_matrix_terms()
+                terms[id(arm)] = (epsilon(arm), cols[:, :2], pm[:, :2],
+                                  arm.rest_bias_tensor()[:, :2, :2].reshape(n, 4),
+                                  np.diag(arm.damping_matrix)[:2],
+                                  np.diag(scaled_stiffness(arm)))
+            ep, n0_i, p_i, t_i, d1_i, ks_i = terms[id(arm)]
             k1.append(k[:, :m])
             kmeas.append(np.hstack([k[:, :m] / ep, k[:, m:] / np.sqrt(ep)]))
-            cols, pm, _ = arm.mass_matrix_terms()
-            n0.append(cols[:, :2])
-            p.append(pm[:, :2])
-            t.append(arm.rest_bias_tensor()[:, :2, :2].reshape(n, 4))
-            d1.append(np.diag(arm.damping_matrix)[:2])
-            ks.append(np.diag(scaled_stiffness(arm)))
+            n0.append(n0_i)
+            p.append(p_i)
+            t.append(t_i)
+            d1.append(d1_i)
+            ks.append(ks_i)
         stack = np.stack
         self._lam, self._g1, self._g2 = stack(lam), stack(g1), stack(g2)
         self._rho, self._phi = stack(rho), float(phi)
@@ -381,7 +388,7 @@ def held_batch_stepper(plants, h, rhs):
     (one rule for the whole batch: group members by it, as `sampled_runs` and
     `tlfmctl.rig.replay_batch` do), with one batched Jacobian per sample and the same
     LAPACK calls as the single stepper, so each member steps as its single run does."""
-    if max(_friction_rate(p) for p in plants.arms) * h <= 2.0:
+    if not _stiff(max(_friction_rate(p) for p in plants.arms), h):
         return _rk4_hold(h, rhs)
 
     g = ROSENBROCK_GAMMA
@@ -462,12 +469,7 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
         if any(cp < cd for cp, cd in zip(p.n_modes, d.n_modes)):
             raise ValueError(f"plants[{i}] has n_modes={p.n_modes}, fewer than its design "
                              f"model's {d.n_modes}")
-    T = check_real("T", T)
-    if T <= 0:
-        raise ValueError(f"T must be positive, got {T!r}")
-    output_dt = check_real("output_dt", output_dt)
-    if output_dt <= 0 or output_dt > T:
-        raise ValueError(f"output_dt must be positive and at most T = {T:g}, got {output_dt!r}")
+    T, output_dt = _run_times(T, output_dt)
     if saturate != "current":
         saturate = check_bool("saturate", saturate)
     disturbance = check_bool("disturbance", disturbance)
@@ -670,7 +672,7 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
     ts = check_real("sample_time", sample_time)
     if ts <= 0:
         raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
-    per_output, _, _ = _sample_grid(check_real("T", T), check_real("output_dt", output_dt), ts)
+    per_output, _, _ = _sample_grid(*_run_times(T, output_dt), ts)
     if gains is None:
         if len(set(map(id, designs))) > 1:
             raise ValueError("gains must be given when each plant has its own design model")
@@ -681,8 +683,7 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
     theta0 = _member_angles(theta0, b)
     groups = {}
     for i, p in enumerate(plants):
-        sub = sample_substeps(p, ts, per_output)
-        stiff = _friction_rate(p) * ts / sub > 2.0
+        sub, stiff = _stepping(p, ts, per_output)
         groups.setdefault((p.n_modes, designs[i].n_modes, sub, stiff), []).append(i)
     results = [None] * b
     for (_, _, sub, _), members in groups.items():

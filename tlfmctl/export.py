@@ -33,14 +33,18 @@ __all__ = ["controller_c_code", "write_controller_c"]
 def _array(name, values):
     """A C array definition of `values` (flattened, row-major), exact to the last bit."""
     flat = np.asarray(values, dtype=float).ravel()
+    if not np.all(np.isfinite(flat)):
+        raise ValueError(f"the controller's {name} is not finite ({flat}): nothing to export")
     dims = "".join(f"[{d}]" for d in np.shape(values))
-    body = ", ".join(repr(float(v)) if np.isfinite(v) else "0.0" for v in flat)
+    body = ", ".join(repr(float(v)) for v in flat)
     return f"static const double {name}{dims} = {{{body}}};"
 
 
 def _rows(name, values):
     """A 2-D C array with one row per line."""
     values = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"the controller's {name} is not finite: nothing to export")
     rows = ",\n    ".join("{" + ", ".join(repr(float(v)) for v in row) + "}" for row in values)
     return f"static const double {name}[{values.shape[0]}][{values.shape[1]}] = {{\n    {rows}}};"
 

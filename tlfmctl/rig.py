@@ -23,8 +23,8 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
-from .closedloop import (SimulationDiverged, _friction_rate, design_gains, digital_controller,
-                         sample_substeps, simulate)
+from .closedloop import (SimulationDiverged, _stepping, design_gains, digital_controller,
+                         simulate)
 from .controllers import paper_reference
 from .engine import ArmBatch, held_batch_stepper
 from .estimation import design_estimator
@@ -634,8 +634,7 @@ def replay_batch(run, params, *, n_modes=2, feedback="full"):
     arms = [TLFM(p, n_modes) for p in params]
     groups = {}
     for i, arm in enumerate(arms):
-        sub = sample_substeps(arm, ts)
-        groups.setdefault((sub, _friction_rate(arm) * ts / sub > 2.0), []).append(i)
+        groups.setdefault(_stepping(arm, ts), []).append(i)
     results = [None] * len(params)
     for (sub, _), members in groups.items():
         for i, r in zip(members, _replay_group(run, [params[i] for i in members],
