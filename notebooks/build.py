@@ -667,9 +667,10 @@ their estimates correlated by -0.13 and +0.34: docs/rig_report.md). Here on the 
 """),
     code("""
 short = run.window(0.0, 5.0)
-base = rig.replay(short, p)
-weak = rig.replay(short, rig.apply_parameters(p, {"torque_scale_1": 0.9}))  # scales of p's values
-heavy = rig.replay(short, rig.apply_parameters(p, {"hub_inertia_scale_1": 1 / 0.9}))
+# three arms in one batched replay (the engine: each the same as its own rig.replay)
+base, weak, heavy = rig.replay_batch(short, [
+    p, rig.apply_parameters(p, {"torque_scale_1": 0.9}),          # scales of p's values
+    rig.apply_parameters(p, {"hub_inertia_scale_1": 1 / 0.9})])
 for label, sim in (("weaker drive", weak), ("heavier hub", heavy)):
     print(f"{label:<13} joint 1 moved by up to {np.abs(sim['theta1_deg'] - base['theta1_deg']).max():.3f} deg")
 print("between the two:", round(float(np.abs(weak['theta1_deg'] - heavy['theta1_deg']).max()), 3), "deg")

@@ -235,3 +235,33 @@ def test_heavily_damped_arm_gets_the_substeps_its_fast_pole_needs():
     # the damped pole adds none there
     stiff = TLFM(rig.identified_params().replace(modal_damping=0.3))
     assert sample_substeps(stiff, TS) == sample_substeps(TLFM(rig.identified_params()), TS)
+
+
+@pytest.mark.slow
+def test_a_design_for_one_sample_of_delay_holds_with_and_without_it(digital_gains):
+    """design_gains(delay=True): the sampled loop linearised at rest, checked here
+    independently of the design at the design grid's angles and their mirrors and at an
+    angle between them, is stable with and without one sample of delay; the default
+    design's delayed loop is not, and in a run its tips ring on (mm after 2 s)."""
+    late = design_gains(ARM, sample_time=TS, delay=True)
+    plain = digital_gains["composite"]
+    assert late.results["delay"] and "delay" not in plain.results
+    grid = np.radians([-90.0, -45.0, -20.0, 0.0, 20.0, 45.0, 90.0])
+
+    def radius(g, theta2, delay):
+        return float(np.abs(linearize_sampled_loop(ARM, g, (np.pi / 4, theta2),
+                                                   sample_time=TS, delay=delay)
+                            .poles()).max())
+
+    assert max(radius(late, t, d) for t in grid for d in (False, True)) < 1
+    assert max(radius(plain, t, True) for t in grid) > 1
+    # the price: a slower reaching law than the undelayed design's
+    assert late.reaching[0] < plain.reaching[0]
+    runs = {name: run_metrics(simulate(T=6.0, sample_time=TS, gains=g, saturate=True,
+                                       delay=True))
+            for name, g in (("late", late), ("plain", plain))}
+    tips = {n: np.array(m["max_abs_tip_deflection_after_2s_m"]) for n, m in runs.items()}
+    assert np.all(tips["late"] < 5e-4) and np.all(tips["plain"] > 1e-3)
+    assert np.all(np.array(runs["late"]["max_abs_error_after_2s_rad"]) < 0.02)
+    with pytest.raises(ValueError, match="delay=True designs for one sample"):
+        design_gains(ARM, delay=True)

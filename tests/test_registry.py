@@ -7,8 +7,9 @@ import pytest
 
 from tlfmctl import TLFM, simulate
 from tlfmctl.closedloop import FAST_BLOCK, SLOW_BLOCK, closed_loop
-from tlfmctl.registry import (CONTROLLERS, ControllerSpec, controller_spec, design_gains,
-                              fast_design_grid, register_controller)
+from tlfmctl import closedloop, registry
+from tlfmctl.registry import (CONTROLLERS, ControllerSpec, controller_spec, fast_design_grid,
+                              lmi_gains, register_controller)
 
 ARM = TLFM()
 
@@ -16,7 +17,7 @@ ARM = TLFM()
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_every_registered_controller_designs_and_wires(name):
     spec = controller_spec(name)
-    gains = design_gains(ARM, name)
+    gains = lmi_gains(ARM, name)
     assert gains.controller == name
     assert (gains.k is not None) == (spec.fast_block is not None)
     loop = closed_loop(ARM, gains, controller=name)
@@ -34,7 +35,7 @@ def test_a_new_controller_is_one_registration():
 
     spec = register_controller(dataclasses.replace(base, name="strong_smc", design=design))
     try:
-        assert design_gains(ARM, "strong_smc").rho == 2 * design_gains(ARM, "rigid_only").rho
+        assert lmi_gains(ARM, "strong_smc").rho == 2 * lmi_gains(ARM, "rigid_only").rho
         strong = simulate("strong_smc", T=0.05)
         plain = simulate("rigid_only", T=0.05)
         assert strong.sysname == "strong_smc"
@@ -58,3 +59,22 @@ def test_design_grid_follows_the_joint_limit():
     arm = TLFM(ARM.params.replace(joint_limit=(np.pi / 2, np.pi / 3)))
     grid = fast_design_grid(arm)
     assert grid[0] == 0.0 and grid[-1] == pytest.approx(np.pi / 3)
+
+
+def test_one_design_by_one_name():
+    """registry.design_gains (deprecated) is the whole design, not its first stage: the
+    digital rigid-only's reaching rate comes from the sampled-loop scan (6.25 1/s at
+    2 ms), not the first stage's 50 1/s, whose sampled loop is unstable."""
+    with pytest.warns(DeprecationWarning, match="registry.lmi_gains for its first stage"):
+        old = registry.design_gains(ARM, "rigid_only", sample_time=0.002)
+    whole = closedloop.design_gains(ARM, "rigid_only", sample_time=0.002)
+    first = lmi_gains(ARM, "rigid_only", sample_time=0.002)
+    assert old.reaching == whole.reaching and np.array_equal(old.lam, whole.lam)
+    assert first.reaching[0] > whole.reaching[0]
+    radius = np.abs(closedloop.linearize_sampled_loop(ARM, first, controller="rigid_only",
+                                                      sample_time=0.002).poles()).max()
+    assert radius > 1
+    # the digital reaching law is the spec's choice, not the identity of its block
+    assert all(controller_spec(c).reaching_law
+               for c in ("composite", "rigid_only", "pole_placement", "lqr"))
+    assert lmi_gains(ARM, "computed_torque", sample_time=0.002).reaching is None

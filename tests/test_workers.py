@@ -1,16 +1,20 @@
 """Worker processes end with the process that started them (issue 20: reproduce's
-workers outlived their killed parent by 49 minutes)."""
+workers outlived their killed parent by 49 minutes); a long study shows its progress
+(issue 21)."""
 
 import os
 import signal
 import subprocess
 import sys
 import textwrap
+import io
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from tlfmctl.workers import process_pool
+from tlfmctl import studies
+from tlfmctl.workers import Progress, process_pool
 
 SCRIPT = textwrap.dedent("""
     import os, sys, time
@@ -63,3 +67,47 @@ def test_pool_runs_work_and_says_its_size():
 def test_pool_size_is_checked(bad):
     with pytest.raises(ValueError, match="workers must be an integer"):
         process_pool(bad)
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_is_a_bar_in_a_terminal_lines_in_a_log_and_nothing_when_off():
+    log = io.StringIO()
+    with Progress(20, "demo", progress=True, stream=log) as bar:
+        for _ in range(20):
+            bar.update()
+    lines = log.getvalue().splitlines()
+    # one line at each tenth done, the last at the end
+    assert len(lines) == 10 and lines[-1].startswith("demo: 20/20 (100 %) after ")
+    assert lines[0].startswith("demo: 2/20 (10 %)")
+    terminal = _Terminal()
+    with Progress(5, "bar", progress=True, stream=terminal) as bar:
+        bar.update(5)
+    assert "bar: 100%" in terminal.getvalue() and "5/5" in terminal.getvalue()
+    quiet = io.StringIO()
+    with Progress(5, "off", progress=False, stream=quiet) as bar:
+        bar.update(5)
+    # and by default a study done within PROGRESS_DELAY says nothing
+    with Progress(5, "short", stream=quiet) as bar:
+        bar.update(5)
+    assert quiet.getvalue() == "" and bar.done == 5
+    with pytest.raises(ValueError, match="progress must be None, True or False, got 'yes'"):
+        Progress(5, "x", progress="yes")
+
+
+def test_jobs_come_back_in_order_and_count_their_sizes(capsys):
+    def slow_square(x):
+        time.sleep(0.01 * (5 - x))      # the first jobs finish last
+        return x * x
+
+    jobs = [(x,) for x in range(5)]
+    with ThreadPoolExecutor(3) as pool:
+        got = studies._run_jobs(slow_square, jobs, pool, progress=True, desc="squares",
+                                sizes=[2] * 5)
+    assert got == [0, 1, 4, 9, 16]
+    err = capsys.readouterr().err.splitlines()
+    assert err[-1].startswith("squares: 10/10 (100 %)")
+    assert studies._run_jobs(slow_square, jobs, None) == got

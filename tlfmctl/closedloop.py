@@ -86,7 +86,7 @@ def _mirrored_grid(arm):
     return np.unique(np.concatenate([grid, -grid]))
 
 
-def _digital_reaching(arm, gains, controller):
+def _digital_reaching(arm, gains, controller, delays=(False,)):
     """The reaching rate of `REACHING_SCAN`, from `linearize_sampled_loop` at every
     elbow angle of the design grid and its mirror; (q, eps, eps / q) into `gains`, the
     scan (q, largest abs(z)) into ``gains.results["reaching"]``."""
@@ -97,8 +97,8 @@ def _digital_reaching(arm, gains, controller):
         q = top * 2.0 ** (-j / 3)
         trial = dataclasses.replace(gains, reaching=(q, eps, eps / q))
         radius = max(float(np.abs(linearize_sampled_loop(
-            arm, trial, (np.pi / 4, t), controller=controller,
-            sample_time=gains.sample_time).poles()).max()) for t in grid)
+            arm, trial, (np.pi / 4, t), controller=controller, delay=late,
+            sample_time=gains.sample_time).poles()).max()) for t in grid for late in delays)
         scan.append((q, radius))
         if j >= 3 and radius < 1 and scan[j - 3][1] < 1:
             gains.reaching = trial.reaching
@@ -142,12 +142,12 @@ def _gains_copy(gains):
 
 
 def design_gains(arm, controller="composite", **options):
-    """`tlfmctl.registry.design_gains`, and for a fast gain designed on fewer modes than
-    the arm has (`registry.FAST_DESIGN_MODES`) a proof that the whole loop holds: the
-    closed loop linearised at rest (`linearize_loop`) at every elbow angle of
-    `registry.fast_design_grid` (and its mirror image, theta2 -> -theta2) must have
-    every pole in the open left half-plane, or `tlfmctl.lmi.LMISolverError` says where
-    it does not.
+    """A controller's gains by name: `tlfmctl.registry.lmi_gains`, and for a fast gain
+    designed on fewer modes than the arm has (`registry.FAST_DESIGN_MODES`) a proof that
+    the whole loop holds: the closed loop linearised at rest (`linearize_loop`) at every
+    elbow angle of `registry.fast_design_grid` (and its mirror image, theta2 -> -theta2)
+    must have every pole in the open left half-plane, or `tlfmctl.lmi.LMISolverError`
+    says where it does not.
 
     With ``sample_time`` T (a digital design), the sliding-mode law's reaching rate is
     then chosen from the sampled loop: the largest q of `REACHING_SCAN` for which
@@ -158,6 +158,14 @@ def design_gains(arm, controller="composite", **options):
     alone (tau_f = 0, as digital rigid-only) and the fast gain is then refined on the
     whole sampled loop from the LMI gain (`sampled_fast_gain`; the LMI gain stays in
     ``gains.results["k"]``, the refinement in ``gains.results["k_sampled"]``).
+
+    ``delay=True`` designs for up to one sample of computation delay: the reaching rate
+    and the composite's refined fast gain are chosen on the sampled loop both without
+    and with one sample of delay (``simulate(..., delay=True)``), so both are stable at
+    every grid angle (``gains.results["delay"]`` is True). At T = 2 ms it takes
+    q = 1.56 1/s (6.25 without it): a slower slow law, the price of the delay. It is an
+    option, not yet the default (issue 22): its balanced disk margins at the joints'
+    torques are 0.40 / 0.46 without delay and 0.22 / 0.18 with it, short of 0.5.
 
     A design is remembered: the last `DESIGN_MEMO_SIZE` by the arm's parameters and
     mode count, the controller's spec and the options; a repeated design returns a copy
@@ -170,7 +178,7 @@ def design_gains(arm, controller="composite", **options):
     controller : str
     **options
         ``alpha``, ``rho``, ``solver``, ``sample_time`` of
-        `tlfmctl.registry.design_gains`.
+        `tlfmctl.registry.lmi_gains`, and ``delay`` (bool, with ``sample_time``).
 
     Returns
     -------
@@ -204,16 +212,23 @@ design_gains.cache_clear = _DESIGN_MEMO.clear
 @one_blas_thread
 def _design_gains(arm, controller="composite", **options):
     """The design behind `design_gains`, made afresh."""
-    gains = registry.design_gains(arm, controller, **options)
+    delay = check_bool("delay", options.pop("delay", False))
+    if delay and options.get("sample_time") is None:
+        raise ValueError("delay=True designs for one sample of computation delay and "
+                         "needs sample_time=: a continuous design has no samples")
+    delays = (False, True) if delay else (False,)
+    gains = registry.lmi_gains(arm, controller, **options)
     if gains.reaching is not None and controller_spec(gains.controller).sampled_design:
         start = gains.k
         gains.k = np.zeros_like(start)
-        gains = _digital_reaching(arm, gains, gains.controller)
+        gains = _digital_reaching(arm, gains, gains.controller, delays)
         gains.k = start
-        design = sampled_fast_gain(arm, gains)
+        design = sampled_fast_gain(arm, gains, delays=delays)
         gains.k, gains.results["k_sampled"] = design.gain, design
     elif gains.reaching is not None:
-        gains = _digital_reaching(arm, gains, gains.controller)
+        gains = _digital_reaching(arm, gains, gains.controller, delays)
+    if delay:
+        gains.results["delay"] = True
     if gains.design_modes is None or gains.sample_time is not None:
         return gains
     for theta2 in _mirrored_grid(arm):
@@ -724,8 +739,8 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         instant, its torque held until the next sample (zero-order hold), the plant
         integrated in between (RK4, `SUBSTEP_PHASE`; `method`, `rtol`, `atol` and
         `ordered` do not apply). Default gains: the digital design for T
-        (`tlfmctl.registry.design_gains(sample_time=T)`); pass the continuous design's
-        to sample it as it is. T and `output_dt` must be whole multiples of one another,
+        (`design_gains(sample_time=T)`); pass the continuous design's to sample it as
+        it is. T and `output_dt` must be whole multiples of one another,
         T a whole number of samples.
     delay : bool
         With `sample_time`: apply each sample's torque one sample late.
@@ -1034,7 +1049,7 @@ def digital_controller(arm, controller="composite", sample_time=0.002, gains=Non
     modal coordinates and rates (in `arm`'s modes) and the reference at that instant;
     `simulate(sample_time=...)` holds it until the next sample (zero-order hold). With the
     default gains it is the controller's digital design for the sample time
-    (`tlfmctl.registry.design_gains(sample_time=)`: Gao's discrete reaching law for the
+    (`design_gains(sample_time=)`: Gao's discrete reaching law for the
     sliding-mode law, fast gains designed on the zero-order-hold fast subsystem, joint
     rates through a `RATE_FILTER` low-pass); with the continuous design's gains
     (``design_gains(arm, controller)``) it is that design evaluated at the samples, eq.
@@ -1060,8 +1075,7 @@ def digital_controller(arm, controller="composite", sample_time=0.002, gains=Non
     sample_time : float
         T (s), the system's ``dt``.
     gains : Gains, optional
-        Default the digital design, `tlfmctl.registry.design_gains(arm, controller,
-        sample_time=T)`.
+        Default the digital design, `design_gains(arm, controller, sample_time=T)`.
     phi : float
         Boundary layer of eq. (34)'s tanh (continuous gains only).
     delay : bool
@@ -1751,8 +1765,50 @@ class SampledDesign:
     message: str
 
 
+def _gain_parts(arm, gains, theta, controller, ts, delay):
+    """The sampled loop at rest at theta as an affine function of the fast gain,
+    A(k) = a0 - bk k x: the controller is linear in k, and tau_f = -k x z is its fast
+    torque on the loop's state z. b is where a torque held on the plant enters. Without
+    delay tau_f acts through the torque (bk = b); with one sample of delay it enters the
+    stored command (the controller's ``last_tau`` and ``last_tau_f``). x and bk come from
+    unit perturbations of k: each enters the controller's Jacobian with coefficient 1."""
+    def parts(k):
+        sampled, _, jac, _ = _sampled_parts(arm, dataclasses.replace(gains, k=k), theta,
+                                            controller=controller, sample_time=ts,
+                                            delay=delay)
+        return sampled, jac
+
+    zero = np.zeros_like(gains.k)
+    sampled, jac0 = parts(zero)
+    n2, nz = sampled.nstates, jac0.shape[1]
+    steps = []
+    for j in range(zero.shape[1]):
+        unit = zero.copy()
+        unit[0, j] = 1.0
+        steps.append(jac0 - parts(unit)[1])        # c[:, 0] x[j] (rank one)
+    j0 = int(np.argmax([np.abs(d).max() for d in steps]))
+    r0, c0 = np.unravel_index(np.argmax(np.abs(steps[j0])), steps[j0].shape)
+    x = np.array([d[r0] for d in steps])
+    c = np.zeros((jac0.shape[0], 2))
+    c[:, 0] = steps[j0][:, c0] / x[j0, c0]
+    unit = zero.copy()
+    unit[1, j0] = 1.0
+    c[:, 1] = (jac0 - parts(unit)[1])[:, c0] / x[j0, c0]
+    c = np.round(c, 6)                               # entries are 0 or 1
+    a0 = np.zeros((nz, nz))
+    a0[:n2, :n2] = sampled.A + sampled.B @ jac0[:2, :n2]
+    a0[:n2, n2:] = sampled.B @ jac0[:2, n2:]
+    a0[n2:] = jac0[2:]
+    b = np.zeros((nz, 2))
+    b[:n2] = sampled.B
+    bk = np.zeros((nz, 2))
+    bk[:n2] = sampled.B @ c[:2]
+    bk[n2:] = c[2:]
+    return a0, b, bk, x
+
+
 @one_blas_thread
-def sampled_fast_gain(arm, gains, scales=None):
+def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
     """The fast gain of a digital design refined on the whole sampled loop.
 
     The LMI-SFC designed on the ZOH fast subsystem (15) alone ignores what the sampled
@@ -1779,6 +1835,9 @@ def sampled_fast_gain(arm, gains, scales=None):
     scales : dict, optional
         Entries replacing those of `SAMPLED_DESIGN_SCALES` (a larger "tip" trades tip
         deflection for margin and tracking).
+    delays : tuple of bool
+        The loops designed on, each at every angle and rate: without delay (False) and
+        with one sample of computation delay (True); the cost is summed over them.
 
     Returns
     -------
@@ -1819,35 +1878,18 @@ def sampled_fast_gain(arm, gains, scales=None):
     tip = arm.tip_matrix
     q, eps, _ = gains.reaching
     parts = []
-    for theta2, rate in itertools.product(_mirrored_grid(arm),
-                                          [f * q for f in SAMPLED_DESIGN_RATES]):
-        at = (np.pi / 4, theta2)
+    for theta2, rate, late in itertools.product(
+            _mirrored_grid(arm), [f * q for f in SAMPLED_DESIGN_RATES], delays):
         model = dataclasses.replace(gains, reaching=(rate, eps, eps / rate))
-
-        def jacobian(k):
-            return _sampled_parts(arm, dataclasses.replace(model, k=k), at,
-                                  controller=controller, sample_time=ts)
-
-        sampled, _, jac0, _ = jacobian(np.zeros_like(gains.k))
-        nz, n2 = jac0.shape[1], sampled.nstates
-        x = np.zeros((2 * m, nz))
-        for j in range(2 * m):
-            unit = np.zeros_like(gains.k)
-            unit[0, j] = 1.0
-            x[j] = jac0[0] - jacobian(unit)[2][0]
-        b = np.zeros((nz, 2))
-        b[:n2] = sampled.B
-        a0 = np.zeros((nz, nz))
-        a0[:n2, :n2] = sampled.A + sampled.B @ jac0[:2, :n2]
-        a0[:n2, n2:] = sampled.B @ jac0[:2, n2:]
-        a0[n2:] = jac0[2:]
+        a0, b, bk, x = _gain_parts(arm, model, (np.pi / 4, theta2), controller, ts, late)
+        nz = a0.shape[0]
         c = np.zeros((4, nz))
         c[:2, :n] = tip / scales["tip"]
         c[2, 0] = c[3, 1] = 1.0 / scales["error"]
         start = np.zeros((nz, 2))
         start[0, 0] = start[1, 1] = scales["initial_error"]
         w = b @ b.T * scales["kick"]**2 + start @ start.T
-        parts.append((a0, b, x, c.T @ c, w))
+        parts.append((a0, bk, x, c.T @ c, w))
 
     def radius(k):
         return max(float(np.abs(np.linalg.eigvals(a0 - b @ k @ x)).max())

@@ -4,7 +4,8 @@ the loop.
 Every controller of the toolbox is a `ControllerSpec` in `CONTROLLERS`: a gain design
 (arm -> `Gains`, from `tlfmctl.lmi` on the subsystems of `tlfmctl.perturbation`), a slow
 block (the law on the joints) and a fast block (the law on the flexible modes, or none).
-`design_gains`, `tlfmctl.closedloop.closed_loop` and `tlfmctl.closedloop.simulate` look
+`lmi_gains` (the first stage of `tlfmctl.closedloop.design_gains`),
+`tlfmctl.closedloop.closed_loop` and `tlfmctl.closedloop.simulate` look
 controllers up here and nowhere else, so a new controller is one `register_controller`
 call. Wiring and simulation are downstream, in `tlfmctl.closedloop`.
 
@@ -14,6 +15,7 @@ fast design (decay rate, design grid, modal damping kept) live here too.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -30,7 +32,8 @@ from .perturbation import epsilon, fast_matrices
 __all__ = ["PAPER_ALPHA", "PAPER_RHO", "FAST_DECAY", "FAST_DAMPING", "FAST_DESIGN_MODES",
            "FAST_DESIGN_POINTS", "REACHING_RATE", "REACHING_STEP", "REACHING_EPS",
            "digital_reaching_law", "fast_design_grid", "Gains", "ControllerSpec",
-           "CONTROLLERS", "controller_spec", "register_controller", "design_gains"]
+           "CONTROLLERS", "controller_spec", "register_controller", "lmi_gains",
+           "design_gains"]
 
 PAPER_ALPHA = 1 / (2 * 11.8095)
 """alpha of eq. (27) for which the default objective gives the paper's lambda = 11.8095 I."""
@@ -53,7 +56,7 @@ gain designed on the Galerkin truncation to the first two modes of each link (th
 assumed-mode shapes), zero on the others, which are left to their structural damping: on
 the default arm the torques reach the third modes about 1e-4 times as well as the first
 (`tlfmctl.lmi._modal_reach`), so moving them would take gains 1e4 times larger, and the
-singular-perturbation split the fast design rests on is weakest there. `design_gains`
+singular-perturbation split the fast design rests on is weakest there. `lmi_gains`
 checks the fast closed loop of the whole arm over the design grid, and
 `tlfmctl.closedloop.design_gains` the whole linearised loop, before returning."""
 
@@ -175,6 +178,10 @@ class ControllerSpec:
         (`tlfmctl.closedloop.sampled_fast_gain`, from `design` 's gain) after choosing the
         reaching rate for the slow law alone; otherwise the reaching rate is chosen with
         `design` 's gain in the loop.
+    reaching_law : bool
+        In a digital design the slow law is Gao's discrete reaching law
+        (`digital_reaching_law` into ``Gains.reaching``; the slow block must read it,
+        as the SMC's does).
     """
 
     name: str
@@ -183,6 +190,7 @@ class ControllerSpec:
     slow_block: Callable
     fast_block: Callable | None
     sampled_design: bool = False
+    reaching_law: bool = False
 
 
 def _no_fast_design(arm, gains, solver):
@@ -272,8 +280,8 @@ CONTROLLERS: dict = {}
 
 
 def register_controller(spec, *, replace=False):
-    """Add a controller to `CONTROLLERS`, so that `design_gains`, `closed_loop` and
-    `simulate` know it by name.
+    """Add a controller to `CONTROLLERS`, so that `tlfmctl.design_gains`, `closed_loop`
+    and `simulate` know it by name.
 
     Parameters
     ----------
@@ -318,22 +326,42 @@ def controller_spec(controller):
 
 for _spec in (
         ControllerSpec("composite", "LMI-SMC (34) + robust LMI-SFC (38), the paper's design",
-                       _composite_design, _smc_block, _sfc_block, sampled_design=True),
+                       _composite_design, _smc_block, _sfc_block, sampled_design=True,
+                       reaching_law=True),
         ControllerSpec("rigid_only", "LMI-SMC (34) alone, tau_f = 0",
-                       _no_fast_design, _smc_block, None),
+                       _no_fast_design, _smc_block, None, reaching_law=True),
         ControllerSpec("computed_torque", "computed-torque PD on the slow subsystem, "
                        "kp = lambda^2, kd = 2 lambda, tau_f = 0",
                        _computed_torque_design, _computed_torque_block, None),
         ControllerSpec("pole_placement", "LMI-SMC + fast gain by pole placement at theta2 = 0",
-                       _pole_placement_design, _smc_block, _sfc_block),
+                       _pole_placement_design, _smc_block, _sfc_block, reaching_law=True),
         ControllerSpec("lqr", "LMI-SMC + fast gain by LQR at theta2 = 0 (identity weights)",
-                       _lqr_design, _smc_block, _sfc_block)):
+                       _lqr_design, _smc_block, _sfc_block, reaching_law=True)):
     register_controller(_spec)
 
 
-def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RHO,
-                 solver="clarabel", sample_time=None):
-    """Gains of a controller by name, designed on `arm`.
+def design_gains(arm, controller="composite", **options):
+    """Deprecated name of the first stage `lmi_gains`: it now returns the whole design,
+    `tlfmctl.closedloop.design_gains` (the same as ``tlfmctl.design_gains``).
+
+    Until 0.3 this name gave the first stage only, whose digital designs differ from the
+    whole design's (the reaching rate before the sampled-loop scan: 50 1/s for digital
+    rigid-only at 2 ms, a loop that diverges, against the scan's 6.25).
+    """
+    from .closedloop import design_gains as whole_design  # a shim: imports downstream
+
+    warnings.warn("tlfmctl.registry.design_gains is deprecated: use "
+                  "tlfmctl.design_gains for a design, registry.lmi_gains for its first "
+                  "stage", DeprecationWarning, stacklevel=2)
+    return whole_design(arm, controller, **options)
+
+
+def lmi_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RHO,
+              solver="clarabel", sample_time=None):
+    """The first stage of a design by name on `arm`: the gains the LMIs and baselines
+    give, before the steps that need the loop (`tlfmctl.closedloop.design_gains` takes
+    these, chooses the digital reaching rate on the sampled loop and refines the
+    composite's fast gain; use that one, ``tlfmctl.design_gains``, for a design).
 
     - lambda from `lmi.sliding_surface(alpha)` (default objective) for every controller.
     - composite: k from `lmi.robust_state_feedback` over `fast_design_grid(arm)` with
@@ -381,9 +409,9 @@ def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RH
 
     Examples
     --------
-    >>> design_gains(TLFM(), sample_time=0.002).reaching
+    >>> lmi_gains(TLFM(), sample_time=0.002).reaching   # before the sampled-loop scan
     (50.0, 1.0, 0.02)
-    >>> g = design_gains(TLFM(), "rigid_only")
+    >>> g = lmi_gains(TLFM(), "rigid_only")
     >>> g.lam.round(4), g.k
     (array([[11.8095,  0.    ],
            [ 0.    , 11.8095]]), None)
@@ -398,7 +426,7 @@ def design_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RH
     gains = Gains(lam=surface.gain, rho=rho, results={"lambda": surface},
                   controller=spec.name)
     if sample_time is not None:
-        if spec.slow_block is _smc_block:
+        if spec.reaching_law:
             gains.reaching = digital_reaching_law(sample_time)
         gains.sample_time = float(sample_time)
     design_modes = tuple(min(n, FAST_DESIGN_MODES) for n in arm.n_modes)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
-from concurrent.futures import Executor
+from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +32,7 @@ from .modes import MAX_MODES
 from .params import TLFMParams, check_bool, check_real
 from .perturbation import epsilon, fast_matrices, quasi_steady_deflection
 from .registry import FAST_DAMPING, controller_spec, fast_design_grid
+from .workers import Progress
 
 __all__ = ["SweepResult", "workspace_sweep", "CONTROLLER_MODELS", "closed_loop_sweep",
            "sweep_plot",
@@ -221,26 +222,41 @@ def _check_executor(executor):
                          f"{executor!r}")
 
 
-def _run_jobs(func, jobs, executor, keep_errors=False):
+def _run_jobs(func, jobs, executor, keep_errors=False, *, progress=False, desc=None,
+              sizes=None):
     """func(*job) for every job, in order: serially, or submitted to an executor.
 
     With `keep_errors`, a job that raises gives its exception in its place and the others
-    still return; otherwise the first error propagates."""
+    still return; otherwise the first error propagates. `progress` (see
+    `tlfmctl.workers.Progress`) counts each job done as its entry of `sizes` (default 1),
+    under the name `desc`."""
     _check_executor(executor)
-    if executor is None:
-        futures = None
-        calls = [(lambda job=job: func(*job)) for job in jobs]
-    else:
-        futures = [executor.submit(func, *job) for job in jobs]
-        calls = [future.result for future in futures]
-    results = []
-    for call in calls:
-        try:
-            results.append(call())
-        except Exception as error:  # noqa: BLE001 - reported in the job's place
-            if not keep_errors:
-                raise
-            results.append(error)
+    jobs = list(jobs)
+    sizes = [1] * len(jobs) if sizes is None else list(sizes)
+    results = [None] * len(jobs)
+    with Progress(sum(sizes), desc or getattr(func, "__name__", "jobs"), progress) as bar:
+        if executor is None:
+            for i, job in enumerate(jobs):
+                try:
+                    results[i] = func(*job)
+                except Exception as error:  # noqa: BLE001 - reported in the job's place
+                    if not keep_errors:
+                        raise
+                    results[i] = error
+                bar.update(sizes[i])
+            return results
+        futures = {executor.submit(func, *job): i for i, job in enumerate(jobs)}
+        for future in as_completed(futures):
+            i = futures[future]
+            try:
+                results[i] = future.result()
+            except Exception as error:  # noqa: BLE001 - reported in the job's place
+                if not keep_errors:
+                    for other in futures:
+                        other.cancel()
+                    raise
+                results[i] = error
+            bar.update(sizes[i])
     return results
 
 
@@ -293,7 +309,7 @@ def _loop_sweep_payload(nominal, params, n_modes, grid, gains, controller, theta
 
 def closed_loop_sweep(arm, gains, theta2=None, payload_mass=None, *,
                       controller="composite", theta1=np.pi / 4, executor=None,
-                      controller_model="nominal"):
+                      controller_model="nominal", progress=None):
     """The full composite loop, linearised, over the workspace and payload masses.
 
     Where `workspace_sweep` judges a fast gain on the fast subsystem (15) alone, this
@@ -318,6 +334,9 @@ def closed_loop_sweep(arm, gains, theta2=None, payload_mass=None, *,
         Shoulder angle of the rest configurations (rad); the loop does not depend on it.
     executor : concurrent.futures.Executor, optional
         One payload mass per task.
+    progress : bool, optional
+        A progress bar (`tlfmctl.workers.Progress`): None shows one for a study that
+        runs more than a few seconds (a bar in a terminal or notebook, lines in a log).
     controller_model : {"nominal", "plant"}
         What the controller knows (`CONTROLLER_MODELS`).
 
@@ -344,7 +363,9 @@ def closed_loop_sweep(arm, gains, theta2=None, payload_mass=None, *,
     payloads = _payloads(arm, payload_mass)
     jobs = [(arm.params, arm.params.replace(payload_mass=float(p)), arm.n_modes, grid, gains,
              controller, float(theta1), controller_model) for p in payloads]
-    return _sweep_result(grid, payloads, _run_jobs(_loop_sweep_payload, jobs, executor),
+    return _sweep_result(grid, payloads, _run_jobs(_loop_sweep_payload, jobs, executor,
+                                                   progress=progress,
+                                                   desc="closed_loop_sweep"),
                          "real", kind="whole loop")
 
 
@@ -750,7 +771,8 @@ def _monte_carlo_bounds(ranges):
 
 def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10.0,
                 params=None, n_modes=2, gains=None, executor=None,
-                controller_model="nominal", sample_time=None, delay=False, chunk=64):
+                controller_model="nominal", sample_time=None, delay=False, chunk=64,
+                progress=None):
     """Robustness of a controller designed on the nominal arm, over random plants.
 
     The controller is designed once on the nominal arm (`params`, `n_modes`) and kept:
@@ -784,6 +806,9 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
     executor : concurrent.futures.Executor, optional
         Serial when None; a `ProcessPoolExecutor`, or a Dask client's
         ``client.get_executor()``, runs draws in parallel.
+    progress : bool, optional
+        A progress bar (`tlfmctl.workers.Progress`): None shows one for a study that
+        runs more than a few seconds (a bar in a terminal or notebook, lines in a log).
     controller_model : {"nominal", "plant"}
         ``"plant"`` builds each draw's controller on the drawn parameters (the gains stay
         nominal): the optimistic reading of 0.1, for comparison (`CONTROLLER_MODELS`).
@@ -852,14 +877,17 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
         # reported in its place; the finished draws are kept
         results = [({}, f"the draw failed: {type(r).__name__}: {r}", float("nan"))
                    if isinstance(r, Exception) else r
-                   for r in _run_jobs(_monte_carlo_draw, jobs, executor, keep_errors=True)]
+                   for r in _run_jobs(_monte_carlo_draw, jobs, executor, keep_errors=True,
+                                       progress=progress, desc="monte_carlo")]
     else:
         jobs = [(params, design.n_modes, draws[i:i + chunk], gains, controller, T,
                  controller_model, sample_time, delay, chunk)
                 for i in range(0, len(draws), chunk)]
         results = []
         for job, rows in zip(jobs, _run_jobs(_monte_carlo_chunk, jobs, executor,
-                                              keep_errors=True)):
+                                              keep_errors=True, progress=progress,
+                                              desc="monte_carlo",
+                                              sizes=[len(j[2]) for j in jobs])):
             if isinstance(rows, Exception):
                 rows = [({}, f"the draw failed: {type(rows).__name__}: {rows}",
                          float("nan"))] * len(job[2])
@@ -1135,7 +1163,7 @@ def _tradeoff_run(params, n_modes, gains, T, after):
 
 
 def fast_design_tradeoff(arm=None, designs=None, *, T=10.0, after=2.0,
-                         claims=PAPER_TIP_CLAIMS, executor=None):
+                         claims=PAPER_TIP_CLAIMS, executor=None, progress=None):
     """Tip deflection after `after` s against peak torque, for fast designs on the full arm.
 
     Each design keeps the composite law's SMC (lambda, rho of the default design) and
@@ -1156,6 +1184,9 @@ def fast_design_tradeoff(arm=None, designs=None, *, T=10.0, after=2.0,
     claims : (float, float)
         Tip deflections to meet after `after` s (m); default the paper's.
     executor : concurrent.futures.Executor, optional
+    progress : bool, optional
+        A progress bar (`tlfmctl.workers.Progress`): None shows one for a study that
+        runs more than a few seconds (a bar in a terminal or notebook, lines in a log).
 
     Returns
     -------
@@ -1189,7 +1220,8 @@ def fast_design_tradeoff(arm=None, designs=None, *, T=10.0, after=2.0,
             continue
         gains_of[name] = _with_fast_gain(base, name, k)
     jobs = [(arm.params, arm.n_modes, gains, T, after) for gains in gains_of.values()]
-    runs = dict(zip(gains_of, _run_jobs(_tradeoff_run, jobs, executor)))
+    runs = dict(zip(gains_of, _run_jobs(_tradeoff_run, jobs, executor, progress=progress,
+                                          desc="fast_design_tradeoff")))
     names = list(designs)
     nan2 = np.full(2, np.nan)
     tip = np.array([runs[n][0] if n in runs and runs[n][0] is not None else nan2
@@ -1395,7 +1427,8 @@ def _spillover_case(params, design_modes, gains, roll_off, plant_modes, points, 
 
 
 def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
-                    sensor_points=SPILLOVER_SENSING, theta2=None, T=10.0, executor=None):
+                    sensor_points=SPILLOVER_SENSING, theta2=None, T=10.0, executor=None,
+                    progress=None):
     """Control and observation spillover: fast designs made on the design model's modes,
     run on plants with more modes per link.
 
@@ -1424,6 +1457,9 @@ def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
     T : float
         Length of each run (s), more than 2.
     executor : concurrent.futures.Executor, optional
+    progress : bool, optional
+        A progress bar (`tlfmctl.workers.Progress`): None shows one for a study that
+        runs more than a few seconds (a bar in a terminal or notebook, lines in a log).
 
     Returns
     -------
@@ -1484,7 +1520,8 @@ def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
     names = list(gains_of)
     jobs = [(arm.params, arm.n_modes, gains_of[names[d]], roll_offs[names[d]], counts[p],
              sensing[s], grid, T) for d, s, p in cases]
-    results = _run_jobs(_spillover_case, jobs, executor)
+    results = _run_jobs(_spillover_case, jobs, executor, progress=progress,
+                       desc="spillover_study")
     shape3 = (len(names), len(sensing), len(counts))
     max_real, start = np.empty(shape3), np.empty(shape3)
     higher = np.empty(shape3, dtype=object)
@@ -1619,7 +1656,8 @@ def _mismatch_run(params, controller, case, T):
     return run_metrics(response, plant.params), None, norm
 
 
-def model_mismatch(params=None, controllers=None, cases=None, *, T=10.0, executor=None):
+def model_mismatch(params=None, controllers=None, cases=None, *, T=10.0, executor=None,
+                   progress=None):
     """Controllers in the paper's scenario on plants they do (not) know.
 
     Each controller is designed on its case's design model (the nominal arm unless the
@@ -1635,6 +1673,9 @@ def model_mismatch(params=None, controllers=None, cases=None, *, T=10.0, executo
         Name to case, as `MISMATCH_CASES` (the default).
     T : float
     executor : concurrent.futures.Executor, optional
+    progress : bool, optional
+        A progress bar (`tlfmctl.workers.Progress`): None shows one for a study that
+        runs more than a few seconds (a bar in a terminal or notebook, lines in a log).
 
     Returns
     -------
@@ -1665,7 +1706,8 @@ def model_mismatch(params=None, controllers=None, cases=None, *, T=10.0, executo
     if T <= 0:
         raise ValueError(f"T must be positive (s), got {T!r}")
     keys = [(c, k) for c in controllers for k in cases]
-    results = _run_jobs(_mismatch_run, [(params, c, cases[k], T) for c, k in keys], executor)
+    results = _run_jobs(_mismatch_run, [(params, c, cases[k], T) for c, k in keys], executor,
+                       progress=progress, desc="model_mismatch")
     return MismatchResult(controllers=controllers, cases=list(cases),
                           metrics={key: r[0] for key, r in zip(keys, results)},
                           errors={key: r[1] for key, r in zip(keys, results)},

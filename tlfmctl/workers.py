@@ -1,5 +1,5 @@
-"""Worker processes that end with the process that started them, and computations held
-to one BLAS thread.
+"""Worker processes that end with the process that started them, computations held to
+one BLAS thread, and the progress of a long study (`Progress`).
 
 `concurrent.futures.ProcessPoolExecutor` leaves its workers running when its parent is
 killed (SIGKILL, a time limit): they wait on a queue nobody will write to. Measured on
@@ -15,7 +15,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 from threadpoolctl import threadpool_limits
 
-__all__ = ["process_pool", "PARENT_POLL", "one_blas_thread"]
+__all__ = ["process_pool", "PARENT_POLL", "one_blas_thread", "Progress", "PROGRESS_DELAY",
+           "PROGRESS_LINE_EVERY"]
 
 
 def one_blas_thread(function):
@@ -89,3 +90,91 @@ def process_pool(workers, *, poll=PARENT_POLL):
     if not (isinstance(poll, (int, float)) and poll > 0):
         raise ValueError(f"poll must be a positive number of seconds, got {poll!r}")
     return _Pool(workers, float(poll))
+
+
+PROGRESS_DELAY = 2.0
+"""Seconds a study runs before its progress shows: a short one stays quiet."""
+
+PROGRESS_LINE_EVERY = 30.0
+"""Without a terminal, seconds between progress lines (and one at every tenth done)."""
+
+
+def _in_notebook():
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return False
+    shell = get_ipython()
+    return shell is not None and "IPKernelApp" in getattr(shell, "config", {})
+
+
+class Progress:
+    """How far a study has come: a tqdm bar in a terminal or a notebook, progress lines
+    on stderr where there is none (a log, CI), or nothing.
+
+    Parameters
+    ----------
+    total : int
+        Units of work (runs, draws).
+    desc : str
+        What is being done, e.g. ``"monte_carlo"``.
+    progress : bool or None
+        None (default): a bar in a terminal or a Jupyter kernel, lines otherwise, and
+        nothing at all for a study done within `PROGRESS_DELAY` s; True: show it from
+        the start; False: never.
+    stream : file, optional
+        Default ``sys.stderr``.
+
+    Examples
+    --------
+    >>> with Progress(3, "demo", progress=False) as bar:
+    ...     for _ in range(3):
+    ...         bar.update()
+    >>> bar.done
+    3
+    """
+
+    def __init__(self, total, desc, progress=None, stream=None):
+        import sys
+
+        if progress is not None and not isinstance(progress, bool):
+            raise ValueError(f"progress must be None, True or False, got {progress!r}")
+        self.total, self.desc, self.done = int(total), str(desc), 0
+        self._stream = sys.stderr if stream is None else stream
+        self._start = time.monotonic()
+        self._bar, self._lines, self._last, self._tenth = None, False, self._start, 0
+        if progress is False or self.total <= 0:
+            return
+        delay = 0.0 if progress else PROGRESS_DELAY
+        terminal = getattr(self._stream, "isatty", lambda: False)()
+        if terminal or _in_notebook():
+            from tqdm.std import tqdm
+            self._bar = tqdm(total=self.total, desc=self.desc, file=self._stream,
+                             delay=delay, dynamic_ncols=True, leave=True)
+        else:
+            self._lines, self._delay = True, delay
+
+    def update(self, n=1):
+        """Count `n` more units done."""
+        self.done += n
+        if self._bar is not None:
+            self._bar.update(n)
+        elif self._lines:
+            now = time.monotonic()
+            tenth = 10 * self.done // self.total
+            if now - self._start >= self._delay and (
+                    tenth > self._tenth or now - self._last >= PROGRESS_LINE_EVERY
+                    or self.done == self.total):
+                self._tenth, self._last = tenth, now
+                print(f"{self.desc}: {self.done}/{self.total} ({100 * self.done // self.total}"
+                      f" %) after {now - self._start:.0f} s", file=self._stream, flush=True)
+
+    def close(self):
+        if self._bar is not None:
+            self._bar.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
