@@ -346,11 +346,12 @@ print(f"H-infinity: gamma {hinf.gamma:.4f}, closed-loop norm by sweep {hinf.clos
 Each fast design in the composite law on the full arm, the paper's scenario: the tip
 deflection left after 2 s against the peak torque after the first sample, with the paper's
 claims (black) and the rig's limits (red). `tlfmctl reproduce` runs the whole family (13
-designs) and tabulates it in its report; here a few of them.
+designs, the H-infinity ones too: their large gains make the loop stiff, and each run takes
+a stiff integrator about 100 s) and tabulates it in its report; here a few of them.
 """),
     code("""
 family = studies.fast_design_family(arm, decays=(0.05, 0.2, 1.0), bounded_decays=(0.2,),
-                                    hinf_weights=(0.1,))
+                                    hinf_weights=())
 trade = studies.fast_design_tradeoff(arm, family)
 for row in trade.rows():
     print(f"{row['name']:<24} ||k|| {row['gain_norm']:9.3g}  tip after 2 s "
@@ -704,7 +705,7 @@ base = p.replace(joint_coulomb=(p.joint_coulomb[0], 0.0))
 truth = {"rigidity_scale_1": 0.6, "torque_scale_1": 0.8}
 synthetic = rig.replay(run.window(0.0, 2.0), rig.apply_parameters(base, truth))
 res = rig.fit(synthetic, base, parameters=list(truth), columns=("theta1_deg", "defl1_deg", "current1_cmd_A"),
-              start={"rigidity_scale_1": 0.8, "torque_scale_1": 1.05}, max_nfev=15)
+              start={"rigidity_scale_1": 0.8, "torque_scale_1": 1.05}, max_nfev=8)
 print({k: round(v, 4) for k, v in res.values.items()}, "after", res.nfev, "evaluations;",
       "defl1 fit", round(res.fit_before[0]["defl1_deg"], 1), "->", round(res.fit_after[0]["defl1_deg"], 1), "%")
 """),

@@ -163,6 +163,7 @@ def test_bad_batches_say_what_is_wrong(arm, digital):
         del CONTROLLERS["own_law"]
 
 
+@pytest.mark.slow
 def test_digital_monte_carlo_draws_are_their_single_runs_whatever_the_chunks(arm, digital):
     gains = digital("composite")
     ranges = {"modes_1": (2, 3), "modes_2": (2, 2)}

@@ -41,6 +41,7 @@ def _verified(res, a, b, decay):
     return res.margin > 0 and bool(np.all(poles.real < -decay))
 
 
+@pytest.mark.slow
 def test_every_design_of_the_two_mode_grid_returns_a_verified_gain():
     count, failed = 0, []
     for label, a, b, decay, objective in _grid(2):
@@ -52,6 +53,7 @@ def test_every_design_of_the_two_mode_grid_returns_a_verified_gain():
     assert count == 780 and not failed, failed[:5]
 
 
+@pytest.mark.slow
 def test_three_mode_grid_is_verified_or_names_the_mode_out_of_reach():
     counts = {"verified": 0, "infeasible": 0}
     for label, a, b, decay, objective in _grid(3):

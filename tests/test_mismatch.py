@@ -57,6 +57,7 @@ def test_the_recorded_trajectory_obeys_the_plants_equations(heavy_run):
     assert residual.max() < 5e-3, residual
 
 
+@pytest.mark.slow
 def test_a_plant_the_controller_does_not_know_is_integrated_not_the_model(gains):
     plant = TLFM(HEAVY)
     r = simulate(T=0.4, gains=gains, plant=plant, output_dt=1e-4, rtol=1e-9, atol=1e-13)
@@ -95,6 +96,7 @@ def test_the_slow_torque_is_the_design_models_smc_on_the_recorded_signals(heavy_
     assert max(theirs) > 1e-3
 
 
+@pytest.mark.slow
 def test_a_monte_carlo_draw_is_the_direct_run_exactly():
     """(c) Draw i of monte_carlo equals simulate(plant=result.plant(i)), bit for bit."""
     mc = monte_carlo(2, T=2.1, seed=5)

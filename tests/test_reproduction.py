@@ -196,3 +196,54 @@ def test_spillover_section_says_what_the_study_found():
     text = "\n".join(_spillover_section({**entry, "cases": cases}, ""))
     assert "its loop linearised at rest is already unstable (max Re 1.25 1/s)" in text
     assert "linearised at rest the loop is stable" not in text
+
+
+def test_design_command_writes_gains_margins_and_predicted_runs(tmp_path, capsys):
+    """``tlfmctl design`` for an arm from a file (issue 23): the gains in gains.json are
+    the design's (the sampled loop rebuilt from the file has the radius the report
+    states, and a run with them the report's numbers), the report's rows are
+    design.json's, its files are its own, and bad options say which."""
+    from tlfmctl.closedloop import linearize_sampled_loop
+    from tlfmctl.registry import Gains
+    from tlfmctl.reproduction import DESIGN_AT
+    from tlfmctl.rig import LoggedReference, design_params, identified_params, load_run
+
+    arm_file = identified_params().to_file(tmp_path / "arm.json")
+    out = tmp_path / "design"
+    argv = ["design", "--params", str(arm_file), "--out", str(out), "--controllers",
+            "rigid_only", "--sample-time", "0.004", "--window", "2"]
+    assert main(argv) == 0
+    result = json.loads((out / "design.json").read_text())
+    saved = json.loads((out / "gains.json").read_text())
+    gains = Gains.from_dict(saved["gains"]["rigid_only"])
+    assert gains.sample_time == 0.004 and saved["params"]["joint_coulomb"] == list(
+        identified_params().joint_coulomb)
+    design = TLFM(design_params(identified_params()))
+    radius = np.abs(linearize_sampled_loop(design, gains, DESIGN_AT, controller="rigid_only",
+                                           sample_time=0.004).poles()).max()
+    row = result["designs"]["rigid_only"]
+    assert radius == pytest.approx(row["spectral_radius"], rel=1e-12) and radius < 1
+    again = simulate("rigid_only", arm=design, plant=TLFM(identified_params()), gains=gains,
+                     sample_time=0.004, T=2.0, output_dt=0.004,
+                     trajectory=LoggedReference(load_run("quanser_2dsfl_fsf")),
+                     disturbance=False, theta0=(0.0, 0.0), saturate="current")
+    tip = np.sqrt(np.mean(np.asarray(again.outputs["tip[0]"])**2))
+    run = result["runs"]["rigid_only"]
+    assert tip == pytest.approx(run["rms_tip_deflection_m"][0], rel=1e-9)
+    assert set(result["runs"]) == {"rigid_only", "Quanser's LQR (rig's sensors)"}
+    report = (out / "design_report.md").read_text()
+    assert f"| rigid_only | {row['spectral_radius']:.4g} |" in report
+    assert "fig_design_square_waves.png" in report and (out / "fig_design_square_waves.png"
+                                                        ).exists()
+    # its own files again: fine; a file of the user's: refused, exit 2, untouched
+    assert main(argv) == 0
+    (out / "design_report.md").write_text("my notes")
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2 and (out / "design_report.md").read_text() == "my notes"
+    assert "which it did not write" in capsys.readouterr().err
+    for bad, words in ((["--feedback", "output", "--delay"], "delay=True is for state"),
+                       (["--window", "30"], "window must be in (0, 19.436] s")):
+        with pytest.raises(SystemExit):
+            main(argv[:-2] + bad + ["--force"])
+        assert words in capsys.readouterr().err

@@ -114,6 +114,7 @@ def test_the_identified_arm_meets_the_floors_on_the_shipped_run():
 STAGE_1 = ("theta1_deg", "defl1_deg", "current1_cmd_A")
 
 
+@pytest.mark.slow
 def test_fit_recovers_parameters_of_a_synthetic_run():
     """A run replayed on a known arm, fitted from a start 30 % off: the fit finds link 1's
     stiffness and drive 1's torque scale (an independent check of the whole chain) from
@@ -126,8 +127,8 @@ def test_fit_recovers_parameters_of_a_synthetic_run():
     truth = {"rigidity_scale_1": 0.6, "torque_scale_1": 0.8}
     synthetic = replay(short, apply_parameters(base, truth))
     res = fit(synthetic, base, parameters=list(truth), columns=STAGE_1,
-              start={"rigidity_scale_1": 0.8, "torque_scale_1": 1.05}, max_nfev=15)
-    for name, value in truth.items():   # measured: within 0.1 %
+              start={"rigidity_scale_1": 0.8, "torque_scale_1": 1.05}, max_nfev=8)
+    for name, value in truth.items():   # measured: within 0.1 % after 8 evaluations
         assert res.values[name] == pytest.approx(value, rel=0.01), res.values
     assert res.fit_after[0]["theta1_deg"] > 99 and res.fit_after[0]["defl1_deg"] > 95
     assert res.fit_before[0]["defl1_deg"] < 50

@@ -94,7 +94,12 @@ def test_progress_is_a_bar_in_a_terminal_lines_in_a_log_and_nothing_when_off():
     with Progress(5, "short", stream=quiet) as bar:
         bar.update(5)
     assert quiet.getvalue() == "" and bar.done == 5
-    with pytest.raises(ValueError, match="progress must be None, True or False, got 'yes'"):
+    said = []
+    with Progress(4, "told", progress=said.append, stream=quiet) as bar:
+        bar.update(4)
+    assert quiet.getvalue() == "" and said == []     # done within PROGRESS_DELAY
+    with pytest.raises(ValueError, match="progress must be None, True, False or a "
+                                         "callable taking a line of text, got 'yes'"):
         Progress(5, "x", progress="yes")
 
 

@@ -1,7 +1,9 @@
 """The ``tlfmctl`` command line: what people type.
 
 ``tlfmctl info`` prints the arm's parameters and natural frequencies; ``tlfmctl reproduce
---out DIR`` runs the paper's scenario (`tlfmctl.reproduction`). The command only formats
+--out DIR`` runs the paper's scenario (`tlfmctl.reproduction`); ``tlfmctl rig`` the model
+against the shipped rig run; ``tlfmctl design --params FILE --out DIR`` digital designs
+for an arm of one's own. The command only formats
 what the library computes; it holds no physics of its own.
 """
 
@@ -121,6 +123,23 @@ def main(argv=None):
                      help="identify the parameters again first (about 9 min on 2 cores)")
     rig.add_argument("--jobs", type=int, default=None,
                      help="processes for the Jacobians (default: the machine's cores)")
+    des = sub.add_parser("design", help="digital designs for an arm: gains to a file, "
+                                        "margins, the predicted square-wave response "
+                                        "and a report page")
+    _output_arguments(des)
+    _params_argument(des)
+    des.add_argument("--sample-time", type=float, default=0.002,
+                     help="sample time T in s (default 0.002, the rig's 500 Hz)")
+    des.add_argument("--feedback", choices=("state", "output"), default="state",
+                     help="what the controllers read: the arm's state, or its encoders "
+                          "and gauges through a Kalman filter (default state)")
+    des.add_argument("--delay", action="store_true",
+                     help="design for one sample of computation delay, and run with it")
+    des.add_argument("--controllers", default=None,
+                     help="comma-separated controllers (default: the digital composite "
+                          "and its baselines, reproduction.DESIGN_CONTROLLERS)")
+    des.add_argument("--window", type=float, default=None,
+                     help="seconds of the logged square waves to run (default all, 19.4)")
     args = parser.parse_args(argv)
     if args.command == "info":
         try:
@@ -163,6 +182,20 @@ def main(argv=None):
                        jobs=jobs, params=_read_params(parser, args.params))
         except OSError as error:
             parser.exit(2, f"tlfmctl rig: error: {error}\n")
+    elif args.command == "design":
+        from .reproduction import design_report
+
+        params = _read_params(parser, args.params)
+        chosen = ({} if args.controllers is None else
+                  {"controllers": [c for c in args.controllers.split(",") if c]})
+        try:
+            design_report(args.out, params, sample_time=args.sample_time,
+                          feedback=args.feedback, delay=args.delay, window=args.window,
+                          markdown=args.markdown, force=args.force, **chosen)
+        except OSError as error:
+            parser.exit(2, f"tlfmctl design: error: {error}\n")
+        except ValueError as error:
+            parser.error(str(error))
     return 0
 
 

@@ -152,6 +152,66 @@ class Gains:
     sample_time: float | None = None
     reaching: tuple | None = None
 
+    _FIELDS = ("controller", "sample_time", "lam", "rho", "k", "kp", "kd", "reaching",
+               "design_modes")
+
+    def to_dict(self):
+        """The gains as plain JSON values (arrays as nested lists); ``results`` (the
+        designs' solver records) is left out, its ``"delay"`` flag kept. `from_dict`
+        gives them back exactly (floats written by ``json`` round-trip).
+
+        Examples
+        --------
+        >>> g = Gains(lam=np.eye(2), rho=10.0, k=np.ones((2, 8)), controller="composite")
+        >>> back = Gains.from_dict(g.to_dict())
+        >>> np.array_equal(back.k, g.k), back.rho, back.controller
+        (True, 10.0, 'composite')
+        """
+        out = {}
+        for name in self._FIELDS:
+            value = getattr(self, name)
+            out[name] = (np.asarray(value, dtype=float).tolist()
+                         if isinstance(value, np.ndarray) else
+                         list(value) if isinstance(value, tuple) else value)
+        out["designed_for_delay"] = bool(self.results.get("delay", False))
+        return out
+
+    @classmethod
+    def from_dict(cls, data):
+        """Gains from `to_dict`'s values, or a clear error naming what is missing."""
+        if not isinstance(data, dict):
+            raise ValueError(f"data must be a dict of Gains.to_dict, got "
+                             f"{type(data).__name__}")
+        missing = [name for name in ("lam", "rho") if name not in data]
+        unknown = sorted(set(data) - set(cls._FIELDS) - {"designed_for_delay"})
+        if missing or unknown:
+            raise ValueError(f"data is not a Gains record: missing {missing}, unknown "
+                             f"{unknown}")
+
+        def array(name, shape=None):
+            value = data.get(name)
+            if value is None:
+                return None
+            value = np.array(value, dtype=float)
+            if shape is not None and value.shape != shape:
+                raise ValueError(f"data[{name!r}] must have shape {shape}, got "
+                                 f"{value.shape}")
+            return value
+
+        reaching, modes = data.get("reaching"), data.get("design_modes")
+        gains = cls(lam=array("lam", (2, 2)), rho=float(data["rho"]), k=array("k"),
+                    kp=array("kp"), kd=array("kd"), controller=str(data.get("controller")
+                                                              or ""),
+                    design_modes=None if modes is None else tuple(int(m) for m in modes),
+                    sample_time=(None if data.get("sample_time") is None
+                                 else float(data["sample_time"])),
+                    reaching=None if reaching is None else tuple(float(v) for v in reaching))
+        if gains.k is not None and (gains.k.ndim != 2 or gains.k.shape[0] != 2):
+            raise ValueError(f"data['k'] must have shape (2, n), got {gains.k.shape}")
+        if data.get("designed_for_delay"):
+            gains.results["delay"] = True
+        return gains
+
 
 @dataclass(frozen=True)
 class ControllerSpec:

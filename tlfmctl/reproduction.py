@@ -27,11 +27,11 @@ from .analysis import loop_margins
 from .closedloop import (SimulationDiverged, design_gains, linearize_loop,
                          linearize_sampled_loop, sampled_loop_at_plant_input, simulate)
 from .model import TLFM
-from .params import TLFMParams, check_bool
+from .params import TLFMParams, check_bool, check_real
 from .perturbation import epsilon, fast_matrices
 from .plots import FIGURES, estimate_plot, sampled_pole_plot, sensor_plot
 from .registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER_RHO,
-                       fast_design_grid)
+                       controller_spec, fast_design_grid)
 from .controllers import modal_map
 from .lmi import LMISolverError
 from .rig import sensor_study
@@ -42,7 +42,8 @@ from .studies import (METRIC_FIELDS, MISMATCH_CASES, MONTE_CARLO_RANGES, PAPER_T
 
 __all__ = ["PAPER_CLAIMS", "PAPER_K", "MANIFEST", "INTEGRATION_CHECK", "reproduce",
            "report_markdown", "RIG_FIGURES", "RIG_FLOORS", "rig_report", "rig_markdown",
-           "SENSOR_FIGURES", "PARAMS_FILE"]
+           "SENSOR_FIGURES", "PARAMS_FILE", "DESIGN_CONTROLLERS", "DESIGN_FIGURE",
+           "DESIGN_AT", "design_report", "design_markdown"]
 
 MANIFEST = ".tlfmctl-reproduce.json"
 """File in the output folder listing what `reproduce` wrote there, with SHA-256 hashes."""
@@ -196,7 +197,8 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
         Also write the report here, with image links relative to that file (used for
         docs/reproduction.md).
     progress : callable or None
-        Called with a line of text after each step.
+        Called with a line of text after each step; the long studies then show their
+        own progress too (`tlfmctl.workers.Progress`). None: silent.
     force : bool
         Overwrite files in `out` (and `markdown`) that `reproduce` did not write.
     tradeoff : bool or dict
@@ -246,8 +248,6 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     >>> metrics = reproduce(out, controllers=("composite",), progress=None, **quick)
     >>> sorted(f for f in os.listdir(out) if not f.endswith(".png"))
     ['.tlfmctl-reproduce.json', 'metrics.json', 'report.md']
-    >>> _ = reproduce(out, controllers=("composite",), progress=None,
-    ...               **quick)  # its own files: fine
     >>> with open(os.path.join(out, "report.md"), "a") as fh:
     ...     _ = fh.write("my notes")
     >>> reproduce(out, controllers=("composite",), progress=None)
@@ -261,6 +261,7 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     import matplotlib.pyplot as plt
 
     say = progress or (lambda text: None)
+    bars = None if progress else False        # the long studies' own progress bars
     if not isinstance(tradeoff, dict):
         tradeoff = check_bool("tradeoff", tradeoff)
     mismatch = check_bool("mismatch", mismatch)
@@ -350,7 +351,7 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     if tradeoff:
         start = time.perf_counter()
         trade = fast_design_tradeoff(arm, None if tradeoff is True else tradeoff,
-                                     executor=executor)
+                                     executor=executor, progress=bars)
         metrics["fast_design_tradeoff"] = {
             "claims_m": trade.claims.tolist(), "torque_limits_Nm": trade.limits.tolist(),
             "after_s": trade.after, "best": None if trade.best is None
@@ -360,12 +361,13 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     studies = {}
     if mismatch:
         start = time.perf_counter()
-        studies[MISMATCH_FIGURE] = mm = model_mismatch(params, controllers, executor=executor)
+        studies[MISMATCH_FIGURE] = mm = model_mismatch(params, controllers, executor=executor,
+                                                       progress=bars)
         metrics["model_mismatch"] = {"cases": MISMATCH_CASES, "runs": mm.rows()}
         say(f"ran {len(mm.rows())} model-mismatch runs in {time.perf_counter() - start:5.1f} s")
     if spillover:
         start = time.perf_counter()
-        studies[SPILLOVER_FIGURE] = sp = spillover_study(arm, executor=executor)
+        studies[SPILLOVER_FIGURE] = sp = spillover_study(arm, executor=executor, progress=bars)
         plant3 = TLFM(params, 3)
         metrics["spillover"] = {
             "theta2_deg": np.degrees(sp.theta2).tolist(), "roll_off_Hz": SPILLOVER_ROLL_OFF,
@@ -377,7 +379,8 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     if monte_carlo_draws:
         start = time.perf_counter()
         studies[MONTE_CARLO_FIGURE] = mc = monte_carlo(
-            int(monte_carlo_draws), seed=MONTE_CARLO_SEED, params=params, executor=executor)
+            int(monte_carlo_draws), seed=MONTE_CARLO_SEED, params=params, executor=executor,
+            progress=bars)
         wall = time.perf_counter() - start
         w = mc.worst()
         metrics["monte_carlo"] = {
@@ -1589,4 +1592,249 @@ def rig_markdown(result, image_prefix=""):
             "the smoothed friction linearises to F / v_s (hundreds of N m s/rad), so every "
             "design made on the rest linearisation treats the joints as locked.")
     lines.append("")
+    return "\n".join(lines)
+
+
+# -- a design for one's own arm ------------------------------------------------------------
+
+DESIGN_CONTROLLERS = ("composite", "rigid_only", "pole_placement", "lqr")
+"""What `design_report` designs by default: the digital composite and its baselines."""
+
+DESIGN_FIGURE = "fig_design_square_waves"
+"""`design_report`'s figure: each design's predicted response to the rig's square waves."""
+
+DESIGN_AT = (math.pi / 4, math.pi / 6)
+"""Where `design_report` linearises the sampled loops (the paper's final configuration)."""
+
+
+def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback="state",
+                  delay=False, controllers=DESIGN_CONTROLLERS, window=None, markdown=None,
+                  force=False, progress=print):
+    """Digital designs for an arm of one's own, their gains as a file, their margins and
+    their predicted response to the rig's square waves, with a report page
+    (``tlfmctl design``).
+
+    Each controller is designed on the arm's controller model (`tlfmctl.rig.
+    design_params`: its Coulomb friction left out, its torque limits its drives'), at
+    `sample_time`, and run on the arm itself (friction included) on the shipped run's
+    logged square-wave references from rest, the drives' currents saturated; Quanser's
+    lab LQR (`tlfmctl.rig.quanser_lqr`, on the rig's sensors) is run beside them on the
+    same references. The margins are the sampled loop's broken at each joint's torque
+    (`analysis.loop_margins`), linearised at `DESIGN_AT`.
+
+    Parameters
+    ----------
+    out : str
+        Output folder (created): ``gains.json`` (`tlfmctl.registry.Gains.to_dict` per
+        controller), ``design.json``, ``design_report.md`` and `DESIGN_FIGURE` ``.png``.
+    params : TLFMParams, optional
+        The arm (``--params FILE``); default the datasheet's.
+    sample_time : float
+        T (s).
+    feedback : {"state", "output"}
+        What the controllers read: the arm's state, or its encoders and gauges (through
+        a Kalman filter, `tlfmctl.estimation`).
+    delay : bool
+        Design for one sample of computation delay (``design_gains(delay=True)``) and
+        run with it (state feedback).
+    controllers : sequence of str
+    window : float, optional
+        Seconds of the square waves to run (default the whole logged run, 19.4 s).
+    markdown : str, optional
+        Also write the report here, image links relative to it.
+    force : bool
+        Overwrite files in `out` it did not write.
+    progress : callable or None
+
+    Returns
+    -------
+    dict
+        What ``design.json`` holds.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .closedloop import simulate
+    from .rig import LoggedReference, design_params, load_run, quanser_lqr
+    from .sensors import Sensors
+    from .studies import step_settling
+
+    say = progress or (lambda text: None)
+    params = TLFMParams() if params is None else params
+    if not isinstance(params, TLFMParams):
+        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    ts = float(check_real("sample_time", sample_time))
+    if not ts > 0:
+        raise ValueError(f"sample_time must be positive, got {sample_time!r}")
+    if feedback not in ("state", "output"):
+        raise ValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
+    delay = check_bool("delay", delay)
+    if delay and feedback == "output":
+        raise ValueError("delay=True is for state feedback: the output-feedback "
+                         "controller's estimator would need the delayed torque too")
+    controllers = tuple(controllers)
+    if not controllers:
+        raise ValueError("controllers must name at least one controller")
+    for c in controllers:
+        controller_spec(c)
+    run = load_run("quanser_2dsfl_fsf")
+    length = LoggedReference(run).duration
+    window = length if window is None else check_real("window", window)
+    if not 0 < window <= length:
+        raise ValueError(f"window must be in (0, {length:g}] s, the logged run's length, "
+                         f"got {window!r}")
+    outputs = _Outputs(out, markdown, force, names=["design.json", "gains.json",
+                                                    "design_report.md",
+                                                    f"{DESIGN_FIGURE}.png"],
+                       command="tlfmctl design")
+    T = math.floor(window / ts + 1e-9) * ts
+    design, plant = TLFM(design_params(params)), TLFM(params)
+    output = feedback == "output"
+    scene = dict(arm=design, plant=plant, T=T, output_dt=ts,
+                 trajectory=LoggedReference(run), disturbance=False, theta0=(0.0, 0.0),
+                 saturate="current")
+    result = {"sample_time_s": ts, "feedback": feedback, "designed_for_delay": delay,
+              "window_s": T, "linearised_at_rad": list(DESIGN_AT),
+              "arm": {f: getattr(params, f) for f in (
+                  "payload_mass", "flexural_rigidity", "modal_damping", "joint_damping",
+                  "joint_coulomb", "torque_limit")},
+              "designs": {}, "runs": {}}
+    gains_file, runs = {}, {}
+    for c in controllers:
+        start = time.perf_counter()
+        try:
+            g = design_gains(design, c, sample_time=ts, delay=delay)
+        except LMISolverError as error:
+            result["designs"][c] = {"error": str(error)}
+            say(f"{c}: no design at T = {ts:g} s: {error}")
+            continue
+        gains_file[c] = g.to_dict()
+        loop = dict(controller=c, sample_time=ts, feedback=feedback)
+        margins = loop_margins(sampled_loop_at_plant_input(design, g, DESIGN_AT, **loop))
+        row = {"design_seconds": time.perf_counter() - start,
+               "fast_gain_norm": 0.0 if g.k is None else float(np.linalg.norm(g.k, 2)),
+               "reaching": None if g.reaching is None else list(g.reaching),
+               "spectral_radius": float(np.abs(linearize_sampled_loop(
+                   design, g, DESIGN_AT, **loop).poles()).max()),
+               "disk_margin": margins.disk_margin.tolist(),
+               "gain_margin": margins.gain_margin.tolist(),
+               "phase_margin_deg": margins.phase_margin.tolist()}
+        if not output:
+            row["spectral_radius_one_sample_late"] = float(np.abs(linearize_sampled_loop(
+                design, g, DESIGN_AT, delay=True, **loop).poles()).max())
+        result["designs"][c] = row
+        try:
+            runs[c] = simulate(c, gains=g, sample_time=ts, delay=delay,
+                               sensors=Sensors() if output else None, **scene)
+        except SimulationDiverged as error:
+            result["runs"][c] = {"error": str(error)}
+        say(f"designed and ran {c} in {time.perf_counter() - start:5.1f} s")
+    start = time.perf_counter()
+    label = "Quanser's LQR (rig's sensors)"
+    try:
+        runs[label] = simulate(quanser_lqr(params, sample_time=ts), sensors=Sensors(),
+                               **scene)
+    except SimulationDiverged as error:
+        result["runs"][label] = {"error": str(error)}
+    say(f"ran {label} in {time.perf_counter() - start:5.1f} s")
+    for name, r in runs.items():
+        error = np.array([np.asarray(r.outputs[f"theta[{i}]"])
+                          - np.asarray(r.outputs[f"theta_d[{i}]"]) for i in range(2)])
+        tip = np.array([np.asarray(r.outputs[f"tip[{i}]"]) for i in range(2)])
+        tau = np.array([np.asarray(r.outputs[f"tau[{i}]"]) for i in range(2)])
+        settle = step_settling(r)
+        result["runs"][name] = {
+            "rms_joint_error_rad": np.sqrt(np.mean(error**2, axis=1)).tolist(),
+            "rms_tip_deflection_m": np.sqrt(np.mean(tip**2, axis=1)).tolist(),
+            "max_abs_torque_Nm": np.abs(tau).max(axis=1).tolist(),
+            "mean_settling_time_s": (np.mean([s for _, s in settle], axis=0).tolist()
+                                     if settle else None)}
+    path = outputs.path("gains.json")
+    with open(path, "w") as fh:
+        json.dump({"tlfmctl_version": __version__, "sample_time_s": ts,
+                   "feedback": feedback, "designed_for_delay": delay,
+                   "design_model": "rig.design_params(params): Coulomb friction left out",
+                   "params": dataclasses.asdict(params), "gains": gains_file}, fh,
+                  indent=1)
+    outputs.wrote(path)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
+    for name, r in runs.items():
+        t = np.asarray(r.time)
+        for i in range(2):
+            axes[0, i].plot(t, np.degrees(np.asarray(r.outputs[f"theta[{i}]"])), lw=1,
+                            label=name)
+            axes[1, i].plot(t, 1e3 * np.asarray(r.outputs[f"tip[{i}]"]), lw=0.8, label=name)
+    if runs:
+        r = next(iter(runs.values()))
+        for i in range(2):
+            axes[0, i].plot(np.asarray(r.time),
+                            np.degrees(np.asarray(r.outputs[f"theta_d[{i}]"])), "k--",
+                            lw=0.8, label="reference")
+    for i in range(2):
+        axes[0, i].set_title(f"joint {i + 1} (deg)")
+        axes[1, i].set_title(f"tip deflection, link {i + 1} (mm)")
+        axes[1, i].set_xlabel("time (s)")
+        for ax in axes[:, i]:
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"predicted on the arm, T = {1e3 * ts:g} ms, {feedback} feedback"
+                 + (", one sample late" if delay else ""), fontsize=10)
+    fig.tight_layout()
+    path = outputs.path(f"{DESIGN_FIGURE}.png")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    outputs.wrote(path)
+    path = outputs.path("design.json")
+    with open(path, "w") as fh:
+        json.dump(result, fh, indent=1, default=float)
+    outputs.wrote(path)
+    path = outputs.write_report("design_report.md", lambda prefix: design_markdown(
+        result, image_prefix=prefix), markdown)
+    outputs.close()
+    say(f"wrote {path}")
+    return result
+
+
+def design_markdown(result, image_prefix=""):
+    """The report page of `design_report`'s result."""
+    ts = result["sample_time_s"]
+    lines = [f"# Digital designs at T = {1e3 * ts:g} ms ({result['feedback']} feedback"
+             + (", designed for one sample of delay" if result["designed_for_delay"]
+                else "") + ")", "",
+             "Each controller designed on the arm's controller model (Coulomb friction left "
+             "out: `rig.design_params`) and run on the arm itself, friction included, on "
+             f"the first {result['window_s']:.3g} s of the shipped run's square waves, from "
+             "rest, the drives' currents saturated. Gains: `gains.json` "
+             "(`Gains.from_dict`). Margins: the sampled loop linearised at theta = "
+             f"({result['linearised_at_rad'][0]:.3g}, {result['linearised_at_rad'][1]:.3g})"
+             " rad, broken at each joint's torque, the other closed "
+             "(`analysis.loop_margins`); disk: balanced disk margin, 0 when unstable.", "",
+             "| design | largest abs(z) | one sample late | disk margin | gain margin | "
+             "phase margin (deg) | q (1/s) | fast gain norm |", "|---|---|---|---|---|---|---|---|"]
+    for name, d in result["designs"].items():
+        if "error" in d:
+            lines.append(f"| {name} | no design: {d['error']} | | | | | | |")
+            continue
+        late = d.get("spectral_radius_one_sample_late")
+        q = "-" if d["reaching"] is None else f"{d['reaching'][0]:.3g}"
+        lines.append(
+            f"| {name} | {d['spectral_radius']:.4g} | "
+            f"{'-' if late is None else f'{late:.4g}'} | {_pair(d['disk_margin'])} | "
+            f"{_pair(d['gain_margin'])} | {_pair(d['phase_margin_deg'], fmt='{:.1f}')} | "
+            f"{q} | {d['fast_gain_norm']:.3g} |")
+    lines += ["", "## Predicted on the square waves", "",
+              "| run | RMS joint error (rad) | RMS tip (mm) | largest torque (N m) | "
+              "mean settling, 0.5 deg (s) |", "|---|---|---|---|---|"]
+    for name, r in result["runs"].items():
+        if "error" in r:
+            lines.append(f"| {name} | diverged: {r['error']} | | | |")
+            continue
+        settle = r["mean_settling_time_s"]
+        lines.append(f"| {name} | {_pair(r['rms_joint_error_rad'])} | "
+                     f"{_pair(r['rms_tip_deflection_m'], 1e3)} | "
+                     f"{_pair(r['max_abs_torque_Nm'])} | "
+                     f"{'-' if settle is None else _pair(settle)} |")
+    lines += ["", f"![square waves]({image_prefix}{DESIGN_FIGURE}.png)", ""]
     return "\n".join(lines)

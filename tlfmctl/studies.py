@@ -334,9 +334,10 @@ def closed_loop_sweep(arm, gains, theta2=None, payload_mass=None, *,
         Shoulder angle of the rest configurations (rad); the loop does not depend on it.
     executor : concurrent.futures.Executor, optional
         One payload mass per task.
-    progress : bool, optional
+    progress : bool or callable, optional
         A progress bar (`tlfmctl.workers.Progress`): None shows one for a study that
-        runs more than a few seconds (a bar in a terminal or notebook, lines in a log).
+        runs more than a few seconds (a bar in a terminal or notebook, lines in a log);
+        False none; a callable gets the lines.
     controller_model : {"nominal", "plant"}
         What the controller knows (`CONTROLLER_MODELS`).
 
@@ -806,9 +807,10 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
     executor : concurrent.futures.Executor, optional
         Serial when None; a `ProcessPoolExecutor`, or a Dask client's
         ``client.get_executor()``, runs draws in parallel.
-    progress : bool, optional
+    progress : bool or callable, optional
         A progress bar (`tlfmctl.workers.Progress`): None shows one for a study that
-        runs more than a few seconds (a bar in a terminal or notebook, lines in a log).
+        runs more than a few seconds (a bar in a terminal or notebook, lines in a log);
+        False none; a callable gets the lines.
     controller_model : {"nominal", "plant"}
         ``"plant"`` builds each draw's controller on the drawn parameters (the gains stay
         nominal): the optimistic reading of 0.1, for comparison (`CONTROLLER_MODELS`).
@@ -1184,9 +1186,10 @@ def fast_design_tradeoff(arm=None, designs=None, *, T=10.0, after=2.0,
     claims : (float, float)
         Tip deflections to meet after `after` s (m); default the paper's.
     executor : concurrent.futures.Executor, optional
-    progress : bool, optional
+    progress : bool or callable, optional
         A progress bar (`tlfmctl.workers.Progress`): None shows one for a study that
-        runs more than a few seconds (a bar in a terminal or notebook, lines in a log).
+        runs more than a few seconds (a bar in a terminal or notebook, lines in a log);
+        False none; a callable gets the lines.
 
     Returns
     -------
@@ -1457,9 +1460,10 @@ def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
     T : float
         Length of each run (s), more than 2.
     executor : concurrent.futures.Executor, optional
-    progress : bool, optional
+    progress : bool or callable, optional
         A progress bar (`tlfmctl.workers.Progress`): None shows one for a study that
-        runs more than a few seconds (a bar in a terminal or notebook, lines in a log).
+        runs more than a few seconds (a bar in a terminal or notebook, lines in a log);
+        False none; a callable gets the lines.
 
     Returns
     -------
@@ -1673,9 +1677,10 @@ def model_mismatch(params=None, controllers=None, cases=None, *, T=10.0, executo
         Name to case, as `MISMATCH_CASES` (the default).
     T : float
     executor : concurrent.futures.Executor, optional
-    progress : bool, optional
+    progress : bool or callable, optional
         A progress bar (`tlfmctl.workers.Progress`): None shows one for a study that
-        runs more than a few seconds (a bar in a terminal or notebook, lines in a log).
+        runs more than a few seconds (a bar in a terminal or notebook, lines in a log);
+        False none; a callable gets the lines.
 
     Returns
     -------

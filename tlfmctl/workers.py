@@ -118,10 +118,11 @@ class Progress:
         Units of work (runs, draws).
     desc : str
         What is being done, e.g. ``"monte_carlo"``.
-    progress : bool or None
-        None (default): a bar in a terminal or a Jupyter kernel, lines otherwise, and
-        nothing at all for a study done within `PROGRESS_DELAY` s; True: show it from
-        the start; False: never.
+    progress : bool, callable or None
+        None (default): a bar in a terminal or a Jupyter kernel, lines on `stream`
+        otherwise, and nothing at all for a study done within `PROGRESS_DELAY` s; True:
+        show it from the start; False: never; a callable (``print``, a logger's
+        method): called with each progress line.
     stream : file, optional
         Default ``sys.stderr``.
 
@@ -137,17 +138,19 @@ class Progress:
     def __init__(self, total, desc, progress=None, stream=None):
         import sys
 
-        if progress is not None and not isinstance(progress, bool):
-            raise ValueError(f"progress must be None, True or False, got {progress!r}")
+        if not (progress is None or isinstance(progress, bool) or callable(progress)):
+            raise ValueError("progress must be None, True, False or a callable taking a "
+                             f"line of text, got {progress!r}")
         self.total, self.desc, self.done = int(total), str(desc), 0
         self._stream = sys.stderr if stream is None else stream
+        self._say = progress if callable(progress) else self._print
         self._start = time.monotonic()
         self._bar, self._lines, self._last, self._tenth = None, False, self._start, 0
         if progress is False or self.total <= 0:
             return
-        delay = 0.0 if progress else PROGRESS_DELAY
+        delay = 0.0 if progress is True else PROGRESS_DELAY
         terminal = getattr(self._stream, "isatty", lambda: False)()
-        if terminal or _in_notebook():
+        if not callable(progress) and (terminal or _in_notebook()):
             from tqdm.std import tqdm
             self._bar = tqdm(total=self.total, desc=self.desc, file=self._stream,
                              delay=delay, dynamic_ncols=True, leave=True)
@@ -166,8 +169,12 @@ class Progress:
                     tenth > self._tenth or now - self._last >= PROGRESS_LINE_EVERY
                     or self.done == self.total):
                 self._tenth, self._last = tenth, now
-                print(f"{self.desc}: {self.done}/{self.total} ({100 * self.done // self.total}"
-                      f" %) after {now - self._start:.0f} s", file=self._stream, flush=True)
+                self._say(f"{self.desc}: {self.done}/{self.total} "
+                          f"({100 * self.done // self.total} %) after "
+                          f"{now - self._start:.0f} s")
+
+    def _print(self, line):
+        print(line, file=self._stream, flush=True)
 
     def close(self):
         if self._bar is not None:
