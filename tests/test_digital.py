@@ -132,9 +132,9 @@ def test_the_digital_design_is_stable_at_2_ms_and_tracks(digital_gains):
                                  gains=digital_gains["rigid_only"]))
     assert np.all(np.array(m["rms_tip_deflection_m"])
                   < np.array(rigid["rms_tip_deflection_m"]))
-    # joint 1 within 0.01 rad after 2 s; joint 2 misses it (0.015 rad, docs/model.md:
-    # its slow law converges at the q the sampled slow law allows) but the fast law
-    # costs it no tracking: no worse than digital rigid-only's
+    # joint 1 within 0.01 rad after 2 s; joint 2 (0.0051 rad here, docs/model.md; its
+    # slow law converges at the q the sampled slow law allows) no worse than digital
+    # rigid-only's (0.016): the fast law costs it no tracking
     assert m["max_abs_error_after_2s_rad"][0] < 0.01
     assert m["max_abs_error_after_2s_rad"][1] <= rigid["max_abs_error_after_2s_rad"][1]
 

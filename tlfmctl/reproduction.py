@@ -135,6 +135,15 @@ class _Outputs:
     def wrote(self, path):
         self.written[self._key(os.path.abspath(path))] = _sha256(path)
 
+    def write_json(self, name, data):
+        """Write `data` as JSON to `name` in the folder (numpy scalars as floats) and
+        record it; return its path."""
+        path = self.path(name)
+        with open(path, "w") as fh:
+            json.dump(data, fh, indent=1, default=float)
+        self.wrote(path)
+        return path
+
     def write_report(self, name, render, markdown):
         """Write ``render(image_prefix)`` to `name` in the folder and, if given, to
         `markdown` with image links relative to it; return the folder's copy."""
@@ -1436,10 +1445,7 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
         cplt.figure.savefig(path, dpi=90)
         outputs.wrote(path)
         plt.close(cplt.figure)
-    path = outputs.path("rig.json")
-    with open(path, "w") as fh:
-        json.dump(result, fh, indent=1, default=float)
-    outputs.wrote(path)
+    outputs.write_json("rig.json", result)
     path = outputs.path(PARAMS_FILE)     # the arm the report stands on, as a file
     fitted = arms["refit"] if refit else ident
     fitted.to_file(path, provenance={**provenance, "fits": fits["refit" if refit
@@ -1751,14 +1757,11 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
             "max_abs_torque_Nm": np.abs(tau).max(axis=1).tolist(),
             "mean_settling_time_s": (np.mean([s for _, s in settle], axis=0).tolist()
                                      if settle else None)}
-    path = outputs.path("gains.json")
-    with open(path, "w") as fh:
-        json.dump({"tlfmctl_version": __version__, "sample_time_s": ts,
-                   "feedback": feedback, "designed_for_delay": delay,
-                   "design_model": "rig.design_params(params): Coulomb friction left out",
-                   "params": dataclasses.asdict(params), "gains": gains_file}, fh,
-                  indent=1)
-    outputs.wrote(path)
+    outputs.write_json("gains.json", {
+        "tlfmctl_version": __version__, "sample_time_s": ts, "feedback": feedback,
+        "designed_for_delay": delay,
+        "design_model": "rig.design_params(params): Coulomb friction left out",
+        "params": dataclasses.asdict(params), "gains": gains_file})
     fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
     for name, r in runs.items():
         t = np.asarray(r.time)
@@ -1786,10 +1789,7 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
     fig.savefig(path, dpi=90)
     plt.close(fig)
     outputs.wrote(path)
-    path = outputs.path("design.json")
-    with open(path, "w") as fh:
-        json.dump(result, fh, indent=1, default=float)
-    outputs.wrote(path)
+    outputs.write_json("design.json", result)
     path = outputs.write_report("design_report.md", lambda prefix: design_markdown(
         result, image_prefix=prefix), markdown)
     outputs.close()
