@@ -238,13 +238,14 @@ def test_heavily_damped_arm_gets_the_substeps_its_fast_pole_needs():
 
 
 @pytest.mark.slow
-def test_a_design_for_one_sample_of_delay_holds_with_and_without_it(digital_gains):
+def test_a_design_for_one_sample_of_delay_holds_with_and_without_it(
+        digital_composite_gains):
     """design_gains(delay=True): the sampled loop linearised at rest, checked here
     independently of the design at the design grid's angles and their mirrors and at an
     angle between them, is stable with and without one sample of delay; the default
     design's delayed loop is not, and in a run its tips ring on (mm after 2 s)."""
     late = design_gains(ARM, sample_time=TS, delay=True)
-    plain = digital_gains["composite"]
+    plain = digital_composite_gains
     assert late.results["delay"] and "delay" not in plain.results
     grid = np.radians([-90.0, -45.0, -20.0, 0.0, 20.0, 45.0, 90.0])
 
