@@ -229,7 +229,7 @@ def test_design_command_writes_gains_margins_and_predicted_runs(tmp_path, capsys
                      disturbance=False, theta0=(0.0, 0.0), saturate="current")
     tip = np.sqrt(np.mean(np.asarray(again.outputs["tip[0]"])**2))
     run = result["runs"]["rigid_only"]
-    assert tip == pytest.approx(run["rms_tip_deflection_m"][0], rel=1e-9)
+    assert tip == pytest.approx(run["tip_rms_m"][0], rel=1e-9)
     assert set(result["runs"]) == {"rigid_only", "Quanser's LQR (rig's sensors)"}
     report = (out / "design_report.md").read_text()
     assert f"| rigid_only | {row['spectral_radius']:.4g} |" in report

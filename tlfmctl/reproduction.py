@@ -1663,9 +1663,8 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
     import matplotlib.pyplot as plt
 
     from .closedloop import simulate
-    from .rig import LoggedReference, design_params, load_run, quanser_lqr
+    from .rig import LoggedReference, design_params, load_run, quanser_lqr, sensor_run_metrics
     from .sensors import Sensors
-    from .studies import step_settling
 
     say = progress or (lambda text: None)
     params = TLFMParams() if params is None else params
@@ -1745,18 +1744,8 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
     except SimulationDiverged as error:
         result["runs"][label] = {"error": str(error)}
     say(f"ran {label} in {time.perf_counter() - start:5.1f} s")
-    for name, r in runs.items():
-        error = np.array([np.asarray(r.outputs[f"theta[{i}]"])
-                          - np.asarray(r.outputs[f"theta_d[{i}]"]) for i in range(2)])
-        tip = np.array([np.asarray(r.outputs[f"tip[{i}]"]) for i in range(2)])
-        tau = np.array([np.asarray(r.outputs[f"tau[{i}]"]) for i in range(2)])
-        settle = step_settling(r)
-        result["runs"][name] = {
-            "rms_joint_error_rad": np.sqrt(np.mean(error**2, axis=1)).tolist(),
-            "rms_tip_deflection_m": np.sqrt(np.mean(tip**2, axis=1)).tolist(),
-            "max_abs_torque_Nm": np.abs(tau).max(axis=1).tolist(),
-            "mean_settling_time_s": (np.mean([s for _, s in settle], axis=0).tolist()
-                                     if settle else None)}
+    for name, r in runs.items():      # the sensor study's metrics of a square-wave run
+        result["runs"][name] = sensor_run_metrics(r, plant, square=True)
     outputs.write_json("gains.json", {
         "tlfmctl_version": __version__, "sample_time_s": ts, "feedback": feedback,
         "designed_for_delay": delay,
@@ -1825,16 +1814,19 @@ def design_markdown(result, image_prefix=""):
             f"{_pair(d['gain_margin'])} | {_pair(d['phase_margin_deg'], fmt='{:.1f}')} | "
             f"{q} | {d['fast_gain_norm']:.3g} |")
     lines += ["", "## Predicted on the square waves", "",
-              "| run | RMS joint error (rad) | RMS tip (mm) | largest torque (N m) | "
-              "mean settling, 0.5 deg (s) |", "|---|---|---|---|---|"]
+              "(`rig.sensor_run_metrics`, as in the reproduction's sensor study.)", "",
+              "| run | longest settling, 0.5 deg (s) | tip RMS (mm) | largest error after "
+              "2 s (rad) | at the current limit | joint rate RMS at rest (rad/s) |",
+              "|---|---|---|---|---|---|"]
     for name, r in result["runs"].items():
         if "error" in r:
-            lines.append(f"| {name} | diverged: {r['error']} | | | |")
+            lines.append(f"| {name} | diverged: {r['error']} | | | | |")
             continue
-        settle = r["mean_settling_time_s"]
-        lines.append(f"| {name} | {_pair(r['rms_joint_error_rad'])} | "
-                     f"{_pair(r['rms_tip_deflection_m'], 1e3)} | "
-                     f"{_pair(r['max_abs_torque_Nm'])} | "
-                     f"{'-' if settle is None else _pair(settle)} |")
+        limit = r.get("current_at_limit")
+        lines.append(f"| {name} | {_pair(r['max_settling_s'])} | "
+                     f"{_pair(r['tip_rms_m'], 1e3)} | {_pair(r['error_after_2s_rad'])} | "
+                     + ("-" if limit is None else
+                        " / ".join(f"{100 * v:.2g} %" for v in limit))
+                     + f" | {_pair(r['rate_rms_still_rad_s'])} |")
     lines += ["", f"![square waves]({image_prefix}{DESIGN_FIGURE}.png)", ""]
     return "\n".join(lines)

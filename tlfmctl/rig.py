@@ -40,7 +40,8 @@ __all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GA
            "DEFAULT_FIT",
            "HAND_CALIBRATION", "SEPARABLE", "sensitivity", "FIT_STEP", "raw_gauge",
            "gauge_noise_rms", "QUIET_AFTER", "LoggedReference", "design_params",
-           "SENSOR_SCENARIOS", "SensorStudy", "sensor_study", "SETTLE_BAND", "SETTLE_WITHIN"]
+           "SENSOR_SCENARIOS", "SensorStudy", "sensor_study", "sensor_run_metrics",
+           "SETTLE_BAND", "SETTLE_WITHIN"]
 
 COLUMNS = ("t_s", "theta1_ref_deg", "theta1_deg", "defl1_deg", "theta2_ref_deg", "theta2_deg",
            "defl2_deg", "current1_cmd_A", "current1_A", "current2_cmd_A", "current2_A")
@@ -1265,7 +1266,27 @@ class SensorStudy:
         raise KeyError(f"no run {label!r} on {scenario!r}")
 
 
-def _sensor_metrics(response, plant, square):
+def sensor_run_metrics(response, plant, square=True):
+    """What the sensor study (and ``tlfmctl design``) reports of a run on the rig's
+    references: tip RMS, the largest joint error after 2 s, the share of samples at the
+    current limit (when the run has currents), the modal estimate's tip error (output
+    feedback, 2 modes); on square waves (`square`) each step's settling to `SETTLE_BAND`
+    and its longest, the tip RMS while a reference moves and at rest, the joints' rate
+    RMS at rest (chatter) and the offset before each next step.
+
+    Parameters
+    ----------
+    response : control.TimeResponseData
+        A run of `tlfmctl.closedloop.simulate` (``theta``, ``theta_d``, ``tip``,
+        ``dtheta`` outputs).
+    plant : TLFM
+        The plant it ran on (its current limits and modes).
+    square : bool
+
+    Returns
+    -------
+    dict
+    """
     labels = list(response.output_labels)
 
     def sig(name):
@@ -1407,7 +1428,7 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
                 response = simulate(controller, arm=design, plant=arm,
                                     gains=gains[controller], sample_time=ts,
                                     saturate="current", sensors=reads, **scene)
-            row.update(_sensor_metrics(response, arm, scenario == "square_waves"))
+            row.update(sensor_run_metrics(response, arm, scenario == "square_waves"))
             responses[(scenario, label)] = response
         except SimulationDiverged as error:
             row["error"] = str(error)
