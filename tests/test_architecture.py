@@ -19,13 +19,21 @@ ORDER = re.findall(r"^\| `([a-z_]+)`(?:, `([a-z_]+)`)?(?:, `([a-z_]+)`)? \|", AR
 LAYERS = {name: rank for rank, names in enumerate(ORDER) for name in names if name}
 
 
-def _imports(path):
+def _imports(path, inside=None):
     """tlfmctl modules a file imports at its top level (deprecation shims in functions
-    excepted: they import downstream on purpose, lazily, for one release)."""
+    excepted: they import downstream on purpose, lazily, for one release). In a
+    subpackage (`inside` its name), ``from .x`` is a room of it (returned as
+    "package.x") and ``from ..x`` a module of tlfmctl."""
     tree = ast.parse(path.read_text())
     found = set()
+    top = 1 if inside is None else 2
     for node in tree.body:
-        if isinstance(node, ast.ImportFrom) and node.level == 1:
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        if inside is not None and node.level == 1:
+            found.update(f"{inside}.{node.module.split('.')[0]}" if node.module else
+                         f"{inside}.{alias.name}" for alias in node.names)
+        elif node.level == top:
             if node.module:
                 found.add(node.module.split(".")[0])
             else:  # `from . import x`: a module, or a name of the package's __init__
@@ -34,17 +42,54 @@ def _imports(path):
     return found
 
 
+def _rooms(package):
+    """A subpackage's rooms in their order in docs/architecture.md (its row lists them)."""
+    row = re.search(rf"^\| `{package}` \| a package:.*$", ARCHITECTURE, flags=re.M)
+    assert row, f"docs/architecture.md does not describe the package {package}"
+    listed = re.findall(r"`([a-z_]+)`", row.group(0).split("Its rooms", 1)[1])
+    return listed
+
+
+SUBPACKAGES = sorted(p.parent.name for p in PACKAGE.glob("*/__init__.py"))
+
+
 def test_the_map_names_every_module():
     modules = {p.stem for p in PACKAGE.glob("*.py") if p.stem != "__init__"}
+    modules |= set(SUBPACKAGES)
     assert modules == set(LAYERS), f"docs/architecture.md misses {modules - set(LAYERS)}"
+    for package in SUBPACKAGES:
+        rooms = {p.stem for p in (PACKAGE / package).glob("*.py") if p.stem != "__init__"}
+        assert rooms == set(_rooms(package)), (
+            f"docs/architecture.md's rooms of {package} are {_rooms(package)}, the "
+            f"package holds {sorted(rooms)}")
+
+
+def _files(module):
+    if module in SUBPACKAGES:
+        return [(path, module) for path in sorted((PACKAGE / module).glob("*.py"))]
+    return [(PACKAGE / f"{module}.py", None)]
 
 
 @pytest.mark.parametrize("module", sorted(LAYERS))
 def test_imports_point_one_way(module):
-    for imported in _imports(PACKAGE / f"{module}.py") - {"__init__"}:
-        assert LAYERS[imported] < LAYERS[module], (
-            f"tlfmctl.{module} imports tlfmctl.{imported}, which is below it in "
-            "docs/architecture.md")
+    for path, inside in _files(module):
+        for imported in _imports(path, inside) - {"__init__"}:
+            if "." in imported:  # a room of the same package: one listed before it
+                rooms = _rooms(inside)
+                room = imported.split(".")[1]
+                assert path.stem == "__init__" or rooms.index(room) < rooms.index(path.stem), (
+                    f"tlfmctl.{inside}.{path.stem} imports its sibling {room}, which is not "
+                    "before it in docs/architecture.md")
+                continue
+            assert LAYERS[imported] < LAYERS[module], (
+                f"tlfmctl.{module} ({path.name}) imports tlfmctl.{imported}, which is below "
+                "it in docs/architecture.md")
+
+
+def test_the_wheel_lists_every_subpackage():
+    text = (ROOT / "pyproject.toml").read_text()
+    for package in SUBPACKAGES:
+        assert f'"tlfmctl.{package}"' in text, f"pyproject.toml does not ship tlfmctl.{package}"
 
 
 @pytest.mark.slow

@@ -214,13 +214,13 @@ def test_heavily_damped_arm_gets_the_substeps_its_fast_pole_needs():
     # overdamped mode's pole at -5,745 1/s outran the natural frequencies the RK4
     # sub-steps were chosen by (874 rad/s): the sampled run diverged at 20 ms
     from tlfmctl import TLFMParams
-    from tlfmctl.closedloop import _fastest_pole, sample_substeps
+    from tlfmctl.stepping import fastest_pole, sample_substeps
 
     damped = TLFM(TLFMParams(modal_damping=0.3))
     n = sample_substeps(damped, TS)
-    assert _fastest_pole(damped) * TS / n <= 0.5 and n > sample_substeps(ARM, TS)
+    assert fastest_pole(damped) * TS / n <= 0.5 and n > sample_substeps(ARM, TS)
     # the free arm's fastest pole, independently: the state matrix at rest
-    assert _fastest_pole(damped) == pytest.approx(5745.4, rel=1e-3)
+    assert fastest_pole(damped) == pytest.approx(5745.4, rel=1e-3)
     g = design_gains(ARM, "rigid_only", sample_time=TS)
     res = simulate("rigid_only", arm=ARM, plant=damped, gains=g, sample_time=TS, T=0.5)
     assert np.all(np.isfinite(res.outputs)) and res.time[-1] == pytest.approx(0.5)

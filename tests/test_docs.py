@@ -1,6 +1,7 @@
 """The documentation site builds with warnings as errors, and documents every public name."""
 
 import importlib
+import pkgutil
 import subprocess
 import sys
 from pathlib import Path
@@ -11,7 +12,7 @@ sphinx = pytest.importorskip("sphinx")
 
 ROOT = Path(__file__).parent.parent
 MODULES = ["params", "modes", "model", "sensors", "perturbation", "lmi", "estimation",
-           "controllers", "registry", "interconnect", "closedloop", "engine", "export",
+           "controllers", "registry", "interconnect", "stepping", "closedloop", "engine", "export",
            "analysis", "studies", "rig", "plots", "reproduction", "cli", "coursework"]
 
 
@@ -33,9 +34,22 @@ def test_every_public_name_is_in_the_site(site):
         inventory = InventoryFile.load(fh, "", lambda *parts: "/".join(parts))
     documented = {name for entries in inventory.values() for name in entries}
     assert {f"tlfmctl.{m}" for m in MODULES} <= documented
-    missing = [f"tlfmctl.{m}.{name}" for m in MODULES
-               for name in importlib.import_module(f"tlfmctl.{m}").__all__
-               if f"tlfmctl.{m}.{name}" not in documented]
+    # A name a module re-exports (a package's face, 0.2's paths) is documented where the
+    # same object is documented: in its own module, or in the room that defines it.
+    names = [f"tlfmctl.{m}" for m in MODULES]
+    names += [f"{name}.{room.name}" for name in names
+              if hasattr(importlib.import_module(name), "__path__")
+              for room in pkgutil.iter_modules(importlib.import_module(name).__path__)]
+    modules = {name: importlib.import_module(name) for name in names}
+    missing = []
+    for m in MODULES:
+        module = importlib.import_module(f"tlfmctl.{m}")
+        for name in module.__all__:
+            obj = getattr(module, name)
+            homes = [f"tlfmctl.{m}"] + [where for where, mod in modules.items()
+                                        if getattr(mod, name, None) is obj]
+            if not any(f"{home}.{name}" in documented for home in homes):
+                missing.append(f"tlfmctl.{m}.{name}")
     assert not missing
 
 

@@ -6,9 +6,10 @@ import pytest
 
 from tlfmctl import TLFM
 from tlfmctl.lmi import (Disk, HalfPlane, LMIInfeasibleError, LMISolverError, Sector,
-                         UnsupportedProblemError, _verify, lqr_gain, place_gain,
+                         UnsupportedProblemError, lqr_gain, place_gain,
                          robust_state_feedback, sliding_surface, solve, solve_clarabel,
                          state_feedback)
+from tlfmctl.lmi.solver import _verify
 from tlfmctl.perturbation import fast_matrices
 
 A_F, B_F = fast_matrices(TLFM(), 0.0)

@@ -1,6 +1,7 @@
 """LMI designs that must return a verified gain, and the new ones (discrete time,
 H-infinity, input bounds), each against an independent computation."""
 
+import dataclasses
 import pickle
 
 import control as ct
@@ -9,7 +10,7 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 import tlfmctl
-from tlfmctl import TLFM, TLFMParams, closedloop, lmi
+from tlfmctl import TLFM, TLFMParams, closedloop, lmi, registry
 from tlfmctl.lmi import (Disk, HalfPlane, LMIInfeasibleError, LMISolverError,
                          hinf_state_feedback, robust_state_feedback, sliding_surface,
                          state_feedback)
@@ -325,3 +326,16 @@ def test_hinf_on_the_arms_fast_subsystem_is_verified_and_tight():
     assert res.margin > 0
     assert res.closed_loop_norm <= res.gamma <= 1.01 * res.closed_loop_norm
     assert np.all(np.linalg.eigvals(a - b @ res.gain).real < 0)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "issue 19: the min-gain bound is an infimum the LMI does not attain (P grows without "
+    "bound along the second flexible mode, reached at 5.3e-3): the solver's stopping point "
+    "picks the gain; docs/model.md, 'Why the min-gain design moves with the machine'"))
+def test_the_default_fast_design_is_unique():
+    """The default design's fast gain, with the payload mass changed by one part in 1e12,
+    agrees to 1e-4 relative (issue 19's acceptance)."""
+    base = TLFMParams()
+    gains = [registry.lmi_gains(TLFM(dataclasses.replace(
+        base, payload_mass=base.payload_mass * (1 + e)))).k for e in (0.0, 1e-12)]
+    assert np.linalg.norm(gains[1] - gains[0]) <= 1e-4 * np.linalg.norm(gains[0])

@@ -22,6 +22,7 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import minimize_scalar
 
+from ._plotting import axes_grid, control_plot
 from .lmi import GainResult, plant_matrices
 
 __all__ = ["ControllabilityResult", "controllability", "controllability_plot",
@@ -40,29 +41,6 @@ def _gain_matrix(k, m, n):
     if not np.all(np.isfinite(array)):
         raise ValueError("k must be finite, it holds NaN or inf")
     return array
-
-
-def _axes_grid(ax, shape, figsize):
-    """A figure and an axes array of `shape`: new, or the user's `ax` reshaped."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        fig, axes = plt.subplots(*shape, figsize=figsize, squeeze=False)
-        return fig, axes
-    axes = np.asarray(ax, dtype=object)
-    if axes.size != shape[0] * shape[1]:
-        raise ValueError(f"ax must hold {shape[0] * shape[1]} axes (shape {shape}), got "
-                         f"{axes.size}")
-    axes = axes.reshape(shape)
-    return axes.flat[0].figure, axes
-
-
-def _control_plot(axes, fig):
-    """A `control.ControlPlot` of every line on `axes`, as python-control returns."""
-    lines = np.empty(axes.shape, dtype=object)
-    for index, a in np.ndenumerate(axes):
-        lines[index] = list(a.get_lines())
-    return ct.ControlPlot(lines, axes, fig)
 
 
 # -- controllability ---------------------------------------------------------------------
@@ -180,7 +158,7 @@ def controllability_plot(result, ax=None):
     >>> cplt.axes[0, 0].get_yscale()
     'log'
     """
-    fig, axes = _axes_grid(ax, (1, 1), (6, 3.5))
+    fig, axes = axes_grid(ax, (1, 1), (6, 3.5))
     a = axes[0, 0]
     freq = np.abs(result.eigenvalues)
     order = np.argsort(freq)
@@ -200,7 +178,7 @@ def controllability_plot(result, ax=None):
                 f"weakest mode |lambda| = {freq[result.weakest]:.3g}")
     a.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    return _control_plot(axes, fig)
+    return control_plot(axes, fig)
 
 
 # -- poles -------------------------------------------------------------------------------
@@ -251,7 +229,7 @@ def poles_plot(result, ax=None, damping_lines=(0.02, 0.1, 0.3), label="closed-lo
     >>> res.plot().axes[0, 0].get_xlabel()
     'real part'
     """
-    fig, axes = _axes_grid(ax, (1, 1), (5, 4.5))
+    fig, axes = axes_grid(ax, (1, 1), (5, 4.5))
     a = axes[0, 0]
     p = result.poles
     reach = max(np.abs(p).max(), 1e-12) * 1.1
@@ -271,7 +249,7 @@ def poles_plot(result, ax=None, damping_lines=(0.02, 0.1, 0.3), label="closed-lo
     a.grid(True, alpha=0.3)
     legend = a.legend(fontsize=8)
     fig.tight_layout()
-    cplt = _control_plot(axes, fig)
+    cplt = control_plot(axes, fig)
     cplt.legend = np.array([[legend]], dtype=object)
     return cplt
 
@@ -680,7 +658,7 @@ def margins_plot(result, ax=None):
     (2, 1)
     """
     m = len(result.loops)
-    fig, axes = _axes_grid(ax, (2, m), (5 * m, 5.5))
+    fig, axes = axes_grid(ax, (2, m), (5 * m, 5.5))
     w = result.frequencies
     names = result.channels or [f"channel {i}" for i in range(m)]
     for i, loop in enumerate(result.loops):
@@ -713,7 +691,7 @@ def margins_plot(result, ax=None):
             ph_ax.legend(fontsize=8)
     fig.suptitle(result.description or "loop broken at each input")
     fig.tight_layout()
-    return _control_plot(axes, fig)
+    return control_plot(axes, fig)
 
 
 _MOVED_TO_STUDIES = ("SweepResult", "workspace_sweep", "closed_loop_sweep", "sweep_plot",

@@ -32,15 +32,17 @@ from .controllers import (ConstantReference, disturbance_system, fast_controller
                           modal_map, modal_sensor_system, paper_reference, plant_system,
                           reference_system, roll_off_system, saturation_system,
                           signal_labels)
-from .estimation import Estimator, design_estimator, rest_linearisation
+from .estimation import Estimator, design_estimator
 from .sensors import Sensors, gauge_matrix
 from .interconnect import NonFiniteSignal, OrderedInterconnect
-from .model import COULOMB_SMOOTHING, SMALL_DEFLECTION_RANGE, TLFM
+from .model import SMALL_DEFLECTION_RANGE, TLFM
 from .params import TLFMParams, check_array, check_bool, check_real
 from . import registry
 from .lmi import LMISolverError
 from .registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER_RHO,
                        Gains, controller_spec, fast_design_grid)
+from .stepping import (ROSENBROCK_GAMMA, ROSENBROCK_STEP, SUBSTEP_PHASE, held_stepper,
+                       run_times, sample_grid, sample_substeps)
 from .workers import one_blas_thread
 
 # CONTROLLERS, PAPER_ALPHA, PAPER_RHO, FAST_DECAY and FAST_DAMPING are importable from
@@ -316,7 +318,7 @@ def plant_arm(arm, plant=None):
     return plant
 
 
-def _same_model(arm, plant):
+def same_model(arm, plant):
     """The plant is the design model itself (same parameters, same modes)."""
     return plant is arm or (plant.params == arm.params and plant.n_modes == arm.n_modes)
 
@@ -340,7 +342,7 @@ def _blocks(arm, gains, controller, disturbance, saturate, trajectory, phi, plan
     saturate = check_bool("saturate", saturate)
     blocks = {"arm": plant_system(plant), "reference": reference_system(trajectory),
               SLOW_BLOCK: spec.slow_block(arm, gains, phi, SLOW_BLOCK)}
-    if sensor_points is not None or not _same_model(arm, plant):
+    if sensor_points is not None or not same_model(arm, plant):
         blocks[SENSOR_BLOCK] = modal_sensor_system(arm, plant, sensor_points, SENSOR_BLOCK)
     if spec.fast_block is None:
         blocks[FAST_BLOCK] = fast_controller_system(arm, np.zeros((2, 2 * (arm.n_dof - 2))),
@@ -659,7 +661,7 @@ _IMPLICIT = ("Radau", "BDF", "LSODA")
 _METHODS = _IMPLICIT + ("RK45", "RK23", "DOP853")
 
 
-def _initial_angles(theta0):
+def initial_angles(theta0):
     """theta(0) of a run (rad): `theta0`, or the paper's (0.05, 0)."""
     return (PAPER_INITIAL_ANGLE, 0.0) if theta0 is None else check_array("theta0", theta0, (2,))
 
@@ -802,7 +804,7 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
     else:
         spec = controller_spec(controller)
         label = spec.name
-    T, output_dt = _run_times(T, output_dt)
+    T, output_dt = run_times(T, output_dt)
     rtol = check_real("rtol", rtol)
     if not 1e-10 <= rtol < 0.1:
         raise ValueError(f"rtol must be in [1e-10, 0.1), got {rtol!r} (a smaller one "
@@ -822,7 +824,7 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         ts = check_real("sample_time", sample_time)
         if ts <= 0:
             raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
-        _sample_grid(T, output_dt, ts)   # before a design that may take seconds
+        sample_grid(T, output_dt, ts)   # before a design that may take seconds
         if own:
             if gains is not None:
                 raise ValueError("gains= designs a controller of CONTROLLERS; a controller "
@@ -836,7 +838,7 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
             ctrl = digital_controller(design, spec.name, sample_time, gains, phi=phi,
                                       delay=delay)
         x0 = np.zeros(2 * plant.n_dof)
-        x0[:2] = _initial_angles(theta0)
+        x0[:2] = initial_angles(theta0)
         response = _sampled_response(ctrl, design, plant, T=T, output_dt=output_dt, x0=x0,
                                      trajectory=trajectory, disturbance=disturbance,
                                      saturate=saturate, sensor_points=sensor_points,
@@ -856,7 +858,7 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
     fused = FusedClosedLoop(design, gains, **options)
     extra = system.nstates - 2 * plant.n_dof   # the roll-off's torques (N m), from 0
     x0 = np.zeros(system.nstates)
-    x0[:2] = _initial_angles(theta0)
+    x0[:2] = initial_angles(theta0)
     if atol is None:
         atol = np.concatenate([np.full(2 * plant.n_dof, 1e-9), np.full(extra, 1e-6)])
         atol[[0, 1, plant.n_dof, plant.n_dof + 1]] = 1e-7
@@ -1011,12 +1013,6 @@ def loop_at_plant_input(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller=
 
 
 # -- digital control: the controller at a sample time, the arm in between ------------
-
-SUBSTEP_PHASE = 0.5
-"""Between samples the arm, under its held torque, is integrated by the classical
-fourth-order Runge-Kutta method with steps h such that omega_max h <= SUBSTEP_PHASE,
-omega_max the plant's highest natural frequency (free or clamped joints, theta2 = 0):
-RK4's amplitude error on that mode is then about (omega_max h)^6 / 144 = 1e-4 per step."""
 
 
 def _digital_inputs(m):
@@ -1192,7 +1188,7 @@ def _checked_estimator(arm, ts, estimator, sensors):
         return design_estimator(arm, ts, sensors=sensors)
     if not isinstance(estimator, Estimator):
         raise ValueError(f"estimator must be an Estimator, got {type(estimator).__name__}")
-    if estimator.arm is not arm and not _same_model(estimator.arm, arm):
+    if estimator.arm is not arm and not same_model(estimator.arm, arm):
         raise ValueError("estimator was designed on another model than arm")
     if abs(estimator.sample_time - ts) > 1e-12 * ts:
         raise ValueError(f"estimator's sample time is {estimator.sample_time:g} s, the "
@@ -1239,126 +1235,6 @@ def _output_feedback(arm, law, rates, nf, estimator, name):
                       dt=estimator.sample_time, name=name)
     system.estimator = estimator
     return system
-
-
-def _fastest_pole(plant):
-    """|s| of the fastest pole of the free arm linearised at rest (theta2 = 0), damping
-    in: with heavy modal damping an overdamped mode's fast pole outruns every natural
-    frequency (modal_damping 0.3, the top of `rig.fit`'s bounds: -5,745 1/s against
-    874 rad/s, and RK4 at the frequencies' step diverged within 20 ms)."""
-    a, _ = rest_linearisation(plant, 0.0)
-    return float(np.abs(np.linalg.eigvals(a)).max())
-
-
-def sample_substeps(plant, sample_time, per_output=1):
-    """Integration steps per sample of the sampled-data drivers: omega_max h <=
-    `SUBSTEP_PHASE`, omega_max the plant's highest natural frequency (free or clamped
-    joints, theta2 = 0) or the modulus of its fastest damped pole at rest if larger,
-    and h <= `ROSENBROCK_STEP` when the joints' friction makes the
-    held arm stiff (`held_stepper` then takes ROS2 steps); a multiple of `per_output`.
-
-    Examples
-    --------
-    >>> sample_substeps(TLFM(), 0.002)
-    4
-    """
-    return _stepping(plant, sample_time, per_output)[0]
-
-
-def _stepping(plant, sample_time, per_output=1):
-    """(`sample_substeps`, whether `held_stepper` takes ROS2 steps at them): the two
-    decisions from one look at the plant's friction."""
-    w = max(plant.natural_frequencies(0.0, "free").max(),
-            plant.natural_frequencies(0.0, "clamped").max())
-    n = max(1, math.ceil(sample_time * w / SUBSTEP_PHASE))
-    rate = _friction_rate(plant)
-    ros2 = max(n, math.ceil(sample_time / ROSENBROCK_STEP - 1e-9))
-    if _stiff(rate, sample_time / n) and _stiff(rate, sample_time / ros2):
-        n = ros2      # `held_stepper` takes L-stable ROS2 steps: no limit from the poles
-    else:             # RK4 steps: every pole within its reach, damped ones too
-        n = max(n, math.ceil(sample_time * _fastest_pole(plant) / SUBSTEP_PHASE))
-    n = per_output * math.ceil(n / per_output)
-    return n, _stiff(rate, sample_time / n)
-
-
-def _stiff(rate, h):
-    """Whether friction of `rate` (1/s, `_friction_rate`) is stiff for RK4 steps of h:
-    rate x h beyond 2 (RK4 is stable on the negative real axis to 2.79)."""
-    return rate * h > 2.0
-
-
-ROSENBROCK_STEP = 2.5e-4
-"""Largest ROS2 step (s) on an arm with stiff (Coulomb) joint friction: a joint sticks and
-slips within v_s = `model.COULOMB_SMOOTHING`, where one Jacobian per sample is least
-accurate. Replaying the shipped rig run (docs/rig.md) with the hand-calibrated arm, steps
-of 0.5 and 0.25 ms leave joint 2 within 0.66 and 0.27 deg of 0.125 ms steps (its current
-command within 0.26 and 0.14 A; NRMSE fits within 3.8 and 0.5 points)."""
-
-
-ROSENBROCK_GAMMA = 1 + 1 / math.sqrt(2)
-"""gamma of the two-stage Rosenbrock method ROS2 (Verwer, Spee, Blom and Hundsdorfer
-1999, SIAM J. Sci. Comput. 20(4)): L-stable, second order for any Jacobian
-approximation, so one Jacobian per sample serves all its steps."""
-
-
-def _friction_rate(plant):
-    """The largest rate (1/s) the joints' friction puts on the held arm: (b_i + F_i / v_s)
-    over joint i's instantaneous inertia 1 / (N^-1)_ii at rest."""
-    p = plant.params
-    slope = np.asarray(p.joint_damping) + np.asarray(p.joint_coulomb) / COULOMB_SMOOTHING
-    inverse = np.diag(np.linalg.inv(plant.mass_matrix(np.zeros(plant.n_dof))))[:2]
-    return float(np.max(slope * inverse))
-
-
-def _rk4_hold(h, rhs):
-    """``hold(t, x, tau) -> step(tj, x)``: classical RK4 steps of h under a held torque,
-    for one state or a batch (whatever shape ``rhs`` takes)."""
-    def hold(t, x, tau):
-        def step(tj, x):
-            k1 = rhs(tj, x, tau)
-            k2 = rhs(tj + h / 2, x + h / 2 * k1, tau)
-            k3 = rhs(tj + h / 2, x + h / 2 * k2, tau)
-            k4 = rhs(tj + h, x + h * k3, tau)
-            return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return step
-    return hold
-
-
-def held_stepper(plant, h, rhs):
-    """How the sampled-data drivers step the arm under a held torque: ``hold(t, x, tau)``
-    returns ``step(t, x) -> x(t + h)`` for that sample.
-
-    Classical RK4 unless the joints' friction is stiff at h (`_friction_rate` x h > 2,
-    beyond RK4's stability on the negative real axis, 2.79); then ROS2
-    (`ROSENBROCK_GAMMA`) with the Jacobian of the arm's own dynamics under the held
-    torque (central differences at the sample's first state, all in one batched call of
-    `TLFM.accelerations`; a disturbance in ``rhs`` is left out of it, which costs ROS2 no
-    order) and one LU factorisation per sample.
-    """
-    if not _stiff(_friction_rate(plant), h):
-        return _rk4_hold(h, rhs)
-
-    from scipy.linalg import lu_factor, lu_solve
-    g = ROSENBROCK_GAMMA
-    n = plant.n_dof
-    eye = np.eye(2 * n)
-    jac = np.zeros((2 * n, 2 * n))
-    jac[:n, n:] = np.eye(n)
-
-    def hold(t, x, tau):
-        e = 1e-7 * np.maximum(1.0, np.abs(x))
-        points = np.concatenate([x + np.diag(e), x - np.diag(e)])
-        qdd = plant.accelerations(points[:, :n], points[:, n:],
-                                  np.broadcast_to(tau, (2 * x.size, 2)).copy(), check=False)
-        jac[n:] = ((qdd[:x.size] - qdd[x.size:]) / (2 * e[:, None])).T
-        lu = lu_factor(eye - g * h * jac)
-
-        def step(tj, x):
-            k1 = lu_solve(lu, rhs(tj, x, tau))
-            k2 = lu_solve(lu, rhs(tj + h, x + h * k1, tau) - 2 * k1)
-            return x + h * (1.5 * k1 + 0.5 * k2)
-        return step
-    return hold
 
 
 def _groups(labels, what, known):
@@ -1417,37 +1293,6 @@ def _torque_command(ctrl, design, plant, saturate):
     return command
 
 
-def _run_times(T, output_dt):
-    """(T, output_dt) of a run checked: T positive, output_dt in (0, T]."""
-    T = check_real("T", T)
-    if T <= 0:
-        raise ValueError(f"T must be positive, got {T!r}")
-    output_dt = check_real("output_dt", output_dt)
-    if output_dt <= 0 or output_dt > T:
-        raise ValueError(f"output_dt must be positive and at most T = {T:g}, got {output_dt!r}")
-    return T, output_dt
-
-
-def _sample_grid(T, output_dt, ts):
-    """(recorded points per sample, samples per recorded point, samples) of a sampled
-    run, or a ValueError when T, `output_dt` and the sample time do not fit together."""
-    ratio = output_dt / ts
-    if ratio < 1:
-        per_output, every = int(round(1 / ratio)), 1
-        if abs(per_output * output_dt - ts) > 1e-9 * ts:
-            raise ValueError(f"output_dt = {output_dt:g} s must divide sample_time = {ts:g} s "
-                             "or be a multiple of it")
-    else:
-        per_output, every = 1, int(round(ratio))
-        if abs(every * ts - output_dt) > 1e-9 * ts:
-            raise ValueError(f"output_dt = {output_dt:g} s must be a multiple of "
-                             f"sample_time = {ts:g} s or divide it")
-    samples = int(round(T / ts))
-    if abs(samples * ts - T) > 1e-9 * T:
-        raise ValueError(f"T = {T:g} s must be a whole number of samples of {ts:g} s")
-    return per_output, every, samples
-
-
 def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, disturbance,
                       saturate, sensor_points, name, sensors=None):
     """The sampled-data run: the discrete controller at t = k T fed by name (`_READS`)
@@ -1456,7 +1301,7 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
     ts = ctrl.dt
     n = plant.n_dof
     m_p = n - 2
-    per_output, every, samples = _sample_grid(T, output_dt, ts)
+    per_output, every, samples = sample_grid(T, output_dt, ts)
     reads = _groups(ctrl.input_labels, "input", _READS)
     if sensors is not None and any(g in ("dtheta", "eta", "deta") for g, _ in reads):
         raise ValueError(f"with sensors= the controller may read only theta[i], defl[i] and "
@@ -1466,7 +1311,7 @@ def _sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, dist
     sub = sample_substeps(plant, ts, per_output)
     h = ts / sub
     record = sub // per_output           # steps between recorded points
-    sensed = (sensor_points is not None or not _same_model(design, plant))
+    sensed = (sensor_points is not None or not same_model(design, plant))
     tmap = modal_map(design, plant, sensor_points) if sensed else None
     gauge = gauge_matrix(plant)
     read = None if sensors is None else sensors.reader(plant)
@@ -1647,7 +1492,7 @@ def _sampled_parts(arm, gains, theta, *, controller, sample_time, delay=False,
     gauge = gauge_matrix(plant)
     lin = plant_system(plant).linearize(x0, np.zeros(4))
     sampled = ct.sample_system(ct.ss(lin.A, lin.B[:, :2], np.eye(2 * n), 0), ctrl.dt, "zoh")
-    sensed = sensor_points is not None or not _same_model(arm, plant)
+    sensed = sensor_points is not None or not same_model(arm, plant)
     tmap = modal_map(arm, plant, sensor_points) if sensed else np.eye(n - 2)
     ref = np.concatenate([theta, np.zeros(4)])
 
@@ -1873,7 +1718,7 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
     limits = np.asarray(arm.params.torque_limit, dtype=float)
     r = np.diag(1.0 / limits**2)
     free = (np.ones_like(gains.k, dtype=bool) if gains.design_modes is None
-            else registry._embed_fast_gain(np.ones((2, 2 * sum(gains.design_modes))),
+            else registry.embed_fast_gain(np.ones((2, 2 * sum(gains.design_modes))),
                                            gains.design_modes, arm.n_modes) != 0)
     tip = arm.tip_matrix
     q, eps, _ = gains.reaching

@@ -32,17 +32,16 @@ import math
 import control as ct
 import numpy as np
 
-from .closedloop import (DIVERGENCE_LIMITS, RATE_FILTER, ROSENBROCK_GAMMA, SimulationDiverged,
-                         _friction_rate, _initial_angles, _rk4_hold, _run_times, _same_model,
-                         _sample_grid, _stepping, _stiff, design_arm, design_gains,
-                         sample_substeps)
+from .closedloop import (DIVERGENCE_LIMITS, RATE_FILTER, SimulationDiverged, design_arm,
+                         design_gains, initial_angles, same_model)
 from .controllers import disturbance_system, modal_map, paper_reference, signal_labels
 from .model import COULOMB_SMOOTHING, SMALL_DEFLECTION_RANGE, TLFM
 from .params import check_bool, check_real
 from .perturbation import epsilon, scaled_stiffness
-from . import registry
 from .registry import Gains, controller_spec
 from .sensors import gauge_matrix
+from .stepping import (ROSENBROCK_GAMMA, friction_rate, is_stiff, rk4_hold, run_times,
+                       sample_grid, sample_substeps, substep_plan)
 
 __all__ = ["ArmBatch", "DigitalLawBatch", "BatchResponse", "held_batch_stepper",
            "sampled_batch_response", "sampled_runs"]
@@ -126,9 +125,9 @@ class ArmBatch:
 def _slow_kind(spec, gains):
     """How a controller's slow law enters the kernel: "sliding" (eq. 34), "reaching"
     (Gao's reaching law) or "computed_torque"; a user's block has no kernel."""
-    if spec.slow_block is registry._smc_block:
+    if spec.slow_kernel == "sliding":
         return "sliding" if gains.reaching is None else "reaching"
-    if spec.slow_block is registry._computed_torque_block:
+    if spec.slow_kernel == "computed_torque":
         return "computed_torque"
     raise ValueError(f"controller {spec.name!r} has a slow law the batched engine has no "
                      "kernel for (a registered block of one's own): run it with simulate()")
@@ -230,7 +229,7 @@ class DigitalLawBatch:
             eps_r.append(e)
             boundary.append(bd)
             fast = spec.fast_block is not None
-            if fast and spec.fast_block is not registry._sfc_block:
+            if fast and spec.fast_kernel != "state_feedback":
                 raise ValueError(f"controller {spec.name!r} has a fast law the batched "
                                  "engine has no kernel for: run it with simulate()")
             if fast and g.k is None:
@@ -306,7 +305,7 @@ def _member_angles(theta0, b):
     """theta(0) of each of b members, shape (b, 2): the paper's by default, one pair for
     all or one per member."""
     if theta0 is None:
-        return np.broadcast_to(_initial_angles(None), (b, 2))
+        return np.broadcast_to(initial_angles(None), (b, 2))
     try:
         angles = np.broadcast_to(np.asarray(theta0, dtype=float), (b, 2))
     except (TypeError, ValueError):
@@ -388,8 +387,8 @@ def held_batch_stepper(plants, h, rhs):
     (one rule for the whole batch: group members by it, as `sampled_runs` and
     `tlfmctl.rig.replay_batch` do), with one batched Jacobian per sample and the same
     LAPACK calls as the single stepper, so each member steps as its single run does."""
-    if not _stiff(max(_friction_rate(p) for p in plants.arms), h):
-        return _rk4_hold(h, rhs)
+    if not is_stiff(max(friction_rate(p) for p in plants.arms), h):
+        return rk4_hold(h, rhs)
 
     g = ROSENBROCK_GAMMA
     n = plants.n_dof
@@ -469,12 +468,12 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
         if any(cp < cd for cp, cd in zip(p.n_modes, d.n_modes)):
             raise ValueError(f"plants[{i}] has n_modes={p.n_modes}, fewer than its design "
                              f"model's {d.n_modes}")
-    T, output_dt = _run_times(T, output_dt)
+    T, output_dt = run_times(T, output_dt)
     if saturate != "current":
         saturate = check_bool("saturate", saturate)
     disturbance = check_bool("disturbance", disturbance)
     ts = law.sample_time
-    per_output, every, samples = _sample_grid(T, output_dt, ts)
+    per_output, every, samples = sample_grid(T, output_dt, ts)
     b, n = plants.size, plants.n_dof
     m_p, m_d = n - 2, law.n_flex
     if substeps is None:
@@ -489,7 +488,7 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
     theta0 = _member_angles(theta0, b)
     maps = []
     for d, p in zip(law.designs, plants.arms):
-        sensed = sensor_points is not None or not _same_model(d, p)
+        sensed = sensor_points is not None or not same_model(d, p)
         maps.append(modal_map(d, p, sensor_points) if sensed else np.eye(m_d))
     tmap = np.stack(maps)
     gauge = np.stack([gauge_matrix(p) for p in plants.arms])
@@ -672,7 +671,7 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
     ts = check_real("sample_time", sample_time)
     if ts <= 0:
         raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
-    per_output, _, _ = _sample_grid(*_run_times(T, output_dt), ts)
+    per_output, _, _ = sample_grid(*run_times(T, output_dt), ts)
     if gains is None:
         if len(set(map(id, designs))) > 1:
             raise ValueError("gains must be given when each plant has its own design model")
@@ -683,7 +682,7 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
     theta0 = _member_angles(theta0, b)
     groups = {}
     for i, p in enumerate(plants):
-        sub, stiff = _stepping(p, ts, per_output)
+        sub, stiff = substep_plan(p, ts, per_output)
         groups.setdefault((p.n_modes, designs[i].n_modes, sub, stiff), []).append(i)
     results = [None] * b
     for (_, _, sub, _), members in groups.items():

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .analysis import _axes_grid, _control_plot
+from ._plotting import axes_grid, control_plot
 from .params import TLFMParams
 
 __all__ = ["FIGURES", "sampled_pole_plot", "joint_tracking_plot", "modes_plot",
@@ -28,7 +28,7 @@ def _signal(response, name):
 def _axes(n, title, ax=None, figsize=(10, 3.6)):
     rows = 1 if n <= 2 else 2
     cols = n if n <= 2 else (n + 1) // 2
-    fig, grid = _axes_grid(ax, (rows, cols), (figsize[0], figsize[1] * rows))
+    fig, grid = axes_grid(ax, (rows, cols), (figsize[0], figsize[1] * rows))
     fig.suptitle(title)
     return fig, grid
 
@@ -46,7 +46,7 @@ def _finish(fig, grid, used=None, xlabel="time (s)"):
     for a in flat[used:]:
         a.set_visible(False)
     fig.tight_layout()
-    return _control_plot(grid, fig)
+    return control_plot(grid, fig)
 
 
 def _series(axes, runs, names, scale=1.0):
@@ -184,7 +184,7 @@ def tip_deflection_plot(response, other=None, claims=(0.05e-3, 0.005e-3), *, lab
     >>> cplt.axes.shape
     (2, 2)
     """
-    fig, axes = _axes_grid(ax, (2, 2), (10, 6.4))
+    fig, axes = axes_grid(ax, (2, 2), (10, 6.4))
     fig.suptitle("Fig. 4 - tip deflection of the links")
     runs = _named(response, other, label)
     _series(axes[0], runs, ["tip[0]", "tip[1]"], scale=1e3)
@@ -368,7 +368,7 @@ def sampled_pole_plot(loops, *, ax=None):
             a.set_title("whole plane", fontsize=9)
     grid[0, 0].legend(fontsize=7, loc="lower left")
     fig.tight_layout()
-    return _control_plot(grid, fig)
+    return control_plot(grid, fig)
 
 
 FIGURES = {
@@ -415,7 +415,7 @@ def rig_plot(measured, simulated, *, ax=None):
     if not isinstance(simulated, dict):
         raise ValueError(f"simulated must be a dict of label to RigRun, got "
                          f"{type(simulated).__name__}")
-    fig, grid = _axes_grid(ax, (3, 2), (12, 9))
+    fig, grid = axes_grid(ax, (3, 2), (12, 9))
     fig.suptitle(f"{measured.name}: measured (black) and simulated")
     rows = (("theta{}_deg", "joint angle (deg)"), ("defl{}_deg", "deflection angle (deg)"),
             ("current{}_cmd_A", "current command (A)"))
@@ -465,7 +465,7 @@ def sensor_plot(responses, *, ax=None):
     if not isinstance(responses, dict) or not responses:
         raise ValueError(f"responses must be a non-empty dict of label to response, got "
                          f"{type(responses).__name__}")
-    fig, grid = _axes_grid(ax, (3, 2), (12, 8.5))
+    fig, grid = axes_grid(ax, (3, 2), (12, 8.5))
     first = next(iter(responses.values()))
     for i in range(2):
         grid[0, i].plot(first.time, np.degrees(_signal(first, f"theta_d[{i}]")), color="0.6",
@@ -512,7 +512,7 @@ def estimate_plot(response, *, ax=None):
         raise ValueError("response has no estimates (eta_hat[j]): run simulate with sensors=")
     m = sum(1 for s in labels if s.startswith("eta_hat["))
     first = (0, getattr(response, "design_modes", (m // 2, m // 2))[0])
-    fig, grid = _axes_grid(ax, (2, 2), (12, 6.4))
+    fig, grid = axes_grid(ax, (2, 2), (12, 6.4))
     for i, j in enumerate(first):
         a = grid[0, i]
         a.plot(response.time, 1e3 * _signal(response, f"eta[{j}]"), "k-", lw=0.9,

@@ -33,7 +33,7 @@ __all__ = ["PAPER_ALPHA", "PAPER_RHO", "FAST_DECAY", "FAST_DAMPING", "FAST_DESIG
            "FAST_DESIGN_POINTS", "REACHING_RATE", "REACHING_STEP", "REACHING_EPS",
            "digital_reaching_law", "fast_design_grid", "Gains", "ControllerSpec",
            "CONTROLLERS", "controller_spec", "register_controller", "lmi_gains",
-           "design_gains"]
+           "design_gains", "embed_fast_gain"]
 
 PAPER_ALPHA = 1 / (2 * 11.8095)
 """alpha of eq. (27) for which the default objective gives the paper's lambda = 11.8095 I."""
@@ -55,7 +55,7 @@ FAST_DESIGN_MODES = 2
 gain designed on the Galerkin truncation to the first two modes of each link (the same
 assumed-mode shapes), zero on the others, which are left to their structural damping: on
 the default arm the torques reach the third modes about 1e-4 times as well as the first
-(`tlfmctl.lmi._modal_reach`), so moving them would take gains 1e4 times larger, and the
+(`tlfmctl.lmi.designs._modal_reach`), so moving them would take gains 1e4 times larger, and the
 singular-perturbation split the fast design rests on is weakest there. `lmi_gains`
 checks the fast closed loop of the whole arm over the design grid, and
 `tlfmctl.closedloop.design_gains` the whole linearised loop, before returning."""
@@ -242,6 +242,12 @@ class ControllerSpec:
         In a digital design the slow law is Gao's discrete reaching law
         (`digital_reaching_law` into ``Gains.reaching``; the slow block must read it,
         as the SMC's does).
+    slow_kernel, fast_kernel : str or None
+        The array kernel of the batched engine (`tlfmctl.engine.DigitalLawBatch`) that
+        computes the same law as the blocks: slow ``"sliding"`` (eq. 34, or Gao's
+        reaching law when ``Gains.reaching`` is set) or ``"computed_torque"``, fast
+        ``"state_feedback"`` (eq. 37). None (a block of one's own): the engine has no
+        kernel for it, and such a controller runs through `simulate` alone.
     """
 
     name: str
@@ -251,6 +257,8 @@ class ControllerSpec:
     fast_block: Callable | None
     sampled_design: bool = False
     reaching_law: bool = False
+    slow_kernel: str | None = None
+    fast_kernel: str | None = None
 
 
 def _no_fast_design(arm, gains, solver):
@@ -387,16 +395,20 @@ def controller_spec(controller):
 for _spec in (
         ControllerSpec("composite", "LMI-SMC (34) + robust LMI-SFC (38), the paper's design",
                        _composite_design, _smc_block, _sfc_block, sampled_design=True,
-                       reaching_law=True),
+                       reaching_law=True, slow_kernel="sliding", fast_kernel="state_feedback"),
         ControllerSpec("rigid_only", "LMI-SMC (34) alone, tau_f = 0",
-                       _no_fast_design, _smc_block, None, reaching_law=True),
+                       _no_fast_design, _smc_block, None, reaching_law=True,
+                       slow_kernel="sliding"),
         ControllerSpec("computed_torque", "computed-torque PD on the slow subsystem, "
                        "kp = lambda^2, kd = 2 lambda, tau_f = 0",
-                       _computed_torque_design, _computed_torque_block, None),
+                       _computed_torque_design, _computed_torque_block, None,
+                       slow_kernel="computed_torque"),
         ControllerSpec("pole_placement", "LMI-SMC + fast gain by pole placement at theta2 = 0",
-                       _pole_placement_design, _smc_block, _sfc_block, reaching_law=True),
+                       _pole_placement_design, _smc_block, _sfc_block, reaching_law=True,
+                       slow_kernel="sliding", fast_kernel="state_feedback"),
         ControllerSpec("lqr", "LMI-SMC + fast gain by LQR at theta2 = 0 (identity weights)",
-                       _lqr_design, _smc_block, _sfc_block, reaching_law=True)):
+                       _lqr_design, _smc_block, _sfc_block, reaching_law=True,
+                       slow_kernel="sliding", fast_kernel="state_feedback")):
     register_controller(_spec)
 
 
@@ -495,7 +507,7 @@ def lmi_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RHO,
     gains = spec.design(TLFM(arm.params, design_modes), gains, solver)
     if gains.k is None:
         return gains
-    gains.k = _embed_fast_gain(gains.k, design_modes, arm.n_modes)
+    gains.k = embed_fast_gain(gains.k, design_modes, arm.n_modes)
     gains.design_modes = design_modes
     ts = gains.sample_time
     if ts is None:
@@ -514,7 +526,7 @@ def lmi_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RHO,
     return gains
 
 
-def _embed_fast_gain(k, design_modes, n_modes):
+def embed_fast_gain(k, design_modes, n_modes):
     """A fast gain on the fast state of `design_modes` per link (eta then eta', link 1's
     modes then link 2's) as one on `n_modes` per link, zero on the extra modes."""
     (d1, d2), (n1, n2) = design_modes, n_modes

@@ -23,14 +23,14 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
-from .closedloop import (SimulationDiverged, _stepping, design_gains, digital_controller,
-                         simulate)
+from .closedloop import SimulationDiverged, design_gains, digital_controller, simulate
 from .controllers import paper_reference
 from .engine import ArmBatch, held_batch_stepper
 from .estimation import design_estimator
 from .model import SMALL_DEFLECTION_RANGE, TLFM
 from .params import IDENTIFIED_PARAMS, TLFMParams, check_bool, check_real
 from .sensors import Sensors, encoder_resolution, gauge_matrix, quantise
+from .stepping import substep_plan
 from .studies import reference_moves, step_settling
 
 __all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GAINS",
@@ -635,7 +635,7 @@ def replay_batch(run, params, *, n_modes=2, feedback="full"):
     arms = [TLFM(p, n_modes) for p in params]
     groups = {}
     for i, arm in enumerate(arms):
-        groups.setdefault(_stepping(arm, ts), []).append(i)
+        groups.setdefault(substep_plan(arm, ts), []).append(i)
     results = [None] * len(params)
     for (sub, _), members in groups.items():
         for i, r in zip(members, _replay_group(run, [params[i] for i in members],

@@ -21,7 +21,8 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from . import lmi
-from .analysis import (GainResult, _axes_grid, _control_plot, closed_loop_poles,
+from ._plotting import axes_grid, control_plot
+from .analysis import (GainResult, closed_loop_poles,
                        controllability, loop_margins, state_feedback_margins)
 from .closedloop import (PAPER_INITIAL_ANGLE, FusedClosedLoop, SimulationDiverged,
                          design_gains, linearize_loop, linearize_sampled_loop,
@@ -393,7 +394,7 @@ def sweep_plot(result, ax=None):
     >>> sweep_plot(sweep).axes.shape
     (2, 2)
     """
-    fig, axes = _axes_grid(ax, (2, 2), (10, 6.5))
+    fig, axes = axes_grid(ax, (2, 2), (10, 6.5))
     deg = np.degrees(result.theta2)
     unit = "1/time unit" if result.timescale == "fast" else "1/s"
     for p, mass in enumerate(result.payload_mass):
@@ -422,7 +423,7 @@ def sweep_plot(result, ax=None):
     fig.suptitle(f"One design across the workspace: {result.kind}"
                  + (", fast time scale" if result.timescale == "fast" else ", real time"))
     fig.tight_layout()
-    return _control_plot(axes, fig)
+    return control_plot(axes, fig)
 
 
 # -- metrics of a closed-loop run --------------------------------------------------------
@@ -926,7 +927,7 @@ def monte_carlo_plot(result, ax=None):
     >>> monte_carlo_plot(monte_carlo(2, T=2.1, seed=3)).axes.shape
     (3, 4)
     """
-    fig, axes = _axes_grid(ax, (3, 4), (15, 10))
+    fig, axes = axes_grid(ax, (3, 4), (15, 10))
     tip_key = "max_abs_tip_deflection_after_2s_m"
     tips = 1e3 * np.vstack([result.column(tip_key, i) for i in range(2)])
     errors = np.vstack([result.column("max_abs_error_after_2s_rad", i) for i in range(2)])
@@ -990,7 +991,7 @@ def monte_carlo_plot(result, ax=None):
     fig.suptitle(f"Monte Carlo: a controller designed on the nominal arm on {n} plants it "
                  f"does not know (seed {result.seed})")
     fig.tight_layout()
-    return _control_plot(axes, fig)
+    return control_plot(axes, fig)
 
 
 # -- the fast design's trade-off: tip vibration against torque --------------------------
@@ -1263,7 +1264,7 @@ def tradeoff_plot(result, ax=None):
     >>> tradeoff_plot(res).axes.shape
     (1, 2)
     """
-    fig, grid = _axes_grid(ax, (1, 2), (11, 4.2))
+    fig, grid = axes_grid(ax, (1, 2), (11, 4.2))
     markers = {"min-gain": "o", "input-bounded": "s", "H-infinity": "^", "no fast loop": "x"}
     for i, a in enumerate(grid[0]):
         for j, name in enumerate(result.names):
@@ -1286,7 +1287,7 @@ def tradeoff_plot(result, ax=None):
     fig.suptitle("Fast designs on the full arm: meeting the paper's claim within the rig's "
                  "limit means below the black line and left of the red one")
     fig.tight_layout()
-    return _control_plot(grid, fig)
+    return control_plot(grid, fig)
 
 
 # -- spillover: a design on two modes per link, on plants with more -------------------
@@ -1569,7 +1570,7 @@ def spillover_plot(result, ax=None):
     (1, 1)
     """
     n = len(result.sensing)
-    fig, grid = _axes_grid(ax, (1, n), (5.5 * n, 4.2))
+    fig, grid = axes_grid(ax, (1, n), (5.5 * n, 4.2))
     for s, a in enumerate(grid[0]):
         for d, name in enumerate(result.designs):
             values = result.max_real[d, s]
@@ -1591,7 +1592,7 @@ def spillover_plot(result, ax=None):
     fig.suptitle("Spillover: designs on two modes per link, plants with more (red x: "
                  "unstable at rest; black square: stable at rest, the run diverged)")
     fig.tight_layout()
-    return _control_plot(grid, fig)
+    return control_plot(grid, fig)
 
 
 # -- the controller's model against the plant: a table over controllers -------------
@@ -1741,7 +1742,7 @@ def mismatch_plot(result, ax=None):
     >>> mismatch_plot(res).axes.shape
     (1, 2)
     """
-    fig, grid = _axes_grid(ax, (1, 2), (13, 4.5))
+    fig, grid = axes_grid(ax, (1, 2), (13, 4.5))
     width = 0.8 / max(len(result.cases), 1)
     x = np.arange(len(result.controllers))
     panels = (("max_abs_tip_deflection_after_2s_m", 1e3, "worse tip after 2 s (mm)"),
@@ -1767,7 +1768,7 @@ def mismatch_plot(result, ax=None):
     grid[0, 0].legend(fontsize=7)
     fig.suptitle("Each controller on plants it knows and does not know")
     fig.tight_layout()
-    return _control_plot(grid, fig)
+    return control_plot(grid, fig)
 
 
 # -- how slowly can a design be sampled? ----------------------------------------------

@@ -1,0 +1,175 @@
+"""How the sampled-data drivers integrate the arm between samples and lay out a run's
+time grid: the sub-step rule (every pole of the plant as integrated, damping and friction
+included), RK4 under a held torque, or ROS2 where the joints' friction is stiff, and the
+checks that T, the output step and the sample time fit together. `tlfmctl.closedloop`,
+`tlfmctl.engine` and `tlfmctl.rig` all step through here."""
+
+import math
+
+import numpy as np
+
+from .estimation import rest_linearisation
+from .model import COULOMB_SMOOTHING, TLFM  # noqa: F401 (TLFM: the doctests)
+from .params import check_real
+
+__all__ = ["SUBSTEP_PHASE", "ROSENBROCK_STEP", "ROSENBROCK_GAMMA", "run_times", "sample_grid",
+           "fastest_pole", "sample_substeps", "substep_plan", "is_stiff", "friction_rate",
+           "rk4_hold", "held_stepper"]
+
+
+SUBSTEP_PHASE = 0.5
+"""Between samples the arm, under its held torque, is integrated by the classical
+fourth-order Runge-Kutta method with steps h such that omega_max h <= SUBSTEP_PHASE,
+omega_max the plant's highest natural frequency (free or clamped joints, theta2 = 0):
+RK4's amplitude error on that mode is then about (omega_max h)^6 / 144 = 1e-4 per step."""
+
+
+ROSENBROCK_STEP = 2.5e-4
+"""Largest ROS2 step (s) on an arm with stiff (Coulomb) joint friction: a joint sticks and
+slips within v_s = `model.COULOMB_SMOOTHING`, where one Jacobian per sample is least
+accurate. Replaying the shipped rig run (docs/rig.md) with the hand-calibrated arm, steps
+of 0.5 and 0.25 ms leave joint 2 within 0.66 and 0.27 deg of 0.125 ms steps (its current
+command within 0.26 and 0.14 A; NRMSE fits within 3.8 and 0.5 points)."""
+
+
+ROSENBROCK_GAMMA = 1 + 1 / math.sqrt(2)
+"""gamma of the two-stage Rosenbrock method ROS2 (Verwer, Spee, Blom and Hundsdorfer
+1999, SIAM J. Sci. Comput. 20(4)): L-stable, second order for any Jacobian
+approximation, so one Jacobian per sample serves all its steps."""
+
+
+def run_times(T, output_dt):
+    """(T, output_dt) of a run checked: T positive, output_dt in (0, T]."""
+    T = check_real("T", T)
+    if T <= 0:
+        raise ValueError(f"T must be positive, got {T!r}")
+    output_dt = check_real("output_dt", output_dt)
+    if output_dt <= 0 or output_dt > T:
+        raise ValueError(f"output_dt must be positive and at most T = {T:g}, got {output_dt!r}")
+    return T, output_dt
+
+
+def sample_grid(T, output_dt, ts):
+    """(recorded points per sample, samples per recorded point, samples) of a sampled
+    run, or a ValueError when T, `output_dt` and the sample time do not fit together."""
+    ratio = output_dt / ts
+    if ratio < 1:
+        per_output, every = int(round(1 / ratio)), 1
+        if abs(per_output * output_dt - ts) > 1e-9 * ts:
+            raise ValueError(f"output_dt = {output_dt:g} s must divide sample_time = {ts:g} s "
+                             "or be a multiple of it")
+    else:
+        per_output, every = 1, int(round(ratio))
+        if abs(every * ts - output_dt) > 1e-9 * ts:
+            raise ValueError(f"output_dt = {output_dt:g} s must be a multiple of "
+                             f"sample_time = {ts:g} s or divide it")
+    samples = int(round(T / ts))
+    if abs(samples * ts - T) > 1e-9 * T:
+        raise ValueError(f"T = {T:g} s must be a whole number of samples of {ts:g} s")
+    return per_output, every, samples
+
+
+def fastest_pole(plant):
+    """The modulus (1/s) of the fastest pole of the free arm linearised at rest
+    (theta2 = 0), damping in: with heavy modal damping an overdamped mode's fast pole
+    outruns every natural frequency (modal_damping 0.3, the top of `rig.fit`'s bounds: -5,745 1/s against
+    874 rad/s, and RK4 at the frequencies' step diverged within 20 ms)."""
+    a, _ = rest_linearisation(plant, 0.0)
+    return float(np.abs(np.linalg.eigvals(a)).max())
+
+
+def sample_substeps(plant, sample_time, per_output=1):
+    """Integration steps per sample of the sampled-data drivers: omega_max h <=
+    `SUBSTEP_PHASE`, omega_max the plant's highest natural frequency (free or clamped
+    joints, theta2 = 0) or the modulus of its fastest damped pole at rest if larger,
+    and h <= `ROSENBROCK_STEP` when the joints' friction makes the
+    held arm stiff (`held_stepper` then takes ROS2 steps); a multiple of `per_output`.
+
+    Examples
+    --------
+    >>> sample_substeps(TLFM(), 0.002)
+    4
+    """
+    return substep_plan(plant, sample_time, per_output)[0]
+
+
+def substep_plan(plant, sample_time, per_output=1):
+    """(`sample_substeps`, whether `held_stepper` takes ROS2 steps at them): the two
+    decisions from one look at the plant's friction."""
+    w = max(plant.natural_frequencies(0.0, "free").max(),
+            plant.natural_frequencies(0.0, "clamped").max())
+    n = max(1, math.ceil(sample_time * w / SUBSTEP_PHASE))
+    rate = friction_rate(plant)
+    ros2 = max(n, math.ceil(sample_time / ROSENBROCK_STEP - 1e-9))
+    if is_stiff(rate, sample_time / n) and is_stiff(rate, sample_time / ros2):
+        n = ros2      # `held_stepper` takes L-stable ROS2 steps: no limit from the poles
+    else:             # RK4 steps: every pole within its reach, damped ones too
+        n = max(n, math.ceil(sample_time * fastest_pole(plant) / SUBSTEP_PHASE))
+    n = per_output * math.ceil(n / per_output)
+    return n, is_stiff(rate, sample_time / n)
+
+
+def is_stiff(rate, h):
+    """Whether friction of `rate` (1/s, `friction_rate`) is stiff for RK4 steps of h:
+    rate x h beyond 2 (RK4 is stable on the negative real axis to 2.79)."""
+    return rate * h > 2.0
+
+
+def friction_rate(plant):
+    """The largest rate (1/s) the joints' friction puts on the held arm: (b_i + F_i / v_s)
+    over joint i's instantaneous inertia 1 / (N^-1)_ii at rest."""
+    p = plant.params
+    slope = np.asarray(p.joint_damping) + np.asarray(p.joint_coulomb) / COULOMB_SMOOTHING
+    inverse = np.diag(np.linalg.inv(plant.mass_matrix(np.zeros(plant.n_dof))))[:2]
+    return float(np.max(slope * inverse))
+
+
+def rk4_hold(h, rhs):
+    """``hold(t, x, tau) -> step(tj, x)``: classical RK4 steps of h under a held torque,
+    for one state or a batch (whatever shape ``rhs`` takes)."""
+    def hold(t, x, tau):
+        def step(tj, x):
+            k1 = rhs(tj, x, tau)
+            k2 = rhs(tj + h / 2, x + h / 2 * k1, tau)
+            k3 = rhs(tj + h / 2, x + h / 2 * k2, tau)
+            k4 = rhs(tj + h, x + h * k3, tau)
+            return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return step
+    return hold
+
+
+def held_stepper(plant, h, rhs):
+    """How the sampled-data drivers step the arm under a held torque: ``hold(t, x, tau)``
+    returns ``step(t, x) -> x(t + h)`` for that sample.
+
+    Classical RK4 unless the joints' friction is stiff at h (`friction_rate` x h > 2,
+    beyond RK4's stability on the negative real axis, 2.79); then ROS2
+    (`ROSENBROCK_GAMMA`) with the Jacobian of the arm's own dynamics under the held
+    torque (central differences at the sample's first state, all in one batched call of
+    `TLFM.accelerations`; a disturbance in ``rhs`` is left out of it, which costs ROS2 no
+    order) and one LU factorisation per sample.
+    """
+    if not is_stiff(friction_rate(plant), h):
+        return rk4_hold(h, rhs)
+
+    from scipy.linalg import lu_factor, lu_solve
+    g = ROSENBROCK_GAMMA
+    n = plant.n_dof
+    eye = np.eye(2 * n)
+    jac = np.zeros((2 * n, 2 * n))
+    jac[:n, n:] = np.eye(n)
+
+    def hold(t, x, tau):
+        e = 1e-7 * np.maximum(1.0, np.abs(x))
+        points = np.concatenate([x + np.diag(e), x - np.diag(e)])
+        qdd = plant.accelerations(points[:, :n], points[:, n:],
+                                  np.broadcast_to(tau, (2 * x.size, 2)).copy(), check=False)
+        jac[n:] = ((qdd[:x.size] - qdd[x.size:]) / (2 * e[:, None])).T
+        lu = lu_factor(eye - g * h * jac)
+
+        def step(tj, x):
+            k1 = lu_solve(lu, rhs(tj, x, tau))
+            k2 = lu_solve(lu, rhs(tj + h, x + h * k1, tau) - 2 * k1)
+            return x + h * (1.5 * k1 + 0.5 * k2)
+        return step
+    return hold
