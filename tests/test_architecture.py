@@ -46,8 +46,8 @@ def _rooms(package):
     """A subpackage's rooms in their order in docs/architecture.md (its row lists them)."""
     row = re.search(rf"^\| `{package}` \| a package:.*$", ARCHITECTURE, flags=re.M)
     assert row, f"docs/architecture.md does not describe the package {package}"
-    listed = re.findall(r"`([a-z_]+)`", row.group(0).split("Its rooms", 1)[1])
-    return listed
+    cell = row.group(0).split("Its rooms", 1)[1].split(" | ", 1)[0]
+    return re.findall(r"`([a-z_]+)`", re.sub(r"\([^()]*\)", "", cell))
 
 
 SUBPACKAGES = sorted(p.parent.name for p in PACKAGE.glob("*/__init__.py"))

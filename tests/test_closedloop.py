@@ -224,16 +224,17 @@ def test_loop_broken_at_plant_input_closes_to_the_linearised_loop(controller, ga
 
 def test_design_gains_remembers_a_design_and_hands_out_copies(monkeypatch):
     from tlfmctl import closedloop
+    from tlfmctl.closedloop import tuning
     from tlfmctl.registry import controller_spec, register_controller
 
     calls = []
-    real = closedloop._design_gains
+    real = tuning._design_gains
 
     def counted(*args, **kwargs):
         calls.append(args[1:])
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(closedloop, "_design_gains", counted)
+    monkeypatch.setattr(tuning, "_design_gains", counted)
     closedloop.design_gains.cache_clear()
     arm = TLFM(TLFMParams(payload_mass=0.123))
     first = closedloop.design_gains(arm, "pole_placement")

@@ -9,7 +9,7 @@ from tlfmctl.lmi import (Disk, HalfPlane, LMIInfeasibleError, LMISolverError, Se
                          UnsupportedProblemError, lqr_gain, place_gain,
                          robust_state_feedback, sliding_surface, solve, solve_clarabel,
                          state_feedback)
-from tlfmctl.lmi.solver import _verify
+from tlfmctl.lmi.solver import verify_lmis
 from tlfmctl.perturbation import fast_matrices
 
 A_F, B_F = fast_matrices(TLFM(), 0.0)
@@ -94,7 +94,7 @@ def test_infeasible_and_capped_solves_raise_with_status():
 
 def test_verification_catches_a_violated_lmi():
     with pytest.raises(LMISolverError, match="violates LMI bad"):
-        _verify({"bad": picos.Constant(np.diag([1.0, -1.0]))}, "test", tolerance=1e-9)
+        verify_lmis({"bad": picos.Constant(np.diag([1.0, -1.0]))}, "test", tolerance=1e-9)
 
 
 # -- eq. (27) -----------------------------------------------------------------------------

@@ -18,6 +18,9 @@ from .closedloop import (SimulationDiverged, design_gains, digital_controller,  
 from .model import TLFM  # noqa: E402
 from .params import TLFMParams  # noqa: E402
 from .registry import CONTROLLERS  # noqa: E402
+from . import _deprecated  # noqa: E402
+
+_deprecated.install()
 
 __all__ = ["TLFM", "TLFMParams", "simulate", "design_gains", "digital_controller",
            "SimulationDiverged",

@@ -692,19 +692,3 @@ def margins_plot(result, ax=None):
     fig.suptitle(result.description or "loop broken at each input")
     fig.tight_layout()
     return control_plot(axes, fig)
-
-
-_MOVED_TO_STUDIES = ("SweepResult", "workspace_sweep", "closed_loop_sweep", "sweep_plot",
-                     "METRIC_FIELDS", "run_metrics", "MONTE_CARLO_RANGES", "MonteCarloResult",
-                     "monte_carlo", "monte_carlo_plot")
-
-
-def __getattr__(name):
-    # 0.1 kept the studies here; their old names stay one release, with a warning.
-    if name in _MOVED_TO_STUDIES:
-        from . import studies
-
-        warnings.warn(f"tlfmctl.analysis.{name} moved to tlfmctl.studies.{name}",
-                      DeprecationWarning, stacklevel=2)
-        return getattr(studies, name)
-    raise AttributeError(f"module 'tlfmctl.analysis' has no attribute {name!r}")

@@ -15,7 +15,6 @@ fast design (decay rate, design grid, modal damping kept) live here too.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -33,7 +32,7 @@ __all__ = ["PAPER_ALPHA", "PAPER_RHO", "FAST_DECAY", "FAST_DAMPING", "FAST_DESIG
            "FAST_DESIGN_POINTS", "REACHING_RATE", "REACHING_STEP", "REACHING_EPS",
            "digital_reaching_law", "fast_design_grid", "Gains", "ControllerSpec",
            "CONTROLLERS", "controller_spec", "register_controller", "lmi_gains",
-           "design_gains", "embed_fast_gain"]
+           "embed_fast_gain"]
 
 PAPER_ALPHA = 1 / (2 * 11.8095)
 """alpha of eq. (27) for which the default objective gives the paper's lambda = 11.8095 I."""
@@ -410,22 +409,6 @@ for _spec in (
                        _lqr_design, _smc_block, _sfc_block, reaching_law=True,
                        slow_kernel="sliding", fast_kernel="state_feedback")):
     register_controller(_spec)
-
-
-def design_gains(arm, controller="composite", **options):
-    """Deprecated name of the first stage `lmi_gains`: it now returns the whole design,
-    `tlfmctl.closedloop.design_gains` (the same as ``tlfmctl.design_gains``).
-
-    Until 0.3 this name gave the first stage only, whose digital designs differ from the
-    whole design's (the reaching rate before the sampled-loop scan: 50 1/s for digital
-    rigid-only at 2 ms, a loop that diverges, against the scan's 6.25).
-    """
-    from .closedloop import design_gains as whole_design  # a shim: imports downstream
-
-    warnings.warn("tlfmctl.registry.design_gains is deprecated: use "
-                  "tlfmctl.design_gains for a design, registry.lmi_gains for its first "
-                  "stage", DeprecationWarning, stacklevel=2)
-    return whole_design(arm, controller, **options)
 
 
 def lmi_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RHO,

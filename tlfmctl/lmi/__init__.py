@@ -19,6 +19,8 @@ The rooms: `solver` (the bridge, the errors and the check of a solver's point),
 ``tlfmctl.lmi.<name>`` of 0.2 keeps working.
 """
 
+import numpy as np  # noqa: F401 (the examples of the names below run here)
+
 from .baselines import lqr, lqr_gain, place_gain, pole_placement
 from .designs import (FALLBACK_RATIO, REACH_RATIO, TIGHTENING, robust_state_feedback,
                       sliding_surface, state_feedback)
@@ -40,6 +42,6 @@ __all__ = ["LMIError", "LMIInfeasibleError", "LMISolverError", "UnsupportedProbl
 # The public classes and functions show (in tracebacks, reprs, pickles and the API
 # reference) the path users import them by, as numpy's do.
 for _name in __all__:
-    if isinstance(globals()[_name], type) or callable(globals()[_name]):
+    if getattr(globals()[_name], "__module__", "").startswith(__name__ + "."):
         globals()[_name].__module__ = __name__
 del _name

@@ -9,7 +9,7 @@ import control as ct
 import numpy as np
 
 from ..params import check_real
-from .plants import _check_matrix, plant_matrices
+from .plants import check_matrix, plant_matrices
 from .results import GainResult
 
 
@@ -58,8 +58,8 @@ def lqr_gain(A, B, Q=None, R=None, *, dt=None):
     array([[1.   , 1.732]])
     """
     a, b = plant_matrices((A, B))
-    q = np.eye(a.shape[0]) if Q is None else _check_matrix("Q", Q, a.shape)
-    r = np.eye(b.shape[1]) if R is None else _check_matrix("R", R, (b.shape[1],) * 2)
+    q = np.eye(a.shape[0]) if Q is None else check_matrix("Q", Q, a.shape)
+    r = np.eye(b.shape[1]) if R is None else check_matrix("R", R, (b.shape[1],) * 2)
     if dt is not None:
         dt = check_real("dt", dt)
         if dt <= 0:

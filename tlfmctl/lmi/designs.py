@@ -8,12 +8,12 @@ import numpy as np
 import picos
 import scipy.linalg
 
-from .plants import (_check_initial_states, _check_input_bound, _check_iterations,
-                     _check_matrix, _positive, _sample_time, plant_matrices)
-from .regions import _describe, _region_speed, _regions, _scaled
+from .plants import (check_initial_states, check_input_bound, check_iterations,
+                     check_matrix, check_positive, check_sample_time, plant_matrices)
+from .regions import design_regions, describe_region, region_speed, scaled_region
 from .results import LMIResult
 from .solver import (DEFAULT_MAX_ITERATIONS, LMIInfeasibleError, LMISolverError,
-                     _solve_and_verify)
+                     solve_and_verify)
 
 
 # -- eq. (27): the sliding surface --------------------------------------------------------
@@ -70,15 +70,15 @@ def sliding_surface(alpha, objective="min_trace", solver="clarabel", *, margin=1
     if objective not in _SURFACE_OBJECTIVES:
         raise ValueError(f"objective must be one of {_SURFACE_OBJECTIVES}, got {objective!r}")
     if np.ndim(alpha) == 0:
-        alpha_m = _positive("alpha", alpha) * np.eye(2)
+        alpha_m = check_positive("alpha", alpha) * np.eye(2)
     else:
         alpha_m = alpha
-    alpha_m = _check_matrix("alpha", alpha_m, (2, 2))
+    alpha_m = check_matrix("alpha", alpha_m, (2, 2))
     if not np.allclose(alpha_m, alpha_m.T) or np.linalg.eigvalsh(alpha_m).min() <= 0:
         raise ValueError(f"alpha must be symmetric positive definite, got {alpha!r}")
 
-    margin = _positive("margin", margin)
-    max_iterations = _check_iterations(max_iterations)
+    margin = check_positive("margin", margin)
+    max_iterations = check_iterations(max_iterations)
     # Posed through the congruence D (27) D, D = diag(sqrt(s) I, alpha^-1/2), s = ||alpha||,
     # with Y_s = s Y: [[-(Y_s + Y_s^T), sqrt(s) X alpha^-1/2], [., -I]] < 0. It has the
     # same solutions (congruence keeps the inertia) and entries of order one whatever
@@ -99,7 +99,7 @@ def sliding_surface(alpha, objective="min_trace", solver="clarabel", *, margin=1
         problem.set_objective("min", picos.trace(y))
     else:
         strict["X > 0"] = -x
-    sol, eigenvalues = _solve_and_verify(problem, strict, bounds, margin, solver,
+    sol, eigenvalues = solve_and_verify(problem, strict, bounds, margin, solver,
                                          max_iterations, "sliding_surface")
     xv = np.array(x.value, dtype=float)
     yv = np.array(y.value, dtype=float) / s
@@ -190,7 +190,7 @@ def _unreached_message(lam, reach, reg, dt):
         hint = f"Relax the decay so that the disk holds |z| = {abs(lam):.4g}"
     return (f"the mode at {lam:.4g} ({unit}) is out of the inputs' reach (modal "
             f"input {reach:.1e} of the best-reached mode's, below REACH_RATIO "
-            f"{REACH_RATIO:g}) and outside region {_describe(reg, dt)}: no gain of "
+            f"{REACH_RATIO:g}) and outside region {describe_region(reg, dt)}: no gain of "
             f"reasonable size can move it there. {hint}"
             + ("" if unstable else ", or give the mode more damping (it is left to its "
                "own otherwise)"))
@@ -215,7 +215,7 @@ def _pose_and_solve(plants, regions, dt, *, gain_bound, objective, bounds_in, ma
     if scaled:
         if dt is None:
             omega0 = max(max(np.linalg.norm(a, 2) for a, _ in plants),
-                         max(_region_speed(reg) for reg in regions), 1e-12)
+                         max(region_speed(reg) for reg in regions), 1e-12)
         _, (scale, _) = scipy.linalg.matrix_balance(plants[0][0], permute=False,
                                                     separate=True)
         scale = np.asarray(scale, dtype=float)
@@ -224,7 +224,7 @@ def _pose_and_solve(plants, regions, dt, *, gain_bound, objective, bounds_in, ma
     # x = T x_b (T = diag(scale)), u = diag(beta) u_b, time / omega0
     work = [((a * scale) / scale[:, None] / omega0, b * beta / scale[:, None] / omega0)
             for a, b in plants]
-    work_regions = [_scaled(reg, omega0) for reg in regions]
+    work_regions = [scaled_region(reg, omega0) for reg in regions]
     tighten = TIGHTENING * (1.0 if dt is not None else
                             max(max(np.linalg.norm(a, 2) for a, _ in work), 1e-12))
     problem = picos.Problem()
@@ -236,7 +236,7 @@ def _pose_and_solve(plants, regions, dt, *, gain_bound, objective, bounds_in, ma
         acp = a * p - b * s
         tag = "" if len(plants) == 1 else f"[{i}]"
         for reg, original in zip(work_regions, regions):
-            name = f"{_describe(original, dt)}{tag}"
+            name = f"{describe_region(original, dt)}{tag}"
             synth[name] = reg.lmi(p, acp, tighten)
             strict[name] = reg.lmi(p, acp, 0.0)
     if bounded:
@@ -254,7 +254,7 @@ def _pose_and_solve(plants, regions, dt, *, gain_bound, objective, bounds_in, ma
             problem.set_objective("min", kappa)
             if gain_bound is not None:
                 problem.add_constraint(kappa <= float(gain_bound))
-    sol, eigenvalues = _solve_and_verify(problem, synth, bounds, margin, solver,
+    sol, eigenvalues = solve_and_verify(problem, synth, bounds, margin, solver,
                                          max_iterations, "state_feedback", check=strict)
     pb = np.atleast_2d(np.asarray(p.np, dtype=float))
     sb = np.atleast_2d(np.asarray(s.np, dtype=float)).reshape(m, n)
@@ -364,7 +364,7 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
         raise ValueError(f"systems must be a sequence of plants, got {systems!r}") from None
     if not systems:
         raise ValueError("systems must hold at least one plant")
-    dt = _sample_time(dt)
+    dt = check_sample_time(dt)
     own = {float(s.dt) for s in systems
            if isinstance(s, ct.StateSpace) and s.dt not in (0, None, True)}
     continuous = [i for i, s in enumerate(systems)
@@ -393,11 +393,11 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
         if not np.any(b):
             raise ValueError(f"B{'' if len(plants) == 1 else f'[{i}]'} is zero: no input "
                              "reaches the plant, so there is no gain to design")
-    margin = _positive("margin", margin)
-    max_iterations = _check_iterations(max_iterations)
+    margin = check_positive("margin", margin)
+    max_iterations = check_iterations(max_iterations)
     if gain_bound is not None:
-        gain_bound = _positive("gain_bound", gain_bound)
-    regions = _regions(decay, region, dt)
+        gain_bound = check_positive("gain_bound", gain_bound)
+    regions = design_regions(decay, region, dt)
     bounded = input_bound is not None
     if bounded:
         if initial_states is None:
@@ -406,8 +406,8 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
         if gain_bound is not None or objective == "min_gain":
             raise ValueError("input_bound cannot be combined with gain_bound or "
                              "objective='min_gain' (the ellipsoid fixes P's scale)")
-        u_max = _check_input_bound(input_bound, m)
-        x0 = _check_initial_states(initial_states, n)
+        u_max = check_input_bound(input_bound, m)
+        x0 = check_initial_states(initial_states, n)
     elif initial_states is not None:
         raise ValueError("initial_states is used only with input_bound")
     # Modes the inputs do not reach (REACH_RATIO) are left out of the design when they
@@ -478,7 +478,7 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
                     raise LMISolverError(
                         f"state_feedback: designed on the {n} reached modal coordinates, "
                         f"the closed loop of systems[{i}] has a pole at {bad[0]:.4g} "
-                        f"outside {_describe(reg, dt)}: the left-out modes "
+                        f"outside {describe_region(reg, dt)}: the left-out modes "
                         f"{np.round(np.array(left), 4).tolist()} couple back on it; design "
                         "each plant on its own, or on fewer plants")
     if objective == "min_gain":

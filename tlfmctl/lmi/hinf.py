@@ -9,9 +9,9 @@ import scipy.linalg
 from scipy.optimize import minimize_scalar
 
 from .designs import TIGHTENING
-from .plants import _check_iterations, _check_matrix, _positive, _sample_time
+from .plants import check_iterations, check_matrix, check_positive, check_sample_time
 from .results import HinfResult
-from .solver import DEFAULT_MAX_ITERATIONS, LMISolverError, _verify, solve
+from .solver import DEFAULT_MAX_ITERATIONS, LMISolverError, solve, verify_lmis
 
 
 def _hinf_norm(a, b, c, d, dt=None, points=4000):
@@ -95,24 +95,24 @@ def hinf_state_feedback(A, Bw, Bu, Cz, Dzu=None, *, Dzw=None, dt=None, solver="c
     >>> bool(res.closed_loop_norm <= res.gamma), bool(res.closed_loop_norm > 0.99 * res.gamma)
     (True, True)
     """
-    dt = _sample_time(dt)
-    a = _check_matrix("A", A)
+    dt = check_sample_time(dt)
+    a = check_matrix("A", A)
     n = a.shape[0]
     if n == 0 or a.shape != (n, n):
         raise ValueError(f"A must be square with at least one state, got shape {a.shape}")
-    bw = _check_matrix("Bw", Bw)
-    bu = _check_matrix("Bu", Bu)
-    cz = _check_matrix("Cz", Cz)
+    bw = check_matrix("Bw", Bw)
+    bu = check_matrix("Bu", Bu)
+    cz = check_matrix("Cz", Cz)
     for name, mat in (("Bw", bw), ("Bu", bu)):
         if mat.shape[0] != n:
             raise ValueError(f"{name} must have {n} rows like A, got shape {mat.shape}")
     if cz.shape[1] != n:
         raise ValueError(f"Cz must have {n} columns like A, got shape {cz.shape}")
     q_out, m, p_in = cz.shape[0], bu.shape[1], bw.shape[1]
-    dzu = np.zeros((q_out, m)) if Dzu is None else _check_matrix("Dzu", Dzu, (q_out, m))
-    dzw = np.zeros((q_out, p_in)) if Dzw is None else _check_matrix("Dzw", Dzw, (q_out, p_in))
-    margin = _positive("margin", margin)
-    max_iterations = _check_iterations(max_iterations)
+    dzu = np.zeros((q_out, m)) if Dzu is None else check_matrix("Dzu", Dzu, (q_out, m))
+    dzw = np.zeros((q_out, p_in)) if Dzw is None else check_matrix("Dzw", Dzw, (q_out, p_in))
+    margin = check_positive("margin", margin)
+    max_iterations = check_iterations(max_iterations)
 
     # Solved in the diagonally balanced coordinates x = T x_b of A (A_b = T^-1 A T,
     # B_b = T^-1 B, C_b = C T) and, in continuous time, in time scaled by omega0 =
@@ -160,7 +160,7 @@ def hinf_state_feedback(A, Bw, Bu, Cz, Dzu=None, *, Dzw=None, dt=None, solver="c
         gamma_bound = float(gamma.value) * (1 + back_off * TIGHTENING)
         check = {"bounded real lemma": brl(gamma_bound), "Q > 0": -qv}
         try:
-            eigenvalues = _verify(check, "hinf_state_feedback", {})
+            eigenvalues = verify_lmis(check, "hinf_state_feedback", {})
             break
         except LMISolverError:
             if back_off == 100:

@@ -28,16 +28,16 @@ def plant_matrices(system, index=None):
         except (TypeError, ValueError):
             raise ValueError(f"systems{where} must be a StateSpace or an (A, B) pair, got "
                              f"{type(system).__name__}") from None
-    a = _check_matrix(f"A{where}", a)
+    a = check_matrix(f"A{where}", a)
     if a.shape[0] != a.shape[1]:
         raise ValueError(f"A{where} must be square, got shape {a.shape}")
-    b = _check_matrix(f"B{where}", b)
+    b = check_matrix(f"B{where}", b)
     if b.shape[0] != a.shape[0]:
         raise ValueError(f"B{where} must have {a.shape[0]} rows like A, got shape {b.shape}")
     return a, b
 
 
-def _check_matrix(name, value, shape=None):
+def check_matrix(name, value, shape=None):
     array = np.asarray(value, dtype=float)
     if array.ndim != 2 or (shape is not None and array.shape != shape):
         want = "a 2-D array" if shape is None else f"shape {shape}"
@@ -47,7 +47,7 @@ def _check_matrix(name, value, shape=None):
     return array
 
 
-def _positive(name, value, *, allow_zero=False):
+def check_positive(name, value, *, allow_zero=False):
     number = check_real(name, value)
     if number < 0 or (number == 0 and not allow_zero):
         raise ValueError(f"{name} must be {'non-negative' if allow_zero else 'positive'}, "
@@ -55,7 +55,7 @@ def _positive(name, value, *, allow_zero=False):
     return number
 
 
-def _sample_time(dt):
+def check_sample_time(dt):
     if dt is None:
         return None
     dt = check_real("dt", dt)
@@ -64,14 +64,14 @@ def _sample_time(dt):
     return dt
 
 
-def _check_iterations(max_iterations):
+def check_iterations(max_iterations):
     if (isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer))
             or max_iterations < 1):
         raise ValueError(f"max_iterations must be a positive integer, got {max_iterations!r}")
     return int(max_iterations)
 
 
-def _check_initial_states(initial_states, n):
+def check_initial_states(initial_states, n):
     x0 = np.atleast_2d(check_array("initial_states", initial_states))
     if x0.ndim != 2 or x0.shape[1] != n or x0.shape[0] == 0:
         raise ValueError(f"initial_states must have shape (k, {n}) (one initial state a "
@@ -79,7 +79,7 @@ def _check_initial_states(initial_states, n):
     return x0
 
 
-def _check_input_bound(input_bound, m):
+def check_input_bound(input_bound, m):
     bound = np.broadcast_to(check_array("input_bound", input_bound), (m,)) \
         if np.ndim(input_bound) == 0 else check_array("input_bound", input_bound, (m,))
     if np.any(bound <= 0):

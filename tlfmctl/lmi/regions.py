@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import check_real
-from .plants import _positive
+from .plants import check_positive
 
 
 @dataclass(frozen=True)
@@ -86,12 +86,12 @@ class Sector:
         return -np.real(poles) * tan > np.abs(np.imag(poles))
 
 
-def _regions(decay, region, dt=None):
+def design_regions(decay, region, dt=None):
     """The regions of a design: the stability region itself first (Re z < 0, or ``|z| < 1``
     with `dt`), then the decay rate, then the user's."""
     regions = [HalfPlane(0.0) if dt is None else Disk(0.0, 1.0)]
     if decay is not None:
-        decay = _positive("decay", decay, allow_zero=True)
+        decay = check_positive("decay", decay, allow_zero=True)
         regions.append(HalfPlane(-decay) if dt is None else Disk(0.0, float(np.exp(-decay * dt))))
     if region is not None:
         items = region if isinstance(region, (list, tuple)) else [region]
@@ -106,7 +106,7 @@ def _regions(decay, region, dt=None):
     return regions
 
 
-def _region_speed(region):
+def region_speed(region):
     """How far from the origin a region reaches (1/time unit), for scaling time."""
     if isinstance(region, HalfPlane):
         return abs(region.max_real)
@@ -115,7 +115,7 @@ def _region_speed(region):
     return 0.0
 
 
-def _scaled(region, omega0):
+def scaled_region(region, omega0):
     """The region in time scaled by omega0 (s -> s / omega0)."""
     if omega0 == 1.0 or isinstance(region, Sector):
         return region
@@ -124,7 +124,7 @@ def _scaled(region, omega0):
     return Disk(region.center / omega0, region.radius / omega0)
 
 
-def _describe(region, dt):
+def describe_region(region, dt):
     if dt is None and isinstance(region, HalfPlane) and region.max_real == 0:
         return "(38)"
     if dt is not None and isinstance(region, Disk) and (region.center, region.radius) == (0, 1):

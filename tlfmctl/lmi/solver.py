@@ -1,5 +1,5 @@
 """The PICOS -> Clarabel bridge, the errors of a solve, and the check of a solver's point
-(`solve`, `_solve_and_verify`)."""
+(`solve`, `solve_and_verify`)."""
 
 from __future__ import annotations
 
@@ -363,7 +363,7 @@ def solve(problem, solver="clarabel", *, max_iterations=DEFAULT_MAX_ITERATIONS,
     return result
 
 
-def _verify(strict, result_name, bounds=None, tolerance=1e-7):
+def verify_lmis(strict, result_name, bounds=None, tolerance=1e-7):
     """Largest eigenvalue of each LMI at the current variable values.
 
     `strict` maps names to F that must be negative definite (the paper's "< 0"): the
@@ -394,10 +394,10 @@ def _verify(strict, result_name, bounds=None, tolerance=1e-7):
     return eigenvalues, margins
 
 
-def _solve_and_verify(problem, strict, bounds, margin, solver, max_iterations, name,
+def solve_and_verify(problem, strict, bounds, margin, solver, max_iterations, name,
                       check=None):
     """Pose strict LMIs F < 0 as F <= -margin I and bounds G <= 0, solve, and re-check
-    at the returned point (`_verify`) the LMIs `check` (default: `strict` themselves; a
+    at the returned point (`verify_lmis`) the LMIs `check` (default: `strict` themselves; a
     design synthesised on tightened LMIs is checked on the ones asked for). Returns the
     solve and (largest eigenvalues, relative margins) of the checked strict LMIs."""
     for expr in strict.values():
@@ -414,9 +414,9 @@ def _solve_and_verify(problem, strict, bounds, margin, solver, max_iterations, n
         if last is None or last.x.size == 0 or not np.all(np.isfinite(last.x)):
             raise
         try:
-            checked = _verify(strict if check is None else check, name, bounds)
+            checked = verify_lmis(strict if check is None else check, name, bounds)
         except LMISolverError:
             raise error from None
         last.status = f"{last.status} (point verified)"
         return last, checked
-    return sol, _verify(strict if check is None else check, name, bounds)
+    return sol, verify_lmis(strict if check is None else check, name, bounds)

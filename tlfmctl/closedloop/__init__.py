@@ -1,0 +1,66 @@
+"""The closed loop: interconnection by signal names, and simulation (eq. 11).
+
+`closed_loop` wires the blocks of a controller (looked up in `tlfmctl.registry`) to the
+plant, the reference and the disturbance with `control.interconnect`; `simulate` runs the
+paper's scenario (or another) through `control.input_output_response` and returns
+python-control's `TimeResponseData` with named signals.
+
+The closed loop is stiff: the SMC's switching term rho tanh(s / phi) acting on joint rates
+through the small effective inertias puts a closed-loop pole far out on the negative real
+axis (`tlfmctl reproduce` reports where), while the flexible modes ring at a few to some
+tens of Hz, so an explicit integrator is unstable at any useful step. `simulate` uses an
+implicit method (Radau by default) with the Jacobian of a fused right-hand side
+(`FusedClosedLoop`, the same closed loop written as one function, which the tests check
+against the interconnection), and stops with `SimulationDiverged` naming the time and
+signal when a state leaves its plausible range. Designs are upstream (`tlfmctl.registry`);
+figures, reports and the CLI are downstream.
+
+The rooms, each importing only those before it: `divergence` (the watch over a run),
+`wiring` (the loop by signal names and fused), `digital` (a digital controller from
+designed gains, `create_digital_controller`), `sampled` (the sampled-data engine of one
+run), `linear` (the loop linearised, gains given), `tuning` (design that needs the loop:
+`design_gains`, `sampled_fast_gain`) and `api` (the front door: `simulate`, and the views
+that design their gains when none are given). This face re-exports their names, so every
+``tlfmctl.closedloop.<name>`` of 0.2 keeps working.
+"""
+
+import numpy as np  # noqa: F401 (the examples of the names below run here)
+
+from ..model import TLFM  # noqa: F401 (as numpy, for the examples)
+
+from ..registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA,  # noqa: F401
+                        PAPER_RHO, Gains)
+from ..stepping import (ROSENBROCK_GAMMA, ROSENBROCK_STEP, SUBSTEP_PHASE, held_stepper,
+                        sample_substeps)
+from .api import (digital_controller, linearize_sampled_loop, sampled_loop_at_plant_input,
+                  simulate)
+from .digital import RATE_FILTER, create_digital_controller
+from .divergence import DIVERGENCE_LIMITS, SimulationDiverged
+from .linear import (linearize, linearize_loop, loop_at_plant_input, sampled_closed_loop,
+                     sampled_loop_parts, sampled_open_loop)
+from .tuning import (REACHING_SCAN, SAMPLED_DESIGN_RATES, SAMPLED_DESIGN_SCALES,
+                     SampledDesign, design_gains, sampled_fast_gain)
+from .wiring import (FAST_BLOCK, PAPER_INITIAL_ANGLE, ROLL_OFF_BLOCK, SENSOR_BLOCK,
+                     SLOW_BLOCK, FusedClosedLoop, closed_loop, design_arm, initial_angles,
+                     plant_arm, same_model)
+
+# CONTROLLERS, PAPER_ALPHA, PAPER_RHO, FAST_DECAY and FAST_DAMPING are importable from
+# here as in 0.1; they live in (and are documented with) tlfmctl.registry, the stepping
+# rules in tlfmctl.stepping.
+__all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "ROLL_OFF_BLOCK",
+           "DIVERGENCE_LIMITS", "Gains", "design_gains", "design_arm", "plant_arm",
+           "closed_loop", "FusedClosedLoop", "RATE_FILTER", "digital_controller",
+           "SUBSTEP_PHASE",
+           "SimulationDiverged", "simulate", "linearize_loop", "loop_at_plant_input",
+           "linearize_sampled_loop", "sampled_loop_at_plant_input", "SAMPLED_DESIGN_SCALES",
+           "SAMPLED_DESIGN_RATES", "SampledDesign", "sampled_fast_gain", "ROSENBROCK_GAMMA",
+           "ROSENBROCK_STEP",
+           "sample_substeps", "held_stepper", "linearize", "create_digital_controller", "sampled_closed_loop",
+           "sampled_open_loop"]
+
+# The public classes and functions of the rooms show (in tracebacks, reprs, pickles and the
+# API reference) the path users import them by, as numpy's do.
+for _name in __all__:
+    if getattr(globals()[_name], "__module__", "").startswith(__name__ + "."):
+        globals()[_name].__module__ = __name__
+del _name

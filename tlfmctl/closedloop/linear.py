@@ -1,0 +1,209 @@
+"""The loop linearised, from designed gains: continuous (`linearize_loop`,
+`loop_at_plant_input`) and sampled (`sampled_loop_parts` and its two views)."""
+
+from __future__ import annotations
+
+import warnings
+
+import control as ct
+import numpy as np
+
+from ..controllers import ConstantReference, modal_map, plant_system, signal_labels
+from ..params import check_array
+from ..registry import Gains
+from ..sensors import gauge_matrix
+from .wiring import (FAST_BLOCK, ROLL_OFF_BLOCK, SLOW_BLOCK, closed_loop,
+                     controller_connections, loop_blocks, plant_arm, same_model, state_labels)
+from .digital import create_digital_controller
+
+
+def linearize_loop(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller="composite",
+                   disturbance=False, plant=None, **options):
+    """Linearise the full interconnected closed loop at rest at a configuration.
+
+    Uses python-control's `linearize` on `closed_loop` with a reference held at `theta`
+    (`ConstantReference`), at the state with those joint angles, no deflection and no
+    motion: an equilibrium of the loop, whatever the configuration. The disturbance is
+    left out by default: the paper's d depends on the state (d_i ~ 0.1 pi sin(pi theta_i)
+    theta_i' at rest), so including it changes the linearised loop.
+
+    Parameters
+    ----------
+    arm : TLFM
+        The controller's design model.
+    gains : Gains
+    theta : array_like, shape (2,)
+        Joint angles (rad); default the paper's final configuration.
+    controller : str
+    disturbance : bool
+    plant : TLFM, optional
+        The arm linearised under the controller (see `closed_loop`); default `arm`.
+    **options
+        Passed to `closed_loop` (not ``trajectory``).
+
+    Returns
+    -------
+    control.StateSpace
+        States the plant's q, q'; outputs those of `closed_loop`.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM, design_gains
+    >>> arm = TLFM()
+    >>> lin = linearize_loop(arm, design_gains(arm))
+    >>> bool(np.all(lin.poles().real < 0))
+    True
+    """
+    theta = check_array("theta", theta, (2,))
+    plant = plant_arm(arm, plant)
+    system = closed_loop(arm, gains, controller=controller, disturbance=disturbance,
+                         trajectory=ConstantReference(theta), plant=plant, **options)
+    x0 = np.zeros(system.nstates)
+    x0[:2] = theta
+    return system.linearize(x0, [], t=0.0)
+
+
+def linearize(arm, gains, theta=(np.pi / 4, np.pi / 6), **options):
+    """Deprecated alias of `linearize_loop` (0.1 name, which shadowed
+    `control.linearize` with another signature; removed in 0.3).
+
+    Examples
+    --------
+    >>> import warnings
+    >>> from tlfmctl import TLFM, design_gains
+    >>> arm = TLFM()
+    >>> with warnings.catch_warnings(record=True):
+    ...     lin = linearize(arm, design_gains(arm, "rigid_only"), controller="rigid_only")
+    >>> lin.nstates
+    12
+    """
+    warnings.warn("tlfmctl.closedloop.linearize is deprecated: use linearize_loop",
+                  DeprecationWarning, stacklevel=2)
+    return linearize_loop(arm, gains, theta, **options)
+
+
+def loop_at_plant_input(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller="composite",
+                        phi=1.0, plant=None, sensor_points=None, roll_off=None):
+    """The composite loop broken at the plant input and linearised at rest at theta.
+
+    The connection tau <- tau_s + tau_f is cut: the plant takes an external torque
+    ``tau_in[i]`` and the controllers' sum is an output. Linearised with python-control's
+    `linearize` at joint angles theta, no deflection, the reference held there
+    (`ConstantReference`), the transfer from tau_in to the controllers' torque is -L(s):
+    L in the negative-feedback convention of `tlfmctl.analysis.loop_margins`. Without
+    the disturbance, as in `linearize_loop`. With `plant`, the controller designed on
+    `arm` is broken at the input of that plant (see `closed_loop`, also for
+    `sensor_points` and `roll_off`).
+
+    Returns
+    -------
+    control.StateSpace
+        L(s), inputs ``tau_in[i]``, outputs ``tau_c[i]``.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM, design_gains
+    >>> arm = TLFM()
+    >>> L = loop_at_plant_input(arm, design_gains(arm))
+    >>> L.input_labels, L.nstates
+    (['tau_in[0]', 'tau_in[1]'], 12)
+    """
+    theta = check_array("theta", theta, (2,))
+    plant = plant_arm(arm, plant)
+    blocks = loop_blocks(arm, gains, controller, False, False, ConstantReference(theta), phi,
+                     plant, sensor_points, roll_off)
+    fast = ROLL_OFF_BLOCK if ROLL_OFF_BLOCK in blocks else FAST_BLOCK
+    connections = controller_connections(blocks)
+    system = ct.interconnect(list(blocks.values()), connections=connections,
+                             inplist=["arm.tau"], inputs=signal_labels("tau_in", 2),
+                             outlist=[[f"{SLOW_BLOCK}.tau_s[{i}]", f"{fast}.tau_f[{i}]"]
+                                      for i in range(2)],
+                             outputs=signal_labels("tau_c", 2),
+                             ignore_inputs=["arm.d[0]", "arm.d[1]"],
+                             ignore_outputs=["arm.tip[0]", "arm.tip[1]", f"{SLOW_BLOCK}.s[0]",
+                                             f"{SLOW_BLOCK}.s[1]"],
+                             states=state_labels(blocks), name="open_loop")
+    x0 = np.zeros(system.nstates)
+    x0[:2] = theta
+    lin = system.linearize(x0, np.zeros(2), t=0.0)
+    return ct.ss(lin.A, lin.B, -lin.C, -lin.D, inputs=signal_labels("tau_in", 2),
+                 outputs=signal_labels("tau_c", 2), states=state_labels(blocks), name="L")
+
+
+def sampled_closed_loop(arm, gains, theta=(np.pi / 4, np.pi / 6), **options):
+    """The sampled loop of designed `gains` linearised at rest at theta (the options of
+    `sampled_loop_parts`): `linearize_sampled_loop` with its gains given."""
+    sampled, ctrl, jac, labels = sampled_loop_parts(arm, gains, theta, **options)
+    n2 = sampled.nstates
+    a = np.zeros((len(labels), len(labels)))
+    a[:n2, :n2] = sampled.A + sampled.B @ jac[:2, :n2]
+    a[:n2, n2:] = sampled.B @ jac[:2, n2:]
+    a[n2:] = jac[2:]
+    return ct.ss(a, np.zeros((a.shape[0], 0)), np.eye(a.shape[0]), np.zeros((a.shape[0], 0)),
+                 dt=ctrl.dt, states=labels, outputs=labels, name="sampled_loop")
+
+
+def sampled_loop_parts(arm, gains, theta, *, controller, sample_time, delay=False,
+                       rate_filter=None, plant=None, sensor_points=None, phi=1.0,
+                       feedback="state", estimator=None):
+    """The pieces of the sampled loop linearised at rest at theta: the plant's ZOH
+    discretisation (A_d, B_d on its states q, q'), the digital controller, and the
+    Jacobians of its torque and update with respect to [plant state, controller state]
+    (central differences at the rest point, the reference held there)."""
+    theta = check_array("theta", theta, (2,))
+    plant = plant_arm(arm, plant)
+    if not isinstance(gains, Gains):
+        raise ValueError(f"gains must be a tlfmctl.registry.Gains, got {type(gains).__name__}")
+    output = feedback == "output"
+    ctrl = create_digital_controller(arm, gains, controller, sample_time, phi=phi,
+                                     delay=delay, rate_filter=rate_filter, feedback=feedback,
+                                     **({"estimator": estimator} if output else {}))
+    n = plant.n_dof
+    nc = ctrl.nstates
+    x0 = np.zeros(2 * n)
+    x0[:2] = theta
+    gauge = gauge_matrix(plant)
+    lin = plant_system(plant).linearize(x0, np.zeros(4))
+    sampled = ct.sample_system(ct.ss(lin.A, lin.B[:, :2], np.eye(2 * n), 0), ctrl.dt, "zoh")
+    sensed = sensor_points is not None or not same_model(arm, plant)
+    tmap = modal_map(arm, plant, sensor_points) if sensed else np.eye(n - 2)
+    ref = np.concatenate([theta, np.zeros(4)])
+
+    def step(z):
+        x, xc = z[:2 * n], z[2 * n:]
+        if output:
+            u = np.concatenate([x[:2], gauge @ x[:n], ref])
+        else:
+            u = np.concatenate([x[:2], x[n:n + 2], tmap @ x[2:n], tmap @ x[n + 2:], ref])
+        tau = ctrl.outfcn(0.0, xc, u, None)[:2]
+        nxt = ctrl.updfcn(0.0, xc, u, None) if nc else np.zeros(0)
+        return np.concatenate([tau, nxt])
+
+    xc0 = np.zeros(nc)
+    if output:   # the estimator at rest with the arm: its prediction the arm's state
+        xc0[:2] = theta
+    z0 = np.concatenate([x0, xc0])
+    jac = np.empty((2 + nc, 2 * n + nc))
+    for i in range(2 * n + nc):
+        h = 1e-6 if (i in (0, 1, n, n + 1) or i >= 2 * n) else 1e-9
+        e = np.zeros_like(z0)
+        e[i] = h
+        jac[:, i] = (step(z0 + e) - step(z0 - e)) / (2 * h)
+    labels = list(plant_system(plant).state_labels) + [f"{ctrl.name}_{s}"
+                                                       for s in ctrl.state_labels]
+    return sampled, ctrl, jac, labels
+
+
+def sampled_open_loop(arm, gains, theta=(np.pi / 4, np.pi / 6), **options):
+    """The sampled loop of designed `gains` broken at the plant input and linearised at
+    rest at theta: `sampled_loop_at_plant_input` with its gains given."""
+    sampled, ctrl, jac, labels = sampled_loop_parts(arm, gains, theta, **options)
+    n2, nz = sampled.nstates, len(labels)
+    a = np.zeros((nz, nz))
+    a[:n2, :n2] = sampled.A
+    a[n2:] = jac[2:]
+    b = np.zeros((nz, 2))
+    b[:n2] = sampled.B
+    return ct.ss(a, b, -jac[:2], np.zeros((2, 2)), dt=ctrl.dt, states=labels,
+                 inputs=signal_labels("tau_in", 2), outputs=signal_labels("tau_c", 2),
+                 name="L")

@@ -1,0 +1,411 @@
+"""Design that needs the loop: the whole design `design_gains` (the registry's LMIs, then
+for a digital design the reaching rate scanned on the sampled loop and the fast gain
+refined on it, `sampled_fast_gain`), memoised per arm."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import threading
+
+import numpy as np
+
+from .. import registry
+from ..lmi import LMISolverError
+from ..model import TLFM
+from ..params import check_bool, check_real
+from ..registry import controller_spec, fast_design_grid
+from ..workers import one_blas_thread
+from .linear import linearize_loop, sampled_closed_loop, sampled_loop_parts
+
+
+REACHING_SCAN = 18
+"""The digital reaching rate q is chosen on the grid q_j = `registry.REACHING_RATE`
+2^(-j/3), j = 0 .. REACHING_SCAN - 1 (50 down to 0.8 1/s): the largest q_j whose sampled
+loop is stable at twice the rate as well (q_(j-3) = 2 q_j), a 6 dB margin on q."""
+
+
+def _mirrored_grid(arm):
+    """`registry.fast_design_grid` and its mirror image theta2 -> -theta2 (rad)."""
+    grid = fast_design_grid(arm)
+    return np.unique(np.concatenate([grid, -grid]))
+
+
+def _digital_reaching(arm, gains, controller, delays=(False,)):
+    """The reaching rate of `REACHING_SCAN`, from `linearize_sampled_loop` at every
+    elbow angle of the design grid and its mirror; (q, eps, eps / q) into `gains`, the
+    scan (q, largest abs(z)) into ``gains.results["reaching"]``."""
+    grid = _mirrored_grid(arm)
+    top, eps, _ = gains.reaching
+    scan = []
+    for j in range(REACHING_SCAN):
+        q = top * 2.0 ** (-j / 3)
+        trial = dataclasses.replace(gains, reaching=(q, eps, eps / q))
+        radius = max(float(np.abs(sampled_closed_loop(
+            arm, trial, (np.pi / 4, t), controller=controller, delay=late,
+            sample_time=gains.sample_time).poles()).max()) for t in grid for late in delays)
+        scan.append((q, radius))
+        if j >= 3 and radius < 1 and scan[j - 3][1] < 1:
+            gains.reaching = trial.reaching
+            gains.results["reaching"] = scan
+            return gains
+    raise LMISolverError(
+        f"no digital reaching rate from {top:g} down to {scan[-1][0]:.3g} 1/s keeps the "
+        f"sampled {controller!r} loop stable at twice the rate, at T = "
+        f"{gains.sample_time:g} s (largest |z| per rate: "
+        + ", ".join(f"{q:.3g}: {r:.4g}" for q, r in scan) + "); try a shorter sample time")
+
+
+DESIGN_MEMO_SIZE = 32
+"""How many designs `design_gains` remembers (most recently used kept)."""
+
+
+_DESIGN_MEMO = {}
+
+
+_DESIGN_MEMO_LOCK = threading.Lock()
+
+
+def _memo_key(arm, controller, options):
+    """The memo key of a design, or None when an argument cannot be hashed (it is then
+    designed afresh). The controller's spec is part of it: a controller registered again
+    under the same name is a new design."""
+    if not isinstance(arm, TLFM):
+        return None
+    try:
+        key = (arm.params, arm.n_modes, controller_spec(controller),
+               tuple(sorted(options.items())))
+        hash(key)
+    except (TypeError, ValueError):
+        return None
+    return key
+
+
+def _gains_copy(gains):
+    """A copy the caller may change without changing the remembered design."""
+    def copy(a):
+        return None if a is None else np.array(a, dtype=float)
+    return dataclasses.replace(gains, lam=copy(gains.lam), k=copy(gains.k), kp=copy(gains.kp),
+                               kd=copy(gains.kd), results=dict(gains.results))
+
+
+def design_gains(arm, controller="composite", **options):
+    """A controller's gains by name: `tlfmctl.registry.lmi_gains`, and for a fast gain
+    designed on fewer modes than the arm has (`registry.FAST_DESIGN_MODES`) a proof that
+    the whole loop holds: the closed loop linearised at rest (`linearize_loop`) at every
+    elbow angle of `registry.fast_design_grid` (and its mirror image, theta2 -> -theta2)
+    must have every pole in the open left half-plane, or `tlfmctl.lmi.LMISolverError`
+    says where it does not.
+
+    With ``sample_time`` T (a digital design), the sliding-mode law's reaching rate is
+    then chosen from the sampled loop: the largest q of `REACHING_SCAN` for which
+    `linearize_sampled_loop` is stable at every grid angle and its mirror at q and at
+    2 q, with the digital controller's `RATE_FILTER` on the joint rates (docs/model.md,
+    "Digital control"). For a controller whose spec asks for it
+    (``ControllerSpec.sampled_design``: the composite), q is chosen for the slow law
+    alone (tau_f = 0, as digital rigid-only) and the fast gain is then refined on the
+    whole sampled loop from the LMI gain (`sampled_fast_gain`; the LMI gain stays in
+    ``gains.results["k"]``, the refinement in ``gains.results["k_sampled"]``).
+
+    ``delay=True`` designs for up to one sample of computation delay: the reaching rate
+    and the composite's refined fast gain are chosen on the sampled loop both without
+    and with one sample of delay (``simulate(..., delay=True)``), so both are stable at
+    every grid angle (``gains.results["delay"]`` is True). At T = 2 ms it takes
+    q = 1.56 1/s (6.25 without it): a slower slow law, the price of the delay. It is an
+    option, not yet the default (issue 22): its balanced disk margins at the joints'
+    torques are 0.40 / 0.46 without delay and 0.22 / 0.18 with it, short of 0.5.
+
+    A design is remembered: the last `DESIGN_MEMO_SIZE` by the arm's parameters and
+    mode count, the controller's spec and the options; a repeated design returns a copy
+    of the first one (a digital design takes about 12 s). ``design_gains.cache_clear()``
+    forgets them.
+
+    Parameters
+    ----------
+    arm : TLFM
+    controller : str
+    **options
+        ``alpha``, ``rho``, ``solver``, ``sample_time`` of
+        `tlfmctl.registry.lmi_gains`, and ``delay`` (bool, with ``sample_time``).
+
+    Returns
+    -------
+    Gains
+
+    Examples
+    --------
+
+    >>> g = design_gains(TLFM(n_modes=3))
+    >>> g.design_modes, g.k.shape
+    ((2, 2), (2, 12))
+    """
+    key = _memo_key(arm, controller, options)
+    if key is not None:
+        with _DESIGN_MEMO_LOCK:
+            gains = _DESIGN_MEMO.pop(key, None)
+            if gains is not None:
+                _DESIGN_MEMO[key] = gains          # now the most recently used
+                return _gains_copy(gains)
+    gains = _design_gains(arm, controller, **options)
+    if key is not None:
+        with _DESIGN_MEMO_LOCK:
+            _DESIGN_MEMO[key] = _gains_copy(gains)
+            while len(_DESIGN_MEMO) > DESIGN_MEMO_SIZE:
+                _DESIGN_MEMO.pop(next(iter(_DESIGN_MEMO)))
+    return gains
+
+
+design_gains.cache_clear = _DESIGN_MEMO.clear
+
+
+@one_blas_thread
+def _design_gains(arm, controller="composite", **options):
+    """The design behind `design_gains`, made afresh."""
+    delay = check_bool("delay", options.pop("delay", False))
+    if delay and options.get("sample_time") is None:
+        raise ValueError("delay=True designs for one sample of computation delay and "
+                         "needs sample_time=: a continuous design has no samples")
+    delays = (False, True) if delay else (False,)
+    gains = registry.lmi_gains(arm, controller, **options)
+    if gains.reaching is not None and controller_spec(gains.controller).sampled_design:
+        start = gains.k
+        gains.k = np.zeros_like(start)
+        gains = _digital_reaching(arm, gains, gains.controller, delays)
+        gains.k = start
+        design = sampled_fast_gain(arm, gains, delays=delays)
+        gains.k, gains.results["k_sampled"] = design.gain, design
+    elif gains.reaching is not None:
+        gains = _digital_reaching(arm, gains, gains.controller, delays)
+    if delay:
+        gains.results["delay"] = True
+    if gains.design_modes is None or gains.sample_time is not None:
+        return gains
+    for theta2 in _mirrored_grid(arm):
+        poles = linearize_loop(arm, gains, (np.pi / 4, theta2),
+                               controller=gains.controller).poles()
+        if not np.all(poles.real < 0):
+            worst = poles[np.argmax(poles.real)]
+            raise LMISolverError(
+                f"the {gains.controller!r} loop with its fast gain designed on "
+                f"{gains.design_modes} modes per link is not stable on the arm's "
+                f"{arm.n_modes}: linearised at theta2 = {theta2:.3g} rad it has a pole at "
+                f"{worst:.4g} 1/s")
+    return gains
+
+
+SAMPLED_DESIGN_RATES = (0.5, 1.0, 2.0)
+"""Multiples of the reaching rate q at which `sampled_fast_gain` holds the sampled loop
+stable and sums its cost. Gao's law q s + eps sat(s / phi), phi = eps / q, has slope 2 q
+inside its boundary layer and q outside it, where a large error puts it: 1 is the
+linearisation at rest (slope 2 q), 0.5 the law outside the layer (slope q), 2 the 6 dB
+margin on q that `design_gains` asks of the slow law. Without 0.5 (as in 0.2's first
+digital design) the refined loop was unstable outside the layer: radius 1.0006 on the
+datasheet arm and 1.03 on the identified one, where it diverged from a 0.01 rad offset
+(docs/model.md, "Digital control", "The reaching law outside its boundary layer")."""
+
+
+SAMPLED_DESIGN_SCALES = {"tip": 1e-3, "error": 0.01, "initial_error": 0.05, "kick": 1.0}
+"""Scales of the cost `sampled_fast_gain` minimises (Bryson's rule: each term divided
+by its acceptable size): tip deflection 1 mm, joint error 0.01 rad, the fast torque by
+the joint's torque limit; the loop started from a 0.05 rad error at each joint and, in
+turn, kicked by a torque of 1 N m at each joint held over one sample."""
+
+
+@dataclasses.dataclass
+class SampledDesign:
+    """The fast gain of a digital composite design, refined on the sampled loop.
+
+    Attributes
+    ----------
+    gain : ndarray, shape (2, 2 m)
+        The fast gain k (tau_f = -k x_f, x_f as in eq. 37).
+    cost, start_cost, slow_cost : float
+        The cost of `sampled_fast_gain` at the refined gain, at the gain it started from
+        (the LMI gain, or zero when the LMI gain does not keep the sampled loop stable)
+        and with no fast loop (k = 0, digital rigid-only's slow law); inf where a loop
+        is unstable.
+    start : str
+        "lmi" or "zero".
+    radius : float
+        Largest abs(z) of the refined sampled loop over the design grid, at the rates of
+        `SAMPLED_DESIGN_RATES`.
+    iterations : int
+    message : str
+        The optimiser's (`scipy.optimize.minimize`, L-BFGS-B).
+    """
+
+    gain: np.ndarray
+    cost: float
+    start_cost: float
+    slow_cost: float
+    start: str
+    radius: float
+    iterations: int
+    message: str
+
+
+def _gain_parts(arm, gains, theta, controller, ts, delay):
+    """The sampled loop at rest at theta as an affine function of the fast gain,
+    A(k) = a0 - bk k x: the controller is linear in k, and tau_f = -k x z is its fast
+    torque on the loop's state z. b is where a torque held on the plant enters. Without
+    delay tau_f acts through the torque (bk = b); with one sample of delay it enters the
+    stored command (the controller's ``last_tau`` and ``last_tau_f``). x and bk come from
+    unit perturbations of k: each enters the controller's Jacobian with coefficient 1."""
+    def parts(k):
+        sampled, _, jac, _ = sampled_loop_parts(arm, dataclasses.replace(gains, k=k), theta,
+                                            controller=controller, sample_time=ts,
+                                            delay=delay)
+        return sampled, jac
+
+    zero = np.zeros_like(gains.k)
+    sampled, jac0 = parts(zero)
+    n2, nz = sampled.nstates, jac0.shape[1]
+    steps = []
+    for j in range(zero.shape[1]):
+        unit = zero.copy()
+        unit[0, j] = 1.0
+        steps.append(jac0 - parts(unit)[1])        # c[:, 0] x[j] (rank one)
+    j0 = int(np.argmax([np.abs(d).max() for d in steps]))
+    r0, c0 = np.unravel_index(np.argmax(np.abs(steps[j0])), steps[j0].shape)
+    x = np.array([d[r0] for d in steps])
+    c = np.zeros((jac0.shape[0], 2))
+    c[:, 0] = steps[j0][:, c0] / x[j0, c0]
+    unit = zero.copy()
+    unit[1, j0] = 1.0
+    c[:, 1] = (jac0 - parts(unit)[1])[:, c0] / x[j0, c0]
+    c = np.round(c, 6)                               # entries are 0 or 1
+    a0 = np.zeros((nz, nz))
+    a0[:n2, :n2] = sampled.A + sampled.B @ jac0[:2, :n2]
+    a0[:n2, n2:] = sampled.B @ jac0[:2, n2:]
+    a0[n2:] = jac0[2:]
+    b = np.zeros((nz, 2))
+    b[:n2] = sampled.B
+    bk = np.zeros((nz, 2))
+    bk[:n2] = sampled.B @ c[:2]
+    bk[n2:] = c[2:]
+    return a0, b, bk, x
+
+
+@one_blas_thread
+def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
+    """The fast gain of a digital design refined on the whole sampled loop.
+
+    The LMI-SFC designed on the ZOH fast subsystem (15) alone ignores what the sampled
+    loop adds: the rate filter, the slow law's coupling through the elbow and the hold.
+    Here k of tau_f = -k x_f is the static structured gain minimising the quadratic cost
+    sum over theta2 of trace(P W), A' P A - P + Q + X' k' R k X = 0, of the sampled
+    loop linearised at rest (`linearize_sampled_loop`, A(k) = A_0 - B k X exactly: the
+    controller is linear in k) at every elbow angle of the design grid and its mirror,
+    each at the multiples of the design's reaching rate q of `SAMPLED_DESIGN_RATES` (the
+    law outside its boundary layer, at rest, and the 6 dB margin on q that
+    `design_gains` asks of the slow law), with the weights of `SAMPLED_DESIGN_SCALES` (Q
+    on tips and joint errors, R on the fast torque, W the starting errors and kicks). This is discrete-time optimal static
+    output feedback (Levine and Athans 1970, IEEE TAC 15(1); its discrete form, e.g.
+    Makila and Toivonen 1987, Automatica 23(6)), solved by L-BFGS-B from the LMI gain
+    with the exact gradient (two Lyapunov equations per angle); every accepted iterate
+    keeps the loop stable at every angle (abs(z) < 1).
+
+    Parameters
+    ----------
+    arm : TLFM
+        The design model.
+    gains : Gains
+        A digital design (``sample_time``, ``reaching`` and the starting ``k`` set).
+    scales : dict, optional
+        Entries replacing those of `SAMPLED_DESIGN_SCALES` (a larger "tip" trades tip
+        deflection for margin and tracking).
+    delays : tuple of bool
+        The loops designed on, each at every angle and rate: without delay (False) and
+        with one sample of computation delay (True); the cost is summed over them.
+
+    Returns
+    -------
+    SampledDesign
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> g = design_gains(TLFM(), sample_time=0.002)
+    >>> d = g.results["k_sampled"]
+    >>> d.start, bool(d.cost < d.start_cost), bool(d.radius < 1)
+    ('lmi', True, True)
+    """
+    from scipy.linalg import solve_discrete_lyapunov
+    from scipy.optimize import minimize
+
+    if gains.sample_time is None or gains.k is None:
+        raise ValueError("gains must be a digital design with a fast gain (sample_time "
+                         f"and k set), got sample_time={gains.sample_time!r}, k "
+                         f"{'None' if gains.k is None else 'set'}")
+    ts, controller = gains.sample_time, gains.controller or "composite"
+    n = arm.n_dof
+    m = n - 2
+    given = {} if scales is None else dict(scales)
+    scales = dict(SAMPLED_DESIGN_SCALES)
+    for key, value in given.items():
+        if key not in scales:
+            raise ValueError(f"scales has unknown entry {key!r}; known: "
+                             f"{list(SAMPLED_DESIGN_SCALES)}")
+        scales[key] = check_real(f"scales[{key!r}]", value)
+        if scales[key] <= 0:
+            raise ValueError(f"scales[{key!r}] must be positive, got {value!r}")
+    limits = np.asarray(arm.params.torque_limit, dtype=float)
+    r = np.diag(1.0 / limits**2)
+    free = (np.ones_like(gains.k, dtype=bool) if gains.design_modes is None
+            else registry.embed_fast_gain(np.ones((2, 2 * sum(gains.design_modes))),
+                                           gains.design_modes, arm.n_modes) != 0)
+    tip = arm.tip_matrix
+    q, eps, _ = gains.reaching
+    parts = []
+    for theta2, rate, late in itertools.product(
+            _mirrored_grid(arm), [f * q for f in SAMPLED_DESIGN_RATES], delays):
+        model = dataclasses.replace(gains, reaching=(rate, eps, eps / rate))
+        a0, b, bk, x = _gain_parts(arm, model, (np.pi / 4, theta2), controller, ts, late)
+        nz = a0.shape[0]
+        c = np.zeros((4, nz))
+        c[:2, :n] = tip / scales["tip"]
+        c[2, 0] = c[3, 1] = 1.0 / scales["error"]
+        start = np.zeros((nz, 2))
+        start[0, 0] = start[1, 1] = scales["initial_error"]
+        w = b @ b.T * scales["kick"]**2 + start @ start.T
+        parts.append((a0, bk, x, c.T @ c, w))
+
+    def radius(k):
+        return max(float(np.abs(np.linalg.eigvals(a0 - b @ k @ x)).max())
+                   for a0, b, x, _, _ in parts)
+
+    def cost(k):
+        total, grad = 0.0, np.zeros_like(k)
+        for a0, b, x, q, w in parts:
+            a = a0 - b @ k @ x
+            if np.abs(np.linalg.eigvals(a)).max() >= 1.0:
+                return math.inf, grad
+            p = solve_discrete_lyapunov(a.T, q + x.T @ k.T @ r @ k @ x)
+            gram = solve_discrete_lyapunov(a, w)
+            total += float(np.trace(p @ w))
+            grad += 2 * r @ k @ x @ gram @ x.T - 2 * b.T @ p @ a @ gram @ x.T
+        return total, grad
+
+    zero = np.zeros_like(gains.k)
+    slow_cost = cost(zero)[0]
+    begin, where = (gains.k, "lmi") if math.isfinite(cost(gains.k)[0]) else (zero, "zero")
+    start_cost = cost(begin)[0]
+    barrier = 1e3 * start_cost
+
+    def objective(v):
+        k = zero.copy()
+        k[free] = v
+        value, grad = cost(k)
+        return (barrier, np.zeros(v.size)) if not math.isfinite(value) else (value,
+                                                                            grad[free])
+
+    res = minimize(objective, begin[free], jac=True, method="L-BFGS-B")
+    k = zero.copy()
+    k[free] = res.x
+    value = cost(k)[0]
+    if not value <= start_cost:
+        k, value = begin.copy(), start_cost
+    return SampledDesign(gain=k, cost=value, start_cost=start_cost, slow_cost=slow_cost,
+                         start=where, radius=radius(k), iterations=int(res.nit),
+                         message=str(res.message))
