@@ -44,7 +44,8 @@ def _imports(path, inside=None):
 
 def _rooms(package):
     """A subpackage's rooms in their order in docs/architecture.md (its row lists them)."""
-    row = re.search(rf"^\| `{package}` \| a package:.*$", ARCHITECTURE, flags=re.M)
+    row = re.search(rf"^\| (?:`[a-z_]+`, )*`{package}`(?:, `[a-z_]+`)* \|.*Its rooms.*$",
+                    ARCHITECTURE, flags=re.M)
     assert row, f"docs/architecture.md does not describe the package {package}"
     cell = row.group(0).split("Its rooms", 1)[1].split(" | ", 1)[0]
     return re.findall(r"`([a-z_]+)`", re.sub(r"\([^()]*\)", "", cell))

@@ -47,7 +47,7 @@ def test_every_public_name_is_in_the_site(site):
         for name in module.__all__:
             obj = getattr(module, name)
             homes = [f"tlfmctl.{m}"] + [where for where, mod in modules.items()
-                                        if getattr(mod, name, None) is obj]
+                                        if vars(mod).get(name) is obj]
             if not any(f"{home}.{name}" in documented for home in homes):
                 missing.append(f"tlfmctl.{m}.{name}")
     assert not missing

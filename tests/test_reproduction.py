@@ -12,7 +12,8 @@ from tlfmctl import TLFM, simulate
 from tlfmctl.closedloop import design_gains
 from tlfmctl.studies import METRIC_FIELDS, fast_design_family, run_metrics, spillover_study
 from tlfmctl.cli import main
-from tlfmctl.reproduction import _spillover_section, reproduce
+from tlfmctl.reproduction import reproduce
+from tlfmctl.reproduction.report import _spillover_section
 
 QUICK = dict(tradeoff=False, mismatch=False, spillover=False, monte_carlo_draws=0,
              digital=False, rig_sensors=False)

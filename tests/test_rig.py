@@ -351,7 +351,7 @@ def test_sensor_study_compares_the_laws_with_quansers_on_the_same_sensors():
     its metrics; Quanser's LQR and the composite read the same sensors (the same
     readings: the same seed, the same plant at t = 0); the report's section states
     each number of the table."""
-    from tlfmctl.reproduction import _rig_sensors_section
+    from tlfmctl.reproduction.report import _rig_sensors_section
 
     study = sensor_study(run=RUN.window(0.0, 5.0), controllers=("composite",),
                          scenarios=("square_waves",), attribution=False)

@@ -110,9 +110,9 @@ def test_jobs_come_back_in_order_and_count_their_sizes(capsys):
 
     jobs = [(x,) for x in range(5)]
     with ThreadPoolExecutor(3) as pool:
-        got = studies._run_jobs(slow_square, jobs, pool, progress=True, desc="squares",
-                                sizes=[2] * 5)
+        got = studies.jobs.run_jobs(slow_square, jobs, pool, progress=True, desc="squares",
+                                    sizes=[2] * 5)
     assert got == [0, 1, 4, 9, 16]
     err = capsys.readouterr().err.splitlines()
     assert err[-1].startswith("squares: 10/10 (100 %)")
-    assert studies._run_jobs(slow_square, jobs, None) == got
+    assert studies.jobs.run_jobs(slow_square, jobs, None) == got

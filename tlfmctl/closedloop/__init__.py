@@ -58,9 +58,10 @@ __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "R
            "sample_substeps", "held_stepper", "linearize", "create_digital_controller", "sampled_closed_loop",
            "sampled_open_loop"]
 
-# The public classes and functions of the rooms show (in tracebacks, reprs, pickles and the
-# API reference) the path users import them by, as numpy's do.
+# The public classes of the rooms show (in tracebacks, reprs and pickles) the path users
+# import them by, as numpy's do; the API reference documents the face's names.
 for _name in __all__:
-    if getattr(globals()[_name], "__module__", "").startswith(__name__ + "."):
+    if isinstance(globals()[_name], type) and globals()[_name].__module__.startswith(
+            __name__ + "."):
         globals()[_name].__module__ = __name__
 del _name

@@ -16,12 +16,12 @@ from ..params import check_array, check_bool, check_real
 from ..registry import controller_spec
 from ..sensors import Sensors
 from ..stepping import run_times, sample_grid
-from .divergence import DivergenceWatch, SimulationDiverged, out_of_range
-from .wiring import FusedClosedLoop, closed_loop, design_arm, initial_angles, plant_arm
 from .digital import check_digital_options, create_digital_controller
-from .sampled import sampled_response
+from .divergence import DivergenceWatch, SimulationDiverged, out_of_range
 from .linear import sampled_closed_loop, sampled_open_loop
+from .sampled import sampled_response
 from .tuning import design_gains
+from .wiring import FusedClosedLoop, closed_loop, design_arm, initial_angles, plant_arm
 
 
 _IMPLICIT = ("Radau", "BDF", "LSODA")
@@ -263,6 +263,16 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
     return response
 
 
+
+def _designed_view(view, arm, gains, theta, options):
+    """`view` (a linearisation of `tlfmctl.closedloop.linear` that takes designed gains)
+    of the sampled loop, with the digital design for the sample time when `gains` is
+    None."""
+    if gains is None:
+        gains = design_gains(arm, options["controller"], sample_time=options["sample_time"])
+    return view(arm, gains, theta, **options)
+
+
 def linearize_sampled_loop(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
                            controller="composite", sample_time=0.002, delay=False,
                            rate_filter=None, plant=None, sensor_points=None, phi=1.0,
@@ -300,12 +310,10 @@ def linearize_sampled_loop(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
     >>> loop.dt, loop.nstates
     (0.002, 14)
     """
-    if gains is None:
-        gains = design_gains(arm, controller, sample_time=sample_time)
-    return sampled_closed_loop(arm, gains, theta, controller=controller, sample_time=sample_time,
-                    delay=delay, rate_filter=rate_filter, plant=plant,
-                    sensor_points=sensor_points, phi=phi, feedback=feedback,
-                    estimator=estimator)
+    return _designed_view(sampled_closed_loop, arm, gains, theta, dict(
+        controller=controller, sample_time=sample_time, delay=delay, rate_filter=rate_filter,
+        plant=plant, sensor_points=sensor_points, phi=phi, feedback=feedback,
+        estimator=estimator))
 
 
 def sampled_loop_at_plant_input(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
@@ -332,12 +340,10 @@ def sampled_loop_at_plant_input(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *
     >>> L.dt, L.input_labels, L.nstates
     (0.002, ['tau_in[0]', 'tau_in[1]'], 14)
     """
-    if gains is None:
-        gains = design_gains(arm, controller, sample_time=sample_time)
-    return sampled_open_loop(arm, gains, theta, controller=controller, sample_time=sample_time,
-                    delay=delay, rate_filter=rate_filter, plant=plant,
-                    sensor_points=sensor_points, phi=phi, feedback=feedback,
-                    estimator=estimator)
+    return _designed_view(sampled_open_loop, arm, gains, theta, dict(
+        controller=controller, sample_time=sample_time, delay=delay, rate_filter=rate_filter,
+        plant=plant, sensor_points=sensor_points, phi=phi, feedback=feedback,
+        estimator=estimator))
 
 
 def digital_controller(arm, controller="composite", sample_time=0.002, gains=None, *,

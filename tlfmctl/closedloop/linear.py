@@ -12,9 +12,9 @@ from ..controllers import ConstantReference, modal_map, plant_system, signal_lab
 from ..params import check_array
 from ..registry import Gains
 from ..sensors import gauge_matrix
+from .digital import create_digital_controller
 from .wiring import (FAST_BLOCK, ROLL_OFF_BLOCK, SLOW_BLOCK, closed_loop,
                      controller_connections, loop_blocks, plant_arm, same_model, state_labels)
-from .digital import create_digital_controller
 
 
 def linearize_loop(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller="composite",

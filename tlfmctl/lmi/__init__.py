@@ -39,9 +39,10 @@ __all__ = ["LMIError", "LMIInfeasibleError", "LMISolverError", "UnsupportedProbl
            "CERTIFICATE_TOLERANCE", "CERTIFICATE_RADIUS", "TIGHTENING", "REACH_RATIO",
            "FALLBACK_RATIO", "place_gain", "lqr_gain", "pole_placement", "lqr"]
 
-# The public classes and functions show (in tracebacks, reprs, pickles and the API
-# reference) the path users import them by, as numpy's do.
+# The public classes of the rooms show (in tracebacks, reprs and pickles) the path users
+# import them by, as numpy's do; the API reference documents the face's names.
 for _name in __all__:
-    if getattr(globals()[_name], "__module__", "").startswith(__name__ + "."):
+    if isinstance(globals()[_name], type) and globals()[_name].__module__.startswith(
+            __name__ + "."):
         globals()[_name].__module__ = __name__
 del _name

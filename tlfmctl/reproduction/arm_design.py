@@ -1,0 +1,251 @@
+"""A design for one's own arm (`tlfmctl design`): `design_report` and its page."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from .. import __version__
+from ..analysis import loop_margins
+from ..closedloop import (SimulationDiverged, design_gains, linearize_sampled_loop,
+                          sampled_loop_at_plant_input)
+from ..lmi import LMISolverError
+from ..model import TLFM
+from ..params import TLFMParams, check_bool, check_real
+from ..registry import controller_spec
+from .outputs import DIGITAL_SAMPLE_TIME, Outputs
+from .report import pair_text
+
+
+DESIGN_CONTROLLERS = ("composite", "rigid_only", "pole_placement", "lqr")
+"""What `design_report` designs by default: the digital composite and its baselines."""
+
+
+DESIGN_FIGURE = "fig_design_square_waves"
+"""`design_report`'s figure: each design's predicted response to the rig's square waves."""
+
+
+DESIGN_AT = (math.pi / 4, math.pi / 6)
+"""Where `design_report` linearises the sampled loops (the paper's final configuration)."""
+
+
+def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback="state",
+                  delay=False, controllers=DESIGN_CONTROLLERS, window=None, markdown=None,
+                  force=False, progress=print):
+    """Digital designs for an arm of one's own, their gains as a file, their margins and
+    their predicted response to the rig's square waves, with a report page
+    (``tlfmctl design``).
+
+    Each controller is designed on the arm's controller model (`tlfmctl.rig.
+    design_params`: its Coulomb friction left out, its torque limits its drives'), at
+    `sample_time`, and run on the arm itself (friction included) on the shipped run's
+    logged square-wave references from rest, the drives' currents saturated; Quanser's
+    lab LQR (`tlfmctl.rig.quanser_lqr`, on the rig's sensors) is run beside them on the
+    same references. The margins are the sampled loop's broken at each joint's torque
+    (`analysis.loop_margins`), linearised at `DESIGN_AT`.
+
+    Parameters
+    ----------
+    out : str
+        Output folder (created): ``gains.json`` (`tlfmctl.registry.Gains.to_dict` per
+        controller), ``design.json``, ``design_report.md`` and `DESIGN_FIGURE` ``.png``.
+    params : TLFMParams, optional
+        The arm (``--params FILE``); default the datasheet's.
+    sample_time : float
+        T (s).
+    feedback : {"state", "output"}
+        What the controllers read: the arm's state, or its encoders and gauges (through
+        a Kalman filter, `tlfmctl.estimation`).
+    delay : bool
+        Design for one sample of computation delay (``design_gains(delay=True)``) and
+        run with it (state feedback).
+    controllers : sequence of str
+    window : float, optional
+        Seconds of the square waves to run (default the whole logged run, 19.4 s).
+    markdown : str, optional
+        Also write the report here, image links relative to it.
+    force : bool
+        Overwrite files in `out` it did not write.
+    progress : callable or None
+
+    Returns
+    -------
+    dict
+        What ``design.json`` holds.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..closedloop import simulate
+    from ..rig import LoggedReference, design_params, load_run, quanser_lqr, sensor_run_metrics
+    from ..sensors import Sensors
+
+    say = progress or (lambda text: None)
+    params = TLFMParams() if params is None else params
+    if not isinstance(params, TLFMParams):
+        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    ts = float(check_real("sample_time", sample_time))
+    if not ts > 0:
+        raise ValueError(f"sample_time must be positive, got {sample_time!r}")
+    if feedback not in ("state", "output"):
+        raise ValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
+    delay = check_bool("delay", delay)
+    if delay and feedback == "output":
+        raise ValueError("delay=True is for state feedback: the output-feedback "
+                         "controller's estimator would need the delayed torque too")
+    controllers = tuple(controllers)
+    if not controllers:
+        raise ValueError("controllers must name at least one controller")
+    for c in controllers:
+        controller_spec(c)
+    run = load_run("quanser_2dsfl_fsf")
+    length = LoggedReference(run).duration
+    window = length if window is None else check_real("window", window)
+    if not 0 < window <= length:
+        raise ValueError(f"window must be in (0, {length:g}] s, the logged run's length, "
+                         f"got {window!r}")
+    outputs = Outputs(out, markdown, force, names=["design.json", "gains.json",
+                                                    "design_report.md",
+                                                    f"{DESIGN_FIGURE}.png"],
+                       command="tlfmctl design")
+    T = math.floor(window / ts + 1e-9) * ts
+    design, plant = TLFM(design_params(params)), TLFM(params)
+    output = feedback == "output"
+    scene = dict(arm=design, plant=plant, T=T, output_dt=ts,
+                 trajectory=LoggedReference(run), disturbance=False, theta0=(0.0, 0.0),
+                 saturate="current")
+    result = {"sample_time_s": ts, "feedback": feedback, "designed_for_delay": delay,
+              "window_s": T, "linearised_at_rad": list(DESIGN_AT),
+              "arm": {f: getattr(params, f) for f in (
+                  "payload_mass", "flexural_rigidity", "modal_damping", "joint_damping",
+                  "joint_coulomb", "torque_limit")},
+              "designs": {}, "runs": {}}
+    gains_file, runs = {}, {}
+    for c in controllers:
+        start = time.perf_counter()
+        try:
+            g = design_gains(design, c, sample_time=ts, delay=delay)
+        except LMISolverError as error:
+            result["designs"][c] = {"error": str(error)}
+            say(f"{c}: no design at T = {ts:g} s: {error}")
+            continue
+        gains_file[c] = g.to_dict()
+        loop = dict(controller=c, sample_time=ts, feedback=feedback)
+        margins = loop_margins(sampled_loop_at_plant_input(design, g, DESIGN_AT, **loop))
+        row = {"design_seconds": time.perf_counter() - start,
+               "fast_gain_norm": 0.0 if g.k is None else float(np.linalg.norm(g.k, 2)),
+               "reaching": None if g.reaching is None else list(g.reaching),
+               "spectral_radius": float(np.abs(linearize_sampled_loop(
+                   design, g, DESIGN_AT, **loop).poles()).max()),
+               "disk_margin": margins.disk_margin.tolist(),
+               "gain_margin": margins.gain_margin.tolist(),
+               "phase_margin_deg": margins.phase_margin.tolist()}
+        if not output:
+            row["spectral_radius_one_sample_late"] = float(np.abs(linearize_sampled_loop(
+                design, g, DESIGN_AT, delay=True, **loop).poles()).max())
+        result["designs"][c] = row
+        try:
+            runs[c] = simulate(c, gains=g, sample_time=ts, delay=delay,
+                               sensors=Sensors() if output else None, **scene)
+        except SimulationDiverged as error:
+            result["runs"][c] = {"error": str(error)}
+        say(f"designed and ran {c} in {time.perf_counter() - start:5.1f} s")
+    start = time.perf_counter()
+    label = "Quanser's LQR (rig's sensors)"
+    try:
+        runs[label] = simulate(quanser_lqr(params, sample_time=ts), sensors=Sensors(),
+                               **scene)
+    except SimulationDiverged as error:
+        result["runs"][label] = {"error": str(error)}
+    say(f"ran {label} in {time.perf_counter() - start:5.1f} s")
+    for name, r in runs.items():      # the sensor study's metrics of a square-wave run
+        result["runs"][name] = sensor_run_metrics(r, plant, square=True)
+    outputs.write_json("gains.json", {
+        "tlfmctl_version": __version__, "sample_time_s": ts, "feedback": feedback,
+        "designed_for_delay": delay,
+        "design_model": "rig.design_params(params): Coulomb friction left out",
+        "params": dataclasses.asdict(params), "gains": gains_file})
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
+    for name, r in runs.items():
+        t = np.asarray(r.time)
+        for i in range(2):
+            axes[0, i].plot(t, np.degrees(np.asarray(r.outputs[f"theta[{i}]"])), lw=1,
+                            label=name)
+            axes[1, i].plot(t, 1e3 * np.asarray(r.outputs[f"tip[{i}]"]), lw=0.8, label=name)
+    if runs:
+        r = next(iter(runs.values()))
+        for i in range(2):
+            axes[0, i].plot(np.asarray(r.time),
+                            np.degrees(np.asarray(r.outputs[f"theta_d[{i}]"])), "k--",
+                            lw=0.8, label="reference")
+    for i in range(2):
+        axes[0, i].set_title(f"joint {i + 1} (deg)")
+        axes[1, i].set_title(f"tip deflection, link {i + 1} (mm)")
+        axes[1, i].set_xlabel("time (s)")
+        for ax in axes[:, i]:
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"predicted on the arm, T = {1e3 * ts:g} ms, {feedback} feedback"
+                 + (", one sample late" if delay else ""), fontsize=10)
+    fig.tight_layout()
+    path = outputs.path(f"{DESIGN_FIGURE}.png")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    outputs.wrote(path)
+    outputs.write_json("design.json", result)
+    path = outputs.write_report("design_report.md", lambda prefix: design_markdown(
+        result, image_prefix=prefix), markdown)
+    outputs.close()
+    say(f"wrote {path}")
+    return result
+
+
+def design_markdown(result, image_prefix=""):
+    """The report page of `design_report`'s result."""
+    ts = result["sample_time_s"]
+    lines = [f"# Digital designs at T = {1e3 * ts:g} ms ({result['feedback']} feedback"
+             + (", designed for one sample of delay" if result["designed_for_delay"]
+                else "") + ")", "",
+             "Each controller designed on the arm's controller model (Coulomb friction left "
+             "out: `rig.design_params`) and run on the arm itself, friction included, on "
+             f"the first {result['window_s']:.3g} s of the shipped run's square waves, from "
+             "rest, the drives' currents saturated. Gains: `gains.json` "
+             "(`Gains.from_dict`). Margins: the sampled loop linearised at theta = "
+             f"({result['linearised_at_rad'][0]:.3g}, {result['linearised_at_rad'][1]:.3g})"
+             " rad, broken at each joint's torque, the other closed "
+             "(`analysis.loop_margins`); disk: balanced disk margin, 0 when unstable.", "",
+             "| design | largest abs(z) | one sample late | disk margin | gain margin | "
+             "phase margin (deg) | q (1/s) | fast gain norm |", "|---|---|---|---|---|---|---|---|"]
+    for name, d in result["designs"].items():
+        if "error" in d:
+            lines.append(f"| {name} | no design: {d['error']} | | | | | | |")
+            continue
+        late = d.get("spectral_radius_one_sample_late")
+        q = "-" if d["reaching"] is None else f"{d['reaching'][0]:.3g}"
+        lines.append(
+            f"| {name} | {d['spectral_radius']:.4g} | "
+            f"{'-' if late is None else f'{late:.4g}'} | {pair_text(d['disk_margin'])} | "
+            f"{pair_text(d['gain_margin'])} | {pair_text(d['phase_margin_deg'], fmt='{:.1f}')} | "
+            f"{q} | {d['fast_gain_norm']:.3g} |")
+    lines += ["", "## Predicted on the square waves", "",
+              "(`rig.sensor_run_metrics`, as in the reproduction's sensor study.)", "",
+              "| run | longest settling, 0.5 deg (s) | tip RMS (mm) | largest error after "
+              "2 s (rad) | at the current limit | joint rate RMS at rest (rad/s) |",
+              "|---|---|---|---|---|---|"]
+    for name, r in result["runs"].items():
+        if "error" in r:
+            lines.append(f"| {name} | diverged: {r['error']} | | | | |")
+            continue
+        limit = r.get("current_at_limit")
+        lines.append(f"| {name} | {pair_text(r['max_settling_s'])} | "
+                     f"{pair_text(r['tip_rms_m'], 1e3)} | {pair_text(r['error_after_2s_rad'])} | "
+                     + ("-" if limit is None else
+                        " / ".join(f"{100 * v:.2g} %" for v in limit))
+                     + f" | {pair_text(r['rate_rms_still_rad_s'])} |")
+    lines += ["", f"![square waves]({image_prefix}{DESIGN_FIGURE}.png)", ""]
+    return "\n".join(lines)

@@ -1,0 +1,287 @@
+"""The model against the real rig (`tlfmctl rig`): `rig_report` and its page."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..closedloop import SimulationDiverged, design_gains, simulate
+from ..lmi import LMISolverError
+from ..model import TLFM
+from ..params import TLFMParams, check_bool
+from ..studies import run_metrics
+from .outputs import DIGITAL_SAMPLE_TIME, Outputs, PARAMS_FILE
+from .report import cell_text, pair_text
+
+
+RIG_FIGURES = ("fig_rig_identified", "fig_rig_datasheet", "fig_rig_partial")
+"""Stems of `rig_report`'s figures: the shipped run against the identified and the
+hand-calibrated arms; against the datasheet arm; full- and partial-state feedback on the
+identified arm."""
+
+
+RIG_FLOORS = {"theta1_deg": 95.0, "theta2_deg": 95.0, "defl1_deg": 70.0, "defl2_deg": 60.0,
+              "current1_cmd_A": 70.0, "current2_cmd_A": 70.0}
+"""The NRMSE fits (%) the identified arm is asked to reach on the shipped run (issue 11)."""
+
+
+def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress=print,
+               params=None):
+    """The model against the shipped rig run: fit tables, overlays, the sensitivity of
+    the fit, and what the identified arm changes for the paper's and the digital designs.
+
+    Parameters
+    ----------
+    out : str
+        Output folder (created): ``rig.json``, ``rig_report.md`` and `RIG_FIGURES`.
+    markdown : str, optional
+        Also write the report here (docs/rig_report.md), image links relative to it.
+    force : bool
+        Overwrite files it did not write.
+    refit : bool
+        Run `tlfmctl.rig.fit` on the run first (about 9 min on 2 cores) and report it
+        beside the stored `tlfmctl.rig.identified_params`.
+    jobs : int
+        Processes for the sensitivity's (and the fit's) Jacobian columns.
+    progress : callable or None
+    params : TLFMParams, optional
+        An arm of one's own (``--params FILE``), replayed beside the others.
+
+    The arm the report stands on (the stored identified one, or the refit) is written to
+    `PARAMS_FILE` in `out`, with the run's checksum, the command and (refit) the fit's
+    table (`tlfmctl.rig.fit_provenance`).
+
+    Returns
+    -------
+    dict
+        What ``rig.json`` holds.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..plots import rig_plot
+    from ..rig import (DEFAULT_FIT, FIT_COLUMNS, HAND_CALIBRATION, apply_parameters, fit,
+                       fit_provenance, identified_params, load_run, replay, sensitivity)
+    from ..params import IDENTIFIED_PARAMS_COMMAND
+
+    say = progress or (lambda text: None)
+    refit = check_bool("refit", refit)
+    if params is not None and not isinstance(params, TLFMParams):
+        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    outputs = Outputs(out, markdown, force,
+                       names=["rig.json", "rig_report.md", PARAMS_FILE]
+                       + [f"{s}.png" for s in RIG_FIGURES], command="tlfmctl rig")
+    run = load_run("quanser_2dsfl_fsf")
+    sheet, ident = TLFMParams(), identified_params()
+    arms = {"datasheet": sheet, "hand calibration": apply_parameters(sheet, HAND_CALIBRATION),
+            "identified": ident}
+    result = {"run": run.name, "samples": int(len(run.t)), "floors": RIG_FLOORS,
+              "identified_command": IDENTIFIED_PARAMS_COMMAND}
+    if params is not None:
+        arms["yours (--params)"] = params
+    provenance = {"command": IDENTIFIED_PARAMS_COMMAND,
+                  "runs": [{"name": run.name, "source": run.source, "samples": int(len(run.t)),
+                            "sha256": run.checksum}]}
+    if refit:
+        start = time.perf_counter()
+        res = fit(run, jobs=jobs)
+        provenance = fit_provenance(res, run, f"tlfmctl rig --fit --jobs {jobs}")
+        arms["refit"] = res.params
+        result["refit"] = {"values": res.values, "std": res.std, "nfev": res.nfev,
+                           "seconds": res.seconds, "message": res.message,
+                           "inseparable": res.inseparable}
+        say(f"fitted {len(DEFAULT_FIT)} parameters in {time.perf_counter() - start:.0f} s")
+    sims, fits, times = {}, {}, {}
+    for label, params in arms.items():
+        start = time.perf_counter()
+        sims[label] = replay(run, params)
+        times[label] = time.perf_counter() - start
+        fits[label] = sims[label].nrmse(run)
+        say(f"replayed the run on the {label} arm in {times[label]:.1f} s")
+    partial = replay(run, ident, feedback="partial")
+    result["fits"] = fits
+    result["replay_seconds"] = times
+    result["partial"] = {c: {"rms_full": float(np.sqrt(np.mean(sims["identified"][c]**2))),
+                             "rms_partial": float(np.sqrt(np.mean(partial[c]**2)))}
+                         for c in FIT_COLUMNS}
+    start = time.perf_counter()
+    sens = sensitivity(run, ident, jobs=jobs)
+    result["sensitivity"] = {"std": sens["std"], "inseparable": sens["inseparable"],
+                             "correlation": np.round(sens["correlation"], 4).tolist(),
+                             "names": sens["names"], "seconds": time.perf_counter() - start}
+    say(f"computed the fit's sensitivity in {result['sensitivity']['seconds']:.0f} s")
+    result["identified"] = {f: getattr(ident, f) for f in (
+        "flexural_rigidity", "modal_damping", "joint_damping", "joint_coulomb",
+        "drive_efficiency", "gauge_gain")}
+    names = sens["names"]
+    result["sensitivity"]["torque_vs_hub_inertia"] = [
+        float(sens["correlation"][names.index(f"torque_scale_{i}"),
+                                  names.index(f"hub_inertia_scale_{i}")]) for i in (1, 2)]
+    result["consequences"] = _rig_consequences(sheet, ident, say)
+    for stem, cplt in zip(RIG_FIGURES, (
+            rig_plot(run, {"identified": sims["identified"],
+                           "hand calibration": sims["hand calibration"]}),
+            rig_plot(run, {"datasheet": sims["datasheet"]}),
+            rig_plot(run, {"identified, full state": sims["identified"],
+                           "identified, partial state": partial}))):
+        path = outputs.path(f"{stem}.png")
+        cplt.figure.savefig(path, dpi=90)
+        outputs.wrote(path)
+        plt.close(cplt.figure)
+    outputs.write_json("rig.json", result)
+    path = outputs.path(PARAMS_FILE)     # the arm the report stands on, as a file
+    fitted = arms["refit"] if refit else ident
+    fitted.to_file(path, provenance={**provenance, "fits": fits["refit" if refit
+                                                              else "identified"]},
+                   overwrite=True)
+    outputs.wrote(path)
+    path = outputs.write_report("rig_report.md", lambda prefix: rig_markdown(
+        result, image_prefix=prefix), markdown)
+    outputs.close()
+    say(f"wrote {path}")
+    return result
+
+
+def _rig_consequences(sheet, ident, say):
+    """The paper's scenario, continuous and at 500 Hz (saturated), on the identified arm:
+    designs made on it, and the datasheet designs run on it."""
+    rows = []
+    ts = DIGITAL_SAMPLE_TIME
+    plant = TLFM(ident)
+    smooth = ident.replace(joint_coulomb=(0.0, 0.0))
+    for label, design, controller, digital in (
+            ("paper's composite, designed on the identified arm", ident, "composite", False),
+            ("rigid_only, designed on the identified arm", ident, "rigid_only", False),
+            ("digital composite, designed on the identified arm without Coulomb friction",
+             smooth, "composite", True),
+            ("digital rigid_only, designed on the identified arm without Coulomb friction",
+             smooth, "rigid_only", True),
+            ("digital composite, designed on the identified arm with its Coulomb friction",
+             ident, "composite", True),
+            ("digital composite, designed on the datasheet arm", sheet, "composite", True),
+            ("digital rigid_only, designed on the datasheet arm", sheet, "rigid_only", True)):
+        arm = TLFM(design)
+        start = time.perf_counter()
+        row = {"label": label, "controller": controller, "digital": digital}
+        try:
+            gains = design_gains(arm, controller, sample_time=ts if digital else None)
+            row["fast_gain_norm"] = 0.0 if gains.k is None else float(
+                np.linalg.norm(gains.k, 2))
+            options = dict(sample_time=ts, saturate=True) if digital else {}
+            response = simulate(controller, arm=arm, gains=gains, plant=plant, **options)
+            row["metrics"], row["error"] = run_metrics(response, ident), None
+        except (SimulationDiverged, LMISolverError) as error:
+            row["metrics"], row["error"] = {}, str(error)
+        row["seconds"] = time.perf_counter() - start
+        rows.append(row)
+        say(f"ran {label} in {row['seconds']:.1f} s")
+    return rows
+
+
+def rig_markdown(result, image_prefix=""):
+    """The rig report (docs/rig_report.md) from `rig_report`'s result."""
+    from ..rig import FIT_COLUMNS
+
+    fits = result["fits"]
+    lines = ["# The model against the real rig", "",
+             "Generated by `tlfmctl rig --out docs/rig --markdown docs/rig_report.md "
+             "--force` from the shipped run `quanser_2dsfl_fsf` "
+             f"({result['samples']} samples at 500 Hz, Quanser's full-state LQR; "
+             "docs/rig.md explains the loop, the model terms and the fit).", "",
+             "## Fit to the measured run (NRMSE, %)", "",
+             "`replay(run, params)`: Quanser's loop on the model against the run's "
+             "references, every column compared with the measurement (100 % a perfect "
+             "fit, 0 % no better than the mean).", "",
+             "| arm | " + " | ".join(FIT_COLUMNS) + " | replay (s) |",
+             "|---|" + "---|" * (len(FIT_COLUMNS) + 1)]
+    for label, row in fits.items():
+        lines.append(f"| {label} | " + " | ".join(f"{row[c]:.1f}" for c in FIT_COLUMNS)
+                     + f" | {result['replay_seconds'][label]:.1f} |")
+    lines.append("| floor asked | " + " | ".join(f"{result['floors'][c]:g}"
+                                                  for c in FIT_COLUMNS) + " | |")
+    missed = [c for c in FIT_COLUMNS if fits["identified"][c] < result["floors"][c]]
+    lines += ["", ("The identified arm meets every floor." if not missed else
+                   "The identified arm misses the floor on " + ", ".join(missed)
+                   + " (docs/rig.md, \"What is still off\")."), "",
+              f"![identified]({image_prefix}fig_rig_identified.png)", "",
+              f"![datasheet]({image_prefix}fig_rig_datasheet.png)", "",
+              "## The identified parameters", "",
+              f"`tlfmctl.rig.identified_params()`, from `{result['identified_command']}`:", "",
+              "| field | value |", "|---|---|"]
+    for field, value in result["identified"].items():
+        value = ", ".join(f"{v:.4g}" for v in value) if isinstance(value, (list, tuple)) \
+            else f"{value:.4g}"
+        lines.append(f"| {field} | {value} |")
+    sens = result["sensitivity"]
+    lines += ["", "Sensitivity at the identified arm (`tlfmctl.rig.sensitivity`, every "
+              "parameter of `FIT_PARAMETERS`, the hub inertias included): one-sigma "
+              "spreads from the residual Jacobian (optimistic: the residuals are "
+              "correlated in time), in the parameter's unit (a scale: relative).", "",
+              "| parameter | one-sigma spread |", "|---|---|"]
+    lines += [f"| {n} | {sens['std'][n]:.3g} |" for n in sens["names"]]
+    pairs = sens["inseparable"]
+    hub = sens["torque_vs_hub_inertia"]
+    lines += ["", "**Cannot be separated by this run** (correlation beyond 0.95): "
+              + ("; ".join(f"{a} and {b} ({c:+.3f})" for a, b, c in pairs) if pairs
+                 else "none") + f". Torque scale against hub inertia: {hub[0]:+.3f} "
+              f"(drive 1), {hub[1]:+.3f} (drive 2): with the links' and the elbow's masses "
+              "known, a weaker drive and a heavier hub do not move this arm alike.", "",
+              "## Full- and partial-state feedback", "",
+              "Quanser's lab switch masks the deflection states (`feedback=\"partial\"`). "
+              "The shipped run is full-state only, so the identified arm predicts the "
+              "partial-state behaviour without refitting, on the same references:", "",
+              "| column | RMS, full state | RMS, partial state |", "|---|---|---|"]
+    for c, v in result["partial"].items():
+        lines.append(f"| {c} | {v['rms_full']:.4g} | {v['rms_partial']:.4g} |")
+    lines += ["", f"![partial]({image_prefix}fig_rig_partial.png)", "",
+              "## What the identified arm changes for the designs", "",
+              "The paper's scenario on the identified arm as the plant (the controller "
+              "does not model Coulomb friction), continuous and at 500 Hz with torques "
+              "saturated (`simulate(sample_time=0.002, saturate=True)`):", "",
+              "| design | fast gain norm | error after 2 s (rad) | tip RMS (mm) | tip after "
+              "2 s (mm) | diverged |", "|---|---|---|---|---|---|"]
+    for row in result["consequences"]:
+        m = row["metrics"]
+        norm = row.get("fast_gain_norm")
+        lines.append(f"| {row['label']} | {'-' if norm is None else f'{norm:.3g}'} | "
+                     f"{cell_text(m, 'max_abs_error_after_2s_rad')} | "
+                     f"{cell_text(m, 'rms_tip_deflection_m', 1e3)} | "
+                     f"{cell_text(m, 'max_abs_tip_deflection_after_2s_m', 1e3)} | "
+                     f"{'yes: ' + row['error'][:80] if row['error'] else 'no'} |")
+    rows = {r["label"]: r for r in result["consequences"]}
+    paper = rows.get("paper's composite, designed on the identified arm")
+    coulomb = rows.get("digital composite, designed on the identified arm with its Coulomb "
+                       "friction")
+    lines.append("")
+    if paper and paper.get("fast_gain_norm") is not None and paper["fast_gain_norm"] < 1e-6:
+        lines.append(
+            "- **The paper's fast law does nothing on the identified arm:** its minimum-gain "
+            f"LMI returns ||k|| = {paper['fast_gain_norm']:.1g}: the identified arm's fast "
+            "subsystem (modal damping 0.044, softer links) already meets the LMI's decay, so "
+            "the composite is rigid-only there. A design that only works on the datasheet "
+            "arm's light damping.")
+    if coulomb and coulomb["error"]:
+        lines.append(
+            "- **Coulomb friction does not belong in the design model:** designed on the "
+            "identified arm with its Coulomb friction, the digital composite diverges. At "
+            "rest the smoothed friction linearises to F / v_s (hundreds of N m s/rad), so "
+            "every design made on the rest linearisation treats the joints as locked. "
+            "Designed without it (the friction left to the plant) the digital laws hold.")
+    smooth = rows.get("digital composite, designed on the identified arm without Coulomb "
+                      "friction")
+    if coulomb and not coulomb["error"] and smooth and not smooth["error"]:
+        worse, fine = coulomb["metrics"], smooth["metrics"]
+        lines.append(
+            "- **Coulomb friction does not belong in the design model:** designed on the "
+            "identified arm with its Coulomb friction, the digital composite leaves "
+            f"{pair_text(worse['rms_tip_deflection_m'], 1e3)} mm tip RMS and "
+            f"{pair_text(worse['max_abs_error_after_2s_rad'])} rad joint errors after 2 s, "
+            f"against {pair_text(fine['rms_tip_deflection_m'], 1e3)} mm and "
+            f"{pair_text(fine['max_abs_error_after_2s_rad'])} rad designed without it. At rest "
+            "the smoothed friction linearises to F / v_s (hundreds of N m s/rad), so every "
+            "design made on the rest linearisation treats the joints as locked.")
+    lines.append("")
+    return "\n".join(lines)

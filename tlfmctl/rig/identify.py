@@ -1,0 +1,401 @@
+"""Identification from measured runs: `fit`, its sensitivity, provenance and the identified
+arm (`identified_params`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from ..closedloop import SimulationDiverged
+from ..params import IDENTIFIED_PARAMS, TLFMParams, check_real
+from .quanser import check_feedback
+from .replays import replay, replay_batch
+from .runs import COLUMNS, FIT_COLUMNS, RigRun
+
+
+FIT_PARAMETERS = {
+    "rigidity_scale_1": ("flexural_rigidity", 0, "scale", (0.2, 1.5)),
+    "rigidity_scale_2": ("flexural_rigidity", 1, "scale", (0.2, 1.5)),
+    "modal_damping": ("modal_damping", None, "value", (0.002, 0.3)),
+    "joint_damping_1": ("joint_damping", 0, "value", (0.0, 5.0)),
+    "joint_damping_2": ("joint_damping", 1, "value", (0.0, 2.0)),
+    "joint_coulomb_1": ("joint_coulomb", 0, "value", (0.0, 2.0)),
+    "joint_coulomb_2": ("joint_coulomb", 1, "value", (0.0, 1.0)),
+    "torque_scale_1": ("drive_efficiency", 0, "scale", (0.1, 1.5)),
+    "torque_scale_2": ("drive_efficiency", 1, "scale", (0.1, 1.5)),
+    "hub_inertia_scale_1": ("hub_inertia", 0, "scale", (0.3, 5.0)),
+    "hub_inertia_scale_2": ("hub_inertia", 1, "scale", (0.3, 5.0)),
+    "gauge_gain_1": ("gauge_gain", 0, "value", (0.3, 3.0)),
+    "gauge_gain_2": ("gauge_gain", 1, "value", (0.3, 3.0)),
+}
+"""What `fit` can estimate: name -> (TLFMParams field, link index or None, "scale" (a
+factor on the base's value) or "value" (the field itself), bounds). The hub inertias are
+the alternative to the torque scales (one run cannot tell a weaker drive from a heavier
+one), so `DEFAULT_FIT` leaves them out."""
+
+
+DEFAULT_FIT = tuple(n for n in FIT_PARAMETERS if not n.startswith("hub_inertia"))
+"""What `fit` estimates by default: stiffnesses, modal damping, joint friction, torque
+scales and gauge gains."""
+
+
+FIT_STEP = 0.05
+"""Relative step of `fit` 's forward differences. Joint 2 sticks and slips under the
+reaction of stage 1's moves, and where it sticks changes discontinuously with the
+parameters: on the shipped run a 1 % change of one parameter moves joint 2's and its
+current's misfits by up to 50 %, so a 1 % difference quotient measures that noise, not the
+slope. 5 % steps average over it."""
+
+
+HAND_CALIBRATION = {"rigidity_scale_1": 0.5, "rigidity_scale_2": 0.8, "modal_damping": 0.05,
+                    "joint_damping_1": 0.85, "joint_damping_2": 0.18,
+                    "joint_coulomb_1": 0.43, "joint_coulomb_2": 0.18,
+                    "torque_scale_1": 0.46, "torque_scale_2": 0.71}
+"""The hand calibration of the shipped run (rig-data README), `fit`'s default start (the
+gauges start at Quanser's calibration, gain 1)."""
+
+
+def apply_parameters(base, values):
+    """`base` (TLFMParams) with the parameters of `FIT_PARAMETERS` set to `values`: a
+    "scale" multiplies `base` 's own value (so scales are relative to the base, the
+    datasheet arm in `fit` by default), a "value" replaces it.
+
+    Examples
+    --------
+    >>> p = apply_parameters(TLFMParams(), {"rigidity_scale_2": 0.5, "joint_coulomb_1": 0.4})
+    >>> round(p.flexural_rigidity[1] / TLFMParams().flexural_rigidity[1], 3), p.joint_coulomb
+    (0.5, (0.4, 0.0))
+    """
+    if not isinstance(base, TLFMParams):
+        raise ValueError(f"base must be a TLFMParams, got {type(base).__name__}")
+    changes = {}
+    for name, value in dict(values).items():
+        if name not in FIT_PARAMETERS:
+            raise ValueError(f"unknown parameter {name!r}; known: {list(FIT_PARAMETERS)}")
+        field, index, kind, _ = FIT_PARAMETERS[name]
+        value = check_real(name, value)
+        current = changes.get(field, getattr(base, field))
+        start = getattr(base, field)
+        if index is None:
+            changes[field] = value * start if kind == "scale" else value
+        else:
+            pair = list(current)
+            pair[index] = value * start[index] if kind == "scale" else value
+            changes[field] = tuple(pair)
+    return base.replace(**changes)
+
+
+@dataclasses.dataclass
+class FitResult:
+    """What `fit` found.
+
+    Attributes
+    ----------
+    values : dict
+        The estimated parameters (`FIT_PARAMETERS` names).
+    params : TLFMParams
+        The base parameters with them applied.
+    start : dict
+    fit_before, fit_after : list of dict
+        Per run, NRMSE fit (%) per column of `FIT_COLUMNS` at the start and at the end.
+    std : dict
+        One-sigma uncertainty of each parameter from the Jacobian at the optimum,
+        s^2 (J^T J)^-1 with s^2 the residual variance: a sensitivity, optimistic because
+        the residuals are correlated in time.
+    correlation : ndarray
+        The parameters' correlation matrix (same order as `values`).
+    inseparable : list of (str, str, float)
+        Pairs whose estimates correlate beyond 0.95 in magnitude: the data cannot tell
+        them apart.
+    cost : float
+        Half the sum of squared residuals, each column normalised by its spread.
+    nfev : int
+    seconds : float
+    message : str
+    """
+
+    values: dict
+    params: TLFMParams
+    start: dict
+    fit_before: list
+    fit_after: list
+    std: dict
+    correlation: np.ndarray
+    inseparable: list
+    cost: float
+    nfev: int
+    seconds: float
+    message: str
+
+    def table(self):
+        """Rows (column, before, after) of the first run's fit, for printing."""
+        return [(c, self.fit_before[0][c], self.fit_after[0][c]) for c in FIT_COLUMNS]
+
+
+def _residuals(runs, base, names, v, n_modes, feedback, columns=FIT_COLUMNS):
+    return _batch_residuals(runs, base, names, [v], n_modes, feedback, columns)[0]
+
+
+def _batch_residuals(runs, base, names, vs, n_modes, feedback, columns=FIT_COLUMNS):
+    """The fit's residual vector at each parameter vector of `vs` (None where a replay
+    diverges), every run replayed for all of them in one batch (`replay_batch`)."""
+    params = [apply_parameters(base, dict(zip(names, v))) for v in vs]
+    out = [[] for _ in vs]
+    for run in runs:
+        spreads = [np.std(run[c]) or 1.0 for c in columns]
+        for i, sim in enumerate(replay_batch(run, params, n_modes=n_modes,
+                                             feedback=feedback)):
+            if out[i] is None:
+                continue
+            if isinstance(sim, SimulationDiverged):
+                out[i] = None
+                continue
+            out[i] += [(sim[c] - run[c]) / (s * math.sqrt(len(run.t)))
+                       for c, s in zip(columns, spreads)]
+    return [None if r is None else np.concatenate(r) for r in out]
+
+
+def _columns(args):
+    """The residuals of a chunk of the Jacobian's columns, one batch."""
+    runs, base, names, v, js, steps, n_modes, feedback, columns = args
+    vs = []
+    for j, step in zip(js, steps):
+        w = np.array(v, dtype=float)
+        w[j] += step
+        vs.append(w)
+    return _batch_residuals(runs, base, names, vs, n_modes, feedback, columns)
+
+
+def _diverged(runs):
+    """The residual given to every sample of a diverging replay: 10 spreads, a fit far
+    worse than any converging one."""
+    return 10.0 / math.sqrt(len(runs[0].t))
+
+
+def _difference_jacobian(mapper, runs, base, names, v, f0, steps, n_modes, feedback,
+                         columns, chunks=1):
+    """Forward differences of `_residuals` at v with `steps`, a column per parameter:
+    the columns in `chunks` batches (`replay_batch`), run by ``mapper`` (`map`, or an
+    executor's, one chunk per worker)."""
+    order = np.array_split(np.arange(len(v)), max(1, min(int(chunks), len(v))))
+    tasks = [(runs, base, names, v, list(js), [steps[j] for j in js], n_modes, feedback,
+              columns) for js in order if len(js)]
+    cols = [c for part in mapper(_columns, tasks) for c in part]
+    return np.stack([(np.full_like(f0, _diverged(runs)) if c is None else c) - f0
+                     for c in cols], axis=1) / steps
+
+
+def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
+        feedback="full", columns=FIT_COLUMNS, max_nfev=40, jobs=1, diff_step=FIT_STEP):
+    """Identify arm parameters from measured runs by simulation-error least squares.
+
+    Each evaluation replays every run (`replay`: Quanser's loop on the model with the
+    run's references) and compares `FIT_COLUMNS`, each normalised by its spread (so the
+    cost is the NRMSE's square, summed); `scipy.optimize.least_squares` (trust-region
+    reflective, within the bounds of `FIT_PARAMETERS`) moves the parameters, with a
+    forward-difference Jacobian of relative step `diff_step` (friction makes the cost
+    rough at small steps: `FIT_STEP`), its columns replayed as one batch
+    (`replay_batch`), or as `jobs` batches on as many processes.
+
+    Parameters
+    ----------
+    runs : RigRun or list of RigRun
+    params : TLFMParams, optional
+        The base the parameters apply to (default the datasheet arm).
+    parameters : sequence of str
+        Names of `FIT_PARAMETERS`.
+    start : dict, optional
+        Starting values; default `HAND_CALIBRATION` where it has them, else the base's
+        (1 for a scale).
+    n_modes : int
+    feedback : {"full", "partial"}
+    columns : sequence of str
+        The columns compared (default `FIT_COLUMNS`).
+    max_nfev : int
+        Most least-squares iterations' function evaluations (each replays every run).
+    jobs : int
+        Processes for the Jacobian's columns.
+    diff_step : float
+
+    Returns
+    -------
+    FitResult
+    """
+    from scipy.optimize import least_squares
+
+    runs = [runs] if isinstance(runs, RigRun) else list(runs)
+    if not runs or not all(isinstance(r, RigRun) for r in runs):
+        raise ValueError("runs must be a RigRun or a non-empty list of them")
+    base = TLFMParams() if params is None else params
+    if not isinstance(base, TLFMParams):
+        raise ValueError(f"params must be a TLFMParams, got {type(base).__name__}")
+    names = list(parameters)
+    for name in names:
+        if name not in FIT_PARAMETERS:
+            raise ValueError(f"unknown parameter {name!r}; known: {list(FIT_PARAMETERS)}")
+    feedback = check_feedback(feedback)
+    columns = list(columns)
+    unknown = [c for c in columns if c not in COLUMNS or c == "t_s"]
+    if unknown or not columns:
+        raise ValueError(f"columns must be names of {list(COLUMNS[1:])}, got {columns!r}")
+    defaults = {n: HAND_CALIBRATION.get(n, 1.0 if FIT_PARAMETERS[n][2] == "scale" else
+                                        _current(base, n)) for n in names}
+    begin = {**defaults, **({} if start is None else dict(start))}
+    lower = np.array([FIT_PARAMETERS[n][3][0] for n in names])
+    upper = np.array([FIT_PARAMETERS[n][3][1] for n in names])
+    x0 = np.clip([begin[n] for n in names], lower, upper)
+    clock = time.perf_counter()
+    state = {}
+
+    def residuals(v):
+        key = np.asarray(v, dtype=float).tobytes()
+        if state.get("key") == key:       # least_squares asks f(v), then J(v): once
+            return state["value"]
+        r = _residuals(runs, base, names, v, n_modes, feedback, columns)
+        if r is None:  # a diverging replay: a fit far worse than any converging one
+            r = np.full(state.get("size", sum(len(x.t) for x in runs) * len(columns)),
+                        _diverged(runs))
+        state.update(size=r.size, key=key, value=r)
+        return r
+
+    executor = None
+    if jobs > 1:
+        from ..workers import process_pool
+        executor = process_pool(int(jobs))
+
+    def jacobian(v):
+        f0 = residuals(v)
+        steps = diff_step * np.maximum(np.abs(v), 1e-2)
+        steps = np.where(v + steps > upper, -steps, steps)
+        return _difference_jacobian(executor.map if executor else map, runs, base, names,
+                                    v, f0, steps, n_modes, feedback, columns,
+                                    chunks=int(jobs))
+
+    try:
+        res = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper),
+                            x_scale="jac", max_nfev=int(max_nfev), method="trf")
+    finally:
+        if executor:
+            executor.shutdown()
+    values = dict(zip(names, (float(v) for v in res.x)))
+    fitted = apply_parameters(base, values)
+    before = [replay(r, apply_parameters(base, dict(zip(names, x0))), n_modes=n_modes,
+                     feedback=feedback).nrmse(r) for r in runs]
+    after = [replay(r, fitted, n_modes=n_modes, feedback=feedback).nrmse(r) for r in runs]
+    # (a diverging replay at the start or the end raises here, naming when)
+    sd, corr, pairs = _spread(res.jac, res.fun, names)
+    return FitResult(values=values, params=fitted, start=dict(zip(names, map(float, x0))),
+                     fit_before=before, fit_after=after, std=sd, correlation=corr,
+                     inseparable=pairs, cost=float(res.cost), nfev=int(res.nfev),
+                     seconds=time.perf_counter() - clock, message=str(res.message))
+
+
+SEPARABLE = 0.95
+"""Largest magnitude of a correlation between two estimates that still lets the data tell
+the parameters apart (`FitResult.inseparable`)."""
+
+
+def _spread(jac, fun, names):
+    """One-sigma spreads s^2 (J^T J)^-1, the correlation matrix and the pairs beyond
+    `SEPARABLE`, from a residual Jacobian."""
+    dof = max(fun.size - len(names), 1)
+    s2 = float(fun @ fun) / dof
+    with np.errstate(all="ignore"):
+        cov = s2 * np.linalg.pinv(jac.T @ jac)
+        sd = np.sqrt(np.abs(np.diag(cov)))
+        corr = cov / np.outer(sd, sd)
+    pairs = [(names[i], names[j], float(corr[i, j])) for i in range(len(names))
+             for j in range(i + 1, len(names)) if abs(corr[i, j]) > SEPARABLE]
+    return dict(zip(names, map(float, sd))), corr, pairs
+
+
+def sensitivity(runs, params=None, *, parameters=tuple(FIT_PARAMETERS), n_modes=2,
+                feedback="full", jobs=1, diff_step=FIT_STEP):
+    """The fit's local picture at `params` without fitting: the residual Jacobian of
+    `fit` (forward differences, relative step `diff_step`, on `jobs` processes) for
+    `parameters` taken as values of `params` (a scale is 1 there), and from it each
+    parameter's one-sigma spread, their correlations and the pairs the data cannot
+    separate. Default every parameter of `FIT_PARAMETERS`, the hub inertias included.
+
+    Returns
+    -------
+    dict
+        ``names``, ``std`` (dict), ``correlation`` (ndarray), ``inseparable`` (list of
+        (name, name, correlation)).
+    """
+    runs = [runs] if isinstance(runs, RigRun) else list(runs)
+    base = TLFMParams() if params is None else params
+    names = list(parameters)
+    v = np.array([1.0 if FIT_PARAMETERS[n][2] == "scale" else _current(base, n)
+                  for n in names])
+    f0 = _residuals(runs, base, names, v, n_modes, check_feedback(feedback))
+    if f0 is None:
+        raise SimulationDiverged("the replay diverges at the parameters given", 0.0, "state")
+    steps = diff_step * np.maximum(np.abs(v), 1e-2)
+    options = (runs, base, names, v, f0, steps, n_modes, feedback, FIT_COLUMNS)
+    if jobs > 1:
+        from ..workers import process_pool
+        with process_pool(int(jobs)) as pool:
+            jac = _difference_jacobian(pool.map, *options, chunks=int(jobs))
+    else:
+        jac = _difference_jacobian(map, *options)
+    sd, corr, pairs = _spread(jac, f0, names)
+    return {"names": names, "std": sd, "correlation": corr, "inseparable": pairs}
+
+
+def _current(base, name):
+    field, index, kind, _ = FIT_PARAMETERS[name]
+    value = getattr(base, field)
+    return float(value if index is None else value[index])
+
+
+def fit_provenance(result, runs, command):
+    """The provenance of a fitted arm, for `TLFMParams.to_file`: the runs it was fitted
+    on (name, source, samples, `RigRun.checksum`), the command, and the fit's table
+    (values, one-sigma spreads, start, NRMSE fits before and after per run, cost,
+    evaluations, the optimiser's message, inseparable pairs).
+
+    Parameters
+    ----------
+    result : FitResult
+    runs : RigRun or sequence of RigRun
+    command : str
+        What made it, as a user would type it again.
+
+    Returns
+    -------
+    dict
+    """
+    if not isinstance(result, FitResult):
+        raise ValueError(f"result must be a FitResult, got {type(result).__name__}")
+    runs = [runs] if isinstance(runs, RigRun) else list(runs)
+    for i, run in enumerate(runs):
+        if not isinstance(run, RigRun):
+            raise ValueError(f"runs[{i}] must be a RigRun, got {type(run).__name__}")
+    return {"command": str(command),
+            "runs": [{"name": r.name, "source": r.source, "samples": int(len(r.t)),
+                      "sha256": r.checksum} for r in runs],
+            "fit": {"values": {k: float(v) for k, v in result.values.items()},
+                    "std": {k: float(v) for k, v in result.std.items()},
+                    "start": {k: float(v) for k, v in result.start.items()},
+                    "fit_before": result.fit_before, "fit_after": result.fit_after,
+                    "cost": float(result.cost), "nfev": int(result.nfev),
+                    "seconds": float(result.seconds), "message": str(result.message),
+                    "inseparable": [[a, b, float(c)] for a, b, c in result.inseparable]}}
+
+
+def identified_params():
+    """The arm identified on the shipped run (`tlfmctl.params.IDENTIFIED_PARAMS`, with the
+    command that reproduces it): the datasheet arm with the fitted stiffnesses, modal
+    damping, joint friction and torque scales.
+
+    Examples
+    --------
+    >>> p = identified_params()
+    >>> p.joint_coulomb[0] > 0, p.flexural_rigidity[0] < TLFMParams().flexural_rigidity[0]
+    (True, True)
+    """
+    return IDENTIFIED_PARAMS

@@ -1,0 +1,354 @@
+"""The rig's sensors and the controllers' model of the rig (gauge noise, the logged
+references, `design_params`), and output feedback on them against Quanser's LQR
+(`sensor_study`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from ..closedloop import SimulationDiverged, design_gains, digital_controller, simulate
+from ..controllers import paper_reference
+from ..estimation import design_estimator
+from ..model import TLFM
+from ..params import IDENTIFIED_PARAMS, TLFMParams, check_real
+from ..sensors import Sensors
+from ..studies import reference_moves, step_settling
+from .quanser import QUANSER_GAUGE_FILTER, QUANSER_SAMPLE_TIME, quanser_lqr
+from .runs import RigRun, load_run
+
+
+def raw_gauge(run):
+    """The gauge angles before Quanser's filter (rad), shape (2, samples - 2): its
+    forward-Euler low-pass (`QUANSER_GAUGE_FILTER`) inverted exactly from the logged,
+    filtered deflections (the logged deflection is the filter's output; its rate the
+    first difference; the input then follows from the filter's second equation).
+    The last two samples have no successor and are dropped.
+
+    Examples
+    --------
+    >>> raw = raw_gauge(load_run("quanser_2dsfl_fsf"))
+    >>> raw.shape
+    (2, 9717)
+    """
+    ts = run.sample_time
+    w, z = 2 * math.pi * QUANSER_GAUGE_FILTER[0], QUANSER_GAUGE_FILTER[1]
+    out = []
+    for column in ("defl1_deg", "defl2_deg"):
+        y = np.radians(run[column])
+        rate = np.diff(y) / ts
+        out.append((np.diff(rate) / ts + 2 * z * w * rate[:-1]) / w**2 + y[:-2])
+    return np.array(out)
+
+
+QUIET_AFTER = 1.0
+"""A quiet stretch of a run (s): both references constant for at least this long since
+either last moved, until either moves again (and at least 0.4 s of it)."""
+
+
+def _quiet_stretches(run, settle=QUIET_AFTER, least=0.4):
+    t = run.t
+    moves = t[reference_moves([run["theta1_ref_deg"], run["theta2_ref_deg"]], 1e-9)]
+    bounds = np.concatenate([[t[0] - settle], moves, [t[-1] + t[1] - t[0]]])
+    out = []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        if b - (a + settle) >= least:
+            out.append((a + settle, b))
+    return out
+
+
+def gauge_noise_rms(run):
+    """RMS of the white noise on each gauge angle (rad), measured in a run's quiet
+    stretches (`QUIET_AFTER`): on the raw gauge angle (`raw_gauge`), the second-difference
+    estimate std(diff(x, 2)) / sqrt(6), exact for white noise, which passes the arm's
+    slow ringing (2-6 Hz) at (2 pi f T)^2 < 0.5 %; the median over the stretches.
+
+    Returns
+    -------
+    rms : ndarray, shape (2,)
+    stretches : list of (start, stop, rms pair)
+        Each stretch's estimate.
+
+    Examples
+    --------
+    >>> rms, stretches = gauge_noise_rms(load_run("quanser_2dsfl_fsf"))
+    >>> [f"{v:.3g}" for v in rms], len(stretches)
+    (['0.000131', '0.00015'], 8)
+    """
+    if not isinstance(run, RigRun):
+        raise ValueError(f"run must be a RigRun, got {type(run).__name__}")
+    raw = raw_gauge(run)
+    t = run.t[:raw.shape[1]]
+    stretches = []
+    for a, b in _quiet_stretches(run):
+        keep = (t >= a) & (t < b)
+        if keep.sum() < 10:
+            continue
+        rms = np.diff(raw[:, keep], 2).std(axis=1) / math.sqrt(6)
+        stretches.append((float(a), float(b), rms))
+    if not stretches:
+        raise ValueError(f"run {run.name!r} has no quiet stretch ({QUIET_AFTER} s with both "
+                         "references constant)")
+    return np.median([s[2] for s in stretches], axis=0), stretches
+
+
+class LoggedReference:
+    """A run's logged references as a trajectory of `tlfmctl.closedloop.simulate`:
+    ``reference(t) -> (theta_d, dtheta_d, ddtheta_d)`` (rad, rad/s, rad/s^2), the
+    angles interpolated linearly between samples, the rates and accelerations central
+    differences of the samples (the rig's rate and acceleration limiters make them
+    piecewise smooth), held at the last sample after the run.
+
+    Examples
+    --------
+    >>> ref = LoggedReference(load_run("quanser_2dsfl_fsf"))
+    >>> [round(float(v), 3) for v in ref(0.3)[1]], ref.duration
+    ([-1.335, 0.0], 19.436)
+    """
+
+    def __init__(self, run):
+        if not isinstance(run, RigRun):
+            raise ValueError(f"run must be a RigRun, got {type(run).__name__}")
+        self.t = run.t - run.t[0]
+        self.duration = float(self.t[-1])
+        ts = run.sample_time
+        theta = np.radians(np.stack([run["theta1_ref_deg"], run["theta2_ref_deg"]]))
+        rate = np.gradient(theta, ts, axis=1)
+        self._table = np.stack([theta, rate, np.gradient(rate, ts, axis=1)])
+        self._ts = ts
+
+    def __call__(self, t):
+        t = check_real("t", t)
+        k = min(max(t / self._ts, 0.0), len(self.t) - 1.0)
+        i = min(int(k), len(self.t) - 2)
+        w = k - i
+        value = (1 - w) * self._table[:, :, i] + w * self._table[:, :, i + 1]
+        if t > self.duration:
+            value[1:] = 0.0
+        return value[0], value[1], value[2]
+
+
+def design_params(params=None):
+    """The controllers' model of a rig arm: its Coulomb friction left out (its rest
+    linearisation, slope F / v_s, locks the joints: docs/rig.md) and its torque limits
+    what its drives give at their current limits (torque_per_amp x current_limit).
+
+    Examples
+    --------
+    >>> p = design_params()
+    >>> p.joint_coulomb, [round(v, 3) for v in p.torque_limit]
+    ((0.0, 0.0), [3.65, 0.791])
+    """
+    params = IDENTIFIED_PARAMS if params is None else params
+    if not isinstance(params, TLFMParams):
+        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    limit = tuple(float(k * i) for k, i in zip(params.torque_per_amp, params.current_limit))
+    return params.replace(joint_coulomb=(0.0, 0.0), torque_limit=limit)
+
+
+SENSOR_SCENARIOS = ("square_waves", "paper")
+"""The scenarios of `sensor_study`: the shipped run's logged 0.1 Hz square waves (25 and
+10 deg through the rig's rate limiters, 19.4 s, from rest, no disturbance) and the
+paper's (10 s, eqs. (42)-(43), theta1(0) = 0.05 rad, its disturbance)."""
+
+
+SETTLE_BAND = math.radians(0.5)
+"""Issue 12's tracking band on the square waves (rad)."""
+
+
+SETTLE_WITHIN = 1.5
+"""... reached within this long after each step (s)."""
+
+
+@dataclasses.dataclass
+class SensorStudy:
+    """What `sensor_study` found: one row per run (dicts: ``scenario``, ``label``,
+    ``controller``, ``error`` (None, or why it stopped), ``settling`` (square waves:
+    `tlfmctl.studies.step_settling`), ``max_settling_s``, ``tip_rms_m``,
+    ``error_after_2s_rad``, ``current_at_limit``, ``tip_estimate_error_rms_m`` (output
+    feedback), ``seconds``), the responses by (scenario, label), and the set-up."""
+
+    rows: list
+    responses: dict
+    setup: dict
+
+    def row(self, scenario, label):
+        for r in self.rows:
+            if r["scenario"] == scenario and r["label"] == label:
+                return r
+        raise KeyError(f"no run {label!r} on {scenario!r}")
+
+
+def sensor_run_metrics(response, plant, square=True):
+    """What the sensor study (and ``tlfmctl design``) reports of a run on the rig's
+    references: tip RMS, the largest joint error after 2 s, the share of samples at the
+    current limit (when the run has currents), the modal estimate's tip error (output
+    feedback, 2 modes); on square waves (`square`) each step's settling to `SETTLE_BAND`
+    and its longest, the tip RMS while a reference moves and at rest, the joints' rate
+    RMS at rest (chatter) and the offset before each next step.
+
+    Parameters
+    ----------
+    response : control.TimeResponseData
+        A run of `tlfmctl.closedloop.simulate` (``theta``, ``theta_d``, ``tip``,
+        ``dtheta`` outputs).
+    plant : TLFM
+        The plant it ran on (its current limits and modes).
+    square : bool
+
+    Returns
+    -------
+    dict
+    """
+    labels = list(response.output_labels)
+
+    def sig(name):
+        return np.asarray(response.outputs[labels.index(name)])
+
+    t = response.time
+    late = t >= 2.0
+    out = {"tip_rms_m": [float(np.sqrt(np.mean(sig(f"tip[{i}]")**2))) for i in range(2)],
+           "error_after_2s_rad": [float(np.abs(sig(f"theta[{i}]") - sig(f"theta_d[{i}]"))
+                                        [late].max()) for i in range(2)]}
+    if "current[0]" in labels:
+        out["current_at_limit"] = [float(np.mean(np.abs(sig(f"current[{i}]"))
+                                                 >= 0.999 * plant.params.current_limit[i]))
+                                   for i in range(2)]
+    if "eta_hat[0]" in labels and plant.n_modes == (2, 2):
+        start, errors = 0, []
+        for i, modes in enumerate(plant.modes):
+            hat = sum(v * sig(f"eta_hat[{j}]")
+                      for v, j in zip(modes.tip_value, range(start, start + modes.n_modes)))
+            errors.append(float(np.sqrt(np.mean((hat - sig(f"tip[{i}]"))**2))))
+            start += modes.n_modes
+        out["tip_estimate_error_rms_m"] = errors
+    if square:
+        settling = step_settling(response, SETTLE_BAND)
+        out["settling"] = settling
+        out["max_settling_s"] = [max(s[1][i] for s in settling) for i in range(2)]
+        # where the tips' RMS comes from: while a reference moves (and 0.5 s after),
+        # and at rest; and how far a joint is off just before the next step
+        ref = np.array([sig(f"theta_d[{i}]") for i in range(2)])
+        recent = np.zeros(len(t), dtype=bool)
+        for k in np.nonzero(reference_moves(ref))[0]:
+            recent[k:np.searchsorted(t, t[k] + 0.5)] = True
+        for key, part in (("tip_rms_moving_m", recent), ("tip_rms_still_m", ~recent)):
+            out[key] = [float(np.sqrt(np.mean(sig(f"tip[{i}]")[part]**2))) for i in range(2)]
+        # a joint that chatters at rest (stick-slip against its Coulomb friction)
+        out["rate_rms_still_rad_s"] = [float(np.sqrt(np.mean(sig(f"dtheta[{i}]")[~recent]**2)))
+                                       for i in range(2)]
+        starts = [np.searchsorted(t, s[0]) for s in settling] + [len(t)]
+        out["offset_before_next_step_rad"] = [
+            max(float(abs(sig(f"theta[{i}]")[b - 1] - ref[i, b - 1])) for b in starts[1:])
+            for i in range(2)]
+    return out
+
+
+def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite", "rigid_only"),
+                 scenarios=SENSOR_SCENARIOS, attribution=True, progress=None):
+    """Quanser's LQR and the output-feedback laws on the identified arm, with the rig's
+    sensors and drives, side by side (issue 12).
+
+    The plant is the arm of `params` (default the identified arm) with its Coulomb
+    friction and two modes per link; the laws are designed on `design_params(params)`
+    (no Coulomb friction, torque limits from the drives) at the rig's 500 Hz and run in
+    their output-feedback form (`tlfmctl.closedloop.digital_controller(feedback=
+    "output")`: a Kalman filter designed on that model) on quantised encoders and gauges
+    with noise and bias (`sensors`, default `Sensors()`); Quanser's `quanser_lqr` reads
+    the same sensors; every torque goes through the drives' current limits
+    (``saturate="current"``). With `attribution`, the composite is also run without its
+    filter's disturbance estimate, with full state, with exact sensors, on the plant
+    without Coulomb friction (and Quanser's there too) and on a 3-mode plant, to say what
+    limits it.
+
+    Parameters
+    ----------
+    params : TLFMParams, optional
+    run : RigRun, optional
+        Whose logged references are the square waves; default the shipped run.
+    sensors : Sensors, optional
+    controllers : sequence of str
+        Laws of `tlfmctl.closedloop.CONTROLLERS` in output feedback.
+    scenarios : sequence of str
+        Of `SENSOR_SCENARIOS`.
+    attribution : bool
+    progress : callable, optional
+        Called with a line of text after each run.
+
+    Returns
+    -------
+    SensorStudy
+    """
+    params = IDENTIFIED_PARAMS if params is None else params
+    run = load_run("quanser_2dsfl_fsf") if run is None else run
+    sensors = Sensors() if sensors is None else sensors
+    unknown = [s for s in scenarios if s not in SENSOR_SCENARIOS]
+    if unknown:
+        raise ValueError(f"scenarios must be of {SENSOR_SCENARIOS}, got {unknown}")
+    say = progress or (lambda text: None)
+    design = TLFM(design_params(params))
+    plant = TLFM(params)
+    ts = QUANSER_SAMPLE_TIME
+    gains = {c: design_gains(design, c, sample_time=ts) for c in controllers}
+    say(f"designed {', '.join(controllers)} at {1 / ts:.0f} Hz on the identified arm "
+        "without Coulomb friction")
+    reference = LoggedReference(run)
+    duration = round(reference.duration / ts) * ts
+    smooth = TLFM(params.replace(joint_coulomb=(0.0, 0.0)))
+    setup = {"sample_time_s": ts, "sensors": dataclasses.asdict(sensors),
+             "square_wave_duration_s": duration, "paper_duration_s": 10.0,
+             "settle_band_rad": SETTLE_BAND, "settle_within_s": SETTLE_WITHIN,
+             "fast_gain_norm": {c: 0.0 if g.k is None else float(np.linalg.norm(g.k, 2))
+                                for c, g in gains.items()}}
+    plain = None
+    if attribution and "composite" in controllers:
+        plain = digital_controller(design, "composite", ts, gains["composite"],
+                                   feedback="output", estimator=design_estimator(
+                                       design, ts, sensors=sensors, disturbance=False))
+    cases = []
+    for scenario in scenarios:
+        square = scenario == "square_waves"
+        scene = (dict(T=duration, trajectory=reference, disturbance=False, theta0=(0.0, 0.0))
+                 if square else dict(T=10.0, trajectory=paper_reference))
+        cases.append((scenario, "Quanser's LQR", "quanser_lqr", plant, sensors, scene))
+        for c in controllers:
+            cases.append((scenario, f"{c}, output feedback", c, plant, sensors, scene))
+        if attribution and "composite" in controllers:
+            cases.append((scenario, "composite, output feedback, no disturbance estimate",
+                          plain, plant, sensors, scene))
+            cases.append((scenario, "composite, full state", "composite", plant, None, scene))
+            if square:
+                cases += [
+                    (scenario, "composite, exact sensors", "composite", plant,
+                     Sensors.exact(), scene),
+                    (scenario, "composite, plant without Coulomb friction", "composite",
+                     smooth, sensors, scene),
+                    (scenario, "Quanser's LQR, plant without Coulomb friction",
+                     "quanser_lqr", smooth, sensors, scene),
+                    (scenario, "composite, 3-mode plant", "composite",
+                     TLFM(params, n_modes=3), sensors, scene)]
+    rows, responses = [], {}
+    for scenario, label, controller, arm, reads, scene in cases:
+        start = time.perf_counter()
+        row = {"scenario": scenario, "label": label, "error": None,
+               "controller": controller if isinstance(controller, str) else controller.name}
+        try:
+            if controller == "quanser_lqr" or not isinstance(controller, str):
+                own = quanser_lqr(params) if controller == "quanser_lqr" else controller
+                response = simulate(own, arm=design, plant=arm, saturate="current",
+                                    sensors=reads, **scene)
+            else:
+                response = simulate(controller, arm=design, plant=arm,
+                                    gains=gains[controller], sample_time=ts,
+                                    saturate="current", sensors=reads, **scene)
+            row.update(sensor_run_metrics(response, arm, scenario == "square_waves"))
+            responses[(scenario, label)] = response
+        except SimulationDiverged as error:
+            row["error"] = str(error)
+        row["seconds"] = time.perf_counter() - start
+        rows.append(row)
+        say(f"ran {label} on {scenario} in {row['seconds']:.1f} s")
+    return SensorStudy(rows, responses, setup)
