@@ -266,3 +266,28 @@ def test_a_design_for_one_sample_of_delay_holds_with_and_without_it(
     assert np.all(np.array(runs["late"]["max_abs_error_after_2s_rad"]) < 0.02)
     with pytest.raises(ValueError, match="delay=True designs for one sample"):
         design_gains(ARM, delay=True)
+
+
+def test_gains_run_at_the_sample_time_they_were_designed_for():
+    """A digital design is tuned to its T (issue 20: a run refuses gains made for another):
+    at another sample time, or in a continuous run, it is refused by name, unless the
+    caller asks to resample it, as the sample-time scan does; continuous gains run at any
+    sample time."""
+    from tlfmctl.engine import DigitalLawBatch
+
+    gains = design_gains(ARM, "rigid_only", sample_time=TS)
+    for call in (lambda: simulate("rigid_only", T=0.02, gains=gains, sample_time=0.004),
+                 lambda: digital_controller(ARM, "rigid_only", 0.001, gains),
+                 lambda: DigitalLawBatch(ARM, gains, "rigid_only", 0.004)):
+        with pytest.raises(ValueError,
+                           match=r"designed for sample_time = 0.002 s, not 0.00[14] s"):
+            call()
+    with pytest.raises(ValueError, match=r"0.002 s \(a digital design\): run them with "
+                                         r"sample_time=0.002"):
+        simulate("rigid_only", T=0.02, gains=gains)
+    # on purpose: the 2 ms law run at 4 ms (what the sample-time scan measures)
+    slow = linearize_sampled_loop(ARM, gains, controller="rigid_only", sample_time=0.004,
+                                  resample=True)
+    assert slow.dt == 0.004
+    paper = design_gains(ARM, "rigid_only")
+    assert digital_controller(ARM, "rigid_only", 0.004, paper).dt == 0.004

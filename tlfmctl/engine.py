@@ -185,6 +185,8 @@ class DigitalLawBatch:
         self.delay = check_bool("delay", delay)
         if not np.isfinite(phi) or phi <= 0:
             raise ValueError(f"phi must be positive and finite, got {phi!r}")
+        for g in gains:
+            g.check_sample_time(ts)
         digital = {g.sample_time is not None for g in gains}
         if len(digital) > 1:
             raise ValueError("gains mix digital and continuous designs: the rate filter "

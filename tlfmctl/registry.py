@@ -154,6 +154,30 @@ class Gains:
     _FIELDS = ("controller", "sample_time", "lam", "rho", "k", "kp", "kd", "reaching",
                "design_modes")
 
+    def check_sample_time(self, sample_time, resample=False):
+        """Refuse to run a digital design at another sample time than its own (its reaching
+        rate and fast gain are tuned to it): a ValueError that names both, unless
+        `resample` (running a design at other sample times on purpose, as
+        `tlfmctl.studies.max_stable_sample_time` does). Continuous designs (no
+        ``sample_time``) run at any sample time.
+
+        Examples
+        --------
+        >>> Gains(np.eye(2), 10.0, sample_time=0.002).check_sample_time(0.004)
+        Traceback (most recent call last):
+            ...
+        ValueError: gains were designed for sample_time = 0.002 s, not 0.004 s: ...
+        """
+        own = self.sample_time
+        if own is None or resample or abs(own - sample_time) <= 1e-9 * sample_time:
+            return
+        name = self.controller or "composite"
+        raise ValueError(f"gains were designed for sample_time = {own:g} s, not "
+                         f"{sample_time:g} s: design them for it (design_gains(arm, "
+                         f"{name!r}, sample_time={sample_time:g})), or pass resample=True to "
+                         "run them at another sample time on purpose (as "
+                         "max_stable_sample_time does)")
+
     def to_dict(self):
         """The gains as plain JSON values (arrays as nested lists); ``results`` (the
         designs' solver records) is left out, its ``"delay"`` flag kept. `from_dict`

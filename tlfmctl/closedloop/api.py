@@ -214,6 +214,10 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         raise ValueError("delay=True needs sample_time=: a continuous loop has no samples")
     if sensors is not None:
         raise ValueError("sensors= needs sample_time=: the rig's sensors are read at samples")
+    if gains is not None and gains.sample_time is not None:
+        raise ValueError(f"gains were designed for sample_time = {gains.sample_time:g} s (a "
+                         f"digital design): run them with sample_time={gains.sample_time:g}, "
+                         f"or design continuous gains (design_gains(arm, {spec.name!r}))")
     gains = design_gains(design, spec.name) if gains is None else gains
     options = dict(controller=spec.name, disturbance=disturbance, saturate=saturate,
                    trajectory=trajectory, phi=phi, plant=plant, sensor_points=sensor_points,
@@ -276,7 +280,7 @@ def _designed_view(view, arm, gains, theta, options):
 def linearize_sampled_loop(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
                            controller="composite", sample_time=0.002, delay=False,
                            rate_filter=None, plant=None, sensor_points=None, phi=1.0,
-                           feedback="state", estimator=None):
+                           feedback="state", estimator=None, resample=False):
     """The sampled loop linearised at rest at a configuration: the plant's linearisation
     discretised with a zero-order hold (`control.sample_system`), closed by the digital
     controller's linearisation (`digital_controller`, central differences of its output
@@ -313,13 +317,13 @@ def linearize_sampled_loop(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
     return _designed_view(sampled_closed_loop, arm, gains, theta, dict(
         controller=controller, sample_time=sample_time, delay=delay, rate_filter=rate_filter,
         plant=plant, sensor_points=sensor_points, phi=phi, feedback=feedback,
-        estimator=estimator))
+        estimator=estimator, resample=resample))
 
 
 def sampled_loop_at_plant_input(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
                                 controller="composite", sample_time=0.002, delay=False,
                                 rate_filter=None, plant=None, sensor_points=None, phi=1.0,
-                                feedback="state", estimator=None):
+                                feedback="state", estimator=None, resample=False):
     """The sampled loop broken at the plant input and linearised at rest at theta:
     L(z) from a held torque ``tau_in[i]`` through the zero-order-hold plant and the
     digital controller to the torque it commands, in the negative-feedback convention of
@@ -343,12 +347,12 @@ def sampled_loop_at_plant_input(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *
     return _designed_view(sampled_open_loop, arm, gains, theta, dict(
         controller=controller, sample_time=sample_time, delay=delay, rate_filter=rate_filter,
         plant=plant, sensor_points=sensor_points, phi=phi, feedback=feedback,
-        estimator=estimator))
+        estimator=estimator, resample=resample))
 
 
 def digital_controller(arm, controller="composite", sample_time=0.002, gains=None, *,
                        phi=1.0, delay=False, rate_filter=None, feedback="state",
-                       estimator=None, sensors=None, name=None):
+                       estimator=None, sensors=None, name=None, resample=False):
     """A controller of `CONTROLLERS` as a discrete-time `control.NonlinearIOSystem`:
     `create_digital_controller` (whose parameters and returns these are), with the
     controller's digital design for the sample time when no `gains` are given
@@ -371,4 +375,4 @@ def digital_controller(arm, controller="composite", sample_time=0.002, gains=Non
     return create_digital_controller(arm, gains, controller, sample_time, phi=phi,
                                      delay=delay, rate_filter=rate_filter,
                                      feedback=feedback, estimator=estimator,
-                                     sensors=sensors, name=name)
+                                     sensors=sensors, name=name, resample=resample)

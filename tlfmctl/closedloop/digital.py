@@ -53,7 +53,7 @@ def check_digital_options(arm, sample_time, delay, feedback):
 
 def create_digital_controller(arm, gains, controller="composite", sample_time=0.002, *,
                               phi=1.0, delay=False, rate_filter=None, feedback="state",
-                              estimator=None, sensors=None, name=None):
+                              estimator=None, sensors=None, name=None, resample=False):
     """A controller of `CONTROLLERS` with designed `gains` as a discrete-time
     `control.NonlinearIOSystem` (as `control.create_statefbk_iosystem` takes its gain;
     `digital_controller` designs them when none are given).
@@ -108,6 +108,9 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
         The noise the default estimator is designed for (default the rig's).
     name : str, optional
         Default "digital_<controller>" (state feedback), "output_<controller>" (output).
+    resample : bool
+        Run a digital design at another sample time than its own (``gains.sample_time``)
+        on purpose; without it that is a ValueError (`Gains.check_sample_time`).
 
     Returns
     -------
@@ -140,6 +143,7 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
         raise ValueError(f"gains must be a tlfmctl.registry.Gains (designed for this arm: "
                          f"design_gains(arm, {spec.name!r}, sample_time={ts:g})), got "
                          f"{type(gains).__name__}")
+    gains.check_sample_time(ts, check_bool("resample", resample))
     if feedback == "output":
         if delay:
             raise ValueError("delay=True is for state feedback; an output-feedback "

@@ -88,7 +88,7 @@ def max_stable_sample_time(arm=None, gains=None, *, controller="composite", thet
     def radius(ts):
         r = max(float(np.abs(linearize_sampled_loop(
             arm, gains, (np.pi / 4, t), controller=controller, sample_time=ts, delay=delay,
-            rate_filter=rate_filter).poles()).max()) for t in grid)
+            rate_filter=rate_filter, resample=True).poles()).max()) for t in grid)
         scan.append((float(ts), r))
         return r
 
