@@ -16,12 +16,13 @@ signal when a state leaves its plausible range. Designs are upstream (`tlfmctl.r
 figures, reports and the CLI are downstream.
 
 The rooms, each importing only those before it: `divergence` (the watch over a run),
-`wiring` (the loop by signal names and fused), `digital` (a digital controller from
-designed gains, `create_digital_controller`), `sampled` (the sampled-data engine of one
-run), `linear` (the loop linearised, gains given), `tuning` (design that needs the loop:
-`design_gains`, `sampled_fast_gain`) and `api` (the front door: `simulate`, and the views
-that design their gains when none are given). This face re-exports their names, so every
-``tlfmctl.closedloop.<name>`` of 0.2 keeps working.
+`wiring` (the loop by signal names and fused), `continuous` (the continuous engine),
+`digital` (a digital controller from designed gains, `create_digital_controller`),
+`sampled` (the sampled-data engine of one run), `linear` (the loop linearised, gains
+given), `tuning` (design that needs the loop: `design_gains`, `sampled_fast_gain`) and
+`api` (the front door: `simulate`, and the views that design their gains when none are
+given). This face re-exports their names, so every ``tlfmctl.closedloop.<name>`` of 0.2
+keeps working.
 """
 
 import numpy as np  # noqa: F401 (the examples of the names below run here)

@@ -8,26 +8,18 @@ import warnings
 
 import control as ct
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from ..controllers import paper_reference
-from ..interconnect import NonFiniteSignal
-from ..params import check_array, check_bool, check_real
+from ..params import check_bool, check_real
 from ..registry import controller_spec
 from ..sensors import Sensors
 from ..stepping import run_times, sample_grid
+from .continuous import METHODS, continuous_response
 from .digital import check_digital_options, create_digital_controller
-from .divergence import DivergenceWatch, SimulationDiverged, out_of_range
 from .linear import sampled_closed_loop, sampled_open_loop
 from .sampled import sampled_response
 from .tuning import design_gains
-from .wiring import FusedClosedLoop, closed_loop, design_arm, initial_angles, plant_arm
-
-
-_IMPLICIT = ("Radau", "BDF", "LSODA")
-
-
-_METHODS = _IMPLICIT + ("RK45", "RK23", "DOP853")
+from .wiring import design_arm, initial_angles, plant_arm
 
 
 def _deprecated_keyword(old, new, value):
@@ -173,8 +165,8 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
     if not 1e-10 <= rtol < 0.1:
         raise ValueError(f"rtol must be in [1e-10, 0.1), got {rtol!r} (a smaller one "
                          "makes the implicit solver crawl)")
-    if method not in _METHODS:
-        raise ValueError(f"method must be one of {list(_METHODS)}, got {method!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
     design = design_arm(arm, n_modes)
     plant = plant_arm(design, plant)
     if sensors is not None and not isinstance(sensors, Sensors):
@@ -219,52 +211,11 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
                          f"digital design): run them with sample_time={gains.sample_time:g}, "
                          f"or design continuous gains (design_gains(arm, {spec.name!r}))")
     gains = design_gains(design, spec.name) if gains is None else gains
-    options = dict(controller=spec.name, disturbance=disturbance, saturate=saturate,
-                   trajectory=trajectory, phi=phi, plant=plant, sensor_points=sensor_points,
-                   roll_off=roll_off)
-    system = closed_loop(design, gains, ordered=ordered, name=spec.name, **options)
-    fused = FusedClosedLoop(design, gains, **options)
-    extra = system.nstates - 2 * plant.n_dof   # the roll-off's torques (N m), from 0
-    x0 = np.zeros(system.nstates)
-    x0[:2] = initial_angles(theta0)
-    if atol is None:
-        atol = np.concatenate([np.full(2 * plant.n_dof, 1e-9), np.full(extra, 1e-6)])
-        atol[[0, 1, plant.n_dof, plant.n_dof + 1]] = 1e-7
-    else:
-        atol = check_array("atol", atol)
-        if atol.shape not in ((), (system.nstates,)) or np.any(atol <= 0):
-            raise ValueError(f"atol must be positive, a number or {system.nstates} of them, "
-                             f"got {atol!r}")
-    watch = DivergenceWatch(plant)
-    steps = int(round(T / output_dt))
-    timepts = np.linspace(0.0, steps * output_dt, steps + 1)
-    kwargs = dict(method=method, rtol=rtol, atol=atol, events=watch)
-    if method in _IMPLICIT:
-        kwargs["jac"] = fused.jacobian
-    try:
-        # The loop has no external input: a two-point input grid spares python-control's
-        # input interpolation a search over the 10,001 output times on every call.
-        # BLAS is held to one thread: the run's matrices are far too small to gain from
-        # threads, and a thread count changes round-off, which the adaptive step control
-        # turns into differences of ~1e-5 between otherwise identical runs (say, on a
-        # process pool and on a Dask worker, which sets its own thread count).
-        with threadpool_limits(limits=1, user_api="blas"), np.errstate(all="ignore"):
-            response = ct.input_output_response(system, [0.0, timepts[-1]], 0, x0,
-                                                evaluation_times=timepts,
-                                                solve_ivp_kwargs=kwargs)
-    except NonFiniteSignal as error:
-        raise SimulationDiverged(f"simulation of {spec.name!r} diverged: {error}",
-                                 error.time, error.block) from error
-    except RuntimeError as error:
-        raise SimulationDiverged(
-            f"the integrator failed near t = {watch.last_time:.4f} s: {error}",
-            watch.last_time, "integrator") from error
-    if response.time[-1] < timepts[-1] - 0.5 * output_dt:
-        t = watch.time if watch.time is not None else watch.last_time
-        raise out_of_range(f"simulation of {spec.name!r}", t, watch.signal)
-    response.n_modes = plant.n_modes
-    response.design_modes = design.n_modes
-    return response
+    return continuous_response(design, plant, gains, spec.name, T=T, output_dt=output_dt,
+                               theta0=theta0, disturbance=disturbance, saturate=saturate,
+                               trajectory=trajectory, phi=phi, method=method, rtol=rtol,
+                               atol=atol, ordered=ordered, sensor_points=sensor_points,
+                               roll_off=roll_off)
 
 
 
