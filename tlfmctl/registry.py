@@ -156,10 +156,10 @@ class Gains:
 
     def check_sample_time(self, sample_time, resample=False):
         """Refuse to run a digital design at another sample time than its own (its reaching
-        rate and fast gain are tuned to it): a ValueError that names both, unless
-        `resample` (running a design at other sample times on purpose, as
-        `tlfmctl.studies.max_stable_sample_time` does). Continuous designs (no
-        ``sample_time``) run at any sample time.
+        rate and fast gain are tuned to it), or in a continuous run (`sample_time` None): a
+        ValueError that names both, unless `resample` (running a design at other sample
+        times on purpose, as `tlfmctl.studies.max_stable_sample_time` does). Continuous
+        designs (no ``sample_time``) run at any sample time.
 
         Examples
         --------
@@ -169,9 +169,13 @@ class Gains:
         ValueError: gains were designed for sample_time = 0.002 s, not 0.004 s: ...
         """
         own = self.sample_time
+        name = self.controller or "composite"
+        if own is not None and sample_time is None:
+            raise ValueError(f"gains were designed for sample_time = {own:g} s (a digital "
+                             f"design): run them with sample_time={own:g}, or design "
+                             f"continuous gains (design_gains(arm, {name!r}))")
         if own is None or resample or abs(own - sample_time) <= 1e-9 * sample_time:
             return
-        name = self.controller or "composite"
         raise ValueError(f"gains were designed for sample_time = {own:g} s, not "
                          f"{sample_time:g} s: design them for it (design_gains(arm, "
                          f"{name!r}, sample_time={sample_time:g})), or pass resample=True to "

@@ -27,6 +27,7 @@ keeps working.
 
 import numpy as np  # noqa: F401 (the examples of the names below run here)
 
+from .._faces import own_public_classes
 from ..model import TLFM  # noqa: F401 (as numpy, for the examples)
 
 from ..registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA,  # noqa: F401
@@ -59,10 +60,4 @@ __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "R
            "sample_substeps", "held_stepper", "linearize", "create_digital_controller", "sampled_closed_loop",
            "sampled_open_loop"]
 
-# The public classes of the rooms show (in tracebacks, reprs and pickles) the path users
-# import them by, as numpy's do; the API reference documents the face's names.
-for _name in __all__:
-    if isinstance(globals()[_name], type) and globals()[_name].__module__.startswith(
-            __name__ + "."):
-        globals()[_name].__module__ = __name__
-del _name
+own_public_classes(globals())

@@ -206,11 +206,10 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         raise ValueError("delay=True needs sample_time=: a continuous loop has no samples")
     if sensors is not None:
         raise ValueError("sensors= needs sample_time=: the rig's sensors are read at samples")
-    if gains is not None and gains.sample_time is not None:
-        raise ValueError(f"gains were designed for sample_time = {gains.sample_time:g} s (a "
-                         f"digital design): run them with sample_time={gains.sample_time:g}, "
-                         f"or design continuous gains (design_gains(arm, {spec.name!r}))")
-    gains = design_gains(design, spec.name) if gains is None else gains
+    if gains is None:
+        gains = design_gains(design, spec.name)
+    else:
+        gains.check_sample_time(None)
     return continuous_response(design, plant, gains, spec.name, T=T, output_dt=output_dt,
                                theta0=theta0, disturbance=disturbance, saturate=saturate,
                                trajectory=trajectory, phi=phi, method=method, rtol=rtol,
@@ -320,8 +319,8 @@ def digital_controller(arm, controller="composite", sample_time=0.002, gains=Non
     >>> ctrl.dt, ctrl.ninputs, ctrl.output_labels[:2], ctrl.state_labels
     (0.002, 18, ['tau[0]', 'tau[1]'], ['dtheta_f[0]', 'dtheta_f[1]'])
     """
-    ts, _ = check_digital_options(arm, sample_time, delay, feedback)
-    if gains is None:
+    if gains is None:   # checked before the design, which may take seconds
+        ts, _ = check_digital_options(arm, sample_time, delay, feedback)
         gains = design_gains(arm, controller_spec(controller).name, sample_time=ts)
     return create_digital_controller(arm, gains, controller, sample_time, phi=phi,
                                      delay=delay, rate_filter=rate_filter,

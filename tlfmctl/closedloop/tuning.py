@@ -340,7 +340,6 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
                          f"{'None' if gains.k is None else 'set'}")
     ts, controller = gains.sample_time, gains.controller or "composite"
     n = arm.n_dof
-    m = n - 2
     given = {} if scales is None else dict(scales)
     scales = dict(SAMPLED_DESIGN_SCALES)
     for key, value in given.items():

@@ -21,6 +21,7 @@ The rooms: `solver` (the bridge, the errors and the check of a solver's point),
 
 import numpy as np  # noqa: F401 (the examples of the names below run here)
 
+from .._faces import own_public_classes
 from .baselines import lqr, lqr_gain, place_gain, pole_placement
 from .designs import (FALLBACK_RATIO, REACH_RATIO, TIGHTENING, robust_state_feedback,
                       sliding_surface, state_feedback)
@@ -39,10 +40,4 @@ __all__ = ["LMIError", "LMIInfeasibleError", "LMISolverError", "UnsupportedProbl
            "CERTIFICATE_TOLERANCE", "CERTIFICATE_RADIUS", "TIGHTENING", "REACH_RATIO",
            "FALLBACK_RATIO", "place_gain", "lqr_gain", "pole_placement", "lqr"]
 
-# The public classes of the rooms show (in tracebacks, reprs and pickles) the path users
-# import them by, as numpy's do; the API reference documents the face's names.
-for _name in __all__:
-    if isinstance(globals()[_name], type) and globals()[_name].__module__.startswith(
-            __name__ + "."):
-        globals()[_name].__module__ = __name__
-del _name
+own_public_classes(globals())

@@ -19,6 +19,7 @@ manifest, the figures' names, the paper's numbers), `report` (the report's secti
 
 import numpy as np  # noqa: F401 (the examples of the names below run here)
 
+from .._faces import own_public_classes
 from ..model import TLFM  # noqa: F401 (as numpy, for the examples)
 from .arm_design import (DESIGN_AT, DESIGN_CONTROLLERS, DESIGN_FIGURE, design_markdown,
                             design_report)
@@ -32,10 +33,4 @@ __all__ = ["PAPER_CLAIMS", "PAPER_K", "MANIFEST", "INTEGRATION_CHECK", "reproduc
            "SENSOR_FIGURES", "PARAMS_FILE", "DESIGN_CONTROLLERS", "DESIGN_FIGURE", "DESIGN_AT",
            "design_report", "design_markdown"]
 
-# The public classes of the rooms show (in tracebacks, reprs and pickles) the path users
-# import them by, as numpy's do; the API reference documents the face's names.
-for _name in __all__:
-    if isinstance(globals()[_name], type) and globals()[_name].__module__.startswith(
-            __name__ + "."):
-        globals()[_name].__module__ = __name__
-del _name
+own_public_classes(globals())

@@ -19,6 +19,7 @@ them against Quanser's LQR). This face re-exports their names, so every
 
 import numpy as np  # noqa: F401 (the examples of the names below run here)
 
+from .._faces import own_public_classes
 from ..model import TLFM  # noqa: F401 (as numpy, for the examples)
 from .identify import (DEFAULT_FIT, FIT_PARAMETERS, FIT_STEP, FitResult, HAND_CALIBRATION,
                        SEPARABLE, apply_parameters, fit, fit_provenance, identified_params,
@@ -40,10 +41,4 @@ __all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GA
            "design_params", "SENSOR_SCENARIOS", "SensorStudy", "sensor_study",
            "sensor_run_metrics", "SETTLE_BAND", "SETTLE_WITHIN"]
 
-# The public classes of the rooms show (in tracebacks, reprs and pickles) the path users
-# import them by, as numpy's do; the API reference documents the face's names.
-for _name in __all__:
-    if isinstance(globals()[_name], type) and globals()[_name].__module__.startswith(
-            __name__ + "."):
-        globals()[_name].__module__ = __name__
-del _name
+own_public_classes(globals())

@@ -17,6 +17,7 @@ names, so every ``tlfmctl.studies.<name>`` of 0.2 keeps working.
 
 import numpy as np  # noqa: F401 (the examples of the names below run here)
 
+from .._faces import own_public_classes
 from ..model import TLFM  # noqa: F401 (as numpy, for the examples)
 from .metrics import (METRIC_FIELDS, PAPER_TIP_CLAIMS, metric_fields, reference_moves,
                       run_metrics, step_settling)
@@ -40,10 +41,4 @@ __all__ = ["SweepResult", "workspace_sweep", "CONTROLLER_MODELS", "closed_loop_s
            "MismatchResult", "model_mismatch", "mismatch_plot", "SampleTimeResult",
            "max_stable_sample_time", "step_settling", "reference_moves"]
 
-# The public classes of the rooms show (in tracebacks, reprs and pickles) the path users
-# import them by, as numpy's do; the API reference documents the face's names.
-for _name in __all__:
-    if isinstance(globals()[_name], type) and globals()[_name].__module__.startswith(
-            __name__ + "."):
-        globals()[_name].__module__ = __name__
-del _name
+own_public_classes(globals())
