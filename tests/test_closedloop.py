@@ -254,3 +254,20 @@ def test_design_gains_remembers_a_design_and_hands_out_copies(monkeypatch):
     finally:
         register_controller(spec, replace=True)
     closedloop.design_gains.cache_clear()
+
+
+def test_divergence_errors_cross_process_boundaries():
+    """A diverged member of a batch run in a worker comes back as its error: both error
+    types rebuild with their fields through pickle (they did not: __init__ takes three
+    arguments, and an exception pickles its args, the message alone)."""
+    import pickle
+
+    from tlfmctl.closedloop import SimulationDiverged
+    from tlfmctl.interconnect import NonFiniteSignal
+
+    error = SimulationDiverged("left its range", 0.25, "theta[1]")
+    diverged = pickle.loads(pickle.dumps(error))
+    assert (str(diverged), diverged.time, diverged.signal) == ("left its range", 0.25,
+                                                               "theta[1]")
+    signal = pickle.loads(pickle.dumps(NonFiniteSignal("NaN", "slow_law", 0.5)))
+    assert (str(signal), signal.block, signal.time) == ("NaN", "slow_law", 0.5)

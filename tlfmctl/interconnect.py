@@ -48,6 +48,10 @@ class NonFiniteSignal(RuntimeError):
         self.block = block
         self.time = time
 
+    def __reduce__(self):
+        # rebuilt from all three arguments when it crosses a process boundary
+        return type(self), (str(self), self.block, self.time)
+
 
 def check_internals(system=None):
     """Check that python-control keeps the internals `OrderedInterconnect` reads.

@@ -24,6 +24,11 @@ class SimulationDiverged(RuntimeError):
         self.time = time
         self.signal = signal
 
+    def __reduce__(self):
+        # errors cross process boundaries (a diverged member of a batch run in a worker):
+        # rebuilt from all three arguments, not from ``args`` (the message alone)
+        return type(self), (str(self), self.time, self.signal)
+
 
 class DivergenceWatch:
     """Terminal event of solve_ivp: zero when the first signal leaves its range.
