@@ -5,7 +5,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from tlfmctl import TLFM
+from tlfmctl import TLFM, TLFMParams
 from tlfmctl.analysis import loop_margins
 from tlfmctl.closedloop import (CONTROLLERS, SimulationDiverged, design_gains,
                                 digital_controller, linearize_loop, linearize_sampled_loop,
@@ -291,3 +291,34 @@ def test_gains_run_at_the_sample_time_they_were_designed_for():
     assert slow.dt == 0.004
     paper = design_gains(ARM, "rigid_only")
     assert digital_controller(ARM, "rigid_only", 0.004, paper).dt == 0.004
+
+
+def test_gains_run_on_the_design_model_they_were_designed_on():
+    """A digital design carries its design model's fingerprint (issue 20): a controller
+    built on another arm refuses it by name, unless the caller changes the model on
+    purpose; a plant it does not know goes in as plant= and runs; continuous gains and
+    gains built by hand run on any arm, and the model survives a round trip through a
+    file."""
+    from tlfmctl.engine import DigitalLawBatch
+    from tlfmctl.registry import Gains
+
+    gains = design_gains(ARM, "rigid_only", sample_time=TS)
+    assert gains.design_model == ARM.fingerprint
+    heavy = TLFM(TLFMParams(payload_mass=0.5))
+    for call in (lambda: digital_controller(heavy, "rigid_only", TS, gains),
+                 lambda: simulate("rigid_only", arm=heavy, T=0.02, gains=gains,
+                                  sample_time=TS),
+                 lambda: DigitalLawBatch(heavy, gains, "rigid_only", TS)):
+        with pytest.raises(ValueError, match="gains were designed on another arm"):
+            call()
+    assert digital_controller(heavy, "rigid_only", TS, gains, remodel=True).dt == TS
+    DigitalLawBatch(heavy, gains, "rigid_only", TS, remodel=True)
+    run = simulate("rigid_only", arm=ARM, plant=heavy, T=0.02, gains=gains, sample_time=TS)
+    assert np.all(np.isfinite(run.outputs))
+    back = Gains.from_dict(gains.to_dict())
+    assert back.design_model == gains.design_model
+    with pytest.raises(ValueError, match="another arm"):
+        back.check_model(TLFM(n_modes=3))
+    paper = design_gains(ARM, "rigid_only")
+    assert digital_controller(heavy, "rigid_only", TS, paper).dt == TS
+    assert design_gains(heavy, "rigid_only").design_model == heavy.fingerprint

@@ -32,6 +32,7 @@ import math
 import control as ct
 import numpy as np
 
+from ._linalg import solve
 from .closedloop import (DIVERGENCE_LIMITS, RATE_FILTER, SimulationDiverged, design_arm,
                          design_gains, initial_angles, same_model)
 from .controllers import disturbance_system, modal_map, paper_reference, signal_labels
@@ -118,7 +119,7 @@ class ArmBatch:
         rhs[..., :2] += tau
         if self._coulomb is not None:
             rhs[..., :2] -= self._coulomb * np.tanh(qd[..., :2] / COULOMB_SMOOTHING)
-        out = np.linalg.solve(mass, rhs[..., None])[..., 0]
+        out = solve(mass, rhs[..., None])[..., 0]
         return out[:, 0] if one else out
 
 
@@ -162,11 +163,15 @@ class DigitalLawBatch:
         As in `digital_controller` (default `RATE_FILTER` for digital gains).
     size : int, optional
         B, when both designs and gains are one for all.
+    remodel : bool
+        Run digital gains on another design model than their own on purpose; without
+        it that is a ValueError (`tlfmctl.registry.Gains.check_model`).
     """
 
     def __init__(self, designs, gains, controller="composite", sample_time=0.002, *,
-                 phi=1.0, delay=False, rate_filter=None, size=None):
+                 phi=1.0, delay=False, rate_filter=None, size=None, remodel=False):
         spec = controller_spec(controller)
+        remodel = check_bool("remodel", remodel)
         designs = _arms("designs", designs)
         gains = tuple(gains) if isinstance(gains, (list, tuple)) else (gains,)
         for i, g in enumerate(gains):
@@ -187,6 +192,8 @@ class DigitalLawBatch:
             raise ValueError(f"phi must be positive and finite, got {phi!r}")
         for g in gains:
             g.check_sample_time(ts)
+        for i in range(b):
+            gains[i % len(gains)].check_model(designs[i % len(designs)], remodel)
         digital = {g.sample_time is not None for g in gains}
         if len(digital) > 1:
             raise ValueError("gains mix digital and continuous designs: the rate filter "
@@ -408,12 +415,12 @@ def held_batch_stepper(plants, h, rhs):
         jac[:, n:] = np.swapaxes((qdd[:, :size] - qdd[:, size:]) / (2 * e[:, :, None]), 1, 2)
         matrix = eye - g * h * jac
 
-        def solve(v):      # getrf + getrs, as lu_factor and lu_solve in the single stepper
-            return np.linalg.solve(matrix, v[..., None])[..., 0]
+        def lu_solve(v):   # getrf + getrs, as lu_factor and lu_solve in the single stepper
+            return solve(matrix, v[..., None])[..., 0]
 
         def step(tj, x):
-            k1 = solve(rhs(tj, x, tau))
-            k2 = solve(rhs(tj + h, x + h * k1, tau) - 2 * k1)
+            k1 = lu_solve(rhs(tj, x, tau))
+            k2 = lu_solve(rhs(tj + h, x + h * k1, tau) - 2 * k1)
             return x + h * (1.5 * k1 + 0.5 * k2)
         return step
     return hold

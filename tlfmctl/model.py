@@ -24,12 +24,14 @@ and everything about control live downstream (`tlfmctl.perturbation` onwards).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 
 import numpy as np
 from scipy.linalg import eigh
 
+from . import _linalg
 from .modes import arm_modes
 from .params import TLFMParams, check_array, check_real
 
@@ -120,6 +122,30 @@ class TLFM:
 
     def __repr__(self):
         return f"TLFM(n_modes={self.n_modes}, n_dof={self.n_dof})"
+
+    @property
+    def fingerprint(self):
+        """A short digest of the arm (its parameters, exactly, and its mode count): two
+        arms have the same one when they are the same model. Designed gains carry their
+        design model's (``Gains.design_model``), so that a run can refuse gains made for
+        another arm.
+
+        Examples
+        --------
+        >>> TLFM().fingerprint == TLFM(TLFMParams()).fingerprint
+        True
+        >>> TLFM().fingerprint == TLFM(TLFMParams(payload_mass=0.5)).fingerprint
+        False
+        """
+        import hashlib
+
+        def plain(value):   # numpy scalars and Python floats of one value print alike
+            if isinstance(value, (tuple, list, np.ndarray)):
+                return tuple(plain(v) for v in value)
+            return float(value)
+
+        text = repr((plain(dataclasses.astuple(self.params)), self.n_modes))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     # -- construction -----------------------------------------------------------------
 
@@ -391,9 +417,10 @@ class TLFM:
         rhs[..., :2] += tau
         if self._coulomb is not None:
             rhs[..., :2] -= self._coulomb * np.tanh(qd[..., :2] / COULOMB_SMOOTHING)
+        solve = np.linalg.solve if check else _linalg.solve   # the same gesv, unchecked
         if q.ndim == 1:
-            return np.linalg.solve(self._mass(q, g), rhs)
-        return np.linalg.solve(self._mass(q, g), rhs[..., None])[..., 0]
+            return solve(self._mass(q, g), rhs)
+        return solve(self._mass(q, g), rhs[..., None])[..., 0]
 
     def friction(self, qd):
         """Joint friction torques, viscous and Coulomb: b_i theta_i' + F_i tanh(theta_i' /

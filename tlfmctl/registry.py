@@ -138,6 +138,9 @@ class Gains:
     reaching : tuple of float or None
         (q, eps, boundary) of the digital sliding-mode law (`digital_reaching_law`);
         with it the slow law is `reaching_law_system` instead of eq. (34).
+    design_model : str or None
+        The `tlfmctl.TLFM.fingerprint` of the arm they were designed on (None when built
+        by hand); `check_model` refuses a digital run on another arm.
     """
 
     lam: np.ndarray
@@ -150,9 +153,38 @@ class Gains:
     design_modes: tuple | None = None
     sample_time: float | None = None
     reaching: tuple | None = None
+    design_model: str | None = None
 
     _FIELDS = ("controller", "sample_time", "lam", "rho", "k", "kp", "kd", "reaching",
-               "design_modes")
+               "design_modes", "design_model")
+
+    def check_model(self, arm, remodel=False):
+        """Refuse to run a digital design on another design model than its own (its
+        reaching rate and refined fast gain are tuned to that arm's sampled loop): a
+        ValueError that says so, unless `remodel` (the controller's model changed on
+        purpose). A plant the controller does not know goes in as ``plant=``, not as the
+        arm. Continuous designs, and gains that carry no model (built by hand, or read
+        from a gains file that has none), run on any arm.
+
+        Examples
+        --------
+        >>> from tlfmctl import TLFM, TLFMParams
+        >>> g = Gains(np.eye(2), 10.0, sample_time=0.002, design_model=TLFM().fingerprint)
+        >>> g.check_model(TLFM(TLFMParams(payload_mass=0.5)))
+        Traceback (most recent call last):
+            ...
+        ValueError: gains were designed on another arm (design model ...
+        """
+        own = self.design_model
+        if own is None or self.sample_time is None or remodel or own == arm.fingerprint:
+            return
+        name = self.controller or "composite"
+        raise ValueError(f"gains were designed on another arm (design model {own}, this "
+                         f"arm {arm.fingerprint}, n_modes={arm.n_modes}): design them on "
+                         f"it (design_gains(arm, {name!r}, sample_time={self.sample_time:g}"
+                         "), run the arm they were designed on with this one as plant=, "
+                         "or pass remodel=True to change the controller's model on "
+                         "purpose")
 
     def check_sample_time(self, sample_time, resample=False):
         """Refuse to run a digital design at another sample time than its own (its reaching
@@ -226,13 +258,15 @@ class Gains:
             return value
 
         reaching, modes = data.get("reaching"), data.get("design_modes")
+        model = data.get("design_model")
         gains = cls(lam=array("lam", (2, 2)), rho=float(data["rho"]), k=array("k"),
                     kp=array("kp"), kd=array("kd"), controller=str(data.get("controller")
                                                               or ""),
                     design_modes=None if modes is None else tuple(int(m) for m in modes),
                     sample_time=(None if data.get("sample_time") is None
                                  else float(data["sample_time"])),
-                    reaching=None if reaching is None else tuple(float(v) for v in reaching))
+                    reaching=None if reaching is None else tuple(float(v) for v in reaching),
+                    design_model=None if model is None else str(model))
         if gains.k is not None and (gains.k.ndim != 2 or gains.k.shape[0] != 2):
             raise ValueError(f"data['k'] must have shape (2, n), got {gains.k.shape}")
         if data.get("designed_for_delay"):
@@ -507,7 +541,7 @@ def lmi_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RHO,
         raise ValueError(f"rho must be non-negative, got {rho!r}")
     surface = lmi.sliding_surface(alpha, solver=solver)
     gains = Gains(lam=surface.gain, rho=rho, results={"lambda": surface},
-                  controller=spec.name)
+                  controller=spec.name, design_model=arm.fingerprint)
     if sample_time is not None:
         if spec.reaching_law:
             gains.reaching = digital_reaching_law(sample_time)

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from ._linalg import lu_factor, lu_solve
 from .estimation import rest_linearisation
 from .model import COULOMB_SMOOTHING, TLFM  # noqa: F401 (TLFM: the doctests)
 from .params import check_real
@@ -152,7 +153,6 @@ def held_stepper(plant, h, rhs):
     if not is_stiff(friction_rate(plant), h):
         return rk4_hold(h, rhs)
 
-    from scipy.linalg import lu_factor, lu_solve
     g = ROSENBROCK_GAMMA
     n = plant.n_dof
     eye = np.eye(2 * n)

@@ -230,7 +230,8 @@ def _designed_view(view, arm, gains, theta, options):
 def linearize_sampled_loop(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
                            controller="composite", sample_time=0.002, delay=False,
                            rate_filter=None, plant=None, sensor_points=None, phi=1.0,
-                           feedback="state", estimator=None, resample=False):
+                           feedback="state", estimator=None, resample=False,
+                           remodel=False):
     """The sampled loop linearised at rest at a configuration: the plant's linearisation
     discretised with a zero-order hold (`control.sample_system`), closed by the digital
     controller's linearisation (`digital_controller`, central differences of its output
@@ -267,13 +268,14 @@ def linearize_sampled_loop(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
     return _designed_view(sampled_closed_loop, arm, gains, theta, dict(
         controller=controller, sample_time=sample_time, delay=delay, rate_filter=rate_filter,
         plant=plant, sensor_points=sensor_points, phi=phi, feedback=feedback,
-        estimator=estimator, resample=resample))
+        estimator=estimator, resample=resample, remodel=remodel))
 
 
 def sampled_loop_at_plant_input(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
                                 controller="composite", sample_time=0.002, delay=False,
                                 rate_filter=None, plant=None, sensor_points=None, phi=1.0,
-                                feedback="state", estimator=None, resample=False):
+                                feedback="state", estimator=None, resample=False,
+                                remodel=False):
     """The sampled loop broken at the plant input and linearised at rest at theta:
     L(z) from a held torque ``tau_in[i]`` through the zero-order-hold plant and the
     digital controller to the torque it commands, in the negative-feedback convention of
@@ -297,12 +299,13 @@ def sampled_loop_at_plant_input(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *
     return _designed_view(sampled_open_loop, arm, gains, theta, dict(
         controller=controller, sample_time=sample_time, delay=delay, rate_filter=rate_filter,
         plant=plant, sensor_points=sensor_points, phi=phi, feedback=feedback,
-        estimator=estimator, resample=resample))
+        estimator=estimator, resample=resample, remodel=remodel))
 
 
 def digital_controller(arm, controller="composite", sample_time=0.002, gains=None, *,
                        phi=1.0, delay=False, rate_filter=None, feedback="state",
-                       estimator=None, sensors=None, name=None, resample=False):
+                       estimator=None, sensors=None, name=None, resample=False,
+                       remodel=False):
     """A controller of `CONTROLLERS` as a discrete-time `control.NonlinearIOSystem`:
     `create_digital_controller` (whose parameters and returns these are), with the
     controller's digital design for the sample time when no `gains` are given
@@ -325,4 +328,5 @@ def digital_controller(arm, controller="composite", sample_time=0.002, gains=Non
     return create_digital_controller(arm, gains, controller, sample_time, phi=phi,
                                      delay=delay, rate_filter=rate_filter,
                                      feedback=feedback, estimator=estimator,
-                                     sensors=sensors, name=name, resample=resample)
+                                     sensors=sensors, name=name, resample=resample,
+                                     remodel=remodel)

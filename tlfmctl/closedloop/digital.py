@@ -53,7 +53,8 @@ def check_digital_options(arm, sample_time, delay, feedback):
 
 def create_digital_controller(arm, gains, controller="composite", sample_time=0.002, *,
                               phi=1.0, delay=False, rate_filter=None, feedback="state",
-                              estimator=None, sensors=None, name=None, resample=False):
+                              estimator=None, sensors=None, name=None, resample=False,
+                              remodel=False):
     """A controller of `CONTROLLERS` with designed `gains` as a discrete-time
     `control.NonlinearIOSystem` (as `control.create_statefbk_iosystem` takes its gain;
     `digital_controller` designs them when none are given).
@@ -111,6 +112,11 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
     resample : bool
         Run a digital design at another sample time than its own (``gains.sample_time``)
         on purpose; without it that is a ValueError (`Gains.check_sample_time`).
+    remodel : bool
+        Run a digital design on another arm than the one it was designed on
+        (``gains.design_model``) on purpose; without it that is a ValueError
+        (`Gains.check_model`). A plant the controller does not know is ``plant=`` of
+        `simulate`, not this.
 
     Returns
     -------
@@ -144,6 +150,7 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
                          f"design_gains(arm, {spec.name!r}, sample_time={ts:g})), got "
                          f"{type(gains).__name__}")
     gains.check_sample_time(ts, check_bool("resample", resample))
+    gains.check_model(arm, check_bool("remodel", remodel))
     if feedback == "output":
         if delay:
             raise ValueError("delay=True is for state feedback; an output-feedback "

@@ -145,7 +145,7 @@ def sampled_closed_loop(arm, gains, theta=(np.pi / 4, np.pi / 6), **options):
 
 def sampled_loop_parts(arm, gains, theta, *, controller, sample_time, delay=False,
                        rate_filter=None, plant=None, sensor_points=None, phi=1.0,
-                       feedback="state", estimator=None, resample=False):
+                       feedback="state", estimator=None, resample=False, remodel=False):
     """The pieces of the sampled loop linearised at rest at theta: the plant's ZOH
     discretisation (A_d, B_d on its states q, q'), the digital controller, and the
     Jacobians of its torque and update with respect to [plant state, controller state]
@@ -157,7 +157,7 @@ def sampled_loop_parts(arm, gains, theta, *, controller, sample_time, delay=Fals
     output = feedback == "output"
     ctrl = create_digital_controller(arm, gains, controller, sample_time, phi=phi,
                                      delay=delay, rate_filter=rate_filter, feedback=feedback,
-                                     resample=resample,
+                                     resample=resample, remodel=remodel,
                                      **({"estimator": estimator} if output else {}))
     n = plant.n_dof
     nc = ctrl.nstates

@@ -12,6 +12,7 @@ import threading
 import numpy as np
 
 from .. import registry
+from .._linalg import discrete_lyapunov, eigvals
 from ..lmi import LMISolverError
 from ..model import TLFM
 from ..params import check_bool, check_real
@@ -331,7 +332,6 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
     >>> d.start, bool(d.cost < d.start_cost), bool(d.radius < 1)
     ('lmi', True, True)
     """
-    from scipy.linalg import solve_discrete_lyapunov
     from scipy.optimize import minimize
 
     if gains.sample_time is None or gains.k is None:
@@ -371,17 +371,17 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
         parts.append((a0, bk, x, c.T @ c, w))
 
     def radius(k):
-        return max(float(np.abs(np.linalg.eigvals(a0 - b @ k @ x)).max())
+        return max(float(np.abs(eigvals(a0 - b @ k @ x)).max())
                    for a0, b, x, _, _ in parts)
 
     def cost(k):
         total, grad = 0.0, np.zeros_like(k)
         for a0, b, x, q, w in parts:
             a = a0 - b @ k @ x
-            if np.abs(np.linalg.eigvals(a)).max() >= 1.0:
+            if not np.isfinite(a).all() or np.abs(eigvals(a)).max() >= 1.0:
                 return math.inf, grad
-            p = solve_discrete_lyapunov(a.T, q + x.T @ k.T @ r @ k @ x)
-            gram = solve_discrete_lyapunov(a, w)
+            p = discrete_lyapunov(a.T, q + x.T @ k.T @ r @ k @ x)
+            gram = discrete_lyapunov(a, w)
             total += float(np.trace(p @ w))
             grad += 2 * r @ k @ x @ gram @ x.T - 2 * b.T @ p @ a @ gram @ x.T
         return total, grad

@@ -1,0 +1,62 @@
+"""tlfmctl._linalg makes the LAPACK calls numpy and scipy make, without their checks: its
+results are theirs bit for bit, on the matrices the inner loops give it."""
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+from tlfmctl import TLFM, _linalg
+from tlfmctl.engine import ArmBatch
+
+
+def _stable(rng, n, radius):
+    a = rng.normal(size=(n, n))
+    return a * radius / np.abs(np.linalg.eigvals(a)).max()
+
+
+@pytest.mark.parametrize("n", [4, 10, 14, 23])
+def test_discrete_lyapunov_is_scipys_bit_for_bit_and_solves_the_equation(n):
+    rng = np.random.default_rng(n)
+    for _ in range(10):
+        a = _stable(rng, n, 0.97)
+        w = rng.normal(size=(n, n))
+        q = w @ w.T
+        for m in (a, a.T):
+            x = _linalg.discrete_lyapunov(m, q)
+            assert np.array_equal(x, sl.solve_discrete_lyapunov(m, q))
+            # and it is the solution, independently of how scipy computes it
+            assert np.abs(m @ x @ m.T - x + q).max() <= 1e-9 * np.abs(x).max()
+
+
+def test_eigvals_solve_and_lu_are_numpys_and_scipys_bit_for_bit():
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(5, 3, 12, 12)) + 12 * np.eye(12)
+    b = rng.normal(size=(5, 3, 12, 1))
+    assert np.array_equal(_linalg.solve(a, b), np.linalg.solve(a, b))
+    assert np.array_equal(_linalg.solve(a[0, 0], b[0, 0, :, 0]),
+                          np.linalg.solve(a[0, 0], b[0, 0, :, 0]))
+    m = _stable(rng, 20, 1.1)
+    assert np.array_equal(np.sort_complex(_linalg.eigvals(m)),
+                          np.sort_complex(np.linalg.eigvals(m).astype(complex)))
+    lu = _linalg.lu_factor(a[0, 0])
+    ref = sl.lu_factor(a[0, 0])
+    assert np.array_equal(lu[0], ref[0]) and np.array_equal(lu[1], ref[1])
+    v = b[0, 0, :, 0].copy()
+    assert np.array_equal(_linalg.lu_solve(lu, v), sl.lu_solve(ref, v))
+    assert np.array_equal(v, b[0, 0, :, 0])          # the right-hand side is left alone
+
+
+def test_the_batched_arm_and_the_checked_single_call_agree_bit_for_bit():
+    """ArmBatch.accelerations (the unchecked gesv) against TLFM.accelerations with its
+    checks (numpy's solve), state by state."""
+    arm = TLFM()
+    rng = np.random.default_rng(2)
+    q = 0.01 * rng.normal(size=(4, arm.n_dof))
+    q[:, :2] = rng.uniform(-1, 1, size=(4, 2))
+    qd = rng.normal(size=(4, arm.n_dof))
+    tau = rng.normal(size=(4, 2))
+    batch = ArmBatch([arm] * 4).accelerations(q, qd, tau)
+    for i in range(4):
+        assert np.array_equal(batch[i], arm.accelerations(q[i], qd[i], tau[i]))
+        assert np.array_equal(arm.accelerations(q[i], qd[i], tau[i], check=False),
+                              arm.accelerations(q[i], qd[i], tau[i]))

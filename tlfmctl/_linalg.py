@@ -1,0 +1,129 @@
+"""The LAPACK calls of the inner loops, without the per-call checks around them.
+
+`numpy.linalg.solve`, `numpy.linalg.eigvals` and `scipy.linalg.solve_discrete_lyapunov`
+spend most of their time on a small matrix checking and converting their arguments, and
+the engine and the sampled-loop refinement call them hundreds of thousands of times on
+float64 arrays they built themselves. The functions here make the same LAPACK calls, in
+the same order and with the same arguments, as those do (numpy's own gufuncs; scipy's
+bilinear method, its ``gees`` Schur form and ``trsyl``; scipy's ``getrf`` and ``getrs``
+for `lu_factor` and `lu_solve`), so their results are the same
+bit for bit (tests/test_linalg.py holds them to it); they only skip the checks. They take
+finite float64 arrays and do not check that: the callers do (the engine's divergence
+watch, the refinement's stability test).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from numpy.linalg import LinAlgError
+from scipy.linalg import LinAlgWarning, get_lapack_funcs
+
+try:                                        # numpy's own gufuncs behind numpy.linalg
+    from numpy.linalg import _umath_linalg as _gufuncs
+except ImportError:                         # pragma: no cover - another numpy layout
+    _gufuncs = None
+
+__all__ = ["solve", "lu_factor", "lu_solve", "eigvals", "discrete_lyapunov"]
+
+_GEES, _GETRF, _GETRS = get_lapack_funcs(("gees", "getrf", "getrs"), (np.zeros((1, 1)),))
+_TRSYL, = get_lapack_funcs(("trsyl",), (np.zeros((1, 1)), np.zeros((1, 1))))
+_LWORK = {}
+"""gees's optimal workspace by order, as `scipy.linalg.schur` asks it on every call."""
+
+
+def _no_sort(x, y=None):
+    return None
+
+
+def solve(a, b):
+    """`numpy.linalg.solve(a, b)` for float64 a (..., n, n) and b (n,) or (..., n, k):
+    the same gufunc (LAPACK gesv). A singular member gives NaN and sets the invalid flag
+    (numpy's errstate decides what that does) instead of raising."""
+    if _gufuncs is None:                    # pragma: no cover
+        return np.linalg.solve(a, b)
+    if b.ndim == 1:
+        return _gufuncs.solve1(a, b, signature="dd->d")
+    return _gufuncs.solve(a, b, signature="dd->d")
+
+
+def lu_factor(a):
+    """`scipy.linalg.lu_factor(a)` of a float64 matrix: LAPACK getrf, a left as it is.
+    An exactly singular matrix warns, as scipy does (the solves then give inf or NaN,
+    which the drivers' divergence watch reports)."""
+    lu, piv, info = _GETRF(a, overwrite_a=False)
+    if info > 0:
+        warnings.warn(f"Diagonal number {info} is exactly zero. Singular matrix.",
+                      LinAlgWarning, stacklevel=2)
+    return lu, piv
+
+
+def lu_solve(factors, b):
+    """`scipy.linalg.lu_solve(factors, b)`: LAPACK getrs, b left as it is."""
+    lu, piv = factors
+    x, info = _GETRS(lu, piv, b, trans=0, overwrite_b=False)
+    if info != 0:                           # pragma: no cover - a bug of ours
+        raise ValueError(f"getrs: illegal value in argument {-info}")
+    return x
+
+
+def eigvals(a):
+    """`numpy.linalg.eigvals(a)` of a float64 stack (..., n, n), always complex (numpy
+    drops a zero imaginary part; `abs` of either is the same)."""
+    if _gufuncs is None:                    # pragma: no cover
+        return np.linalg.eigvals(a)
+    return _gufuncs.eigvals(a, signature="d->D")
+
+
+def _inv(a):
+    if _gufuncs is None:                    # pragma: no cover
+        return np.linalg.inv(a)
+    return _gufuncs.inv(a, signature="d->d")
+
+
+def _schur(a):
+    """`scipy.linalg.schur(a, output="real")` of a real float64 matrix."""
+    n = a.shape[0]
+    lwork = _LWORK.get(n)
+    if lwork is None:
+        lwork = _LWORK[n] = _GEES(_no_sort, a, lwork=-1)[-2][0].real.astype(np.int_)
+    result = _GEES(_no_sort, a, lwork=lwork, overwrite_a=False, sort_t=0)
+    info = result[-1]
+    if info < 0:                            # pragma: no cover - a bug of ours
+        raise ValueError(f"illegal value in {-info}-th argument of internal gees")
+    if info > 0:
+        raise LinAlgError("Schur form not found. Possibly ill-conditioned.")
+    return result[0], result[-3]
+
+
+def _continuous_lyapunov(a, q):
+    """`scipy.linalg.solve_continuous_lyapunov(a, q)`, real: Bartels-Stewart."""
+    r, u = _schur(a)
+    f = u.conj().T.dot(q.dot(u))
+    y, scale, info = _TRSYL(r, r, f, tranb="T")
+    if info < 0:                            # pragma: no cover - a bug of ours
+        raise ValueError(f"?TRSYL exited with illegal value in argument {-info}")
+    if info == 1:
+        warnings.warn('Input "a" has an eigenvalue pair whose sum is very close to or '
+                      "exactly zero. The solution is obtained via perturbing the "
+                      "coefficients.", RuntimeWarning, stacklevel=3)
+    y *= scale
+    return u.dot(y).dot(u.conj().T)
+
+
+def discrete_lyapunov(a, q):
+    """X of A X A' - X + Q = 0 for real float64 a, q (n, n): what
+    `scipy.linalg.solve_discrete_lyapunov(a, q)` returns, by its own method for the size
+    (the bilinear transformation to a continuous equation from n = 10, the direct
+    Kronecker solve below, which is left to scipy)."""
+    n = a.shape[0]
+    if n < 10:
+        from scipy.linalg import solve_discrete_lyapunov
+        return solve_discrete_lyapunov(a, q)
+    eye = np.eye(n)
+    a_h = a.conj().transpose()
+    a_h_inv = _inv(a_h + eye)
+    b = np.dot(a_h - eye, a_h_inv)
+    c = 2 * np.dot(np.dot(_inv(a + eye), q), a_h_inv)
+    return _continuous_lyapunov(b.conj().transpose(), -c)
