@@ -272,6 +272,59 @@ def test_the_rig_command_refuses_to_overwrite_a_user_s_file(tmp_path, capsys):
         main(["rig", "--out", str(tmp_path), "--jobs", "0"])
 
 
+
+def test_the_rig_command_reads_a_run_of_ones_own_and_the_loop_that_made_it(tmp_path):
+    """``tlfmctl rig --run FILE --columns ... --feedback partial``: a run made by the
+    identified arm under Quanser's partial-state loop, written under other column names,
+    comes back in; replayed under that loop the identified arm fits it to round-off of
+    the file (10 digits), while the full-state loop, predicted, moves its deflections
+    (the masked states); the report and the arm file say which run and loop they stand
+    on, and the shipped run's floors are not asked of it."""
+    import json
+
+    from tlfmctl.cli import main
+
+    made = replay(RUN.window(0.0, 3.0), identified_params(), feedback="partial")
+    path = made.to_csv(tmp_path / "mine.csv")
+    lines = path.read_text().splitlines()
+    lines[0] = lines[0].replace("theta1_deg", "encoder_1").replace("defl2_deg", "gauge_2")
+    path.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "out"
+    assert main(["rig", "--run", str(path), "--columns",
+                 "theta1_deg=encoder_1, defl2_deg=gauge_2", "--feedback", "partial",
+                 "--no-designs", "--jobs", "1", "--out", str(out)]) in (0, None)
+    result = json.loads((out / "rig.json").read_text())
+    assert result["run"] == "mine" and result["feedback"] == "partial"
+    assert result["shipped"] is False and result["floors"] is None
+    assert result["consequences"] is None
+    assert min(result["fits"]["identified"].values()) > 99.0
+    assert min(result["fits"]["datasheet"].values()) < 90.0
+    for c in ("defl1_deg", "defl2_deg"):   # the full-state loop damps the deflections
+        rms = result["partial"][c]
+        assert rms["rms_full"] < rms["rms_partial"]
+    report = (out / "rig_report.md").read_text()
+    assert "from the run `mine`" in report and "partial-state LQR" in report
+    assert "are not asked of a run of one's own" in report
+    arm = json.loads((out / "identified_params.json").read_text())
+    assert arm["provenance"]["runs"][0]["sha256"] == load_run(path, {
+        "theta1_deg": "encoder_1", "defl2_deg": "gauge_2"}).checksum
+
+
+def test_the_rig_command_names_what_it_cannot_read(tmp_path, capsys):
+    from tlfmctl.cli import main
+
+    path = RUN.window(0.0, 0.1).to_csv(tmp_path / "mine.csv")
+    for argv, words in (
+            (["--run", str(path), "--columns", "theta1_deg"], "is not COLUMN=VALUE"),
+            (["--run", str(path), "--columns", "theta1_deg=nowhere"], "nowhere"),
+            (["--run", str(tmp_path / "missing.csv")], "missing.csv"),
+            (["--columns", "theta1_deg=a"], "describe the file of --run")):
+        with pytest.raises(SystemExit) as stop:
+            main(["rig", *argv, "--out", str(tmp_path / "out")])
+        assert stop.value.code == 2
+        assert words in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
 # -- the gauges' noise, the logged references, the sensor study ---------------------------
 
 def _filtered(raw, ts=0.002):

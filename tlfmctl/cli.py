@@ -88,6 +88,34 @@ def _read_params(parser, path):
         parser.error(f"--params: {error}")
 
 
+def _pairs(parser, option, text):
+    """{key: value} of an option written KEY=VALUE,KEY=VALUE, or the parser's error."""
+    if text is None:
+        return None
+    pairs = {}
+    for item in (part.strip() for part in text.split(",") if part.strip()):
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            parser.error(f"{option}: {item!r} is not COLUMN=VALUE (in {text!r})")
+        pairs[key.strip()] = value.strip()
+    return pairs
+
+
+def _read_run(parser, paths, columns, units):
+    """The RigRun of --run FILE [FILE ...] (None without it), or the parser's error."""
+    if paths is None:
+        if columns is not None or units is not None:
+            parser.error("--columns and --units describe the file of --run FILE")
+        return None
+    from .rig import load_run
+
+    columns, units = _pairs(parser, "--columns", columns), _pairs(parser, "--units", units)
+    try:
+        return load_run(paths[0] if len(paths) == 1 else paths, columns, units)
+    except (OSError, ValueError) as error:
+        parser.error(f"--run: {error}")
+
+
 def main(argv=None):
     """Entry point of the ``tlfmctl`` console script.
 
@@ -119,6 +147,21 @@ def main(argv=None):
                                      "tables, overlays, sensitivity (docs/rig.md)")
     _output_arguments(rig)
     _params_argument(rig)
+    rig.add_argument("--run", nargs="+", default=None, metavar="FILE",
+                     help="a run of your own rig instead of the shipped one: a CSV file, or "
+                          "one or several QUARC .mat logs (tlfmctl.rig.load_run, docs/rig.md)")
+    rig.add_argument("--columns", default=None, metavar="COLUMN=NAME,...",
+                     help="where each run column is in the file (load_run's columns), e.g. "
+                          "theta1_deg=enc1,defl1_deg=gauge1 or theta1_deg=angles[0]")
+    rig.add_argument("--units", default=None, metavar="COLUMN=UNIT,...",
+                     help="the unit each column is written in (load_run's units), e.g. "
+                          "theta1_deg=rad")
+    rig.add_argument("--feedback", choices=("full", "partial"), default="full",
+                     help="the loop that produced the run: Quanser's full- or partial-state "
+                          "feedback (default full)")
+    rig.add_argument("--no-designs", action="store_true",
+                     help="leave out the designs made on the identified arm (seven designs "
+                          "and runs)")
     rig.add_argument("--fit", action="store_true",
                      help="identify the parameters again first (about 9 min on 2 cores)")
     rig.add_argument("--jobs", type=int, default=None,
@@ -177,10 +220,13 @@ def main(argv=None):
         jobs = (os.cpu_count() or 1) if args.jobs is None else args.jobs
         if jobs < 1:
             parser.error(f"--jobs must be at least 1, got {args.jobs}")
+        params = _read_params(parser, args.params)
+        run = _read_run(parser, args.run, args.columns, args.units)
         try:
             rig_report(args.out, markdown=args.markdown, force=args.force, refit=args.fit,
-                       jobs=jobs, params=_read_params(parser, args.params))
-        except OSError as error:
+                       jobs=jobs, params=params, run=run, feedback=args.feedback,
+                       designs=not args.no_designs)
+        except (OSError, ValueError) as error:
             parser.exit(2, f"tlfmctl rig: error: {error}\n")
     elif args.command == "design":
         from .reproduction import design_report

@@ -27,9 +27,10 @@ RIG_FLOORS = {"theta1_deg": 95.0, "theta2_deg": 95.0, "defl1_deg": 70.0, "defl2_
 
 
 def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress=print,
-               params=None):
-    """The model against the shipped rig run: fit tables, overlays, the sensitivity of
-    the fit, and what the identified arm changes for the paper's and the digital designs.
+               params=None, run=None, feedback="full", designs=True):
+    """The model against a measured rig run (default the shipped one): fit tables,
+    overlays, the sensitivity of the fit, and what the identified arm changes for the
+    paper's and the digital designs.
 
     Parameters
     ----------
@@ -47,6 +48,18 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     progress : callable or None
     params : TLFMParams, optional
         An arm of one's own (``--params FILE``), replayed beside the others.
+    run : RigRun, optional
+        A run of one's own rig (`tlfmctl.rig.load_run`, ``--run FILE``) instead of the
+        shipped `quanser_2dsfl_fsf`; its sample time must be the loop's, 2 ms. The fit
+        floors (`RIG_FLOORS`) are asked of the shipped run only.
+    feedback : {"full", "partial"}
+        The loop that produced the run, Quanser's full- or partial-state feedback
+        (``--feedback``): the replays, the sensitivity and the fit use it, and the
+        report predicts the other one.
+    designs : bool
+        Also run the paper's scenario with designs made on the identified arm (section
+        "What the identified arm changes for the designs": seven designs and runs, three
+        of them digital composite designs); ``--no-designs`` leaves it out.
 
     The arm the report stands on (the stored identified one, or the refit) is written to
     `PARAMS_FILE` in `out`, with the run's checksum, the command and (refit) the fit's
@@ -63,22 +76,35 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     import matplotlib.pyplot as plt
 
     from ..plots import rig_plot
-    from ..rig import (DEFAULT_FIT, FIT_COLUMNS, HAND_CALIBRATION, apply_parameters, fit,
-                       fit_provenance, identified_params, load_run, replay, sensitivity)
+    from ..rig import (DEFAULT_FIT, FIT_COLUMNS, HAND_CALIBRATION, QUANSER_SAMPLE_TIME,
+                       RigRun, apply_parameters, fit, fit_provenance, identified_params,
+                       load_run, replay, sensitivity)
+    from ..rig.quanser import check_feedback
     from ..params import IDENTIFIED_PARAMS_COMMAND
 
     say = progress or (lambda text: None)
     refit = check_bool("refit", refit)
+    designs = check_bool("designs", designs)
+    feedback = check_feedback(feedback)
     if params is not None and not isinstance(params, TLFMParams):
         raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    if run is not None and not isinstance(run, RigRun):
+        raise ValueError(f"run must be a RigRun (tlfmctl.rig.load_run), got "
+                         f"{type(run).__name__}")
+    shipped = run is None
+    run = load_run("quanser_2dsfl_fsf") if shipped else run
+    if abs(run.sample_time - QUANSER_SAMPLE_TIME) > 1e-9:
+        raise ValueError(f"run {run.name!r} is sampled at {run.sample_time:g} s; Quanser's "
+                         f"loop the report replays runs at {QUANSER_SAMPLE_TIME:g} s")
     outputs = Outputs(out, markdown, force,
                        names=["rig.json", "rig_report.md", PARAMS_FILE]
                        + [f"{s}.png" for s in RIG_FIGURES], command="tlfmctl rig")
-    run = load_run("quanser_2dsfl_fsf")
     sheet, ident = TLFMParams(), identified_params()
     arms = {"datasheet": sheet, "hand calibration": apply_parameters(sheet, HAND_CALIBRATION),
             "identified": ident}
-    result = {"run": run.name, "samples": int(len(run.t)), "floors": RIG_FLOORS,
+    other = "partial" if feedback == "full" else "full"
+    result = {"run": run.name, "shipped": shipped, "feedback": feedback,
+              "samples": int(len(run.t)), "floors": RIG_FLOORS if shipped else None,
               "identified_command": IDENTIFIED_PARAMS_COMMAND}
     if params is not None:
         arms["yours (--params)"] = params
@@ -87,8 +113,9 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
                             "sha256": run.checksum}]}
     if refit:
         start = time.perf_counter()
-        res = fit(run, jobs=jobs)
-        provenance = fit_provenance(res, run, f"tlfmctl rig --fit --jobs {jobs}")
+        res = fit(run, feedback=feedback, jobs=jobs)
+        provenance = fit_provenance(res, run, f"tlfmctl rig --fit --jobs {jobs}"
+                                    + ("" if shipped else f" --run ... --feedback {feedback}"))
         arms["refit"] = res.params
         result["refit"] = {"values": res.values, "std": res.std, "nfev": res.nfev,
                            "seconds": res.seconds, "message": res.message,
@@ -97,18 +124,18 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     sims, fits, times = {}, {}, {}
     for label, params in arms.items():
         start = time.perf_counter()
-        sims[label] = replay(run, params)
+        sims[label] = replay(run, params, feedback=feedback)
         times[label] = time.perf_counter() - start
         fits[label] = sims[label].nrmse(run)
         say(f"replayed the run on the {label} arm in {times[label]:.1f} s")
-    partial = replay(run, ident, feedback="partial")
+    predicted = replay(run, ident, feedback=other)
+    by_feedback = {feedback: sims["identified"], other: predicted}
     result["fits"] = fits
     result["replay_seconds"] = times
-    result["partial"] = {c: {"rms_full": float(np.sqrt(np.mean(sims["identified"][c]**2))),
-                             "rms_partial": float(np.sqrt(np.mean(partial[c]**2)))}
-                         for c in FIT_COLUMNS}
+    result["partial"] = {c: {f"rms_{f}": float(np.sqrt(np.mean(by_feedback[f][c]**2)))
+                             for f in ("full", "partial")} for c in FIT_COLUMNS}
     start = time.perf_counter()
-    sens = sensitivity(run, ident, jobs=jobs)
+    sens = sensitivity(run, ident, feedback=feedback, jobs=jobs)
     result["sensitivity"] = {"std": sens["std"], "inseparable": sens["inseparable"],
                              "correlation": np.round(sens["correlation"], 4).tolist(),
                              "names": sens["names"], "seconds": time.perf_counter() - start}
@@ -120,13 +147,13 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     result["sensitivity"]["torque_vs_hub_inertia"] = [
         float(sens["correlation"][names.index(f"torque_scale_{i}"),
                                   names.index(f"hub_inertia_scale_{i}")]) for i in (1, 2)]
-    result["consequences"] = _rig_consequences(sheet, ident, say)
+    result["consequences"] = _rig_consequences(sheet, ident, say) if designs else None
     for stem, cplt in zip(RIG_FIGURES, (
             rig_plot(run, {"identified": sims["identified"],
                            "hand calibration": sims["hand calibration"]}),
             rig_plot(run, {"datasheet": sims["datasheet"]}),
-            rig_plot(run, {"identified, full state": sims["identified"],
-                           "identified, partial state": partial}))):
+            rig_plot(run, {f"identified, {f} state": by_feedback[f]
+                           for f in ("full", "partial")}))):
         path = outputs.path(f"{stem}.png")
         cplt.figure.savefig(path, dpi=90)
         outputs.wrote(path)
@@ -134,9 +161,9 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     outputs.write_json("rig.json", result)
     path = outputs.path(PARAMS_FILE)     # the arm the report stands on, as a file
     fitted = arms["refit"] if refit else ident
-    fitted.to_file(path, provenance={**provenance, "fits": fits["refit" if refit
-                                                              else "identified"]},
-                   overwrite=True)
+    fitted_fits = fits["refit" if refit else "identified"]   # NaN: a column that is still
+    fitted.to_file(path, provenance={**provenance, "fits": {
+        c: v if np.isfinite(v) else None for c, v in fitted_fits.items()}}, overwrite=True)
     outputs.wrote(path)
     path = outputs.write_report("rig_report.md", lambda prefix: rig_markdown(
         result, image_prefix=prefix), markdown)
@@ -186,11 +213,15 @@ def rig_markdown(result, image_prefix=""):
     from ..rig import FIT_COLUMNS
 
     fits = result["fits"]
+    feedback = result.get("feedback", "full")
+    other = "partial" if feedback == "full" else "full"
+    source = ("Generated by `tlfmctl rig --out docs/rig --markdown docs/rig_report.md "
+              "--force` from the shipped run `quanser_2dsfl_fsf`"
+              if result.get("shipped", True) else
+              f"Generated by `tlfmctl rig --run ...` from the run `{result['run']}`")
     lines = ["# The model against the real rig", "",
-             "Generated by `tlfmctl rig --out docs/rig --markdown docs/rig_report.md "
-             "--force` from the shipped run `quanser_2dsfl_fsf` "
-             f"({result['samples']} samples at 500 Hz, Quanser's full-state LQR; "
-             "docs/rig.md explains the loop, the model terms and the fit).", "",
+             f"{source} ({result['samples']} samples at 500 Hz, Quanser's {feedback}-state "
+             "LQR; docs/rig.md explains the loop, the model terms and the fit).", "",
              "## Fit to the measured run (NRMSE, %)", "",
              "`replay(run, params)`: Quanser's loop on the model against the run's "
              "references, every column compared with the measurement (100 % a perfect "
@@ -200,13 +231,18 @@ def rig_markdown(result, image_prefix=""):
     for label, row in fits.items():
         lines.append(f"| {label} | " + " | ".join(f"{row[c]:.1f}" for c in FIT_COLUMNS)
                      + f" | {result['replay_seconds'][label]:.1f} |")
-    lines.append("| floor asked | " + " | ".join(f"{result['floors'][c]:g}"
-                                                  for c in FIT_COLUMNS) + " | |")
-    missed = [c for c in FIT_COLUMNS if fits["identified"][c] < result["floors"][c]]
-    lines += ["", ("The identified arm meets every floor." if not missed else
-                   "The identified arm misses the floor on " + ", ".join(missed)
-                   + " (docs/rig.md, \"What is still off\")."), "",
-              f"![identified]({image_prefix}fig_rig_identified.png)", "",
+    floors = result["floors"]
+    if floors:
+        lines.append("| floor asked | " + " | ".join(f"{floors[c]:g}" for c in FIT_COLUMNS)
+                     + " | |")
+        missed = [c for c in FIT_COLUMNS if fits["identified"][c] < floors[c]]
+        lines += ["", ("The identified arm meets every floor." if not missed else
+                       "The identified arm misses the floor on " + ", ".join(missed)
+                       + " (docs/rig.md, \"What is still off\").")]
+    else:
+        lines += ["", "The floors the identified arm meets on the shipped run are not asked "
+                  "of a run of one's own: the table says how far each arm carries over."]
+    lines += ["", f"![identified]({image_prefix}fig_rig_identified.png)", "",
               f"![datasheet]({image_prefix}fig_rig_datasheet.png)", "",
               "## The identified parameters", "",
               f"`tlfmctl.rig.identified_params()`, from `{result['identified_command']}`:", "",
@@ -231,13 +267,17 @@ def rig_markdown(result, image_prefix=""):
               "known, a weaker drive and a heavier hub do not move this arm alike.", "",
               "## Full- and partial-state feedback", "",
               "Quanser's lab switch masks the deflection states (`feedback=\"partial\"`). "
-              "The shipped run is full-state only, so the identified arm predicts the "
-              "partial-state behaviour without refitting, on the same references:", "",
+              f"The {'shipped run' if result.get('shipped', True) else 'run'} is "
+              f"{feedback}-state only, so the identified arm predicts the "
+              f"{other}-state behaviour without refitting, on the same references:", "",
               "| column | RMS, full state | RMS, partial state |", "|---|---|---|"]
     for c, v in result["partial"].items():
         lines.append(f"| {c} | {v['rms_full']:.4g} | {v['rms_partial']:.4g} |")
-    lines += ["", f"![partial]({image_prefix}fig_rig_partial.png)", "",
-              "## What the identified arm changes for the designs", "",
+    lines += ["", f"![partial]({image_prefix}fig_rig_partial.png)", ""]
+    if result["consequences"] is None:
+        lines += ["The designs on the identified arm were left out (`--no-designs`).", ""]
+        return "\n".join(lines)
+    lines += ["## What the identified arm changes for the designs", "",
               "The paper's scenario on the identified arm as the plant (the controller "
               "does not model Coulomb friction), continuous and at 500 Hz with torques "
               "saturated (`simulate(sample_time=0.002, saturate=True)`):", "",
