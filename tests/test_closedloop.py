@@ -271,3 +271,30 @@ def test_divergence_errors_cross_process_boundaries():
                                                                "theta[1]")
     signal = pickle.loads(pickle.dumps(NonFiniteSignal("NaN", "slow_law", 0.5)))
     assert (str(signal), signal.block, signal.time) == ("NaN", "slow_law", 0.5)
+
+
+def test_every_run_is_one_documented_response_class():
+    """Continuous, sampled and batched runs return a LoopResponse (a TimeResponseData)
+    whose design model, plant modes and sample times are its fields, and that pickles
+    (a study's workers send runs back)."""
+    import pickle
+
+    from tlfmctl.closedloop import LoopResponse
+    from tlfmctl.engine import sampled_runs
+
+    design, plant = TLFM(), TLFM(TLFMParams(payload_mass=0.3), n_modes=3)
+    continuous = simulate("rigid_only", T=0.02, plant=plant)
+    sampled = simulate("rigid_only", T=0.02, plant=plant, sample_time=0.002)
+    batched = sampled_runs("rigid_only", [plant], arm=design, T=0.02, sample_time=0.002)[0]
+    for r in (continuous, sampled, batched):
+        assert isinstance(r, LoopResponse) and isinstance(r, ct.TimeResponseData)
+        assert r.n_modes == (3, 3) and r.design_modes == (2, 2)
+        assert r.design_model == design.fingerprint
+        back = pickle.loads(pickle.dumps(r))
+        assert type(back) is LoopResponse and back.design_model == r.design_model
+        assert np.array_equal(back.outputs, r.outputs)
+    assert continuous.sample_time is None and continuous.substeps is None
+    for r in (sampled, batched):
+        assert r.sample_time == 0.002 and len(r.sample_times) == 10
+        assert np.array_equal(r.sample_times, sampled.sample_times)
+    assert np.array_equal(sampled.outputs, batched.outputs)

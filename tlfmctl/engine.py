@@ -33,8 +33,8 @@ import control as ct
 import numpy as np
 
 from ._linalg import solve
-from .closedloop import (DIVERGENCE_LIMITS, RATE_FILTER, SimulationDiverged, design_arm,
-                         design_gains, initial_angles, same_model)
+from .closedloop import (DIVERGENCE_LIMITS, RATE_FILTER, LoopResponse, SimulationDiverged,
+                         design_arm, design_gains, initial_angles, same_model)
 from .controllers import disturbance_system, modal_map, paper_reference, signal_labels
 from .model import COULOMB_SMOOTHING, SMALL_DEFLECTION_RANGE, TLFM
 from .params import check_bool, check_real
@@ -374,19 +374,18 @@ class BatchResponse:
         return self.outputs.shape[0]
 
     def response(self, i):
-        """Member i as a `control.TimeResponseData`, as `simulate` returns it; a
-        diverged member raises its `SimulationDiverged`."""
+        """Member i as a `tlfmctl.closedloop.LoopResponse`, as `simulate` returns it (its
+        modes and design model are `sampled_runs`' to fill in: the batch does not hold
+        the arms); a diverged member raises its `SimulationDiverged`."""
         if self.diverged[i] is not None:
             raise self.diverged[i]
         states = None if self.states is None else self.states[i]
-        response = ct.TimeResponseData(self.time, self.outputs[i], states,
-                                       output_labels=self.output_labels,
-                                       state_labels=self.state_labels if states is not None
-                                       else None, sysname=self.sysname, issiso=False)
-        response.sample_time = self.sample_time
-        response.sample_times = self.sample_time * np.arange(self.samples)
-        response.substeps = self.substeps
-        return response
+        return LoopResponse(self.time, self.outputs[i], states,
+                            output_labels=self.output_labels,
+                            state_labels=self.state_labels if states is not None else None,
+                            sysname=self.sysname, issiso=False, sample_time=self.sample_time,
+                            sample_times=self.sample_time * np.arange(self.samples),
+                            substeps=self.substeps)
 
 
 def held_batch_stepper(plants, h, rhs):
@@ -712,5 +711,6 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
                     continue
                 response.n_modes = plants[i].n_modes
                 response.design_modes = designs[i].n_modes
+                response.design_model = designs[i].fingerprint
                 results[i] = response
     return results

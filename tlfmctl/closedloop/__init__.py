@@ -2,8 +2,9 @@
 
 `closed_loop` wires the blocks of a controller (looked up in `tlfmctl.registry`) to the
 plant, the reference and the disturbance with `control.interconnect`; `simulate` runs the
-paper's scenario (or another) through `control.input_output_response` and returns
-python-control's `TimeResponseData` with named signals.
+paper's scenario (or another) through `control.input_output_response` and returns a
+`LoopResponse`: python-control's `TimeResponseData` with named signals and the run's
+design model, plant modes and sample times.
 
 The closed loop is stiff: the SMC's switching term rho tanh(s / phi) acting on joint rates
 through the small effective inertias puts a closed-loop pole far out on the negative real
@@ -16,7 +17,7 @@ signal when a state leaves its plausible range. Designs are upstream (`tlfmctl.r
 figures, reports and the CLI are downstream.
 
 The rooms, each importing only those before it: `divergence` (the watch over a run),
-`wiring` (the loop by signal names and fused), `continuous` (the continuous engine),
+`response` (what a run returns, `LoopResponse`), `wiring` (the loop by signal names and fused), `continuous` (the continuous engine),
 `digital` (a digital controller from designed gains, `create_digital_controller`),
 `sampled` (the sampled-data engine of one run), `linear` (the loop linearised, gains
 given), `tuning` (design that needs the loop: `design_gains`, `sampled_fast_gain`) and
@@ -38,6 +39,7 @@ from .api import (digital_controller, linearize_sampled_loop, sampled_loop_at_pl
                   simulate)
 from .digital import RATE_FILTER, create_digital_controller
 from .divergence import DIVERGENCE_LIMITS, SimulationDiverged
+from .response import LoopResponse
 from .linear import (linearize, linearize_loop, loop_at_plant_input, sampled_closed_loop,
                      sampled_loop_parts, sampled_open_loop)
 from .tuning import (REACHING_SCAN, SAMPLED_DESIGN_RATES, SAMPLED_DESIGN_SCALES,
@@ -53,7 +55,7 @@ __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "R
            "DIVERGENCE_LIMITS", "Gains", "design_gains", "design_arm", "plant_arm",
            "closed_loop", "FusedClosedLoop", "RATE_FILTER", "digital_controller",
            "SUBSTEP_PHASE",
-           "SimulationDiverged", "simulate", "linearize_loop", "loop_at_plant_input",
+           "SimulationDiverged", "LoopResponse", "simulate", "linearize_loop", "loop_at_plant_input",
            "linearize_sampled_loop", "sampled_loop_at_plant_input", "SAMPLED_DESIGN_SCALES",
            "SAMPLED_DESIGN_RATES", "SampledDesign", "sampled_fast_gain", "ROSENBROCK_GAMMA",
            "ROSENBROCK_STEP",

@@ -116,12 +116,14 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
 
     Returns
     -------
-    control.TimeResponseData
-        Outputs ``theta[i], dtheta[i], theta_d[i], eta[j], deta[j], tip[i], s[i],
-        tau_s[i], tau_f[i], tau[i]`` (and ``d[i]``), states the plant's q, q' (``eta``,
-        ``deta``, ``tip`` are the plant's, all its modes); ``sysname`` is the controller's
-        name, ``n_modes`` the plant's modes per link and ``design_modes`` the design
-        model's.
+    LoopResponse
+        A `control.TimeResponseData`: outputs ``theta[i], dtheta[i], theta_d[i], eta[j],
+        deta[j], tip[i], s[i], tau_s[i], tau_f[i], tau[i]`` (and ``d[i]``), states the
+        plant's q, q' (``eta``, ``deta``, ``tip`` are the plant's, all its modes);
+        ``sysname`` is the controller's name; its fields ``n_modes`` (the plant's modes
+        per link), ``design_modes`` and ``design_model`` (the design model's modes and
+        fingerprint) and, with `sample_time`, ``sample_time``, ``sample_times`` and
+        ``substeps``.
 
     Raises
     ------
@@ -199,8 +201,6 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
                                      trajectory=trajectory, disturbance=disturbance,
                                      saturate=saturate, sensor_points=sensor_points,
                                      name=label, sensors=sensors)
-        response.n_modes = plant.n_modes
-        response.design_modes = design.n_modes
         return response
     if check_bool("delay", delay):
         raise ValueError("delay=True needs sample_time=: a continuous loop has no samples")

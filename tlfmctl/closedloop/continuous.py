@@ -11,6 +11,7 @@ from threadpoolctl import threadpool_limits
 from ..interconnect import NonFiniteSignal
 from ..params import check_array
 from .divergence import DivergenceWatch, SimulationDiverged, out_of_range
+from .response import LoopResponse
 from .wiring import FusedClosedLoop, closed_loop, initial_angles
 
 IMPLICIT_METHODS = ("Radau", "BDF", "LSODA")
@@ -69,6 +70,5 @@ def continuous_response(design, plant, gains, name, *, T, output_dt, theta0, dis
     if response.time[-1] < timepts[-1] - 0.5 * output_dt:
         t = watch.time if watch.time is not None else watch.last_time
         raise out_of_range(f"simulation of {name!r}", t, watch.signal)
-    response.n_modes = plant.n_modes
-    response.design_modes = design.n_modes
-    return response
+    return LoopResponse.of(response, n_modes=plant.n_modes, design_modes=design.n_modes,
+                           design_model=design.fingerprint)

@@ -10,6 +10,7 @@ from ..controllers import modal_map, signal_labels
 from ..sensors import gauge_matrix
 from ..stepping import held_stepper, sample_grid, sample_substeps
 from .divergence import DivergenceWatch, SimulationDiverged, out_of_range
+from .response import LoopResponse
 from .wiring import disturbance_block, same_model
 
 
@@ -186,12 +187,9 @@ def sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, distu
     outputs = np.array(rows).T
     if dist is None:
         outputs, labels = outputs[:-2], labels[:-2]
-    response = ct.TimeResponseData(np.array(times), outputs, np.array(states).T,
-                                   output_labels=labels,
-                                   state_labels=list(plant.state_names)
-                                   + signal_labels("dtheta", 2) + signal_labels("deta", m_p),
-                                   sysname=name, issiso=False)
-    response.sample_times = sample_times
-    response.sample_time = ts
-    response.substeps = sub
-    return response
+    return LoopResponse(np.array(times), outputs, np.array(states).T, output_labels=labels,
+                        state_labels=list(plant.state_names) + signal_labels("dtheta", 2)
+                        + signal_labels("deta", m_p), sysname=name, issiso=False,
+                        n_modes=plant.n_modes, design_modes=design.n_modes,
+                        design_model=design.fingerprint, sample_time=ts,
+                        sample_times=sample_times, substeps=sub)

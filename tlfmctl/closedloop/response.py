@@ -1,0 +1,71 @@
+"""What a closed-loop run returns: `LoopResponse`, python-control's `TimeResponseData`
+with the run's design model, plant modes and sample times as documented fields."""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+
+__all__ = ["LoopResponse"]
+
+
+class LoopResponse(ct.TimeResponseData):
+    """A run of `simulate` (continuous or sampled) or a member of a batched run: a
+    `control.TimeResponseData` (named outputs and states, ``time``, ``outputs``,
+    ``states``, ``plot()``, ``to_pandas()``) and what the run was.
+
+    Attributes
+    ----------
+    n_modes : tuple of int
+        Modes per link of the plant as integrated.
+    design_modes : tuple of int
+        Modes per link of the controller's design model.
+    design_model : str or None
+        The design model's `tlfmctl.TLFM.fingerprint` (None where it was not given).
+    sample_time : float or None
+        The controller's sample time (s); None for a continuous run.
+    sample_times : ndarray or None
+        The controller's sample instants (s), the last one at T excluded; None for a
+        continuous run.
+    substeps : int or None
+        Integrator steps per sample (`tlfmctl.stepping.sample_substeps`); None for a
+        continuous run (the integrator picks its own steps).
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> from tlfmctl import simulate
+    >>> r = simulate("rigid_only", T=0.02, sample_time=0.002)
+    >>> isinstance(r, ct.TimeResponseData), r.sample_time, r.substeps, r.n_modes
+    (True, 0.002, 4, (2, 2))
+    >>> len(r.sample_times), r.design_modes
+    (10, (2, 2))
+    """
+
+    def __init__(self, *args, n_modes=None, design_modes=None, design_model=None,
+                 sample_time=None, sample_times=None, substeps=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._set(n_modes, design_modes, design_model, sample_time, sample_times, substeps)
+
+    def _set(self, n_modes, design_modes, design_model, sample_time, sample_times,
+             substeps):
+        self.n_modes = None if n_modes is None else tuple(n_modes)
+        self.design_modes = None if design_modes is None else tuple(design_modes)
+        self.design_model = design_model
+        self.sample_time = None if sample_time is None else float(sample_time)
+        self.sample_times = None if sample_times is None else np.asarray(sample_times)
+        self.substeps = None if substeps is None else int(substeps)
+
+    @classmethod
+    def of(cls, response, *, n_modes=None, design_modes=None, design_model=None,
+           sample_time=None, sample_times=None, substeps=None):
+        """The `LoopResponse` of a `control.TimeResponseData` (as
+        `control.input_output_response` returns it): the same data, not copied, and
+        these fields."""
+        if not isinstance(response, ct.TimeResponseData):
+            raise ValueError(f"response must be a control.TimeResponseData, got "
+                             f"{type(response).__name__}")
+        new = cls.__new__(cls)
+        new.__dict__.update(response.__dict__)
+        new._set(n_modes, design_modes, design_model, sample_time, sample_times, substeps)
+        return new
