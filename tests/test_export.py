@@ -84,3 +84,54 @@ def test_the_exported_source_is_self_contained_and_names_are_checked(tmp_path):
     write_controller_c(tmp_path, arm, "rigid_only", TS, gains)
     with pytest.raises(FileExistsError, match="overwrite=True"):
         write_controller_c(tmp_path, arm, "rigid_only", TS, gains)
+
+
+@needs_cc
+@pytest.mark.parametrize("feedback", ["full", "partial"])
+def test_quansers_loop_in_c_steps_as_the_python_one_on_the_rigs_own_readings(tmp_path,
+                                                                             feedback):
+    """Quanser's lab loop exported as C, compiled, stepped on the shipped run's first
+    10 s as the rig read it (its encoder angles, and its gauge angles before the filter,
+    `rig.raw_gauge`), against `quanser_lqr` on the same readings: the same currents,
+    filters and bias removal to 1e-9 of their scale; full-state, it also rebuilds the
+    currents the rig itself logged."""
+    from tlfmctl.export import write_quanser_c
+    from tlfmctl.rig import load_run, quanser_lqr, raw_gauge
+
+    run = load_run("quanser_2dsfl_fsf").window(0.0, 10.0)
+    gauge = raw_gauge(run)
+    n = gauge.shape[1]
+    readings = np.vstack([np.radians(run["theta1_deg"][:n]), np.radians(run["theta2_deg"][:n]),
+                          gauge]).T
+    refs = np.radians(np.vstack([run["theta1_ref_deg"][:n], run["theta2_ref_deg"][:n]])).T
+    header, source = write_quanser_c(tmp_path, feedback=feedback)
+    library = tmp_path / "quanser_lqr.so"
+    subprocess.run([CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic",
+                    "-shared", "-fPIC", "-o", str(library), str(source)], check=True,
+                   capture_output=True, text=True)
+    lib = ctypes.CDLL(str(library))
+
+    class State(ctypes.Structure):
+        _fields_ = [("x", ctypes.c_double * 10), ("k", ctypes.c_long)]
+
+    state = State()
+    lib.quanser_lqr_init(ctypes.byref(state))
+    ctrl = quanser_lqr(feedback=feedback)
+    xc = np.zeros(ctrl.nstates)
+    command = (ctypes.c_double * 8)()
+    python, c = [], []
+    for k, (r, ref) in enumerate(zip(readings, refs)):
+        u = np.concatenate([r, ref])
+        t = k * ctrl.dt
+        python.append(np.asarray(ctrl.output(t, xc, u)))
+        xc = ctrl.dynamics(t, xc, u)
+        lib.quanser_lqr_step(ctypes.byref(state), (ctypes.c_double * 4)(*r),
+                             (ctypes.c_double * 2)(*ref), command)
+        c.append(np.array(command[:]))
+    python, c = np.array(python), np.array(c)
+    assert state.k == n and np.abs(python[:, :2]).max() > 0.5     # currents that move
+    scale = np.abs(python).max(axis=0)
+    assert np.all(np.abs(c - python).max(axis=0) <= 1e-9 * scale)
+    if feedback == "full":      # the rig's own log, rebuilt to 6e-9 A in Python
+        logged = np.vstack([run["current1_cmd_A"][:n], run["current2_cmd_A"][:n]]).T
+        assert np.abs(c[:, :2] - logged).max() < 1e-6
