@@ -29,7 +29,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import control as ct
 import numpy as np
 
 from ._linalg import solve
@@ -37,7 +36,7 @@ from .closedloop import (DIVERGENCE_LIMITS, RATE_FILTER, LoopResponse, Simulatio
                          design_arm, design_gains, initial_angles, same_model)
 from .controllers import disturbance_system, modal_map, paper_reference, signal_labels
 from .model import COULOMB_SMOOTHING, SMALL_DEFLECTION_RANGE, TLFM
-from .params import check_bool, check_real
+from .params import check_bool, check_positive, check_real
 from .perturbation import epsilon, scaled_stiffness
 from .registry import Gains, controller_spec
 from .sensors import gauge_matrix
@@ -184,9 +183,7 @@ class DigitalLawBatch:
                              f"({size}) must agree on the number of members (or be one)")
         b = counts.pop() if counts else 1
         self.size = b
-        self.sample_time = ts = check_real("sample_time", sample_time)
-        if ts <= 0:
-            raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+        self.sample_time = ts = check_positive("sample_time", sample_time, "s")
         self.delay = check_bool("delay", delay)
         if not np.isfinite(phi) or phi <= 0:
             raise ValueError(f"phi must be positive and finite, got {phi!r}")
@@ -676,9 +673,7 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
     if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
         raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
     spec = controller_spec(controller)
-    ts = check_real("sample_time", sample_time)
-    if ts <= 0:
-        raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+    ts = check_positive("sample_time", sample_time, "s")
     per_output, _, _ = sample_grid(*run_times(T, output_dt), ts)
     if gains is None:
         if len(set(map(id, designs))) > 1:

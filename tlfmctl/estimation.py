@@ -20,7 +20,7 @@ import control as ct
 import numpy as np
 
 from .model import TLFM
-from .params import IDENTIFIED_PARAMS, check_array, check_real
+from .params import IDENTIFIED_PARAMS, check_array, check_positive, check_real
 from .sensors import Sensors, encoder_resolution, gauge_matrix
 
 __all__ = ["rest_linearisation", "design_estimator", "Estimator", "ESTIMATOR_GRID",
@@ -278,9 +278,7 @@ def design_estimator(arm, sample_time=0.002, *, sensors=None, torque_noise=None,
     """
     if not isinstance(arm, TLFM):
         raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
-    ts = check_real("sample_time", sample_time)
-    if ts <= 0:
-        raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+    ts = check_positive("sample_time", sample_time, "s")
     sensors = Sensors() if sensors is None else sensors
     if not isinstance(sensors, Sensors):
         raise ValueError(f"sensors must be a Sensors, got {type(sensors).__name__}")
@@ -289,9 +287,7 @@ def design_estimator(arm, sample_time=0.002, *, sensors=None, torque_noise=None,
                          f"{sensors.gauge_noise!r}: pass the noise level to design for")
     torque = _positive_pair("torque_noise", TORQUE_NOISE if torque_noise is None
                             else torque_noise)
-    drift = check_real("bias_drift", bias_drift)
-    if drift <= 0:
-        raise ValueError(f"bias_drift must be positive (rad), got {bias_drift!r}")
+    drift = check_positive("bias_drift", bias_drift, "rad")
     if not isinstance(disturbance, bool):
         raise ValueError(f"disturbance must be True or False, got {disturbance!r}")
     dd = check_real("disturbance_drift", disturbance_drift) if disturbance else None

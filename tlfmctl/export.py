@@ -28,7 +28,7 @@ from .closedloop import design_gains
 from .controllers import signal_labels
 from .engine import DigitalLawBatch
 from .model import TLFM
-from .params import check_real
+from .params import check_positive
 from .registry import controller_spec
 from .rig import (QUANSER_BIAS_WINDOW, QUANSER_GAINS, QUANSER_GAUGE_FILTER,
                   QUANSER_RATE_FILTER, QUANSER_SAMPLE_TIME)
@@ -96,9 +96,7 @@ def controller_c_code(arm, controller="composite", sample_time=0.002, gains=None
     spec = controller_spec(controller)
     if not isinstance(arm, TLFM):
         raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
-    ts = check_real("sample_time", sample_time)
-    if ts <= 0:
-        raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+    ts = check_positive("sample_time", sample_time, "s")
     name = f"tlfm_{spec.name}" if name is None else name
     if not isinstance(name, str) or not name.isidentifier() or not name.isascii():
         raise ValueError(f"name must be a C identifier, got {name!r}")
@@ -252,9 +250,7 @@ def quanser_c_code(params=None, *, sample_time=QUANSER_SAMPLE_TIME, feedback="fu
     p = TLFMParams() if params is None else params
     if not isinstance(p, TLFMParams):
         raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
-    ts = check_real("sample_time", sample_time)
-    if ts <= 0:
-        raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+    ts = check_positive("sample_time", sample_time, "s")
     feedback = check_feedback(feedback)
     if not isinstance(name, str) or not name.isidentifier() or not name.isascii():
         raise ValueError(f"name must be a C identifier, got {name!r}")

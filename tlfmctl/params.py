@@ -402,6 +402,26 @@ def check_real(name, value):
     return number
 
 
+def check_positive(name, value, unit=None):
+    """`value` as a positive finite float (`check_real`), or a ValueError naming `name`,
+    its `unit` and the value.
+
+    Examples
+    --------
+    >>> check_positive("sample_time", 0.002, "s")
+    0.002
+    >>> check_positive("sample_time", -1, "s")
+    Traceback (most recent call last):
+    ...
+    ValueError: sample_time must be positive (s), got -1
+    """
+    number = check_real(name, value)
+    if not number > 0:
+        raise ValueError(f"{name} must be positive{f' ({unit})' if unit else ''}, got "
+                         f"{value!r}")
+    return number
+
+
 def check_bool(name, value):
     """`value` if it is a boolean, or a ValueError naming `name` and the value.
 

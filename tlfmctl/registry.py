@@ -25,7 +25,7 @@ from . import lmi
 from .controllers import (computed_torque_system, fast_controller_system, reaching_law_system,
                           smc_system)
 from .model import TLFM
-from .params import check_real
+from .params import check_positive, check_real
 from .perturbation import epsilon, fast_matrices
 
 __all__ = ["PAPER_ALPHA", "PAPER_RHO", "FAST_DECAY", "FAST_DAMPING", "FAST_DESIGN_MODES",
@@ -90,9 +90,7 @@ def digital_reaching_law(sample_time):
     >>> digital_reaching_law(0.01)[0]
     25.0
     """
-    ts = check_real("sample_time", sample_time)
-    if ts <= 0:
-        raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+    ts = check_positive("sample_time", sample_time, "s")
     rate = min(REACHING_RATE, REACHING_STEP / ts)
     return rate, REACHING_EPS, REACHING_EPS / rate
 

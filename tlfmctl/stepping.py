@@ -11,7 +11,7 @@ import numpy as np
 from ._linalg import lu_factor, lu_solve
 from .estimation import rest_linearisation
 from .model import COULOMB_SMOOTHING, TLFM  # noqa: F401 (TLFM: the doctests)
-from .params import check_real
+from .params import check_positive, check_real
 
 __all__ = ["SUBSTEP_PHASE", "ROSENBROCK_STEP", "ROSENBROCK_GAMMA", "run_times", "sample_grid",
            "fastest_pole", "sample_substeps", "substep_plan", "is_stiff", "friction_rate",
@@ -41,9 +41,7 @@ approximation, so one Jacobian per sample serves all its steps."""
 
 def run_times(T, output_dt):
     """(T, output_dt) of a run checked: T positive, output_dt in (0, T]."""
-    T = check_real("T", T)
-    if T <= 0:
-        raise ValueError(f"T must be positive, got {T!r}")
+    T = check_positive("T", T)
     output_dt = check_real("output_dt", output_dt)
     if output_dt <= 0 or output_dt > T:
         raise ValueError(f"output_dt must be positive and at most T = {T:g}, got {output_dt!r}")

@@ -10,7 +10,7 @@ import control as ct
 import numpy as np
 
 from ..controllers import paper_reference
-from ..params import check_bool, check_real
+from ..params import check_bool, check_positive, check_real
 from ..registry import controller_spec
 from ..sensors import Sensors
 from ..stepping import run_times, sample_grid
@@ -179,9 +179,7 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
                              "design the roll-off into the digital law instead")
         if saturate != "current":
             saturate = check_bool("saturate", saturate)
-        ts = check_real("sample_time", sample_time)
-        if ts <= 0:
-            raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+        ts = check_positive("sample_time", sample_time, "s")
         sample_grid(T, output_dt, ts)   # before a design that may take seconds
         if own:
             if gains is not None:

@@ -11,7 +11,7 @@ import numpy as np
 from ..controllers import paper_reference, signal_labels
 from ..estimation import Estimator, design_estimator
 from ..model import TLFM
-from ..params import check_bool, check_real
+from ..params import check_bool, check_positive, check_real
 from ..registry import Gains, controller_spec
 from .wiring import FAST_BLOCK, SLOW_BLOCK, loop_blocks, same_model
 
@@ -42,9 +42,7 @@ def check_digital_options(arm, sample_time, delay, feedback):
     before any design (which may take seconds)."""
     if not isinstance(arm, TLFM):
         raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
-    ts = check_real("sample_time", sample_time)
-    if ts <= 0:
-        raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+    ts = check_positive("sample_time", sample_time, "s")
     delay = check_bool("delay", delay)
     if feedback not in ("state", "output"):
         raise ValueError(f"feedback must be 'state' or 'output', got {feedback!r}")

@@ -3,7 +3,6 @@ between them under the held torque (`tlfmctl.stepping`), sensors, delay and satu
 
 from __future__ import annotations
 
-import control as ct
 import numpy as np
 
 from ..controllers import modal_map, signal_labels

@@ -7,7 +7,7 @@ import math
 import control as ct
 import numpy as np
 
-from ..params import TLFMParams, check_real
+from ..params import TLFMParams, check_positive
 
 
 QUANSER_SAMPLE_TIME = 0.002
@@ -117,9 +117,7 @@ def quanser_lqr(params=None, *, sample_time=QUANSER_SAMPLE_TIME, feedback="full"
     p = params if isinstance(params, TLFMParams) else TLFMParams() if params is None else None
     if p is None:
         raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
-    ts = check_real("sample_time", sample_time)
-    if ts <= 0:
-        raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+    ts = check_positive("sample_time", sample_time, "s")
     feedback = check_feedback(feedback)
     k = np.asarray(gains, dtype=float)
     if k.shape != (2, 4):

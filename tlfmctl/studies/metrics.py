@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from ..params import TLFMParams, check_real
+from ..params import TLFMParams, check_positive, check_real
 
 
 PAPER_TIP_CLAIMS = (0.05e-3, 0.005e-3)
@@ -82,9 +82,7 @@ def run_metrics(response, params=None, band=0.01, after=2.0):
     params = TLFMParams() if params is None else params
     if not isinstance(params, TLFMParams):
         raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
-    band = check_real("band", band)
-    if band <= 0:
-        raise ValueError(f"band must be positive (rad), got {band!r}")
+    band = check_positive("band", band, "rad")
     after = check_real("after", after)
     if after < 0:
         raise ValueError(f"after must be non-negative (s), got {after!r}")
@@ -158,9 +156,7 @@ def step_settling(response, tolerance=math.radians(0.5)):
     >>> step_settling(r)
     [(1.0, [0.5, 0.5])]
     """
-    tolerance = check_real("tolerance", tolerance)
-    if tolerance <= 0:
-        raise ValueError(f"tolerance must be positive (rad), got {tolerance!r}")
+    tolerance = check_positive("tolerance", tolerance, "rad")
     labels = list(response.output_labels)
     missing = [s for s in ("theta[0]", "theta_d[0]") if s not in labels]
     if missing:

@@ -15,7 +15,7 @@ from ..closedloop import (SimulationDiverged, design_gains, linearize_loop,
 from ..engine import sampled_runs
 from ..model import TLFM
 from ..modes import MAX_MODES
-from ..params import TLFMParams, check_bool, check_real
+from ..params import TLFMParams, check_bool, check_positive, check_real
 from ..registry import controller_spec
 from .jobs import check_executor, run_jobs
 from .metrics import PAPER_TIP_CLAIMS, run_metrics
@@ -332,18 +332,14 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
         raise ValueError(f"n_draws must be a positive integer, got {n_draws!r}")
     controller_spec(controller)
     check_controller_model(controller_model)
-    T = check_real("T", T)
-    if T <= 0:
-        raise ValueError(f"T must be positive (s), got {T!r}")
+    T = check_positive("T", T, "s")
     check_executor(executor)
     bounds = _monte_carlo_bounds(ranges)
     params = TLFMParams() if params is None else params
     if not isinstance(params, TLFMParams):
         raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
     if sample_time is not None:
-        sample_time = check_real("sample_time", sample_time)
-        if sample_time <= 0:
-            raise ValueError(f"sample_time must be positive (s), got {sample_time!r}")
+        sample_time = check_positive("sample_time", sample_time, "s")
     elif check_bool("delay", delay):
         raise ValueError("delay=True needs sample_time=: a continuous loop has no samples")
     if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:

@@ -13,7 +13,7 @@ from ..closedloop import (FusedClosedLoop, PAPER_INITIAL_ANGLE, SimulationDiverg
                           design_gains, linearize_loop, simulate)
 from ..model import TLFM
 from ..modes import MAX_MODES
-from ..params import TLFMParams, check_real
+from ..params import TLFMParams, check_positive, check_real
 from ..registry import controller_spec
 from .jobs import check_executor, run_jobs
 from .metrics import run_metrics
@@ -436,9 +436,7 @@ def model_mismatch(params=None, controllers=None, cases=None, *, T=10.0, executo
         if not isinstance(case, dict) or unknown:
             raise ValueError(f"cases[{name!r}] must be a dict with keys 'plant', 'design', "
                              f"'plant_modes', got {case!r}")
-    T = check_real("T", T)
-    if T <= 0:
-        raise ValueError(f"T must be positive (s), got {T!r}")
+    T = check_positive("T", T, "s")
     keys = [(c, k) for c in controllers for k in cases]
     results = run_jobs(_mismatch_run, [(params, c, cases[k], T) for c, k in keys], executor,
                        progress=progress, desc="model_mismatch")
