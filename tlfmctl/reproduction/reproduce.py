@@ -106,17 +106,14 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     """
     import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    matplotlib.use("Agg")                     # the studies draw figures too (Figure 16)
     say = progress or (lambda text: None)
     bars = None if progress else False        # the long studies' own progress bars
     if not isinstance(tradeoff, dict):
         tradeoff = check_bool("tradeoff", tradeoff)
-    mismatch = check_bool("mismatch", mismatch)
-    spillover = check_bool("spillover", spillover)
-    digital = check_bool("digital", digital)
-    rig_sensors = check_bool("rig_sensors", rig_sensors)
+    mismatch, spillover, digital, rig_sensors = (check_bool(name, value) for name, value in (
+        ("mismatch", mismatch), ("spillover", spillover), ("digital", digital),
+        ("rig_sensors", rig_sensors)))
     if (isinstance(monte_carlo_draws, bool) or not isinstance(monte_carlo_draws, (int, np.integer))
             or monte_carlo_draws < 0):
         raise ValueError(f"monte_carlo_draws must be a non-negative integer, got "
@@ -128,6 +125,48 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     if unknown:
         raise ValueError(f"controllers must be names of {list(CONTROLLERS)}, got {unknown}")
     outputs = Outputs(out, markdown, force)
+    runs, metrics_runs, gains_by = _paper_runs(arm, params, controllers, say)
+    metrics = _headline_metrics(arm, params, runs, gains_by["composite"], say)
+    metrics["runs"] = metrics_runs
+    metrics["metric_fields"] = METRIC_FIELDS
+    studies, trade, digital_runs, sensor_runs = {}, None, {}, None
+    if tradeoff:
+        trade = _tradeoff_section(metrics, arm, tradeoff, executor, bars, say)
+    if mismatch:
+        studies[MISMATCH_FIGURE] = _mismatch_section(metrics, params, controllers, executor,
+                                                     bars, say)
+    if spillover:
+        studies[SPILLOVER_FIGURE] = _spillover_section(metrics, arm, params, executor, bars,
+                                                       say)
+    if monte_carlo_draws:
+        studies[MONTE_CARLO_FIGURE] = _monte_carlo_section(
+            metrics, params, int(monte_carlo_draws), executor, bars, say)
+    if digital:
+        start = time.perf_counter()
+        metrics["digital"], digital_runs, poles = _digital_study(arm, params, controllers)
+        studies["fig16_sampled_poles"] = poles
+        say(f"ran {len(digital_runs)} digital runs at {1 / DIGITAL_SAMPLE_TIME:g} Hz in "
+            f"{time.perf_counter() - start:5.1f} s")
+    if rig_sensors:
+        sensor_runs = _rig_sensors_section(metrics, say)
+    path = outputs.path("metrics.json")
+    with open(path, "w") as fh:
+        json.dump(metrics, fh, indent=2)
+    outputs.wrote(path)
+    say(f"wrote {path}")
+    if trade is not None:
+        studies[TRADEOFF_FIGURE] = trade
+    written = _write_figures(outputs, runs, studies, digital_runs, sensor_runs)
+    say(f"wrote {written} figures to {out}")
+    path = outputs.write_report("report.md", lambda prefix: report_markdown(
+        metrics, image_prefix=prefix), markdown)
+    outputs.close()
+    say(f"wrote {path}")
+    return metrics
+
+
+def _paper_runs(arm, params, controllers, say):
+    """Each controller's design and its run of the paper's scenario, with its metrics."""
     runs, metrics_runs, gains_by = {}, {}, {}
     for name in controllers:
         start = time.perf_counter()
@@ -139,10 +178,14 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
             np.linalg.norm(k, 2))
         metrics_runs[name]["wall_time_s"] = time.perf_counter() - start
         say(f"simulated {name:<16} in {metrics_runs[name]['wall_time_s']:5.1f} s")
+    return runs, metrics_runs, gains_by
 
-    quiet = simulate("composite", arm=arm, gains=gains_by["composite"], disturbance=False)
+
+def _headline_metrics(arm, params, runs, gains, say):
+    """metrics.json's head: the composite's design, its poles, the run without the
+    disturbance and the check against a tight-tolerance reference."""
+    quiet = simulate("composite", arm=arm, gains=gains, disturbance=False)
     say("simulated composite without the disturbance")
-    gains = gains_by["composite"]
     reference = simulate("composite", arm=arm, gains=gains, **INTEGRATION_CHECK)
     integration = {
         "reference_rtol": INTEGRATION_CHECK["rtol"],
@@ -162,7 +205,7 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     a_u, b_u = fast_matrices(arm, 0.0)
     paper_k_poles = np.linalg.eigvals(a_u - b_u @ PAPER_K)
     eps = epsilon(arm)
-    metrics = {
+    return {
         "tlfmctl_version": __version__,
         "epsilon": eps,
         "lambda": gains.lam.tolist(),
@@ -193,120 +236,108 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
         "integration_check": integration,
         "composite_within_paper_tip_claims_after_s": time_within(
             runs["composite"], PAPER_CLAIMS["max_abs_tip_deflection_after_2s_m"]),
-        "runs": metrics_runs,
-        "metric_fields": METRIC_FIELDS,
     }
-    trade = None
-    if tradeoff:
-        start = time.perf_counter()
-        trade = fast_design_tradeoff(arm, None if tradeoff is True else tradeoff,
-                                     executor=executor, progress=bars)
-        metrics["fast_design_tradeoff"] = {
-            "claims_m": trade.claims.tolist(), "torque_limits_Nm": trade.limits.tolist(),
-            "after_s": trade.after, "best": None if trade.best is None
-            else trade.names[trade.best], "designs": trade.rows(),
-            "initial_fast_state": initial_fast_state(arm).tolist()}
-        say(f"mapped {len(trade.names)} fast designs in {time.perf_counter() - start:5.1f} s")
-    studies = {}
-    if mismatch:
-        start = time.perf_counter()
-        studies[MISMATCH_FIGURE] = mm = model_mismatch(params, controllers, executor=executor,
-                                                       progress=bars)
-        metrics["model_mismatch"] = {"cases": MISMATCH_CASES, "runs": mm.rows()}
-        say(f"ran {len(mm.rows())} model-mismatch runs in {time.perf_counter() - start:5.1f} s")
-    if spillover:
-        start = time.perf_counter()
-        studies[SPILLOVER_FIGURE] = sp = spillover_study(arm, executor=executor, progress=bars)
-        plant3 = TLFM(params, 3)
-        metrics["spillover"] = {
-            "theta2_deg": np.degrees(sp.theta2).tolist(), "roll_off_Hz": SPILLOVER_ROLL_OFF,
-            "cases": sp.rows(),
-            "modal_maps_3_modes": {
-                label: modal_map(arm, plant3, points).tolist()
-                for label, points in zip(sp.sensing, SPILLOVER_SENSING)}}
-        say(f"ran {sp.max_real.size} spillover cases in {time.perf_counter() - start:5.1f} s")
-    if monte_carlo_draws:
-        start = time.perf_counter()
-        studies[MONTE_CARLO_FIGURE] = mc = monte_carlo(
-            int(monte_carlo_draws), seed=MONTE_CARLO_SEED, params=params, executor=executor,
-            progress=bars)
-        wall = time.perf_counter() - start
-        w = mc.worst()
-        metrics["monte_carlo"] = {
-            "draws": len(mc.draws), "seed": mc.seed, "ranges": MONTE_CARLO_RANGES,
-            "controller_model": mc.controller_model,
-            "stable_fraction": mc.stable_fraction, "summary": mc.summary(),
-            "tip_rank_correlation": mc.correlations(),
-            "worst": {"index": w, "draw": mc.draws[w], "metrics": mc.metrics[w],
-                      "diverged": mc.diverged[w], "max_real": float(mc.max_real[w])},
-            "unstable": [{"draw": d, "diverged": e, "max_real": float(r)}
-                         for d, e, r, ok in zip(mc.draws, mc.diverged, mc.max_real,
-                                                mc.stable) if not ok],
-            "wall_time_s": wall,
-            "workers": getattr(executor, "workers", None) if executor else 1}
-        say(f"ran {len(mc.draws)} Monte-Carlo draws in {wall:5.1f} s")
-    digital_runs = {}
-    if digital:
-        start = time.perf_counter()
-        metrics["digital"], digital_runs, poles = _digital_study(arm, params, controllers)
-        studies["fig16_sampled_poles"] = poles
-        say(f"ran {len(digital_runs)} digital runs at {1 / DIGITAL_SAMPLE_TIME:g} Hz in "
-            f"{time.perf_counter() - start:5.1f} s")
-    sensor_runs = None
-    if rig_sensors:
-        start = time.perf_counter()
-        sensor_runs = sensor_study(progress=say)
-        metrics["rig_sensors"] = {"setup": sensor_runs.setup, "rows": sensor_runs.rows,
-                                  "wall_time_s": time.perf_counter() - start}
-        say(f"ran {len(sensor_runs.rows)} runs with the rig's sensors in "
-            f"{time.perf_counter() - start:5.1f} s")
-    path = outputs.path("metrics.json")
-    with open(path, "w") as fh:
-        json.dump(metrics, fh, indent=2)
-    outputs.wrote(path)
-    say(f"wrote {path}")
+
+
+def _tradeoff_section(metrics, arm, tradeoff, executor, bars, say):
+    """The fast designs' trade-off into `metrics`; returns the study."""
+    start = time.perf_counter()
+    trade = fast_design_tradeoff(arm, None if tradeoff is True else tradeoff,
+                                 executor=executor, progress=bars)
+    metrics["fast_design_tradeoff"] = {
+        "claims_m": trade.claims.tolist(), "torque_limits_Nm": trade.limits.tolist(),
+        "after_s": trade.after, "best": None if trade.best is None
+        else trade.names[trade.best], "designs": trade.rows(),
+        "initial_fast_state": initial_fast_state(arm).tolist()}
+    say(f"mapped {len(trade.names)} fast designs in {time.perf_counter() - start:5.1f} s")
+    return trade
+
+
+def _mismatch_section(metrics, params, controllers, executor, bars, say):
+    """The model-mismatch runs into `metrics`; returns the study."""
+    start = time.perf_counter()
+    mm = model_mismatch(params, controllers, executor=executor, progress=bars)
+    metrics["model_mismatch"] = {"cases": MISMATCH_CASES, "runs": mm.rows()}
+    say(f"ran {len(mm.rows())} model-mismatch runs in {time.perf_counter() - start:5.1f} s")
+    return mm
+
+
+def _spillover_section(metrics, arm, params, executor, bars, say):
+    """The spillover cases into `metrics`; returns the study."""
+    start = time.perf_counter()
+    sp = spillover_study(arm, executor=executor, progress=bars)
+    plant3 = TLFM(params, 3)
+    metrics["spillover"] = {
+        "theta2_deg": np.degrees(sp.theta2).tolist(), "roll_off_Hz": SPILLOVER_ROLL_OFF,
+        "cases": sp.rows(),
+        "modal_maps_3_modes": {
+            label: modal_map(arm, plant3, points).tolist()
+            for label, points in zip(sp.sensing, SPILLOVER_SENSING)}}
+    say(f"ran {sp.max_real.size} spillover cases in {time.perf_counter() - start:5.1f} s")
+    return sp
+
+
+def _monte_carlo_section(metrics, params, draws, executor, bars, say):
+    """The Monte Carlo into `metrics`; returns the study."""
+    start = time.perf_counter()
+    mc = monte_carlo(draws, seed=MONTE_CARLO_SEED, params=params, executor=executor,
+                     progress=bars)
+    wall = time.perf_counter() - start
+    w = mc.worst()
+    metrics["monte_carlo"] = {
+        "draws": len(mc.draws), "seed": mc.seed, "ranges": MONTE_CARLO_RANGES,
+        "controller_model": mc.controller_model,
+        "stable_fraction": mc.stable_fraction, "summary": mc.summary(),
+        "tip_rank_correlation": mc.correlations(),
+        "worst": {"index": w, "draw": mc.draws[w], "metrics": mc.metrics[w],
+                  "diverged": mc.diverged[w], "max_real": float(mc.max_real[w])},
+        "unstable": [{"draw": d, "diverged": e, "max_real": float(r)}
+                     for d, e, r, ok in zip(mc.draws, mc.diverged, mc.max_real,
+                                            mc.stable) if not ok],
+        "wall_time_s": wall,
+        "workers": getattr(executor, "workers", None) if executor else 1}
+    say(f"ran {len(mc.draws)} Monte-Carlo draws in {wall:5.1f} s")
+    return mc
+
+
+def _rig_sensors_section(metrics, say):
+    """The runs on the rig's sensors into `metrics`; returns the study."""
+    start = time.perf_counter()
+    sensor_runs = sensor_study(progress=say)
+    metrics["rig_sensors"] = {"setup": sensor_runs.setup, "rows": sensor_runs.rows,
+                              "wall_time_s": time.perf_counter() - start}
+    say(f"ran {len(sensor_runs.rows)} runs with the rig's sensors in "
+        f"{time.perf_counter() - start:5.1f} s")
+    return sensor_runs
+
+
+def _write_figures(outputs, runs, studies, digital_runs, sensor_runs):
+    """Figures 2-19 of what ran into the output folder; returns how many."""
+    import matplotlib.pyplot as plt
+
+    def save(stem, cplt, **options):
+        path = outputs.path(f"{stem}.png")
+        cplt.figure.savefig(path, **options)
+        outputs.wrote(path)
+        plt.close(cplt.figure)
 
     comparison = ("rigid_only", runs["rigid_only"]) if "rigid_only" in runs else None
     for stem, draw in FIGURES.items():
-        cplt = draw(runs["composite"], comparison)
-        path = outputs.path(f"{stem}.png")
-        cplt.figure.savefig(path, dpi=110)
-        outputs.wrote(path)
-        plt.close(cplt.figure)
-    if trade is not None:
-        studies[TRADEOFF_FIGURE] = trade
+        save(stem, draw(runs["composite"], comparison), dpi=110)
     if "digital composite" in digital_runs:
         other = digital_runs.get("digital rigid_only")
         for stem, draw in DIGITAL_FIGURES.items():
-            cplt = draw(digital_runs["digital composite"],
-                        None if other is None else ("digital rigid_only", other),
-                        label="digital composite")
-            path = outputs.path(f"{stem}.png")
-            cplt.figure.savefig(path, dpi=110)
-            outputs.wrote(path)
-            plt.close(cplt.figure)
+            save(stem, draw(digital_runs["digital composite"],
+                            None if other is None else ("digital rigid_only", other),
+                            label="digital composite"), dpi=110)
     sensor_plots = {} if sensor_runs is None else sensor_figures(sensor_runs)
-    if sensor_plots:
-        for stem, cplt in sensor_plots.items():
-            path = outputs.path(f"{stem}.png")
-            cplt.figure.savefig(path, dpi=100)
-            outputs.wrote(path)
-            plt.close(cplt.figure)
+    for stem, cplt in sensor_plots.items():
+        save(stem, cplt, dpi=100)
     for stem, result in studies.items():
-        cplt = result.plot() if hasattr(result, "plot") else result
-        path = outputs.path(f"{stem}.png")
-        cplt.figure.savefig(path, dpi=110 if stem != MONTE_CARLO_FIGURE else 90,
-                            bbox_inches="tight")
-        outputs.wrote(path)
-        plt.close(cplt.figure)
-    written = (len(FIGURES) + len(studies) + (len(DIGITAL_FIGURES) if digital_runs else 0)
-               + len(sensor_plots))
-    say(f"wrote {written} figures to {out}")
-    path = outputs.write_report("report.md", lambda prefix: report_markdown(
-        metrics, image_prefix=prefix), markdown)
-    outputs.close()
-    say(f"wrote {path}")
-    return metrics
+        save(stem, result.plot() if hasattr(result, "plot") else result,
+             dpi=110 if stem != MONTE_CARLO_FIGURE else 90, bbox_inches="tight")
+    return (len(FIGURES) + len(studies) + (len(DIGITAL_FIGURES) if digital_runs else 0)
+            + len(sensor_plots))
 
 
 def _digital_study(arm, params, controllers):
