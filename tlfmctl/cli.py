@@ -116,16 +116,8 @@ def _read_run(parser, paths, columns, units):
         parser.error(f"--run: {error}")
 
 
-def main(argv=None):
-    """Entry point of the ``tlfmctl`` console script.
-
-    Examples
-    --------
-    >>> main(["info", "--modes", "1"])  # doctest: +ELLIPSIS
-    tlfmctl: two-link flexible arm (Quanser 2DSFL defaults), 1 modes per link
-    ...
-    0
-    """
+def _parser():
+    """The command line's parser: ``info``, ``reproduce``, ``rig`` and ``design``."""
     parser = argparse.ArgumentParser(prog="tlfmctl", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     info = sub.add_parser("info", help="print the arm's parameters and natural frequencies")
@@ -183,6 +175,20 @@ def main(argv=None):
                           "and its baselines, reproduction.DESIGN_CONTROLLERS)")
     des.add_argument("--window", type=float, default=None,
                      help="seconds of the logged square waves to run (default all, 19.4)")
+    return parser
+
+
+def main(argv=None):
+    """Entry point of the ``tlfmctl`` console script.
+
+    Examples
+    --------
+    >>> main(["info", "--modes", "1"])  # doctest: +ELLIPSIS
+    tlfmctl: two-link flexible arm (Quanser 2DSFL defaults), 1 modes per link
+    ...
+    0
+    """
+    parser = _parser()
     args = parser.parse_args(argv)
     if args.command == "info":
         try:
