@@ -78,7 +78,7 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     from ..plots import rig_plot
     from ..rig import (DEFAULT_FIT, FIT_COLUMNS, HAND_CALIBRATION, QUANSER_SAMPLE_TIME,
                        RigRun, apply_parameters, fit, fit_provenance, identified_params,
-                       load_run, replay, sensitivity)
+                       load_run, replay)
     from ..rig.quanser import check_feedback
     from ..params import IDENTIFIED_PARAMS_COMMAND
 
@@ -121,32 +121,17 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
                            "seconds": res.seconds, "message": res.message,
                            "inseparable": res.inseparable}
         say(f"fitted {len(DEFAULT_FIT)} parameters in {time.perf_counter() - start:.0f} s")
-    sims, fits, times = {}, {}, {}
-    for label, params in arms.items():
-        start = time.perf_counter()
-        sims[label] = replay(run, params, feedback=feedback)
-        times[label] = time.perf_counter() - start
-        fits[label] = sims[label].nrmse(run)
-        say(f"replayed the run on the {label} arm in {times[label]:.1f} s")
+    sims, fits, times = _replays(run, arms, feedback, say)
     predicted = replay(run, ident, feedback=other)
     by_feedback = {feedback: sims["identified"], other: predicted}
     result["fits"] = fits
     result["replay_seconds"] = times
     result["partial"] = {c: {f"rms_{f}": float(np.sqrt(np.mean(by_feedback[f][c]**2)))
                              for f in ("full", "partial")} for c in FIT_COLUMNS}
-    start = time.perf_counter()
-    sens = sensitivity(run, ident, feedback=feedback, jobs=jobs)
-    result["sensitivity"] = {"std": sens["std"], "inseparable": sens["inseparable"],
-                             "correlation": np.round(sens["correlation"], 4).tolist(),
-                             "names": sens["names"], "seconds": time.perf_counter() - start}
-    say(f"computed the fit's sensitivity in {result['sensitivity']['seconds']:.0f} s")
+    result["sensitivity"] = _sensitivity_section(run, ident, feedback, jobs, say)
     result["identified"] = {f: getattr(ident, f) for f in (
         "flexural_rigidity", "modal_damping", "joint_damping", "joint_coulomb",
         "drive_efficiency", "gauge_gain")}
-    names = sens["names"]
-    result["sensitivity"]["torque_vs_hub_inertia"] = [
-        float(sens["correlation"][names.index(f"torque_scale_{i}"),
-                                  names.index(f"hub_inertia_scale_{i}")]) for i in (1, 2)]
     result["consequences"] = _rig_consequences(sheet, ident, say) if designs else None
     for stem, cplt in zip(RIG_FIGURES, (
             rig_plot(run, {"identified": sims["identified"],
@@ -170,6 +155,38 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     outputs.close()
     say(f"wrote {path}")
     return result
+
+
+def _replays(run, arms, feedback, say):
+    """Each arm's replay of the run under `feedback`: (runs, fits, seconds) by label."""
+    from ..rig import replay
+
+    sims, fits, times = {}, {}, {}
+    for label, params in arms.items():
+        start = time.perf_counter()
+        sims[label] = replay(run, params, feedback=feedback)
+        times[label] = time.perf_counter() - start
+        fits[label] = sims[label].nrmse(run)
+        say(f"replayed the run on the {label} arm in {times[label]:.1f} s")
+    return sims, fits, times
+
+
+def _sensitivity_section(run, ident, feedback, jobs, say):
+    """`tlfmctl.rig.sensitivity` at the identified arm, as rig.json holds it."""
+    from ..rig import sensitivity
+
+    start = time.perf_counter()
+    sens = sensitivity(run, ident, feedback=feedback, jobs=jobs)
+    names = sens["names"]
+    section = {"std": sens["std"], "inseparable": sens["inseparable"],
+               "correlation": np.round(sens["correlation"], 4).tolist(),
+               "names": names, "seconds": time.perf_counter() - start,
+               "torque_vs_hub_inertia": [
+                   float(sens["correlation"][names.index(f"torque_scale_{i}"),
+                                             names.index(f"hub_inertia_scale_{i}")])
+                   for i in (1, 2)]}
+    say(f"computed the fit's sensitivity in {section['seconds']:.0f} s")
+    return section
 
 
 def _rig_consequences(sheet, ident, say):
