@@ -31,6 +31,7 @@ import numpy as np
 
 from .model import TLFM
 from .modes import mode_projection
+from .params import check_instance
 from .perturbation import epsilon, slow_terms
 
 __all__ = ["paper_reference", "ConstantReference", "plant_system", "reference_system",
@@ -113,8 +114,7 @@ def plant_system(arm, name="arm"):
     >>> sys.output_labels[-2:]
     ['tip[0]', 'tip[1]']
     """
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     n = arm.n_dof
     labels = plant_labels(arm)
     out = np.zeros((2 * n + 2, 2 * n))
@@ -533,8 +533,7 @@ def modal_map(design, plant, points=None):
            [ 0.   ,  0.   ,  1.   , -0.1  ]])
     """
     for name, value in (("design", design), ("plant", plant)):
-        if not isinstance(value, TLFM):
-            raise ValueError(f"{name} must be a TLFM, got {type(value).__name__}")
+        check_instance(f"{name}", value, TLFM)
     if points is not None:
         points = np.asarray(points, dtype=float).ravel()
         if (points.size == 0 or not np.all(np.isfinite(points)) or np.any(points <= 0)

@@ -36,7 +36,7 @@ from .closedloop import (DIVERGENCE_LIMITS, RATE_FILTER, LoopResponse, Simulatio
                          design_arm, design_gains, initial_angles, same_model)
 from .controllers import disturbance_system, modal_map, paper_reference, signal_labels
 from .model import COULOMB_SMOOTHING, SMALL_DEFLECTION_RANGE, TLFM
-from .params import check_bool, check_positive, check_real
+from .params import check_bool, check_instance, check_positive, check_real
 from .perturbation import epsilon, scaled_stiffness
 from .registry import Gains, controller_spec
 from .sensors import gauge_matrix
@@ -52,8 +52,7 @@ def _arms(name, arms):
     if not arms:
         raise ValueError(f"{name} must hold at least one TLFM")
     for i, arm in enumerate(arms):
-        if not isinstance(arm, TLFM):
-            raise ValueError(f"{name}[{i}] must be a TLFM, got {type(arm).__name__}")
+        check_instance(f"{name}[{i}]", arm, TLFM)
     modes = arms[0].n_modes
     for i, arm in enumerate(arms):
         if arm.n_modes != modes:
@@ -664,8 +663,7 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
         plants = designs
     plants = tuple(plants) if isinstance(plants, (list, tuple)) else (plants,)
     for i, p in enumerate(plants):
-        if not isinstance(p, TLFM):
-            raise ValueError(f"plants[{i}] must be a TLFM, got {type(p).__name__}")
+        check_instance(f"plants[{i}]", p, TLFM)
     b = len(plants)
     if len(designs) not in (1, b):
         raise ValueError(f"arm must be one TLFM or one per plant ({b}), got {len(designs)}")

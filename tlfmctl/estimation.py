@@ -20,7 +20,7 @@ import control as ct
 import numpy as np
 
 from .model import TLFM
-from .params import IDENTIFIED_PARAMS, check_array, check_positive, check_real
+from .params import IDENTIFIED_PARAMS, check_array, check_instance, check_positive, check_real
 from .sensors import Sensors, encoder_resolution, gauge_matrix
 
 __all__ = ["rest_linearisation", "design_estimator", "Estimator", "ESTIMATOR_GRID",
@@ -64,8 +64,7 @@ def rest_linearisation(arm, theta2=0.0):
     >>> a.shape, b.shape
     ((12, 12), (12, 2))
     """
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     n = arm.n_dof
     inverse = np.linalg.inv(arm.mass_matrix(arm.rest_state(check_real("theta2", theta2))))
     a = np.zeros((2 * n, 2 * n))
@@ -276,8 +275,7 @@ def design_estimator(arm, sample_time=0.002, *, sensors=None, torque_noise=None,
     >>> est.theta2.round(3).tolist(), bool(np.abs(est.error_poles(0.3)).max() < 1)
     ([-3.142, -1.571, 0.0, 1.571], True)
     """
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     ts = check_positive("sample_time", sample_time, "s")
     sensors = Sensors() if sensors is None else sensors
     if not isinstance(sensors, Sensors):

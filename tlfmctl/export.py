@@ -28,7 +28,7 @@ from .closedloop import design_gains
 from .controllers import signal_labels
 from .engine import DigitalLawBatch
 from .model import TLFM
-from .params import check_positive
+from .params import check_instance, check_positive
 from .registry import controller_spec
 from .rig import (QUANSER_BIAS_WINDOW, QUANSER_GAINS, QUANSER_GAUGE_FILTER,
                   QUANSER_RATE_FILTER, QUANSER_SAMPLE_TIME)
@@ -219,8 +219,7 @@ def controller_c_code(arm, controller="composite", sample_time=0.002, gains=None
     (True, True)
     """
     spec = controller_spec(controller)
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     ts = check_positive("sample_time", sample_time, "s")
     name = f"tlfm_{spec.name}" if name is None else name
     if not isinstance(name, str) or not name.isidentifier() or not name.isascii():

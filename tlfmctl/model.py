@@ -33,7 +33,7 @@ from scipy.linalg import eigh
 
 from . import _linalg
 from .modes import arm_modes
-from .params import TLFMParams, check_array, check_real
+from .params import TLFMParams, check_array, check_instance, check_real
 
 __all__ = ["TLFM", "SMALL_DEFLECTION_RANGE", "COULOMB_SMOOTHING"]
 
@@ -94,8 +94,7 @@ class TLFM:
     def __init__(self, params=None, n_modes=2):
         if params is None:
             params = TLFMParams()
-        if not isinstance(params, TLFMParams):
-            raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+        check_instance("params", params, TLFMParams)
         self.params = params
         self.modes = arm_modes(params, n_modes)
         m1, m2 = self.modes

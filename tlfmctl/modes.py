@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from .params import TLFMParams
+from .params import TLFMParams, check_instance
 
 __all__ = ["LinkModes", "MAX_MODES", "clamped_mass_roots", "clamped_mass_modes",
            "mode_projection", "tip_loads", "arm_modes"]
@@ -387,8 +387,7 @@ def arm_modes(params, n_modes=2):
     >>> (m1.omega / (2 * np.pi)).round(2)
     array([0.48, 1.8 ])
     """
-    if not isinstance(params, TLFMParams):
-        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    check_instance("params", params, TLFMParams)
     counts = _mode_counts(n_modes)
     return tuple(
         clamped_mass_modes(params.link_length[i], params.link_density[i],

@@ -422,6 +422,21 @@ def check_positive(name, value, unit=None):
     return number
 
 
+def check_instance(name, value, kind):
+    """`value` when it is a `kind`, or a ValueError naming `name` and what it got.
+
+    Examples
+    --------
+    >>> check_instance("params", None, TLFMParams)
+    Traceback (most recent call last):
+    ...
+    ValueError: params must be a TLFMParams, got NoneType
+    """
+    if not isinstance(value, kind):
+        raise ValueError(f"{name} must be a {kind.__name__}, got {type(value).__name__}")
+    return value
+
+
 def check_bool(name, value):
     """`value` if it is a boolean, or a ValueError naming `name` and the value.
 

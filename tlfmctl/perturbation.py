@@ -20,7 +20,7 @@ import control as ct
 import numpy as np
 
 from .model import TLFM
-from .params import check_array, check_bool, check_real
+from .params import check_array, check_bool, check_instance, check_real
 
 __all__ = ["epsilon", "scaled_stiffness", "partition", "slow_mass_matrix",
            "slow_bias_forces", "SlowTerms", "slow_terms", "slow_system", "quasi_steady_deflection",
@@ -28,8 +28,7 @@ __all__ = ["epsilon", "scaled_stiffness", "partition", "slow_mass_matrix",
 
 
 def _check_arm(arm):
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
 
 
 def epsilon(arm):

@@ -25,7 +25,7 @@ from . import lmi
 from .controllers import (computed_torque_system, fast_controller_system, reaching_law_system,
                           smc_system)
 from .model import TLFM
-from .params import check_positive, check_real
+from .params import check_instance, check_positive, check_real
 from .perturbation import epsilon, fast_matrices
 
 __all__ = ["PAPER_ALPHA", "PAPER_RHO", "FAST_DECAY", "FAST_DAMPING", "FAST_DESIGN_MODES",
@@ -105,8 +105,7 @@ def fast_design_grid(arm, points=FAST_DESIGN_POINTS):
     >>> np.degrees(fast_design_grid(TLFM(), 4)).round(1)
     array([ 0., 30., 60., 90.])
     """
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     return np.linspace(0.0, arm.params.joint_limit[1], int(points))
 
 
@@ -532,8 +531,7 @@ def lmi_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RHO,
            [ 0.    , 11.8095]]), None)
     """
     spec = controller_spec(controller)
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     rho = check_real("rho", rho)
     if rho < 0:
         raise ValueError(f"rho must be non-negative, got {rho!r}")

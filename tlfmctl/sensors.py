@@ -20,7 +20,7 @@ import control as ct
 import numpy as np
 
 from .model import TLFM
-from .params import GAUGE_BIAS, GAUGE_NOISE_RMS, TLFMParams, check_array, check_bool
+from .params import GAUGE_BIAS, GAUGE_NOISE_RMS, TLFMParams, check_array, check_bool, check_instance
 
 __all__ = ["encoder_resolution", "quantise", "gauge_matrix", "encoder_system",
            "gauge_system", "drive_system", "Sensors"]
@@ -82,8 +82,7 @@ def gauge_matrix(arm):
     >>> G.shape, bool(np.all(G[:, :2] == 0))
     ((2, 6), True)
     """
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     g = np.zeros((2, arm.n_dof))
     start = 2
     for i, (modes, length, gain) in enumerate(zip(arm.modes, arm.params.link_length,
@@ -203,8 +202,7 @@ class Sensors:
     def reader(self, plant):
         """``read(q) -> (theta, defl)``: the readings of the plant at coordinates q, with
         a fresh noise generator (one reader per run)."""
-        if not isinstance(plant, TLFM):
-            raise ValueError(f"plant must be a TLFM, got {type(plant).__name__}")
+        check_instance("plant", plant, TLFM)
         resolution = encoder_resolution(plant) if self.quantised else None
         gauge = gauge_matrix(plant)
         bias = np.array(self.gauge_bias)

@@ -11,7 +11,7 @@ import numpy as np
 from ..controllers import paper_reference, signal_labels
 from ..estimation import Estimator, design_estimator
 from ..model import TLFM
-from ..params import check_bool, check_positive, check_real
+from ..params import check_bool, check_instance, check_positive, check_real
 from ..registry import Gains, controller_spec
 from .wiring import FAST_BLOCK, SLOW_BLOCK, loop_blocks, same_model
 
@@ -40,8 +40,7 @@ with 40 Hz the largest stable reaching rate at 2 ms is about 5 1/s, which leaves
 def check_digital_options(arm, sample_time, delay, feedback):
     """(sample time, delay) of a digital controller checked with its arm and feedback,
     before any design (which may take seconds)."""
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     ts = check_positive("sample_time", sample_time, "s")
     delay = check_bool("delay", delay)
     if feedback not in ("state", "output"):

@@ -12,7 +12,7 @@ from ..controllers import (disturbance_system, fast_controller_system, modal_sen
                            saturation_system, signal_labels)
 from ..interconnect import OrderedInterconnect
 from ..model import TLFM
-from ..params import TLFMParams, check_array, check_bool
+from ..params import TLFMParams, check_array, check_bool, check_instance
 from ..registry import Gains, controller_spec
 
 
@@ -96,8 +96,7 @@ def plant_arm(arm, plant=None):
     ...
     ValueError: plant has n_modes=(2, 2), fewer than the design model's (3, 3) on a link: the controller's fast state needs at least its own modes of the plant; give the plant more modes or design on fewer
     """
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     if plant is None:
         return arm
     if not isinstance(plant, TLFM):

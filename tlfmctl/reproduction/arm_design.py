@@ -14,7 +14,7 @@ from ..closedloop import (SimulationDiverged, design_gains, linearize_sampled_lo
                           sampled_loop_at_plant_input)
 from ..lmi import LMISolverError
 from ..model import TLFM
-from ..params import TLFMParams, check_bool, check_real
+from ..params import TLFMParams, check_bool, check_instance, check_real
 from ..registry import controller_spec
 from .outputs import DIGITAL_SAMPLE_TIME, Outputs
 from .report import pair_text
@@ -87,8 +87,7 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
 
     say = progress or (lambda text: None)
     params = TLFMParams() if params is None else params
-    if not isinstance(params, TLFMParams):
-        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    check_instance("params", params, TLFMParams)
     ts = float(check_real("sample_time", sample_time))
     if not ts > 0:
         raise ValueError(f"sample_time must be positive, got {sample_time!r}")

@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from ..closedloop import SimulationDiverged
-from ..params import IDENTIFIED_PARAMS, TLFMParams, check_real
+from ..params import IDENTIFIED_PARAMS, TLFMParams, check_instance, check_real
 from .quanser import check_feedback
 from .replays import replay, replay_batch
 from .runs import COLUMNS, FIT_COLUMNS, RigRun
@@ -69,8 +69,7 @@ def apply_parameters(base, values):
     >>> round(p.flexural_rigidity[1] / TLFMParams().flexural_rigidity[1], 3), p.joint_coulomb
     (0.5, (0.4, 0.0))
     """
-    if not isinstance(base, TLFMParams):
-        raise ValueError(f"base must be a TLFMParams, got {type(base).__name__}")
+    check_instance("base", base, TLFMParams)
     changes = {}
     for name, value in dict(values).items():
         if name not in FIT_PARAMETERS:
@@ -230,8 +229,7 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
     if not runs or not all(isinstance(r, RigRun) for r in runs):
         raise ValueError("runs must be a RigRun or a non-empty list of them")
     base = TLFMParams() if params is None else params
-    if not isinstance(base, TLFMParams):
-        raise ValueError(f"params must be a TLFMParams, got {type(base).__name__}")
+    check_instance("params", base, TLFMParams)
     names = list(parameters)
     for name in names:
         if name not in FIT_PARAMETERS:

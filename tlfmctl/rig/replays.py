@@ -8,7 +8,7 @@ import numpy as np
 from ..closedloop import SimulationDiverged
 from ..engine import ArmBatch, held_batch_stepper
 from ..model import SMALL_DEFLECTION_RANGE, TLFM
-from ..params import TLFMParams
+from ..params import TLFMParams, check_instance
 from ..sensors import encoder_resolution, gauge_matrix, quantise
 from ..stepping import substep_plan
 from .quanser import QUANSER_GAINS, QUANSER_SAMPLE_TIME, check_feedback, quanser_law
@@ -98,8 +98,7 @@ def replay_batch(run, params, *, n_modes=2, feedback="full"):
     if not params:
         raise ValueError("params must be a non-empty list of TLFMParams")
     for i, p in enumerate(params):
-        if not isinstance(p, TLFMParams):
-            raise ValueError(f"params[{i}] must be a TLFMParams, got {type(p).__name__}")
+        check_instance(f"params[{i}]", p, TLFMParams)
     feedback = check_feedback(feedback)
     ts = run.sample_time
     if abs(ts - QUANSER_SAMPLE_TIME) > 1e-9:

@@ -14,7 +14,7 @@ from ..closedloop import SimulationDiverged, design_gains, digital_controller, s
 from ..controllers import paper_reference
 from ..estimation import design_estimator
 from ..model import TLFM
-from ..params import IDENTIFIED_PARAMS, TLFMParams, check_real
+from ..params import IDENTIFIED_PARAMS, TLFMParams, check_instance, check_real
 from ..sensors import Sensors
 from ..studies import reference_moves, step_settling
 from .quanser import QUANSER_GAUGE_FILTER, QUANSER_SAMPLE_TIME, quanser_lqr
@@ -143,8 +143,7 @@ def design_params(params=None):
     ((0.0, 0.0), [3.65, 0.791])
     """
     params = IDENTIFIED_PARAMS if params is None else params
-    if not isinstance(params, TLFMParams):
-        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    check_instance("params", params, TLFMParams)
     limit = tuple(float(k * i) for k, i in zip(params.torque_per_amp, params.current_limit))
     return params.replace(joint_coulomb=(0.0, 0.0), torque_limit=limit)
 

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from ..params import TLFMParams, check_positive, check_real
+from ..params import TLFMParams, check_instance, check_positive, check_real
 
 
 PAPER_TIP_CLAIMS = (0.05e-3, 0.005e-3)
@@ -80,8 +80,7 @@ def run_metrics(response, params=None, band=0.01, after=2.0):
     (['max_abs_error_after_2s_rad', 'max_abs_tip_deflection_after_2s_m'], 2)
     """
     params = TLFMParams() if params is None else params
-    if not isinstance(params, TLFMParams):
-        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    check_instance("params", params, TLFMParams)
     band = check_positive("band", band, "rad")
     after = check_real("after", after)
     if after < 0:

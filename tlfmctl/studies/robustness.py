@@ -15,7 +15,7 @@ from ..closedloop import (SimulationDiverged, design_gains, linearize_loop,
 from ..engine import sampled_runs
 from ..model import TLFM
 from ..modes import MAX_MODES
-from ..params import TLFMParams, check_bool, check_positive, check_real
+from ..params import TLFMParams, check_bool, check_instance, check_positive, check_real
 from ..registry import controller_spec
 from .jobs import check_executor, run_jobs
 from .metrics import PAPER_TIP_CLAIMS, run_metrics
@@ -61,8 +61,7 @@ def monte_carlo_plant(params, draw):
     >>> monte_carlo_plant(TLFMParams(), {"payload_mass": 0.5, "modes_1": 3})
     TLFM(n_modes=(3, 2), n_dof=7)
     """
-    if not isinstance(params, TLFMParams):
-        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    check_instance("params", params, TLFMParams)
     unknown = sorted(set(draw) - set(MONTE_CARLO_RANGES))
     if unknown:
         raise ValueError(f"draw has unknown keys {unknown}; known: {sorted(MONTE_CARLO_RANGES)}")
@@ -336,8 +335,7 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
     check_executor(executor)
     bounds = _monte_carlo_bounds(ranges)
     params = TLFMParams() if params is None else params
-    if not isinstance(params, TLFMParams):
-        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    check_instance("params", params, TLFMParams)
     if sample_time is not None:
         sample_time = check_positive("sample_time", sample_time, "s")
     elif check_bool("delay", delay):

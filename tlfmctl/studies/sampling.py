@@ -8,7 +8,7 @@ import numpy as np
 
 from ..closedloop import design_gains, linearize_sampled_loop
 from ..model import TLFM
-from ..params import check_real
+from ..params import check_instance, check_real
 from .sweeps import workspace_grid
 
 
@@ -71,8 +71,7 @@ def max_stable_sample_time(arm=None, gains=None, *, controller="composite", thet
     (True, True)
     """
     arm = TLFM() if arm is None else arm
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     gains = design_gains(arm, controller) if gains is None else gains
     grid = workspace_grid(arm, theta2, 7)
     low, high, rtol = (check_real(n, v) for n, v in (("low", low), ("high", high),

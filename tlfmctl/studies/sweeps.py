@@ -13,7 +13,7 @@ from ..analysis import (GainResult, closed_loop_poles,
                        controllability, loop_margins, state_feedback_margins)
 from ..closedloop import linearize_loop, loop_at_plant_input
 from ..model import TLFM
-from ..params import check_bool, check_real
+from ..params import check_bool, check_instance, check_real
 from ..perturbation import fast_matrices
 from ..registry import FAST_DAMPING, controller_spec
 from .jobs import check_executor, run_jobs
@@ -171,8 +171,7 @@ def workspace_sweep(arm, gain, theta2=None, payload_mass=None, *, timescale="fas
     >>> sweep.stable_everywhere
     True
     """
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     grid = workspace_grid(arm, theta2, 91)
     damping = check_bool("damping", damping)
     margins = check_bool("margins", margins)
@@ -279,8 +278,7 @@ def closed_loop_sweep(arm, gains, theta2=None, payload_mass=None, *,
     >>> sweep.stable_everywhere, sweep.max_real.shape
     (True, (1, 2))
     """
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     controller_spec(controller)
     grid = workspace_grid(arm, theta2, 19)
     theta1 = check_real("theta1", theta1)

@@ -12,7 +12,7 @@ from .. import lmi
 from .._plotting import axes_grid, control_plot
 from ..closedloop import SimulationDiverged, design_gains, simulate
 from ..model import TLFM
-from ..params import check_real
+from ..params import check_instance, check_real
 from ..perturbation import epsilon, fast_matrices, quasi_steady_deflection
 from ..registry import FAST_DAMPING, fast_design_grid
 from .jobs import check_executor, run_jobs
@@ -223,8 +223,7 @@ def fast_design_tradeoff(arm=None, designs=None, *, T=10.0, after=2.0,
     (['none'], (1, 2))
     """
     arm = TLFM() if arm is None else arm
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     T, after = check_real("T", T), check_real("after", after)
     if not 0 < after < T:
         raise ValueError(f"after must be in (0, T) = (0, {T!r}), got {after!r}")

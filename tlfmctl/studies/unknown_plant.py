@@ -13,7 +13,7 @@ from ..closedloop import (FusedClosedLoop, PAPER_INITIAL_ANGLE, SimulationDiverg
                           design_gains, linearize_loop, simulate)
 from ..model import TLFM
 from ..modes import MAX_MODES
-from ..params import TLFMParams, check_positive, check_real
+from ..params import TLFMParams, check_instance, check_positive, check_real
 from ..registry import controller_spec
 from .jobs import check_executor, run_jobs
 from .metrics import run_metrics
@@ -208,8 +208,7 @@ def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
     ((1, 1, 1), True)
     """
     arm = TLFM() if arm is None else arm
-    if not isinstance(arm, TLFM):
-        raise ValueError(f"arm must be a TLFM, got {type(arm).__name__}")
+    check_instance("arm", arm, TLFM)
     T = check_real("T", T)
     if T <= 2.0:
         raise ValueError(f"T must be more than 2 s (the tip is measured after 2 s), got {T!r}")
@@ -425,8 +424,7 @@ def model_mismatch(params=None, controllers=None, cases=None, *, T=10.0, executo
     from ..registry import CONTROLLERS
 
     params = TLFMParams() if params is None else params
-    if not isinstance(params, TLFMParams):
-        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    check_instance("params", params, TLFMParams)
     controllers = list(CONTROLLERS) if controllers is None else list(controllers)
     for c in controllers:
         controller_spec(c)
