@@ -131,61 +131,10 @@ def _mm(pair):
     return "-" if pair is None else f"{1e3 * pair[0]:.3g} / {1e3 * pair[1]:.3g}"
 
 
-def _rig_sensors_section(rs, image_prefix):
-    setup, rows = rs["setup"], rs["rows"]
-    by = {(r["scenario"], r["label"]): r for r in rows}
-    noise = setup["sensors"]["gauge_noise"]
-    bias = setup["sensors"]["gauge_bias"]
-    band, within = math.degrees(setup["settle_band_rad"]), setup["settle_within_s"]
-    lines = [
-        "## With the rig's sensors",
-        "",
-        "The laws at the rig's 500 Hz on what the rig measures: quantised encoders "
-        f"(1.534e-5 and 3.068e-5 rad per count), gauges with white noise of "
-        f"{noise[0]:.3g} / {noise[1]:.3g} rad RMS (measured in the shipped run's quiet "
-        f"stretches, `rig.gauge_noise_rms`) and a bias of {bias[0]:.3g} / {bias[1]:.3g} rad, "
-        "the drives' current limits on. The plant is the identified arm (with its Coulomb "
-        "friction); the laws are designed on it without Coulomb friction "
-        "(`rig.design_params`) and read the sensors through a Kalman filter designed on "
-        "that model (`closedloop.digital_controller(feedback=\"output\")`, "
-        "`estimation.design_estimator`); Quanser's LQR (`rig.quanser_lqr`) reads the same "
-        "sensors. Square waves: the shipped run's logged references, "
-        f"{setup['square_wave_duration_s']:g} s from rest; paper: its scenario, 10 s. "
-        f"Settling: after every step of either reference, each joint within {band:g} deg "
-        f"of its final reference (target: within {within:g} s). "
-        f"`tlfmctl.rig.sensor_study()` reproduces it.",
-        "",
-        "| scenario | run | longest settling (s), joint 1 / 2 | tip RMS (mm), link 1 / 2 | "
-        "max joint error after 2 s (rad) | samples at the current limit | "
-        "tip estimate error RMS (mm) |",
-        "|---|---|---|---|---|---|---|"]
-    for r in rows:
-        if r["error"]:
-            lines.append(f"| {r['scenario']} | {r['label']} | stopped: {r['error']} | | | | |")
-            continue
-        settle = r.get("max_settling_s")
-        lim = r.get("current_at_limit")
-        err = r["error_after_2s_rad"]
-        lines.append(
-            f"| {r['scenario']} | {r['label']} | "
-            + ("-" if settle is None else f"{settle[0]:.3g} / {settle[1]:.3g}")
-            + f" | {_mm(r['tip_rms_m'])} | {err[0]:.3g} / {err[1]:.3g} | "
-            + ("-" if lim is None else f"{100 * lim[0]:.2g} % / {100 * lim[1]:.2g} %")
-            + f" | {_mm(r.get('tip_estimate_error_rms_m'))} |")
-    lines += ["", "Square waves, where the tip vibration is and where the joints stop:", "",
-              "| run | tip RMS while a reference moves and 0.5 s after (mm) | tip RMS the "
-              "rest of the time (mm) | joint rate RMS the rest of the time (rad/s) | "
-              "largest offset just before the next step (deg), joint 1 / 2 |",
-              "|---|---|---|---|---|"]
-    for r in rows:
-        if r["scenario"] != "square_waves" or r["error"]:
-            continue
-        off = r["offset_before_next_step_rad"]
-        rate = r["rate_rms_still_rad_s"]
-        lines.append(f"| {r['label']} | {_mm(r['tip_rms_moving_m'])} | "
-                     f"{_mm(r['tip_rms_still_m'])} | {rate[0]:.2g} / {rate[1]:.2g} | "
-                     f"{math.degrees(off[0]):.3g} / {math.degrees(off[1]):.3g} |")
-    lines.append("")
+def _rig_sensors_verdicts(by, within):
+    """The bullets of "With the rig's sensors" on the square waves: the composite on
+    estimates against Quanser's LQR, and what limits it."""
+    lines = []
     comp = by.get(("square_waves", "composite, output feedback"))
     quan = by.get(("square_waves", "Quanser's LQR"))
     if comp and quan and not comp["error"] and not quan["error"]:
@@ -243,6 +192,65 @@ def _rig_sensors_section(rs, image_prefix):
         if parts:
             lines.append("- **What limits it** (the composite's square-wave runs): "
                          + "; ".join(parts) + ".")
+    return lines
+
+
+def _rig_sensors_section(rs, image_prefix):
+    setup, rows = rs["setup"], rs["rows"]
+    by = {(r["scenario"], r["label"]): r for r in rows}
+    noise = setup["sensors"]["gauge_noise"]
+    bias = setup["sensors"]["gauge_bias"]
+    band, within = math.degrees(setup["settle_band_rad"]), setup["settle_within_s"]
+    lines = [
+        "## With the rig's sensors",
+        "",
+        "The laws at the rig's 500 Hz on what the rig measures: quantised encoders "
+        f"(1.534e-5 and 3.068e-5 rad per count), gauges with white noise of "
+        f"{noise[0]:.3g} / {noise[1]:.3g} rad RMS (measured in the shipped run's quiet "
+        f"stretches, `rig.gauge_noise_rms`) and a bias of {bias[0]:.3g} / {bias[1]:.3g} rad, "
+        "the drives' current limits on. The plant is the identified arm (with its Coulomb "
+        "friction); the laws are designed on it without Coulomb friction "
+        "(`rig.design_params`) and read the sensors through a Kalman filter designed on "
+        "that model (`closedloop.digital_controller(feedback=\"output\")`, "
+        "`estimation.design_estimator`); Quanser's LQR (`rig.quanser_lqr`) reads the same "
+        "sensors. Square waves: the shipped run's logged references, "
+        f"{setup['square_wave_duration_s']:g} s from rest; paper: its scenario, 10 s. "
+        f"Settling: after every step of either reference, each joint within {band:g} deg "
+        f"of its final reference (target: within {within:g} s). "
+        f"`tlfmctl.rig.sensor_study()` reproduces it.",
+        "",
+        "| scenario | run | longest settling (s), joint 1 / 2 | tip RMS (mm), link 1 / 2 | "
+        "max joint error after 2 s (rad) | samples at the current limit | "
+        "tip estimate error RMS (mm) |",
+        "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r["error"]:
+            lines.append(f"| {r['scenario']} | {r['label']} | stopped: {r['error']} | | | | |")
+            continue
+        settle = r.get("max_settling_s")
+        lim = r.get("current_at_limit")
+        err = r["error_after_2s_rad"]
+        lines.append(
+            f"| {r['scenario']} | {r['label']} | "
+            + ("-" if settle is None else f"{settle[0]:.3g} / {settle[1]:.3g}")
+            + f" | {_mm(r['tip_rms_m'])} | {err[0]:.3g} / {err[1]:.3g} | "
+            + ("-" if lim is None else f"{100 * lim[0]:.2g} % / {100 * lim[1]:.2g} %")
+            + f" | {_mm(r.get('tip_estimate_error_rms_m'))} |")
+    lines += ["", "Square waves, where the tip vibration is and where the joints stop:", "",
+              "| run | tip RMS while a reference moves and 0.5 s after (mm) | tip RMS the "
+              "rest of the time (mm) | joint rate RMS the rest of the time (rad/s) | "
+              "largest offset just before the next step (deg), joint 1 / 2 |",
+              "|---|---|---|---|---|"]
+    for r in rows:
+        if r["scenario"] != "square_waves" or r["error"]:
+            continue
+        off = r["offset_before_next_step_rad"]
+        rate = r["rate_rms_still_rad_s"]
+        lines.append(f"| {r['label']} | {_mm(r['tip_rms_moving_m'])} | "
+                     f"{_mm(r['tip_rms_still_m'])} | {rate[0]:.2g} / {rate[1]:.2g} | "
+                     f"{math.degrees(off[0]):.3g} / {math.degrees(off[1]):.3g} |")
+    lines.append("")
+    lines += _rig_sensors_verdicts(by, within)
     paper = by.get(("paper", "composite, output feedback"))
     if paper and not paper["error"]:
         err = paper["error_after_2s_rad"]
@@ -675,25 +683,8 @@ def _monte_carlo_section(mc, image_prefix):
     return lines
 
 
-def report_markdown(metrics, image_prefix=""):
-    """The reproduction report as Markdown, from the metrics of `reproduce`.
-
-    Examples
-    --------
-    >>> import json, os
-    >>> from tlfmctl.studies import run_metrics
-    >>> from tlfmctl.closedloop import simulate
-    >>> r = simulate(T=2.5)
-    >>> metrics = {"tlfmctl_version": "0", "epsilon": 0.0163, "lambda": [[11.8, 0], [0, 11.8]],
-    ...     "fast_design": {"decay_fast_time_scale": 0.2, "gain_norm": 6.1},
-    ...     "paper_k_on_our_fast_subsystem": {"stable": False, "max_real_pole": 1.0},
-    ...     "natural_frequencies_Hz": {"free": [5.54]},
-    ...     "composite_without_disturbance": run_metrics(r),
-    ...     "composite_within_paper_tip_claims_after_s": [2.2, 3.8],
-    ...     "runs": {"composite": run_metrics(r)}}
-    >>> print(report_markdown(metrics).splitlines()[0])
-    # Reproduction of the paper's simulation
-    """
+def _claims_lines(metrics):
+    """The report's head: the paper's claims beside ours, and the baselines' table."""
     runs = metrics["runs"]
     comp = runs["composite"]
     claims = PAPER_CLAIMS
@@ -747,6 +738,15 @@ def report_markdown(metrics, image_prefix=""):
             f"{pair_text(r['rms_tip_deflection_m'], 1e3)} | {ranges} | "
             f"{pair_text(r['rms_torque_Nm'])} | {pair_text(r['max_abs_torque_after_20ms_Nm'])} | "
             f"{pair_text(r['time_over_torque_limit_s'])} |")
+    return lines
+
+
+def _differences_lines(metrics):
+    """The report's "Where and why we differ"."""
+    runs = metrics["runs"]
+    comp = runs["composite"]
+    claims = PAPER_CLAIMS
+    lines = []
     fd = metrics["fast_design"]
     pk = metrics["paper_k_on_our_fast_subsystem"]
     ratio = [c / r for c, r in zip(comp["max_abs_tip_deflection_after_2s_m"],
@@ -802,6 +802,29 @@ def report_markdown(metrics, image_prefix=""):
         _integration_paragraph(metrics),
         "",
     ]
+    return lines
+
+
+def report_markdown(metrics, image_prefix=""):
+    """The reproduction report as Markdown, from the metrics of `reproduce`.
+
+    Examples
+    --------
+    >>> import json, os
+    >>> from tlfmctl.studies import run_metrics
+    >>> from tlfmctl.closedloop import simulate
+    >>> r = simulate(T=2.5)
+    >>> metrics = {"tlfmctl_version": "0", "epsilon": 0.0163, "lambda": [[11.8, 0], [0, 11.8]],
+    ...     "fast_design": {"decay_fast_time_scale": 0.2, "gain_norm": 6.1},
+    ...     "paper_k_on_our_fast_subsystem": {"stable": False, "max_real_pole": 1.0},
+    ...     "natural_frequencies_Hz": {"free": [5.54]},
+    ...     "composite_without_disturbance": run_metrics(r),
+    ...     "composite_within_paper_tip_claims_after_s": [2.2, 3.8],
+    ...     "runs": {"composite": run_metrics(r)}}
+    >>> print(report_markdown(metrics).splitlines()[0])
+    # Reproduction of the paper's simulation
+    """
+    lines = _claims_lines(metrics) + _differences_lines(metrics)
     if "fast_design_tradeoff" in metrics:
         lines += _tradeoff_section(metrics["fast_design_tradeoff"], metrics["epsilon"],
                                    image_prefix)
