@@ -134,20 +134,7 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
             say(f"{c}: no design at T = {ts:g} s: {error}")
             continue
         gains_file[c] = g.to_dict()
-        loop = dict(controller=c, sample_time=ts, feedback=feedback)
-        margins = loop_margins(sampled_loop_at_plant_input(design, g, DESIGN_AT, **loop))
-        row = {"design_seconds": time.perf_counter() - start,
-               "fast_gain_norm": 0.0 if g.k is None else float(np.linalg.norm(g.k, 2)),
-               "reaching": None if g.reaching is None else list(g.reaching),
-               "spectral_radius": float(np.abs(linearize_sampled_loop(
-                   design, g, DESIGN_AT, **loop).poles()).max()),
-               "disk_margin": margins.disk_margin.tolist(),
-               "gain_margin": margins.gain_margin.tolist(),
-               "phase_margin_deg": margins.phase_margin.tolist()}
-        if not output:
-            row["spectral_radius_one_sample_late"] = float(np.abs(linearize_sampled_loop(
-                design, g, DESIGN_AT, delay=True, **loop).poles()).max())
-        result["designs"][c] = row
+        result["designs"][c] = _design_row(design, g, c, ts, feedback, start)
         try:
             runs[c] = simulate(c, gains=g, sample_time=ts, delay=delay,
                                sensors=Sensors() if output else None, **scene)
@@ -169,6 +156,42 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
         "designed_for_delay": delay,
         "design_model": "rig.design_params(params): Coulomb friction left out",
         "params": dataclasses.asdict(params), "gains": gains_file})
+    fig = _prediction_figure(runs, ts, feedback, delay)
+    path = outputs.path(f"{DESIGN_FIGURE}.png")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    outputs.wrote(path)
+    outputs.write_json("design.json", result)
+    path = outputs.write_report("design_report.md", lambda prefix: design_markdown(
+        result, image_prefix=prefix), markdown)
+    outputs.close()
+    say(f"wrote {path}")
+    return result
+
+
+def _design_row(design, g, controller, ts, feedback, start):
+    """design.json's row of one design: its gains' sizes, the sampled loop's spectral
+    radius (and one sample late, for state feedback) and its margins at the torques."""
+    loop = dict(controller=controller, sample_time=ts, feedback=feedback)
+    margins = loop_margins(sampled_loop_at_plant_input(design, g, DESIGN_AT, **loop))
+    row = {"design_seconds": time.perf_counter() - start,
+           "fast_gain_norm": 0.0 if g.k is None else float(np.linalg.norm(g.k, 2)),
+           "reaching": None if g.reaching is None else list(g.reaching),
+           "spectral_radius": float(np.abs(linearize_sampled_loop(
+               design, g, DESIGN_AT, **loop).poles()).max()),
+           "disk_margin": margins.disk_margin.tolist(),
+           "gain_margin": margins.gain_margin.tolist(),
+           "phase_margin_deg": margins.phase_margin.tolist()}
+    if feedback != "output":
+        row["spectral_radius_one_sample_late"] = float(np.abs(linearize_sampled_loop(
+            design, g, DESIGN_AT, delay=True, **loop).poles()).max())
+    return row
+
+
+def _prediction_figure(runs, ts, feedback, delay):
+    """The predicted square-wave runs: joints against the reference, and the tips."""
+    import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
     for name, r in runs.items():
         t = np.asarray(r.time)
@@ -192,16 +215,7 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
     fig.suptitle(f"predicted on the arm, T = {1e3 * ts:g} ms, {feedback} feedback"
                  + (", one sample late" if delay else ""), fontsize=10)
     fig.tight_layout()
-    path = outputs.path(f"{DESIGN_FIGURE}.png")
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    outputs.wrote(path)
-    outputs.write_json("design.json", result)
-    path = outputs.write_report("design_report.md", lambda prefix: design_markdown(
-        result, image_prefix=prefix), markdown)
-    outputs.close()
-    say(f"wrote {path}")
-    return result
+    return fig
 
 
 def design_markdown(result, image_prefix=""):
