@@ -112,6 +112,28 @@ def test_a_monte_carlo_draw_is_the_direct_run_exactly():
     assert told.draws[0] == mc.draws[0] and told.metrics[0] != mc.metrics[0]
 
 
+def test_a_digital_monte_carlo_whose_controller_knows_the_plant_runs_each_draw():
+    """controller_model="plant" with sample_time: the nominal digital gains on each
+    plant's own model (the controller's model changed on purpose, not a run refused as
+    gains made for another arm); each draw is its direct run with remodel=True, and its
+    sampled loop's linearisation is computed (not left NaN)."""
+    ts = 0.002
+    gains = design_gains(ARM, "rigid_only", sample_time=ts)
+    ranges = {"modes_1": (2, 2), "modes_2": (2, 2)}
+    mc = monte_carlo(2, T=0.3, seed=4, ranges=ranges, gains=gains, sample_time=ts,
+                     controller="rigid_only", controller_model="plant")
+    assert not any(mc.diverged) and np.all(np.isfinite(mc.max_real))
+    for i in range(2):
+        plant = mc.plant(i)
+        r = simulate("rigid_only", T=0.3, arm=TLFM(plant.params), gains=gains, plant=plant,
+                     sample_time=ts, remodel=True)
+        for key, value in run_metrics(r, plant.params).items():
+            np.testing.assert_allclose(mc.metrics[i][key], value, rtol=1e-9, atol=1e-15)
+    with pytest.raises(ValueError, match="designed on another arm"):
+        simulate("rigid_only", T=0.3, arm=TLFM(mc.plant(0).params), gains=gains,
+                 sample_time=ts)
+
+
 def test_monte_carlo_plant_changes_what_the_draw_says():
     draw = {"payload_mass": 0.3, "payload_inertia": 5e-5, "rigidity_scale_1": 0.9,
             "rigidity_scale_2": 1.1, "elbow_mass_scale": 1.05, "modal_damping": 0.04,

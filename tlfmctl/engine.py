@@ -617,7 +617,7 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
 def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
                  sample_time=0.002, T=10.0, output_dt=1e-3, theta0=None,
                  trajectory=paper_reference, disturbance=True, saturate=False, delay=False,
-                 phi=1.0, sensor_points=None, chunk=64, keep_states=True):
+                 phi=1.0, sensor_points=None, chunk=64, keep_states=True, remodel=False):
     """Many digital runs of one controller, batched: member i is
     ``simulate(controller, T=T, arm=arm, gains=gains, plant=plants[i],
     sample_time=sample_time, ...)`` to round-off.
@@ -643,6 +643,10 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
         states) x the recorded points per member: 200 MB for 64 members of 10 s).
     keep_states : bool
         Give each response the plant's states too (False: outputs only, less memory).
+    remodel : bool
+        Run digital gains on design models other than their own on purpose (a Monte
+        Carlo whose controller knows each plant, with the nominal gains); without it
+        that is a ValueError (`tlfmctl.registry.Gains.check_model`).
 
     Returns
     -------
@@ -690,7 +694,7 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
         for start in range(0, len(members), chunk):
             part = members[start:start + chunk]
             law = DigitalLawBatch([designs[i] for i in part], [gains[i] for i in part],
-                                  spec.name, ts, phi=phi, delay=delay)
+                                  spec.name, ts, phi=phi, delay=delay, remodel=remodel)
             batch = sampled_batch_response(
                 law, ArmBatch([plants[i] for i in part]), T=T, output_dt=output_dt,
                 theta0=theta0[part], trajectory=trajectory, disturbance=disturbance,

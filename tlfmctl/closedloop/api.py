@@ -33,7 +33,7 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
              gains=None, theta0=None, disturbance=True, saturate=False,
              trajectory=paper_reference, phi=1.0, method="Radau", rtol=2e-4, atol=None,
              ordered=True, plant=None, sensor_points=None, roll_off=None, sample_time=None,
-             delay=False, sensors=None, params=None, dt=None):
+             delay=False, sensors=None, remodel=False, params=None, dt=None):
     """Simulate a closed loop on the full nonlinear arm with `control.input_output_response`.
 
     The default is the paper's scenario: the composite LMI-SMC + LMI-SFC controller on the
@@ -102,6 +102,11 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         T a whole number of samples.
     delay : bool
         With `sample_time`: apply each sample's torque one sample late.
+    remodel : bool
+        With `sample_time`: run digital gains designed on another arm than `arm` on
+        purpose (the controller's model changed, its gains kept); without it that is a
+        ValueError (`tlfmctl.registry.Gains.check_model`). A plant the controller does
+        not know is `plant`, not this.
     sensors : tlfmctl.sensors.Sensors, optional
         With `sample_time`: the controller sees only what the rig measures, the encoder
         and gauge angles as these sensors read the plant (quantised, noisy, biased,
@@ -189,10 +194,11 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         elif sensors is not None:
             noisy = min(sensors.gauge_noise) > 0
             ctrl = digital_controller(design, spec.name, sample_time, gains, phi=phi,
-                                      feedback="output", sensors=sensors if noisy else None)
+                                      feedback="output", sensors=sensors if noisy else None,
+                                      remodel=remodel)
         else:
             ctrl = digital_controller(design, spec.name, sample_time, gains, phi=phi,
-                                      delay=delay)
+                                      delay=delay, remodel=remodel)
         x0 = np.zeros(2 * plant.n_dof)
         x0[:2] = initial_angles(theta0)
         response = sampled_response(ctrl, design, plant, T=T, output_dt=output_dt, x0=x0,

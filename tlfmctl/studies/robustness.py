@@ -217,18 +217,19 @@ def _monte_carlo_chunk(params, n_modes, draws, gains, controller, T, controller_
         nominal = TLFM(params, n_modes)
         designs = [nominal if controller_model == "nominal" else TLFM(p.params, n_modes)
                    for p in plants]
+        remodel = controller_model != "nominal"   # the nominal gains on each plant's model
         rates = []
         for design, plant in zip(designs, plants):
             try:
                 loop = linearize_sampled_loop(design, gains, (np.pi / 4, np.pi / 6),
                                               controller=controller, sample_time=sample_time,
-                                              delay=delay, plant=plant)
+                                              delay=delay, plant=plant, remodel=remodel)
                 rates.append(float(np.log(np.abs(loop.poles()).max()) / sample_time))
             except (ValueError, np.linalg.LinAlgError):
                 rates.append(float("nan"))
         runs = sampled_runs(controller, plants, arm=designs, gains=gains,
                             sample_time=sample_time, T=T, delay=delay, chunk=chunk,
-                            keep_states=False)
+                            keep_states=False, remodel=remodel)
     return [({}, str(run), rate) if isinstance(run, SimulationDiverged)
             else (run_metrics(run, plant.params), None, rate)
             for run, plant, rate in zip(runs, plants, rates)]
