@@ -181,7 +181,7 @@ void {name}_step({name}_state *state, const double readings[{len(readings)}],
 
 
 def controller_c_code(arm, controller="composite", sample_time=0.002, gains=None, *,
-                      delay=False, rate_filter=None, phi=1.0, name=None):
+                      delay=False, rate_filter=None, phi=1.0, name=None, remodel=False):
     """The digital state-feedback controller as C99 source: (header, source).
 
     Parameters
@@ -195,8 +195,9 @@ def controller_c_code(arm, controller="composite", sample_time=0.002, gains=None
     gains : Gains, optional
         Default the digital design, `tlfmctl.closedloop.design_gains(arm, controller,
         sample_time=T)`.
-    delay, rate_filter, phi
-        As in `tlfmctl.closedloop.digital_controller`.
+    delay, rate_filter, phi, remodel
+        As in `tlfmctl.closedloop.digital_controller` (digital gains designed on another
+        arm are refused unless `remodel`).
     name : str, optional
         The C prefix, an identifier; default ``tlfm_<controller>``.
 
@@ -227,7 +228,7 @@ def controller_c_code(arm, controller="composite", sample_time=0.002, gains=None
     if gains is None:
         gains = design_gains(arm, spec.name, sample_time=ts)
     law = DigitalLawBatch(arm, gains, spec.name, ts, phi=phi, delay=delay,
-                          rate_filter=rate_filter)
+                          rate_filter=rate_filter, remodel=remodel)
     m = law.n_flex
     readings = (signal_labels("theta", 2) + signal_labels("dtheta", 2)
                 + signal_labels("eta", m) + signal_labels("deta", m))
