@@ -511,7 +511,7 @@ def estimate_plot(response, *, ax=None):
     if "eta_hat[0]" not in labels:
         raise ValueError("response has no estimates (eta_hat[j]): run simulate with sensors=")
     m = sum(1 for s in labels if s.startswith("eta_hat["))
-    first = (0, getattr(response, "design_modes", (m // 2, m // 2))[0])
+    first = (0, (getattr(response, "design_modes", None) or (m // 2, m // 2))[0])
     fig, grid = axes_grid(ax, (2, 2), (12, 6.4))
     for i, j in enumerate(first):
         a = grid[0, i]
