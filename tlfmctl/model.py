@@ -25,6 +25,7 @@ and everything about control live downstream (`tlfmctl.perturbation` onwards).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import warnings
 
@@ -122,12 +123,13 @@ class TLFM:
     def __repr__(self):
         return f"TLFM(n_modes={self.n_modes}, n_dof={self.n_dof})"
 
-    @property
+    @functools.cached_property
     def fingerprint(self):
         """A short digest of the arm (its parameters, exactly, and its mode count): two
         arms have the same one when they are the same model. Designed gains carry their
         design model's (``Gains.design_model``), so that a run can refuse gains made for
-        another arm.
+        another arm. Computed once per arm (the design's refinement and a batch check it
+        on every controller they build).
 
         Examples
         --------

@@ -76,10 +76,9 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     import matplotlib.pyplot as plt
 
     from ..plots import rig_plot
-    from ..rig import (DEFAULT_FIT, FIT_COLUMNS, HAND_CALIBRATION, QUANSER_SAMPLE_TIME,
-                       RigRun, apply_parameters, fit, fit_provenance, identified_params,
-                       load_run, replay)
-    from ..rig.quanser import check_feedback
+    from ..rig import (DEFAULT_FIT, FIT_COLUMNS, HAND_CALIBRATION, apply_parameters, fit,
+                       fit_provenance, identified_params, load_run, replay)
+    from ..rig.quanser import check_feedback, check_run
     from ..params import IDENTIFIED_PARAMS_COMMAND
 
     say = progress or (lambda text: None)
@@ -88,14 +87,8 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     feedback = check_feedback(feedback)
     if params is not None and not isinstance(params, TLFMParams):
         raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
-    if run is not None and not isinstance(run, RigRun):
-        raise ValueError(f"run must be a RigRun (tlfmctl.rig.load_run), got "
-                         f"{type(run).__name__}")
     shipped = run is None
-    run = load_run("quanser_2dsfl_fsf") if shipped else run
-    if abs(run.sample_time - QUANSER_SAMPLE_TIME) > 1e-9:
-        raise ValueError(f"run {run.name!r} is sampled at {run.sample_time:g} s; Quanser's "
-                         f"loop the report replays runs at {QUANSER_SAMPLE_TIME:g} s")
+    run = load_run("quanser_2dsfl_fsf") if shipped else check_run(run)
     outputs = Outputs(out, markdown, force,
                        names=["rig.json", "rig_report.md", PARAMS_FILE]
                        + [f"{s}.png" for s in RIG_FIGURES], command="tlfmctl rig")

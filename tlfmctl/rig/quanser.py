@@ -8,6 +8,7 @@ import control as ct
 import numpy as np
 
 from ..params import TLFMParams, check_positive
+from .runs import RigRun
 
 
 QUANSER_SAMPLE_TIME = 0.002
@@ -44,14 +45,42 @@ def check_feedback(feedback):
     return feedback
 
 
+def check_run(run):
+    """`run` when it is a `RigRun` sampled at the loop's `QUANSER_SAMPLE_TIME`, or a
+    ValueError that says which it is not."""
+    if not isinstance(run, RigRun):
+        raise ValueError(f"run must be a RigRun, got {type(run).__name__}")
+    if abs(run.sample_time - QUANSER_SAMPLE_TIME) > 1e-9:
+        raise ValueError(f"run's sample time is {run.sample_time:g} s; the rig's loop runs "
+                         f"at {QUANSER_SAMPLE_TIME:g} s")
+    return run
+
+
+def quanser_gains(gains, feedback):
+    """K of the loop as a (2, 4) array, the deflection and its rate masked (zero) for
+    Quanser's partial-state switch, as `quanser_lqr`, `replay_batch` and
+    `tlfmctl.export.quanser_c_code` use it."""
+    feedback = check_feedback(feedback)
+    k = np.asarray(gains, dtype=float)
+    if k.shape != (2, 4):
+        raise ValueError(f"gains must have shape (2, 4), got shape {k.shape}")
+    return k * np.array([1.0, 0.0, 1.0, 0.0]) if feedback == "partial" else k
+
+
+def quanser_filters(ts):
+    """(w_r, z_r, w_g, z_g, counts): the rate and gauge filters' corners (rad/s) and
+    dampings, and the bias windows in samples at sample time `ts`."""
+    wr, zr = 2 * math.pi * QUANSER_RATE_FILTER[0], QUANSER_RATE_FILTER[1]
+    wg, zg = 2 * math.pi * QUANSER_GAUGE_FILTER[0], QUANSER_GAUGE_FILTER[1]
+    return wr, zr, wg, zg, np.round(np.asarray(QUANSER_BIAS_WINDOW, dtype=float) / ts)
+
+
 def quanser_law(k, limit, ts):
     """(output, update) of Quanser's loop as array kernels: x (10,) or (10, B), u (6,)
     or (6, B), `limit` (2,) or (2, B); `quanser_lqr` is a batch of one, `replay_batch`
     a batch of B. States: rate filter (position, rate) x 2, gauge filter (output, rate)
     x 2, bias sums x 2."""
-    wr, zr = 2 * math.pi * QUANSER_RATE_FILTER[0], QUANSER_RATE_FILTER[1]
-    wg, zg = 2 * math.pi * QUANSER_GAUGE_FILTER[0], QUANSER_GAUGE_FILTER[1]
-    counts = np.round(np.asarray(QUANSER_BIAS_WINDOW, dtype=float) / ts)
+    wr, zr, wg, zg, counts = quanser_filters(ts)
 
     def output(t, x, u):
         theta, ref = u[0:2], u[4:6]
@@ -118,12 +147,7 @@ def quanser_lqr(params=None, *, sample_time=QUANSER_SAMPLE_TIME, feedback="full"
     if p is None:
         raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
     ts = check_positive("sample_time", sample_time, "s")
-    feedback = check_feedback(feedback)
-    k = np.asarray(gains, dtype=float)
-    if k.shape != (2, 4):
-        raise ValueError(f"gains must have shape (2, 4), got shape {k.shape}")
-    if feedback == "partial":
-        k = k * np.array([1.0, 0.0, 1.0, 0.0])
+    k = quanser_gains(gains, feedback)
     output, update = quanser_law(k, np.asarray(p.current_limit, dtype=float), ts)
 
     def labels(base):

@@ -11,7 +11,7 @@ from ..model import SMALL_DEFLECTION_RANGE, TLFM
 from ..params import TLFMParams, check_instance
 from ..sensors import encoder_resolution, gauge_matrix, quantise
 from ..stepping import substep_plan
-from .quanser import QUANSER_GAINS, QUANSER_SAMPLE_TIME, check_feedback, quanser_law
+from .quanser import QUANSER_GAINS, check_feedback, check_run, quanser_gains, quanser_law
 from .runs import RigRun
 
 
@@ -92,8 +92,7 @@ def replay_batch(run, params, *, n_modes=2, feedback="full"):
     >>> [len(s.t) for s in sims]
     [100, 100]
     """
-    if not isinstance(run, RigRun):
-        raise ValueError(f"run must be a RigRun, got {type(run).__name__}")
+    check_run(run)
     params = list(params) if isinstance(params, (list, tuple)) else None
     if not params:
         raise ValueError("params must be a non-empty list of TLFMParams")
@@ -101,9 +100,6 @@ def replay_batch(run, params, *, n_modes=2, feedback="full"):
         check_instance(f"params[{i}]", p, TLFMParams)
     feedback = check_feedback(feedback)
     ts = run.sample_time
-    if abs(ts - QUANSER_SAMPLE_TIME) > 1e-9:
-        raise ValueError(f"run's sample time is {ts:g} s; the rig's loop runs at "
-                         f"{QUANSER_SAMPLE_TIME:g} s")
     arms = [TLFM(p, n_modes) for p in params]
     groups = {}
     for i, arm in enumerate(arms):
@@ -122,9 +118,7 @@ def _replay_group(run, params, arms, sub, feedback):
     b = len(arms)
     batch = ArmBatch(arms)
     n = batch.n_dof
-    gains = np.asarray(QUANSER_GAINS, dtype=float)
-    if feedback == "partial":
-        gains = gains * np.array([1.0, 0.0, 1.0, 0.0])
+    gains = quanser_gains(QUANSER_GAINS, feedback)
     output, update = quanser_law(gains, np.array([p.current_limit for p in params]).T, ts)
     resolution = np.array([encoder_resolution(p) for p in params])
     gauge = np.stack([gauge_matrix(a) for a in arms])
