@@ -6,7 +6,6 @@ import pytest
 import scipy.linalg as sl
 
 from tlfmctl import TLFM, _linalg
-from tlfmctl.engine import ArmBatch
 
 
 def _stable(rng, n, radius):
@@ -46,17 +45,16 @@ def test_eigvals_solve_and_lu_are_numpys_and_scipys_bit_for_bit():
     assert np.array_equal(v, b[0, 0, :, 0])          # the right-hand side is left alone
 
 
-def test_the_batched_arm_and_the_checked_single_call_agree_bit_for_bit():
-    """ArmBatch.accelerations (the unchecked gesv) against TLFM.accelerations with its
-    checks (numpy's solve), state by state."""
+def test_the_unchecked_single_call_and_the_checked_one_agree_bit_for_bit():
+    """TLFM.accelerations with check=False (the unchecked gesv) against the same call
+    with its checks (numpy's solve), state by state. (The engine's batched arm is the
+    compiled kernel now: tests/test_kernels.py.)"""
     arm = TLFM()
     rng = np.random.default_rng(2)
     q = 0.01 * rng.normal(size=(4, arm.n_dof))
     q[:, :2] = rng.uniform(-1, 1, size=(4, 2))
     qd = rng.normal(size=(4, arm.n_dof))
     tau = rng.normal(size=(4, 2))
-    batch = ArmBatch([arm] * 4).accelerations(q, qd, tau)
     for i in range(4):
-        assert np.array_equal(batch[i], arm.accelerations(q[i], qd[i], tau[i]))
         assert np.array_equal(arm.accelerations(q[i], qd[i], tau[i], check=False),
                               arm.accelerations(q[i], qd[i], tau[i]))

@@ -35,7 +35,7 @@ from .params import check_instance
 from .perturbation import epsilon, slow_terms
 
 __all__ = ["paper_reference", "ConstantReference", "plant_system", "reference_system",
-           "disturbance_system",
+           "disturbance_system", "DISTURBANCE_AMPLITUDE",
            "smc_system", "reaching_law_system", "computed_torque_system", "fast_controller_system",
            "saturation_system", "modal_map", "modal_sensor_system", "roll_off_system",
            "plant_labels",
@@ -217,7 +217,11 @@ def reference_system(trajectory=paper_reference, name="reference"):
                     + signal_labels("ddtheta_d", 2), name=name)
 
 
-def disturbance_system(amplitude=0.1, name="disturbance"):
+DISTURBANCE_AMPLITUDE = 0.1
+"""Amplitude (N m) of the paper's disturbance (`disturbance_system`)."""
+
+
+def disturbance_system(amplitude=DISTURBANCE_AMPLITUDE, name="disturbance"):
     """The paper's disturbance d(t) = [0.1 sin(pi q) sin(pi q')], read per joint.
 
     d_i = amplitude sin(pi theta_i) sin(pi theta_i') (N m), a torque at joint i (the

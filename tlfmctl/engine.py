@@ -1,23 +1,25 @@
 """The batched sampled-data engine: B digital closed loops advanced together.
 
 A rig-world question (is this design stable on 1,000 plants it does not know? where is
-the trade-off front?) needs many runs of one loop. `simulate(sample_time=...)` runs one
-at a time, a Python loop over samples that calls the arm's model once per integration
-stage; here the same loop advances B members at once, every model evaluation one
-batched call over a leading member axis:
+the trade-off front?) needs many runs of one loop. Here the loop advances B members at
+once:
 
-- `ArmBatch` stacks the model tables of B arms of one mode count (each with its own
-  parameters) and evaluates q'' for all of them, for one state each or several;
+- `ArmBatch` (from `tlfmctl.stepping`) stacks the model tables of B arms of one mode
+  count (each with its own parameters); between samples `held_batch_stepper` advances
+  them all by a chunk of RK4 or ROS2 sub-steps in one call of the compiled kernels
+  (`tlfmctl._kernels`), which a single run (`simulate(sample_time=...)`) and
+  `tlfmctl.rig.replay` take too, as a batch of one;
 - `DigitalLawBatch` is the digital state-feedback law of a controller of `CONTROLLERS`
   (its sliding-mode or computed-torque slow law, its fast gain, the rate filter, the
   computation delay) as one array kernel over the members, each with its own design
   model and gains;
 - `sampled_batch_response` runs them: the same zero-order hold, saturation (torque or
-  current), disturbance, RK4 or ROS2 sub-steps (`tlfmctl.closedloop.held_stepper`'s
-  rules) and divergence watch as `tlfmctl.closedloop.simulate`. A member that diverges is
-  stopped and reported, the others go on. Each member's result is its single run's to
-  round-off (the tests hold it to 1e-9 relative; it is not bit for bit: batched matrix
-  products sum in another order).
+  current), disturbance, sub-steps (`tlfmctl.stepping`'s rules) and divergence watch as
+  `tlfmctl.closedloop.simulate`. A member that diverges is stopped and reported, the
+  others go on. Each member's plant is stepped bit for bit as in its single run; the
+  law's batched matrix products sum in another order than the single controller's, so
+  a member's result is its single run's to round-off (the tests hold it to 1e-9
+  relative).
 
 What it does not do yet: output feedback (the Kalman filter on the rig's sensors), a
 controller system of one's own (say `tlfmctl.rig.quanser_lqr`), and a slow or fast law
@@ -31,94 +33,20 @@ import math
 
 import numpy as np
 
-from ._linalg import solve
 from .closedloop import (DIVERGENCE_LIMITS, RATE_FILTER, LoopResponse, SimulationDiverged,
                          design_arm, design_gains, initial_angles, same_model)
-from .controllers import disturbance_system, modal_map, paper_reference, signal_labels
-from .model import COULOMB_SMOOTHING, SMALL_DEFLECTION_RANGE, TLFM
+from .controllers import (DISTURBANCE_AMPLITUDE, disturbance_system, modal_map,
+                          paper_reference, signal_labels)
+from .model import SMALL_DEFLECTION_RANGE, TLFM
 from .params import check_bool, check_instance, check_positive, check_real
 from .perturbation import epsilon, scaled_stiffness
 from .registry import Gains, controller_spec
 from .sensors import gauge_matrix
-from .stepping import (ROSENBROCK_GAMMA, friction_rate, is_stiff, rk4_hold, run_times,
+from .stepping import (ArmBatch, arms_of_one_count, held_batch_stepper, run_times,
                        sample_grid, sample_substeps, substep_plan)
 
 __all__ = ["ArmBatch", "DigitalLawBatch", "BatchResponse", "held_batch_stepper",
            "sampled_batch_response", "sampled_runs"]
-
-
-def _arms(name, arms):
-    arms = tuple(arms) if isinstance(arms, (list, tuple)) else (arms,)
-    if not arms:
-        raise ValueError(f"{name} must hold at least one TLFM")
-    for i, arm in enumerate(arms):
-        check_instance(f"{name}[{i}]", arm, TLFM)
-    modes = arms[0].n_modes
-    for i, arm in enumerate(arms):
-        if arm.n_modes != modes:
-            raise ValueError(f"{name}[{i}] has n_modes={arm.n_modes}, {name}[0] {modes}: "
-                             "a batch holds arms of one mode count (group them, as "
-                             "sampled_runs does)")
-    return arms
-
-
-class ArmBatch:
-    """B arms of one mode count, their model tables stacked on a leading member axis.
-
-    `accelerations` is `TLFM.accelerations` for every member at once: member b's state
-    goes through member b's parameters (mass, stiffness, damping, friction), with the
-    same tables and the same operations as the single call.
-
-    Parameters
-    ----------
-    arms : sequence of TLFM
-        The same ``n_modes`` for all.
-
-    Examples
-    --------
-    >>> from tlfmctl import TLFM, TLFMParams
-    >>> arms = [TLFM(), TLFM(TLFMParams(payload_mass=0.5))]
-    >>> batch = ArmBatch(arms)
-    >>> q = np.zeros((2, 6)); q[:, 1] = 0.3
-    >>> qdd = batch.accelerations(q, np.zeros((2, 6)), np.ones((2, 2)))
-    >>> bool(np.allclose(qdd[1], arms[1].accelerations(q[1], np.zeros(6), [1.0, 1.0])))
-    True
-    """
-
-    def __init__(self, arms):
-        self.arms = _arms("arms", arms)
-        first = self.arms[0]
-        self.size = len(self.arms)
-        self.n_dof = first.n_dof
-        self.n_modes = first.n_modes
-        self._n0 = np.stack([a._n0 for a in self.arms])
-        self._n_table = np.stack([a._n_table for a in self.arms])
-        self._h_table = np.stack([a._h_table for a in self.arms])
-        self._k = np.stack([a._k_diag for a in self.arms])[:, None]
-        self._d = np.stack([a._d_diag for a in self.arms])[:, None]
-        friction = [a._coulomb for a in self.arms]
-        self._coulomb = (None if all(c is None for c in friction) else
-                         np.stack([np.zeros(2) if c is None else c for c in friction])[:, None])
-
-    def accelerations(self, q, qd, tau):
-        """q'' of every member: q, qd of shape (B, n_dof) or (B, M, n_dof) (M states per
-        member), tau (B, 2) or (B, M, 2). Unchecked: the engine's inner loop passes float
-        arrays of the right shapes."""
-        one = q.ndim == 2
-        if one:
-            q, qd, tau = q[:, None], qd[:, None], tau[:, None]
-        b, m, n = q.shape
-        g = TLFM._trig_terms(q)
-        mass = self._n0[:, None] + (g @ self._n_table).reshape(b, m, n, n)
-        quadratic = (qd[..., :, None] * qd[..., None, :]).reshape(b, m, n * n)
-        forms = (quadratic @ self._h_table).reshape(b, m, -1, n)
-        h = (g[..., None, :] @ forms)[..., 0, :]
-        rhs = -h - self._k * q - self._d * qd
-        rhs[..., :2] += tau
-        if self._coulomb is not None:
-            rhs[..., :2] -= self._coulomb * np.tanh(qd[..., :2] / COULOMB_SMOOTHING)
-        out = solve(mass, rhs[..., None])[..., 0]
-        return out[:, 0] if one else out
 
 
 def _slow_kind(spec, gains):
@@ -170,7 +98,7 @@ class DigitalLawBatch:
                  phi=1.0, delay=False, rate_filter=None, size=None, remodel=False):
         spec = controller_spec(controller)
         remodel = check_bool("remodel", remodel)
-        designs = _arms("designs", designs)
+        designs = arms_of_one_count("designs", designs)
         gains = tuple(gains) if isinstance(gains, (list, tuple)) else (gains,)
         for i, g in enumerate(gains):
             if not isinstance(g, Gains):
@@ -384,43 +312,6 @@ class BatchResponse:
                             substeps=self.substeps)
 
 
-def held_batch_stepper(plants, h, rhs):
-    """`tlfmctl.closedloop.held_stepper` over the members of an `ArmBatch`:
-    ``hold(t, x, tau)`` (x of shape (B, 2 n_dof), tau (B, 2)) returns
-    ``step(t, x) -> x(t + h)``. RK4, or ROS2 when the joints' friction is stiff at h
-    (one rule for the whole batch: group members by it, as `sampled_runs` and
-    `tlfmctl.rig.replay_batch` do), with one batched Jacobian per sample and the same
-    LAPACK calls as the single stepper, so each member steps as its single run does."""
-    if not is_stiff(max(friction_rate(p) for p in plants.arms), h):
-        return rk4_hold(h, rhs)
-
-    g = ROSENBROCK_GAMMA
-    n = plants.n_dof
-    eye = np.eye(2 * n)
-
-    def hold(t, x, tau):
-        b, size = x.shape
-        e = 1e-7 * np.maximum(1.0, np.abs(x))
-        diag = e[:, :, None] * np.eye(size)
-        points = np.concatenate([x[:, None] + diag, x[:, None] - diag], axis=1)
-        qdd = plants.accelerations(points[..., :n], points[..., n:],
-                                   np.broadcast_to(tau[:, None], (b, 2 * size, 2)).copy())
-        jac = np.zeros((b, 2 * n, 2 * n))
-        jac[:, :n, n:] = np.eye(n)
-        jac[:, n:] = np.swapaxes((qdd[:, :size] - qdd[:, size:]) / (2 * e[:, :, None]), 1, 2)
-        matrix = eye - g * h * jac
-
-        def lu_solve(v):   # getrf + getrs, as lu_factor and lu_solve in the single stepper
-            return solve(matrix, v[..., None])[..., 0]
-
-        def step(tj, x):
-            k1 = lu_solve(rhs(tj, x, tau))
-            k2 = lu_solve(rhs(tj + h, x + h * k1, tau) - 2 * k1)
-            return x + h * (1.5 * k1 + 0.5 * k2)
-        return step
-    return hold
-
-
 def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
                            trajectory=paper_reference, disturbance=True, saturate=False,
                            sensor_points=None, substeps=None, keep_states=False,
@@ -511,11 +402,6 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
     def push(q, qd):
         return dist(0.0, empty, np.concatenate([q, qd], axis=1).T, None).T
 
-    def rhs(t, x, tau):
-        q, qd = x[:, :n], x[:, n:]
-        force = tau if dist is None else tau + push(q[:, :2], qd[:, :2])
-        return np.concatenate([qd, plants.accelerations(q, qd, force)], axis=1)
-
     def command(out):
         u = out[:, :2]
         if saturate == "current":
@@ -523,7 +409,7 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
             return gain * amp, amp
         return (np.clip(u, -torque_limit, torque_limit) if saturate else u), None
 
-    hold = held_batch_stepper(plants, h, rhs)
+    hold = held_batch_stepper(plants, h, DISTURBANCE_AMPLITUDE if disturbance else 0.0)
     x0 = np.zeros((b, 2 * n))
     x0[:, :2] = theta0
     x = x0.copy()
@@ -603,11 +489,13 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
                     keep(t, x, out, tau, current, ref)
                 break
             step = hold(t, x, tau)
-            for j in range(sub):
+            if k % every:
+                x = step(t, x, sub, stopped)
+                continue
+            for j in range(0, sub, record):
                 tj = t + j * h
-                if k % every == 0 and j % record == 0:
-                    keep(tj, x, out, tau, current, ref if j == 0 else reference(tj))
-                x = step(tj, x)
+                keep(tj, x, out, tau, current, ref if j == 0 else reference(tj))
+                x = step(tj, x, record, stopped)
     state_labels = (list(plants.arms[0].state_names) + signal_labels("dtheta", 2)
                     + signal_labels("deta", m_p))
     return BatchResponse(times, outputs, states, labels, state_labels, diverged,
@@ -661,7 +549,7 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
     >>> [r.outputs.shape for r in runs]
     [(28, 201), (28, 201)]
     """
-    designs = (_arms("arm", arm) if isinstance(arm, (list, tuple))
+    designs = (arms_of_one_count("arm", arm) if isinstance(arm, (list, tuple))
                else (design_arm(arm, None),))
     if plants is None:
         plants = designs

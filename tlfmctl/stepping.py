@@ -8,14 +8,15 @@ import math
 
 import numpy as np
 
+from . import _kernels
 from ._linalg import lu_factor, lu_solve
 from .estimation import rest_linearisation
 from .model import COULOMB_SMOOTHING, TLFM  # noqa: F401 (TLFM: the doctests)
-from .params import check_positive, check_real
+from .params import check_instance, check_positive, check_real
 
 __all__ = ["SUBSTEP_PHASE", "ROSENBROCK_STEP", "ROSENBROCK_GAMMA", "run_times", "sample_grid",
            "fastest_pole", "sample_substeps", "substep_plan", "is_stiff", "friction_rate",
-           "rk4_hold", "held_stepper"]
+           "rk4_hold", "held_stepper", "ArmBatch", "held_batch_stepper", "arms_of_one_count"]
 
 
 SUBSTEP_PHASE = 0.5
@@ -124,22 +125,28 @@ def friction_rate(plant):
 
 
 def rk4_hold(h, rhs):
-    """``hold(t, x, tau) -> step(tj, x)``: classical RK4 steps of h under a held torque,
-    for one state or a batch (whatever shape ``rhs`` takes)."""
+    """``hold(t, x, tau) -> step(tj, x, count=1)``: `count` classical RK4 steps of h
+    from tj under a held torque, for one state or a batch (whatever shape ``rhs``
+    takes)."""
     def hold(t, x, tau):
-        def step(tj, x):
-            k1 = rhs(tj, x, tau)
-            k2 = rhs(tj + h / 2, x + h / 2 * k1, tau)
-            k3 = rhs(tj + h / 2, x + h / 2 * k2, tau)
-            k4 = rhs(tj + h, x + h * k3, tau)
-            return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        def step(tj, x, count=1):
+            for j in range(count):
+                s = tj + j * h
+                k1 = rhs(s, x, tau)
+                k2 = rhs(s + h / 2, x + h / 2 * k1, tau)
+                k3 = rhs(s + h / 2, x + h / 2 * k2, tau)
+                k4 = rhs(s + h, x + h * k3, tau)
+                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            return x
         return step
     return hold
 
 
 def held_stepper(plant, h, rhs):
-    """How the sampled-data drivers step the arm under a held torque: ``hold(t, x, tau)``
-    returns ``step(t, x) -> x(t + h)`` for that sample.
+    """How the sampled-data drivers step the arm under a held torque with a disturbance
+    block of the caller's (``rhs(t, x, tau)``, in numpy): ``hold(t, x, tau)`` returns
+    ``step(t, x, count=1) -> x(t + count h)`` for that sample. The paper's disturbance
+    or none take the compiled `held_batch_stepper`, with the same rules.
 
     Classical RK4 unless the joints' friction is stiff at h (`friction_rate` x h > 2,
     beyond RK4's stability on the negative real axis, 2.79); then ROS2
@@ -165,9 +172,121 @@ def held_stepper(plant, h, rhs):
         jac[n:] = ((qdd[:x.size] - qdd[x.size:]) / (2 * e[:, None])).T
         lu = lu_factor(eye - g * h * jac)
 
-        def step(tj, x):
-            k1 = lu_solve(lu, rhs(tj, x, tau))
-            k2 = lu_solve(lu, rhs(tj + h, x + h * k1, tau) - 2 * k1)
-            return x + h * (1.5 * k1 + 0.5 * k2)
+        def step(tj, x, count=1):
+            for j in range(count):
+                s = tj + j * h
+                k1 = lu_solve(lu, rhs(s, x, tau))
+                k2 = lu_solve(lu, rhs(s + h, x + h * k1, tau) - 2 * k1)
+                x = x + h * (1.5 * k1 + 0.5 * k2)
+            return x
+        return step
+    return hold
+
+
+def arms_of_one_count(name, arms):
+    """`arms` as a tuple of TLFM of one mode count, or a ValueError naming `name`."""
+    arms = tuple(arms) if isinstance(arms, (list, tuple)) else (arms,)
+    if not arms:
+        raise ValueError(f"{name} must hold at least one TLFM")
+    for i, arm in enumerate(arms):
+        check_instance(f"{name}[{i}]", arm, TLFM)
+    modes = arms[0].n_modes
+    for i, arm in enumerate(arms):
+        if arm.n_modes != modes:
+            raise ValueError(f"{name}[{i}] has n_modes={arm.n_modes}, {name}[0] {modes}: "
+                             "a batch holds arms of one mode count (group them, as "
+                             "sampled_runs does)")
+    return arms
+
+
+class ArmBatch:
+    """B arms of one mode count, their model tables stacked on a leading member axis.
+
+    `accelerations` is `TLFM.accelerations` for every member at once: member b's state
+    goes through member b's parameters (mass, stiffness, damping, friction), with the
+    same tables and the same operations as the single call.
+
+    Parameters
+    ----------
+    arms : sequence of TLFM
+        The same ``n_modes`` for all.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM, TLFMParams
+    >>> arms = [TLFM(), TLFM(TLFMParams(payload_mass=0.5))]
+    >>> batch = ArmBatch(arms)
+    >>> q = np.zeros((2, 6)); q[:, 1] = 0.3
+    >>> qdd = batch.accelerations(q, np.zeros((2, 6)), np.ones((2, 2)))
+    >>> bool(np.allclose(qdd[1], arms[1].accelerations(q[1], np.zeros(6), [1.0, 1.0])))
+    True
+    """
+
+    def __init__(self, arms):
+        self.arms = arms_of_one_count("arms", arms)
+        first = self.arms[0]
+        self.size = len(self.arms)
+        self.n_dof = first.n_dof
+        self.n_modes = first.n_modes
+        self._tables = (np.stack([a._n0 for a in self.arms]),
+                        np.stack([a._n_table for a in self.arms]),
+                        np.stack([a._h_table for a in self.arms]),
+                        np.stack([a._k_diag for a in self.arms]),
+                        np.stack([a._d_diag for a in self.arms]),
+                        np.stack([np.zeros(2) if a._coulomb is None else a._coulomb
+                                  for a in self.arms]))
+        self._tables = tuple(np.ascontiguousarray(t, dtype=float) for t in self._tables)
+
+    def accelerations(self, q, qd, tau):
+        """q'' of every member: q, qd of shape (B, n_dof) or (B, M, n_dof) (M states per
+        member), tau (B, 2) or (B, M, 2), through the compiled kernel
+        (`tlfmctl._kernels`). Unchecked: the engine's inner loop passes float arrays of
+        the right shapes."""
+        one = q.ndim == 2
+        if one:
+            q, qd, tau = q[:, None], qd[:, None], tau[:, None]
+        out = _kernels.accelerations(*self._tables, np.ascontiguousarray(q, dtype=float),
+                                     np.ascontiguousarray(qd, dtype=float),
+                                     np.ascontiguousarray(tau, dtype=float))
+        return out[:, 0] if one else out
+
+
+def held_batch_stepper(plants, h, disturbance=0.0):
+    """`tlfmctl.stepping.held_stepper` over the members of an `ArmBatch`, compiled
+    (`tlfmctl._kernels`): ``hold(t, x, tau)`` (x of shape (B, 2 n_dof), tau (B, 2))
+    returns ``step(t, x, count=1, skip=None) -> x(t + count h)``, the members in `skip`
+    (a boolean mask) left where they are. RK4, or ROS2 when the joints' friction is
+    stiff at h (one rule for the whole batch: group members by it, as `sampled_runs` and
+    `tlfmctl.rig.replay_batch` do), with one Jacobian and LU factorisation per member and
+    sample, as the single stepper. `disturbance` is the amplitude of the paper's
+    disturbance (`tlfmctl.controllers.disturbance_system`) added to the held torque, 0
+    for none."""
+    tables = plants._tables
+    amp = float(disturbance)
+    none = np.zeros(plants.size, dtype=bool)
+
+    def mask(skip):
+        return none if skip is None else np.ascontiguousarray(skip, dtype=bool)
+
+    if not is_stiff(max(friction_rate(p) for p in plants.arms), h):
+        def hold(t, x, tau):
+            tau = np.ascontiguousarray(tau, dtype=float)
+
+            def step(tj, x, count=1, skip=None):
+                x = np.array(x, dtype=float)
+                _kernels.rk4_steps(*tables, x, tau, h, amp, count, mask(skip))
+                return x
+            return step
+        return hold
+
+    def hold(t, x, tau):
+        tau = np.ascontiguousarray(tau, dtype=float)
+        lu, piv = _kernels.ros2_factor(*tables, np.ascontiguousarray(x, dtype=float), tau, h,
+                                       ROSENBROCK_GAMMA, none)
+
+        def step(tj, x, count=1, skip=None):
+            x = np.array(x, dtype=float)
+            _kernels.ros2_steps(*tables, lu, piv, x, tau, h, amp, count, mask(skip))
+            return x
         return step
     return hold

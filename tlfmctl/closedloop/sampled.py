@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..controllers import modal_map, signal_labels
+from ..controllers import DISTURBANCE_AMPLITUDE, modal_map, signal_labels
 from ..sensors import gauge_matrix
-from ..stepping import held_stepper, sample_grid, sample_substeps
+from ..stepping import ArmBatch, held_batch_stepper, held_stepper, sample_grid, sample_substeps
 from .divergence import DivergenceWatch, SimulationDiverged, out_of_range
 from .response import LoopResponse
 from .wiring import disturbance_block, same_model
@@ -70,6 +70,20 @@ def _torque_command(ctrl, design, plant, saturate):
     return command
 
 
+def _held(plant, h, disturbance, rhs):
+    """The run's stepper: the compiled one (`held_batch_stepper`, a batch of one) for the
+    paper's disturbance or none, `held_stepper` on ``rhs`` for a block of the caller's."""
+    if disturbance is not True and disturbance is not False:
+        return held_stepper(plant, h, rhs)
+    batch = held_batch_stepper(ArmBatch([plant]), h,
+                               DISTURBANCE_AMPLITUDE if disturbance else 0.0)
+
+    def hold(t, x, tau):
+        step = batch(t, x[None], np.asarray(tau, dtype=float)[None])
+        return lambda tj, x, count=1: step(tj, x[None], count)[0]
+    return hold
+
+
 def sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, disturbance,
                       saturate, sensor_points, name, sensors=None):
     """The sampled-data run: the discrete controller at t = k T fed by name (`_READS`)
@@ -120,7 +134,7 @@ def sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, distu
         values["eta"], values["deta"] = eta, deta
         return values
 
-    hold = held_stepper(plant, h, rhs)
+    hold = _held(plant, h, disturbance, rhs)
     tip = plant.tip_matrix
     extra = [i for i, label in enumerate(ctrl.output_labels) if not label.startswith("tau[")]
     order = {"s": 0, "tau_s": 1, "tau_f": 2}
@@ -171,11 +185,13 @@ def sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, distu
                     keep(t, x, out, tau, current, values, ref)
                 break
             step = hold(t, x, tau)
-            for j in range(sub):
+            if k % every:
+                x = step(t, x, sub)
+                continue
+            for j in range(0, sub, record):
                 tj = t + j * h
-                if (k % every) == 0 and j % record == 0:
-                    keep(tj, x, out, tau, current, values, ref if j == 0 else reference(tj))
-                x = step(tj, x)
+                keep(tj, x, out, tau, current, values, ref if j == 0 else reference(tj))
+                x = step(tj, x, record)
     labels = (signal_labels("theta", 2) + signal_labels("dtheta", 2)
               + signal_labels("theta_d", 2) + signal_labels("eta", m_p)
               + signal_labels("deta", m_p) + signal_labels("tip", 2) + signal_labels("defl", 2)

@@ -129,10 +129,7 @@ def _replay_group(run, params, arms, sub, feedback):
     refs = np.radians(np.stack([run["theta1_ref_deg"], run["theta2_ref_deg"]]))
     h = ts / sub
 
-    def rhs(t, x, tau):
-        return np.concatenate([x[:, n:], batch.accelerations(x[:, :n], x[:, n:], tau)], 1)
-
-    hold = held_batch_stepper(batch, h, rhs)
+    hold = held_batch_stepper(batch, h)
     x = np.zeros((b, 2 * n))
     xc = np.zeros((10, b))
     samples = len(run.t)
@@ -160,9 +157,7 @@ def _replay_group(run, params, arms, sub, feedback):
             xc = update(t, xc, u)
             current = y[:2]
             out[k] = np.concatenate([enc.T, y[4:6], current])
-            step = hold(t, x, gain * np.clip(current.T, -amps, amps))
-            for j in range(sub):
-                x = step(t + j * h, x)
+            x = hold(t, x, gain * np.clip(current.T, -amps, amps))(t, x, sub, stopped)
     deg = np.degrees
     results = []
     for i, p in enumerate(params):

@@ -1,0 +1,254 @@
+"""The sampled-data engine's inner loop, compiled: the arm's q'' and its RK4 and ROS2
+steps under a held torque, for B members at once (numba, `cache=True`).
+
+Between two samples a digital run integrates the arm with 4 to 40 sub-steps, each 4
+(RK4) or 2 (ROS2) evaluations of q''. As numpy calls each evaluation cost 25 to 65 us
+whatever the batch size below a few hundred (the cost is the calls, not the
+arithmetic), which made a single 10 s run at 500 Hz take seconds. Here one call
+advances every member by a chunk of sub-steps, with the same equations, tables and
+rules as `tlfmctl.engine.ArmBatch.accelerations` and `tlfmctl.stepping.held_stepper`.
+
+The arithmetic is the numpy path's, summed in loop order: a member's result agrees
+with the numpy path to round-off (the tests hold it to 1e-12 relative for q'' and to
+1e-9 for a whole run), and it is the same bit for bit whatever the batch it runs in,
+because every member is computed alone, in the same order.
+"""
+
+import math
+
+import numba
+import numpy as np
+
+from .model import COULOMB_SMOOTHING
+
+__all__ = ["accelerations", "rk4_steps", "ros2_factor", "ros2_steps"]
+
+_V_S = COULOMB_SMOOTHING
+
+
+@numba.njit(cache=True)
+def _qdd(n0, nt, ht, k, d, c, q, qd, tau0, tau1, out, mass, g, forms):
+    """q'' of one member at (q, q'), joint torques (tau0, tau1), into `out`: the terms of
+    `TLFM.accelerations` (mass from the trig terms, bias from the Christoffel table,
+    stiffness, damping, smoothed Coulomb friction) and a Cholesky solve."""
+    n = q.shape[0]
+    m = n - 2
+    cs = math.cos(q[1])
+    sn = math.sin(q[1])
+    g[0] = cs
+    g[1] = sn
+    for i in range(m):
+        g[2 + i] = cs * q[2 + i]
+        g[2 + m + i] = sn * q[2 + i]
+    ng = 2 + 2 * m
+    for i in range(n):
+        for j in range(n):
+            v = n0[i, j]
+            for l in range(ng):
+                v += g[l] * nt[l, i * n + j]
+            mass[i, j] = v
+    width = ng * n
+    for col in range(width):
+        forms[col] = 0.0
+    for a in range(n):          # forms = (q'_a q'_e) @ ht, row by row of the table
+        for e in range(n):
+            w = qd[a] * qd[e]
+            row = a * n + e
+            for col in range(width):
+                forms[col] += w * ht[row, col]
+    for j in range(n):
+        v = 0.0
+        for l in range(ng):
+            v += g[l] * forms[l * n + j]
+        out[j] = v
+    for j in range(n):
+        out[j] = -out[j] - k[j] * q[j] - d[j] * qd[j]
+    out[0] += tau0 - c[0] * math.tanh(qd[0] / _V_S)
+    out[1] += tau1 - c[1] * math.tanh(qd[1] / _V_S)
+    # Cholesky: mass = L L^T (lower triangle of `mass` overwritten by L)
+    for j in range(n):
+        v = mass[j, j]
+        for p in range(j):
+            v -= mass[j, p] * mass[j, p]
+        v = math.sqrt(v)
+        mass[j, j] = v
+        for i in range(j + 1, n):
+            w = mass[i, j]
+            for p in range(j):
+                w -= mass[i, p] * mass[j, p]
+            mass[i, j] = w / v
+    for i in range(n):
+        v = out[i]
+        for p in range(i):
+            v -= mass[i, p] * out[p]
+        out[i] = v / mass[i, i]
+    for i in range(n - 1, -1, -1):
+        v = out[i]
+        for p in range(i + 1, n):
+            v -= mass[p, i] * out[p]
+        out[i] = v / mass[i, i]
+
+
+@numba.njit(cache=True)
+def accelerations(n0, nt, ht, k, d, c, q, qd, tau):
+    """q'' of B members at M states each: q, qd (B, M, n), tau (B, M, 2); the tables
+    as `ArmBatch` stacks them (n0 (B, n, n), nt (B, ng, n n), ht (B, n n, ng n), k, d
+    (B, n), c (B, 2), ng = 2 n - 2)."""
+    b, m, n = q.shape
+    out = np.empty((b, m, n))
+    mass = np.empty((n, n))
+    g = np.empty(2 * n - 2)
+    forms = np.empty((2 * n - 2) * n)
+    for i in range(b):
+        for j in range(m):
+            _qdd(n0[i], nt[i], ht[i], k[i], d[i], c[i], q[i, j], qd[i, j], tau[i, j, 0],
+                 tau[i, j, 1], out[i, j], mass, g, forms)
+    return out
+
+
+@numba.njit(cache=True)
+def _rhs(n0, nt, ht, k, d, c, x, tau, amp, out, mass, g, forms):
+    """x' = (q', q'') of one member, the paper's disturbance amp sin(pi theta_i)
+    sin(pi theta_i') added to the held torque (amp 0: none)."""
+    n = x.shape[0] // 2
+    for i in range(n):
+        out[i] = x[n + i]
+    t0 = tau[0] + amp * math.sin(math.pi * x[0]) * math.sin(math.pi * x[n])
+    t1 = tau[1] + amp * math.sin(math.pi * x[1]) * math.sin(math.pi * x[n + 1])
+    _qdd(n0, nt, ht, k, d, c, x[:n], x[n:], t0, t1, out[n:], mass, g, forms)
+
+
+@numba.njit(cache=True)
+def rk4_steps(n0, nt, ht, k, d, c, x, tau, h, amp, steps, skip):
+    """`steps` classical RK4 steps of h for every member not in `skip`: x (B, 2 n) is
+    advanced in place."""
+    b, size = x.shape
+    n = size // 2
+    mass = np.empty((n, n))
+    g = np.empty(2 * n - 2)
+    forms = np.empty((2 * n - 2) * n)
+    k1 = np.empty(size)
+    k2 = np.empty(size)
+    k3 = np.empty(size)
+    k4 = np.empty(size)
+    y = np.empty(size)
+    for i in range(b):
+        if skip[i]:
+            continue
+        xi = x[i]
+        for _ in range(steps):
+            _rhs(n0[i], nt[i], ht[i], k[i], d[i], c[i], xi, tau[i], amp, k1, mass, g, forms)
+            for j in range(size):
+                y[j] = xi[j] + h / 2 * k1[j]
+            _rhs(n0[i], nt[i], ht[i], k[i], d[i], c[i], y, tau[i], amp, k2, mass, g, forms)
+            for j in range(size):
+                y[j] = xi[j] + h / 2 * k2[j]
+            _rhs(n0[i], nt[i], ht[i], k[i], d[i], c[i], y, tau[i], amp, k3, mass, g, forms)
+            for j in range(size):
+                y[j] = xi[j] + h * k3[j]
+            _rhs(n0[i], nt[i], ht[i], k[i], d[i], c[i], y, tau[i], amp, k4, mass, g, forms)
+            for j in range(size):
+                xi[j] = xi[j] + h / 6 * (k1[j] + 2 * k2[j] + 2 * k3[j] + k4[j])
+
+
+@numba.njit(cache=True)
+def ros2_factor(n0, nt, ht, k, d, c, x, tau, h, gamma, skip):
+    """ROS2's matrix I - gamma h J of every member, J the Jacobian of the held arm at x
+    (central differences of step 1e-7 max(1, |x_j|), the disturbance left out, as
+    `held_stepper`), LU-factorised with partial pivoting: (lu (B, 2n, 2n), piv (B, 2n))."""
+    b, size = x.shape
+    n = size // 2
+    mass = np.empty((n, n))
+    g = np.empty(2 * n - 2)
+    forms = np.empty((2 * n - 2) * n)
+    plus = np.empty(n)
+    minus = np.empty(n)
+    y = np.empty(size)
+    lu = np.zeros((b, size, size))
+    piv = np.zeros((b, size), dtype=np.int64)
+    for i in range(b):
+        a = lu[i]
+        for j in range(size):
+            a[j, j] = 1.0
+        for j in range(n):
+            a[j, n + j] = -gamma * h
+        if skip[i]:
+            continue
+        xi = x[i]
+        for col in range(size):
+            e = 1e-7 * max(1.0, abs(xi[col]))
+            for j in range(size):
+                y[j] = xi[j]
+            y[col] = xi[col] + e
+            _qdd(n0[i], nt[i], ht[i], k[i], d[i], c[i], y[:n], y[n:], tau[i, 0], tau[i, 1],
+                 plus, mass, g, forms)
+            y[col] = xi[col] - e
+            _qdd(n0[i], nt[i], ht[i], k[i], d[i], c[i], y[:n], y[n:], tau[i, 0], tau[i, 1],
+                 minus, mass, g, forms)
+            for j in range(n):
+                a[n + j, col] -= (gamma * h) * ((plus[j] - minus[j]) / (2 * e))
+        for col in range(size):   # LU with partial pivoting, as LAPACK's getrf
+            p = col
+            big = abs(a[col, col])
+            for r in range(col + 1, size):
+                if abs(a[r, col]) > big:
+                    big = abs(a[r, col])
+                    p = r
+            piv[i, col] = p
+            if p != col:
+                for j in range(size):
+                    a[col, j], a[p, j] = a[p, j], a[col, j]
+            for r in range(col + 1, size):
+                a[r, col] /= a[col, col]
+                f = a[r, col]
+                for j in range(col + 1, size):
+                    a[r, j] -= f * a[col, j]
+    return lu, piv
+
+
+@numba.njit(cache=True)
+def _lu_solve(a, piv, v):
+    size = v.shape[0]
+    for j in range(size):
+        p = piv[j]
+        if p != j:
+            v[j], v[p] = v[p], v[j]
+    for r in range(size):
+        s = v[r]
+        for j in range(r):
+            s -= a[r, j] * v[j]
+        v[r] = s
+    for r in range(size - 1, -1, -1):
+        s = v[r]
+        for j in range(r + 1, size):
+            s -= a[r, j] * v[j]
+        v[r] = s / a[r, r]
+
+
+@numba.njit(cache=True)
+def ros2_steps(n0, nt, ht, k, d, c, lu, piv, x, tau, h, amp, steps, skip):
+    """`steps` ROS2 steps of h on the factorised matrices of `ros2_factor`: k1 = M^-1
+    f(x), k2 = M^-1 (f(x + h k1) - 2 k1), x + h (1.5 k1 + 0.5 k2); x advanced in place."""
+    b, size = x.shape
+    n = size // 2
+    mass = np.empty((n, n))
+    g = np.empty(2 * n - 2)
+    forms = np.empty((2 * n - 2) * n)
+    k1 = np.empty(size)
+    k2 = np.empty(size)
+    y = np.empty(size)
+    for i in range(b):
+        if skip[i]:
+            continue
+        xi = x[i]
+        for _ in range(steps):
+            _rhs(n0[i], nt[i], ht[i], k[i], d[i], c[i], xi, tau[i], amp, k1, mass, g, forms)
+            _lu_solve(lu[i], piv[i], k1)
+            for j in range(size):
+                y[j] = xi[j] + h * k1[j]
+            _rhs(n0[i], nt[i], ht[i], k[i], d[i], c[i], y, tau[i], amp, k2, mass, g, forms)
+            for j in range(size):
+                k2[j] -= 2 * k1[j]
+            _lu_solve(lu[i], piv[i], k2)
+            for j in range(size):
+                xi[j] = xi[j] + h * (1.5 * k1[j] + 0.5 * k2[j])
