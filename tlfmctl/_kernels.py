@@ -21,9 +21,21 @@ import numpy as np
 
 from .model import COULOMB_SMOOTHING
 
-__all__ = ["accelerations", "rk4_steps", "ros2_factor", "ros2_steps"]
+__all__ = ["tables", "accelerations", "rk4_steps", "ros2_factor", "ros2_steps"]
 
 _V_S = COULOMB_SMOOTHING
+
+
+def tables(arms):
+    """The model tables of B arms of one mode count, stacked on a leading member axis:
+    (n0 (B, n, n), nt (B, ng, n n), ht (B, n n, ng n), k (B, n), d (B, n), c (B, 2)),
+    ng = 2 n - 2 (`TLFM`'s constant mass term, its trig-term tables, the Christoffel
+    table, stiffness, damping and Coulomb friction, zero where there is none)."""
+    stacks = (np.stack([a._n0 for a in arms]), np.stack([a._n_table for a in arms]),
+              np.stack([a._h_table for a in arms]), np.stack([a._k_diag for a in arms]),
+              np.stack([a._d_diag for a in arms]),
+              np.stack([np.zeros(2) if a._coulomb is None else a._coulomb for a in arms]))
+    return tuple(np.ascontiguousarray(t, dtype=float) for t in stacks)
 
 
 @numba.njit(cache=True)

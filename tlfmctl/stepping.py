@@ -228,14 +228,7 @@ class ArmBatch:
         self.size = len(self.arms)
         self.n_dof = first.n_dof
         self.n_modes = first.n_modes
-        self._tables = (np.stack([a._n0 for a in self.arms]),
-                        np.stack([a._n_table for a in self.arms]),
-                        np.stack([a._h_table for a in self.arms]),
-                        np.stack([a._k_diag for a in self.arms]),
-                        np.stack([a._d_diag for a in self.arms]),
-                        np.stack([np.zeros(2) if a._coulomb is None else a._coulomb
-                                  for a in self.arms]))
-        self._tables = tuple(np.ascontiguousarray(t, dtype=float) for t in self._tables)
+        self._tables = _kernels.tables(self.arms)
 
     def accelerations(self, q, qd, tau):
         """q'' of every member: q, qd of shape (B, n_dof) or (B, M, n_dof) (M states per
