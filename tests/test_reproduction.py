@@ -45,6 +45,58 @@ def test_run_metrics_on_known_signals():
         [1e-3 * np.exp(-2), 2e-3 * np.exp(-4)], rel=1e-3)
 
 
+COMMITTED = Path(__file__).parent.parent / "docs" / "reproduction" / "metrics.json"
+
+HEADLINE_TOLERANCES = {
+    # rigid-only has no fast gain: what moves between machines is Radau's path (rtol
+    # 2e-4) under another BLAS, far below these
+    "rigid_only": {"settling_time_s": 0.005, "max_abs_error_after_2s_rad": 0.01,
+                   "max_abs_tip_deflection_after_2s_m": 0.01, "rms_tip_deflection_m": 0.01,
+                   "rms_torque_Nm": 0.01},
+    # the composite's fast gain is the min-gain LMI-SFC, whose bound is an infimum the
+    # LMI does not attain (docs/model.md, issue 19): the solver's stopping point moves
+    # its norm by up to 23 % between machines (6.01, 6.36, 6.43 measured) and the tips
+    # after 2 s by 3 % (0.0747 / 0.0731 against 0.0726 / 0.0705 mm); until a unique
+    # criterion lands these are the spread measured, with room
+    "composite": {"settling_time_s": 0.02, "max_abs_error_after_2s_rad": 0.25,
+                  "max_abs_tip_deflection_after_2s_m": 0.10, "rms_tip_deflection_m": 0.05,
+                  "rms_torque_Nm": 0.05, "fast_gain_norm": 0.30},
+}
+"""Relative tolerances of a fresh run's headline metrics against the committed
+docs/reproduction/metrics.json (settling time: absolute, in s)."""
+
+
+def _agrees_with_the_committed_headline(fresh):
+    """The paper runs of a fresh `reproduce` against the committed metrics.json."""
+    committed = json.loads(COMMITTED.read_text())
+    wrong = []
+    for controller, fields in HEADLINE_TOLERANCES.items():
+        for field, tol in fields.items():
+            new = np.atleast_1d(fresh["runs"][controller][field])
+            old = np.atleast_1d(committed["runs"][controller][field])
+            if field == "settling_time_s":
+                ok = np.all(np.abs(new - old) <= tol)
+            else:
+                ok = np.all(np.abs(new - old) <= tol * np.abs(old))
+            if not ok:
+                wrong.append(f"{controller} {field}: fresh {new.tolist()}, committed "
+                             f"{old.tolist()} (tolerance {tol:g})")
+    assert not wrong, "\n".join(wrong)
+
+
+def test_the_headline_check_passes_the_committed_numbers_and_fails_a_moved_one():
+    committed = json.loads(COMMITTED.read_text())
+    _agrees_with_the_committed_headline(committed)
+    for controller, fields in HEADLINE_TOLERANCES.items():
+        for field, tol in fields.items():
+            moved = json.loads(COMMITTED.read_text())
+            value = np.array(moved["runs"][controller][field], dtype=float)
+            moved["runs"][controller][field] = (value + 2 * tol if field == "settling_time_s"
+                                                else value * (1 + 2 * tol)).tolist()
+            with pytest.raises(AssertionError, match=f"{controller} {field}"):
+                _agrees_with_the_committed_headline(moved)
+
+
 @pytest.mark.slow
 def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     out = tmp_path / "rep"
@@ -85,6 +137,7 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     assert "| tip deflection after 2 s, link 2 | within 0.005 mm |" in report
     assert "(rep/fig4_tip_deflection.png)" in md.read_text()
     assert metrics["runs"]["composite"] == on_disk["runs"]["composite"]
+    _agrees_with_the_committed_headline(on_disk)
     # the report's numbers are the metrics' (0.1 hard-coded "-1e5 1/s" and "1e-8")
     assert f"{on_disk['composite_loop_fastest_pole_real_time']:.3g} 1/s" in report
     check = on_disk["integration_check"]
