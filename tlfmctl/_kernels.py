@@ -39,10 +39,19 @@ def tables(arms):
 
 
 @numba.njit(cache=True)
-def _qdd(n0, nt, ht, k, d, c, q, qd, tau0, tau1, out, mass, g, forms):
+def _scratch(n):
+    """Work arrays of `_qdd` for n degrees of freedom: the mass matrix, the trig terms
+    and the Christoffel forms."""
+    return np.empty((n, n)), np.empty(2 * n - 2), np.empty((2 * n - 2) * n)
+
+
+@numba.njit(cache=True)
+def _qdd(arm, q, qd, tau0, tau1, out, mass, g, forms):
     """q'' of one member at (q, q'), joint torques (tau0, tau1), into `out`: the terms of
     `TLFM.accelerations` (mass from the trig terms, bias from the Christoffel table,
-    stiffness, damping, smoothed Coulomb friction) and a Cholesky solve."""
+    stiffness, damping, smoothed Coulomb friction) and a Cholesky solve; `arm` is the
+    member's tables (`_member`), `mass`, `g` and `forms` scratch (`_scratch`)."""
+    n0, nt, ht, k, d, c = arm
     n = q.shape[0]
     m = n - 2
     cs = math.cos(q[1])
@@ -108,18 +117,17 @@ def accelerations(n0, nt, ht, k, d, c, q, qd, tau):
     (B, n), c (B, 2), ng = 2 n - 2)."""
     b, m, n = q.shape
     out = np.empty((b, m, n))
-    mass = np.empty((n, n))
-    g = np.empty(2 * n - 2)
-    forms = np.empty((2 * n - 2) * n)
+    mass, g, forms = _scratch(n)
     for i in range(b):
+        arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i])
         for j in range(m):
-            _qdd(n0[i], nt[i], ht[i], k[i], d[i], c[i], q[i, j], qd[i, j], tau[i, j, 0],
-                 tau[i, j, 1], out[i, j], mass, g, forms)
+            _qdd(arm, q[i, j], qd[i, j], tau[i, j, 0], tau[i, j, 1], out[i, j], mass, g,
+                 forms)
     return out
 
 
 @numba.njit(cache=True)
-def _rhs(n0, nt, ht, k, d, c, x, tau, amp, out, mass, g, forms):
+def _rhs(arm, x, tau, amp, out, mass, g, forms):
     """x' = (q', q'') of one member, the paper's disturbance amp sin(pi theta_i)
     sin(pi theta_i') added to the held torque (amp 0: none)."""
     n = x.shape[0] // 2
@@ -127,7 +135,7 @@ def _rhs(n0, nt, ht, k, d, c, x, tau, amp, out, mass, g, forms):
         out[i] = x[n + i]
     t0 = tau[0] + amp * math.sin(math.pi * x[0]) * math.sin(math.pi * x[n])
     t1 = tau[1] + amp * math.sin(math.pi * x[1]) * math.sin(math.pi * x[n + 1])
-    _qdd(n0, nt, ht, k, d, c, x[:n], x[n:], t0, t1, out[n:], mass, g, forms)
+    _qdd(arm, x[:n], x[n:], t0, t1, out[n:], mass, g, forms)
 
 
 @numba.njit(cache=True)
@@ -136,29 +144,28 @@ def rk4_steps(n0, nt, ht, k, d, c, x, tau, h, amp, steps, skip):
     advanced in place."""
     b, size = x.shape
     n = size // 2
-    mass = np.empty((n, n))
-    g = np.empty(2 * n - 2)
-    forms = np.empty((2 * n - 2) * n)
+    mass, g, forms = _scratch(n)
     k1 = np.empty(size)
     k2 = np.empty(size)
     k3 = np.empty(size)
     k4 = np.empty(size)
     y = np.empty(size)
     for i in range(b):
+        arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i])
         if skip[i]:
             continue
         xi = x[i]
         for _ in range(steps):
-            _rhs(n0[i], nt[i], ht[i], k[i], d[i], c[i], xi, tau[i], amp, k1, mass, g, forms)
+            _rhs(arm, xi, tau[i], amp, k1, mass, g, forms)
             for j in range(size):
                 y[j] = xi[j] + h / 2 * k1[j]
-            _rhs(n0[i], nt[i], ht[i], k[i], d[i], c[i], y, tau[i], amp, k2, mass, g, forms)
+            _rhs(arm, y, tau[i], amp, k2, mass, g, forms)
             for j in range(size):
                 y[j] = xi[j] + h / 2 * k2[j]
-            _rhs(n0[i], nt[i], ht[i], k[i], d[i], c[i], y, tau[i], amp, k3, mass, g, forms)
+            _rhs(arm, y, tau[i], amp, k3, mass, g, forms)
             for j in range(size):
                 y[j] = xi[j] + h * k3[j]
-            _rhs(n0[i], nt[i], ht[i], k[i], d[i], c[i], y, tau[i], amp, k4, mass, g, forms)
+            _rhs(arm, y, tau[i], amp, k4, mass, g, forms)
             for j in range(size):
                 xi[j] = xi[j] + h / 6 * (k1[j] + 2 * k2[j] + 2 * k3[j] + k4[j])
 
@@ -170,15 +177,14 @@ def ros2_factor(n0, nt, ht, k, d, c, x, tau, h, gamma, skip):
     `held_stepper`), LU-factorised with partial pivoting: (lu (B, 2n, 2n), piv (B, 2n))."""
     b, size = x.shape
     n = size // 2
-    mass = np.empty((n, n))
-    g = np.empty(2 * n - 2)
-    forms = np.empty((2 * n - 2) * n)
+    mass, g, forms = _scratch(n)
     plus = np.empty(n)
     minus = np.empty(n)
     y = np.empty(size)
     lu = np.zeros((b, size, size))
     piv = np.zeros((b, size), dtype=np.int64)
     for i in range(b):
+        arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i])
         a = lu[i]
         for j in range(size):
             a[j, j] = 1.0
@@ -192,11 +198,9 @@ def ros2_factor(n0, nt, ht, k, d, c, x, tau, h, gamma, skip):
             for j in range(size):
                 y[j] = xi[j]
             y[col] = xi[col] + e
-            _qdd(n0[i], nt[i], ht[i], k[i], d[i], c[i], y[:n], y[n:], tau[i, 0], tau[i, 1],
-                 plus, mass, g, forms)
+            _qdd(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], plus, mass, g, forms)
             y[col] = xi[col] - e
-            _qdd(n0[i], nt[i], ht[i], k[i], d[i], c[i], y[:n], y[n:], tau[i, 0], tau[i, 1],
-                 minus, mass, g, forms)
+            _qdd(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], minus, mass, g, forms)
             for j in range(n):
                 a[n + j, col] -= (gamma * h) * ((plus[j] - minus[j]) / (2 * e))
         for col in range(size):   # LU with partial pivoting, as LAPACK's getrf
@@ -243,22 +247,21 @@ def ros2_steps(n0, nt, ht, k, d, c, lu, piv, x, tau, h, amp, steps, skip):
     f(x), k2 = M^-1 (f(x + h k1) - 2 k1), x + h (1.5 k1 + 0.5 k2); x advanced in place."""
     b, size = x.shape
     n = size // 2
-    mass = np.empty((n, n))
-    g = np.empty(2 * n - 2)
-    forms = np.empty((2 * n - 2) * n)
+    mass, g, forms = _scratch(n)
     k1 = np.empty(size)
     k2 = np.empty(size)
     y = np.empty(size)
     for i in range(b):
+        arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i])
         if skip[i]:
             continue
         xi = x[i]
         for _ in range(steps):
-            _rhs(n0[i], nt[i], ht[i], k[i], d[i], c[i], xi, tau[i], amp, k1, mass, g, forms)
+            _rhs(arm, xi, tau[i], amp, k1, mass, g, forms)
             _lu_solve(lu[i], piv[i], k1)
             for j in range(size):
                 y[j] = xi[j] + h * k1[j]
-            _rhs(n0[i], nt[i], ht[i], k[i], d[i], c[i], y, tau[i], amp, k2, mass, g, forms)
+            _rhs(arm, y, tau[i], amp, k2, mass, g, forms)
             for j in range(size):
                 k2[j] -= 2 * k1[j]
             _lu_solve(lu[i], piv[i], k2)
