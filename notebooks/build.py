@@ -498,7 +498,8 @@ for label, g in (("refined", digital), ("LMI gain only", lmi_only)):
     L = closedloop.sampled_loop_at_plant_input(arm, g, sample_time=ts)
     m = analysis.loop_margins(L)
     r = studies.run_metrics(tlfmctl.simulate(T=10.0, sample_time=ts, saturate=True, gains=g))
-    radii = [float(np.abs(closedloop.linearize_sampled_loop(arm, g, sample_time=t).poles()).max())
+    radii = [float(np.abs(closedloop.linearize_sampled_loop(arm, g, sample_time=t,
+                                                            resample=True).poles()).max())
              for t in (0.001, 0.002, 0.003)]
     print(f"{label:<14} disk margins {np.round(m.disk_margin, 3)}, tip RMS "
           f"{np.round(np.array(r['rms_tip_deflection_m']) * 1e3, 3)} mm, largest |z| at "
