@@ -6,7 +6,7 @@ import matplotlib
 import numpy as np
 import pytest
 
-from tlfmctl import TLFM
+from tlfmctl import TLFM, analysis
 from tlfmctl.analysis import (channel_loop, closed_loop_poles, controllability,
                               loop_transfer, state_feedback_margins)
 from tlfmctl.lmi import lqr_gain
@@ -187,3 +187,51 @@ def test_plots_draw_into_the_axes_they_are_given():
     with pytest.raises(ValueError, match="ax must hold 2 axes"):
         state_feedback_margins(([[-1.0]], [[1.0]]), [[3.0]]).plot(ax=right)
     plt.close(fig)
+
+
+@pytest.mark.parametrize("k", [0.2, 0.5, 0.9, 1.5])
+def test_delay_margin_of_a_sampled_integrator_is_where_its_polynomial_leaves_the_circle(k):
+    """L(z) = k / (z - 1) with d samples of delay closes to z^d (z - 1) + k: the margin
+    is the largest d whose roots (numpy's, an independent computation) are all inside
+    the unit circle."""
+    dt = 0.01
+    res = analysis.delay_margin(ct.ss([[1.0]], [[1.0]], [[k]], [[0.0]], dt))
+    inside = [bool(np.all(np.abs(np.roots(np.polyadd(np.polymul([1.0] + [0.0] * d,
+                                                                   [1.0, -1.0]), [k])))
+                          < 1)) for d in range(30)]
+    expected = (inside.index(False) - 1) if False in inside else 29
+    assert res.closed_loop_stable == inside[0]
+    assert res.samples == expected
+    assert res.seconds == pytest.approx(max(expected, 0) * dt)
+
+
+def test_delay_margin_of_continuous_loops_is_phase_margin_over_crossover():
+    """k / s: pi / (2 k). k / (s (s + 1)): omega_c with omega_c^2 sqrt(omega_c^2 + 1) = k
+    ... solved below, PM = 90 deg - atan(omega_c); with two channels the smaller."""
+    assert analysis.delay_margin(ct.ss([[0.0]], [[1.0]], [[2.0]], [[0.0]])).seconds == \
+        pytest.approx(np.pi / 4, rel=1e-6)
+    k = 3.0
+    wc = np.sqrt((-1 + np.sqrt(1 + 4 * k ** 2)) / 2)     # k = wc sqrt(wc^2 + 1)
+    expected = (np.pi / 2 - np.arctan(wc)) / wc
+    two = ct.append(ct.tf2ss(ct.tf([k], [1, 1, 0])), ct.ss([[0.0]], [[1.0]], [[0.5]], [[0.0]]))
+    res = analysis.delay_margin(two)
+    assert res.channel_seconds == pytest.approx([expected, np.pi], rel=1e-4)
+    assert res.seconds == pytest.approx(expected, rel=1e-4) and res.samples is None
+
+
+def test_delay_margin_of_a_two_channel_sampled_loop_is_its_weaker_channel():
+    dt = 0.01
+    loop = ct.append(ct.ss([[1.0]], [[1.0]], [[0.2]], [[0.0]], dt),
+                     ct.ss([[1.0]], [[1.0]], [[0.9]], [[0.0]], dt))
+    one = [analysis.delay_margin(ct.ss([[1.0]], [[1.0]], [[k]], [[0.0]], dt)).samples
+           for k in (0.2, 0.9)]
+    assert analysis.delay_margin(loop).samples == min(one)
+
+
+def test_delay_margin_says_unstable_and_refuses_bad_input():
+    res = analysis.delay_margin(ct.ss([[1.0]], [[1.0]], [[2.5]], [[0.0]], 0.1))  # pole -1.5
+    assert not res.closed_loop_stable and res.samples == -1 and res.seconds == 0.0
+    with pytest.raises(ValueError, match="max_samples must be a whole number"):
+        analysis.delay_margin(ct.ss([[1.0]], [[1.0]], [[0.5]], [[0.0]], 0.1), max_samples=-1)
+    with pytest.raises(ValueError, match="loop must be a square StateSpace"):
+        analysis.delay_margin(ct.ss([[1.0]], [[1.0, 1.0]], [[0.5]], [[0.0, 0.0]], 0.1))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tlfmctl import TLFM, TLFMParams
-from tlfmctl.analysis import loop_margins
+from tlfmctl.analysis import delay_margin, loop_margins
 from tlfmctl.closedloop import (CONTROLLERS, SimulationDiverged, design_gains,
                                 digital_controller, linearize_loop, linearize_sampled_loop,
                                 sampled_fast_gain, sampled_loop_at_plant_input, simulate)
@@ -256,6 +256,11 @@ def test_a_design_for_one_sample_of_delay_holds_with_and_without_it(
 
     assert max(radius(late, t, d) for t in grid for d in (False, True)) < 1
     assert max(radius(plain, t, True) for t in grid) > 1
+    # analysis.delay_margin on the loop broken at the plant input says the same: the
+    # default design tolerates no whole sample of input delay, the delay design one
+    margins = {name: delay_margin(sampled_loop_at_plant_input(ARM, g, sample_time=TS))
+               for name, g in (("late", late), ("plain", plain))}
+    assert margins["plain"].samples == 0 and margins["late"].samples >= 1
     # the price: a slower reaching law than the undelayed design's
     assert late.reaching[0] < plain.reaching[0]
     runs = {name: run_metrics(simulate(T=6.0, sample_time=TS, gains=g, saturate=True,

@@ -28,7 +28,7 @@ from .lmi import GainResult, plant_matrices
 __all__ = ["ControllabilityResult", "controllability", "controllability_plot",
            "PoleResult", "closed_loop_poles", "poles_plot", "loop_transfer", "channel_loop",
            "MarginResult", "state_feedback_margins", "loop_margins", "margins_plot",
-           "stability_margins"]
+           "stability_margins", "DelayMarginResult", "delay_margin"]
 
 
 def _gain_matrix(k, m, n):
@@ -617,6 +617,127 @@ def loop_margins(loop, points=2000, *, time_unit="s"):
     return _margin_result(channels, omega, stable, list(loop.input_labels),
                           f"loop {loop.name!r} broken at each input (other channels closed)",
                           time_unit)
+
+
+@dataclass
+class DelayMarginResult:
+    """How much input delay a loop tolerates (`delay_margin`).
+
+    Attributes
+    ----------
+    seconds : float
+        The delay margin (s): for a discrete loop, `samples` x dt, exact for a delay of
+        whole samples on every input at once; for a continuous loop, the smallest of
+        `channel_seconds` (loop at a time). 0 when the loop is unstable undelayed, inf
+        when no delay tried destabilises it.
+    samples : int or None
+        Discrete loops: the largest number of whole samples of delay, the same on every
+        input, for which the closed loop stays stable (the delay as shift registers in
+        the loop, its poles inside the unit circle); -1 if unstable undelayed; None for a
+        continuous loop.
+    channel_seconds : ndarray
+        Loop at a time (the other channels closed), the classical bound min over every
+        gain crossover of PM / omega_c (s): the delay one channel tolerates alone.
+    closed_loop_stable : bool
+        The undelayed loop.
+    dt : float
+        The loop's timebase (0: continuous).
+    channels : list of str
+    """
+
+    seconds: float
+    samples: int | None
+    channel_seconds: np.ndarray
+    closed_loop_stable: bool
+    dt: float
+    channels: list = field(default_factory=list)
+
+
+def _delayed(loop, d):
+    """L(z) with d samples of delay at each of its inputs, z^-d I in series before it."""
+    m = loop.ninputs
+    a = np.zeros((m * d, m * d))
+    a[m:, :-m] = np.eye(m * (d - 1))
+    b = np.zeros((m * d, m))
+    b[:m] = np.eye(m)
+    c = np.zeros((m, m * d))
+    c[:, -m:] = np.eye(m)
+    return ct.series(ct.ss(a, b, c, np.zeros((m, m)), loop.dt), loop)
+
+
+def delay_margin(loop, max_samples=50):
+    """The largest input delay a loop tolerates, one function for any design: the loop
+    transfer L broken at the plant input (negative feedback), continuous or discrete.
+
+    Parameters
+    ----------
+    loop : control.StateSpace
+        Square, m inputs and m outputs, dt = 0 or the sample time (s); for instance
+        `tlfmctl.closedloop.sampled_loop_at_plant_input` or
+        `tlfmctl.closedloop.loop_at_plant_input`.
+    max_samples : int
+        Discrete loops: the most samples of delay tried.
+
+    Returns
+    -------
+    DelayMarginResult
+
+    Examples
+    --------
+    L(s) = 2 / s: phase margin 90 deg at omega_c = 2 rad/s, so pi / 4 s:
+
+    >>> res = delay_margin(ct.ss([[0.0]], [[1.0]], [[2.0]], [[0.0]]))
+    >>> round(res.seconds, 4), res.samples
+    (0.7854, None)
+
+    L(z) = 0.5 / (z - 1) at 0.1 s: z^d (z - 1) + 0.5 has its roots inside the unit circle
+    for d = 0, 1 and 2 and not for d = 3:
+
+    >>> res = delay_margin(ct.ss([[1.0]], [[1.0]], [[0.5]], [[0.0]], 0.1))
+    >>> res.samples, round(res.seconds, 3)
+    (2, 0.2)
+    """
+    if not isinstance(loop, ct.StateSpace) or loop.ninputs != loop.noutputs:
+        raise ValueError(f"loop must be a square StateSpace, got {loop!r}")
+    if loop.dt is True:
+        raise ValueError("loop must have a numeric timebase: dt = 0 (continuous) or the "
+                         "sample time (s), got dt = True (unspecified)")
+    if not isinstance(max_samples, (int, np.integer)) or max_samples < 0:
+        raise ValueError(f"max_samples must be a whole number >= 0, got {max_samples!r}")
+    m, dt = loop.ninputs, float(loop.dt)
+
+    def stable(system):
+        poles = ct.feedback(system, np.eye(m)).poles()
+        return bool(np.all(np.abs(poles) < 1) if dt else np.all(np.real(poles) < 0))
+
+    undelayed = stable(loop)
+    per_channel = []
+    for i in range(m):
+        others = np.diag([0.0 if j == i else 1.0 for j in range(m)])
+        inner = ct.feedback(loop, others)
+        channel = ct.ss(inner.A, inner.B[:, [i]], inner.C[[i]], inner.D[[i]][:, [i]], loop.dt)
+        with warnings.catch_warnings():
+            # a pole on the circle or the axis (python-control divides by zero there), and
+            # its 'frd' fallback is what is wanted
+            warnings.simplefilter("ignore", RuntimeWarning)
+            warnings.filterwarnings("ignore", "stability_margins: Falling back")
+            _, pm, _, _, wc, _ = ct.stability_margins(channel, returnall=True)
+        bounds = [np.radians(p) / w for p, w in zip(np.atleast_1d(pm), np.atleast_1d(wc))
+                  if np.isfinite(p) and w > 0 and p > 0]
+        per_channel.append(min(bounds) if bounds else np.inf)
+    per_channel = np.array(per_channel) if undelayed else np.zeros(m)
+    samples = None
+    if not undelayed:
+        seconds, samples = 0.0, (-1 if dt else None)
+    elif dt:
+        samples = 0
+        while samples < max_samples and stable(_delayed(loop, samples + 1)):
+            samples += 1
+        seconds = np.inf if samples == max_samples else samples * dt
+    else:
+        seconds = float(per_channel.min())
+    return DelayMarginResult(float(seconds), samples, per_channel, undelayed, dt,
+                             list(loop.input_labels))
 
 
 def readable_phase(response):
