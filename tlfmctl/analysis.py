@@ -629,10 +629,13 @@ class DelayMarginResult:
         The delay margin (s): for a discrete loop, `samples` x dt, exact for a delay of
         whole samples on every input at once; for a continuous loop, the smallest of
         `channel_seconds` (loop at a time). 0 when the loop is unstable undelayed, inf
-        when no delay tried destabilises it.
+        when no delay tried destabilises it. A delay of part of a sample (a computation
+        that takes 0.6 ms of 2) is bounded by `channel_seconds` instead, which can be
+        below dt even where one whole sample is tolerated: stability under delay need
+        not be monotone in the delay.
     samples : int or None
-        Discrete loops: the largest number of whole samples of delay, the same on every
-        input, for which the closed loop stays stable (the delay as shift registers in
+        Discrete loops: the largest d such that every whole number of samples of delay
+        up to d, the same on every input, leaves the closed loop stable (the delay as shift registers in
         the loop, its poles inside the unit circle); -1 if unstable undelayed; None for a
         continuous loop.
     channel_seconds : ndarray
