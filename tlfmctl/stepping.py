@@ -204,7 +204,8 @@ class ArmBatch:
 
     `accelerations` is `TLFM.accelerations` for every member at once: member b's state
     goes through member b's parameters (mass, stiffness, damping, friction), with the
-    same tables and the same operations as the single call.
+    same tables, in the compiled kernel (`tlfmctl._kernels`: numpy's result to
+    round-off, 1e-12 relative in the tests, and the same bit for bit in any batch).
 
     Parameters
     ----------
