@@ -171,7 +171,7 @@ def rk4_steps(n0, nt, ht, k, d, c, x, tau, h, amp, steps, skip):
 
 
 @numba.njit(cache=True)
-def ros2_factor(n0, nt, ht, k, d, c, x, tau, h, gamma, skip):
+def ros2_factor(n0, nt, ht, k, d, c, x, tau, h, gamma):
     """ROS2's matrix I - gamma h J of every member, J the Jacobian of the held arm at x
     (central differences of step 1e-7 max(1, |x_j|), the disturbance left out, as
     `held_stepper`), LU-factorised with partial pivoting: (lu (B, 2n, 2n), piv (B, 2n))."""
@@ -190,8 +190,6 @@ def ros2_factor(n0, nt, ht, k, d, c, x, tau, h, gamma, skip):
             a[j, j] = 1.0
         for j in range(n):
             a[j, n + j] = -gamma * h
-        if skip[i]:
-            continue
         xi = x[i]
         for col in range(size):
             e = 1e-7 * max(1.0, abs(xi[col]))

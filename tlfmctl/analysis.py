@@ -562,6 +562,27 @@ def stability_margins(system, k, points=2000):
     return state_feedback_margins(system, k, points)
 
 
+def _closed_loop(loop):
+    """L closed through unit negative feedback, and whether that is stable (its poles
+    inside the unit circle for a discrete loop, in the left half-plane otherwise)."""
+    closed = ct.feedback(loop, np.eye(loop.ninputs))
+    poles = closed.poles()
+    return closed, bool(np.all(np.abs(poles) < 1) if loop.dt else np.all(np.real(poles) < 0))
+
+
+def _channel_loops(loop):
+    """Loop at a time: channel i's SISO loop, L with the other channels closed through
+    unit negative feedback, its (i, i) entry."""
+    m = loop.ninputs
+    channels = []
+    for i in range(m):
+        others = np.diag([0.0 if j == i else 1.0 for j in range(m)])
+        with_others = ct.feedback(loop, others)
+        channels.append(ct.ss(with_others.A, with_others.B[:, [i]], with_others.C[[i]],
+                              with_others.D[[i]][:, [i]], loop.dt, name=f"L{i}"))
+    return channels
+
+
 def loop_margins(loop, points=2000, *, time_unit="s"):
     """Loop-at-a-time margins of any square MIMO loop transfer L (negative feedback).
 
@@ -603,18 +624,9 @@ def loop_margins(loop, points=2000, *, time_unit="s"):
     if loop.dt is True:
         raise ValueError("loop must have a numeric timebase: dt = 0 (continuous) or the "
                          "sample time (s), got dt = True (unspecified)")
-    m = loop.ninputs
-    closed = ct.feedback(loop, np.eye(m))
-    poles = closed.poles()
-    stable = bool(np.all(np.abs(poles) < 1) if loop.dt else np.all(np.real(poles) < 0))
-    channels = []
-    for i in range(m):
-        others = np.diag([0.0 if j == i else 1.0 for j in range(m)])
-        with_others = ct.feedback(loop, others)
-        channels.append(ct.ss(with_others.A, with_others.B[:, [i]], with_others.C[[i]],
-                              with_others.D[[i]][:, [i]], loop.dt, name=f"L{i}"))
+    closed, stable = _closed_loop(loop)
     omega = _frequency_grid(closed.A, points, loop.dt)
-    return _margin_result(channels, omega, stable, list(loop.input_labels),
+    return _margin_result(_channel_loops(loop), omega, stable, list(loop.input_labels),
                           f"loop {loop.name!r} broken at each input (other channels closed)",
                           time_unit)
 
@@ -708,17 +720,9 @@ def delay_margin(loop, max_samples=50):
     if not isinstance(max_samples, (int, np.integer)) or max_samples < 0:
         raise ValueError(f"max_samples must be a whole number >= 0, got {max_samples!r}")
     m, dt = loop.ninputs, float(loop.dt)
-
-    def stable(system):
-        poles = ct.feedback(system, np.eye(m)).poles()
-        return bool(np.all(np.abs(poles) < 1) if dt else np.all(np.real(poles) < 0))
-
-    undelayed = stable(loop)
+    undelayed = _closed_loop(loop)[1]
     per_channel = []
-    for i in range(m):
-        others = np.diag([0.0 if j == i else 1.0 for j in range(m)])
-        inner = ct.feedback(loop, others)
-        channel = ct.ss(inner.A, inner.B[:, [i]], inner.C[[i]], inner.D[[i]][:, [i]], loop.dt)
+    for channel in _channel_loops(loop):
         with warnings.catch_warnings():
             # a pole on the circle or the axis (python-control divides by zero there), and
             # its 'frd' fallback is what is wanted
@@ -734,7 +738,7 @@ def delay_margin(loop, max_samples=50):
         seconds, samples = 0.0, (-1 if dt else None)
     elif dt:
         samples = 0
-        while samples < max_samples and stable(_delayed(loop, samples + 1)):
+        while samples < max_samples and _closed_loop(_delayed(loop, samples + 1))[1]:
             samples += 1
         seconds = np.inf if samples == max_samples else samples * dt
     else:

@@ -276,7 +276,7 @@ def held_batch_stepper(plants, h, disturbance=0.0):
     def hold(t, x, tau):
         tau = np.ascontiguousarray(tau, dtype=float)
         lu, piv = _kernels.ros2_factor(*tables, np.ascontiguousarray(x, dtype=float), tau, h,
-                                       ROSENBROCK_GAMMA, none)
+                                       ROSENBROCK_GAMMA)
 
         def step(tj, x, count=1, skip=None):
             x = np.array(x, dtype=float)
