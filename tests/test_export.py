@@ -18,13 +18,18 @@ CC = shutil.which("cc") or shutil.which("gcc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler on this machine")
 
 
-def _compile(tmp_path, arm, controller, gains, **options):
-    header, source = write_controller_c(tmp_path, arm, controller, TS, gains, **options)
-    library = tmp_path / f"{source.stem}.so"
+def _library(source):
+    """The source compiled strictly (C99, every warning an error) and loaded."""
+    library = source.with_suffix(".so")
     subprocess.run([CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic",
                     "-shared", "-fPIC", "-o", str(library), str(source), "-lm"], check=True,
                    capture_output=True, text=True)
-    lib = ctypes.CDLL(str(library))
+    return ctypes.CDLL(str(library))
+
+
+def _compile(tmp_path, arm, controller, gains, **options):
+    header, source = write_controller_c(tmp_path, arm, controller, TS, gains, **options)
+    lib = _library(source)
     prefix = source.stem
     nx = int(header.read_text().split(f"{prefix.upper()}_N_STATES ")[1].split()[0])
     state = (ctypes.c_double * max(nx, 1))()
@@ -71,6 +76,61 @@ def test_the_c_controller_steps_as_the_python_one(tmp_path, controller, delay):
     scale = np.abs(np.array(python)).max()
     assert scale > 0.1                    # a run that moves the joints
     assert worst <= 1e-9 * scale, (worst, scale)   # measured: about 1e-15 of the scale
+
+
+@needs_cc
+@pytest.mark.slow
+def test_the_c_controller_on_the_rigs_sensors_steps_as_the_python_one(
+        tmp_path, digital_composite_gains):
+    """Output feedback exported whole (the theta2-scheduled Kalman filter, the law on its
+    estimates, the disturbance cancelled, the torque saturated), compiled and stepped on
+    the encoder and gauge readings of a recorded 10 s run on the rig's sensors (noise,
+    quantisation, a gauge bias) against ``digital_controller(feedback="output")``: the
+    commands and the filter's estimates to 1e-9 of their scale."""
+    from tlfmctl.estimation import design_estimator
+    from tlfmctl.sensors import Sensors
+
+    arm, controller, gains = TLFM(), "composite", digital_composite_gains
+    run = simulate(controller, T=10.0, arm=arm, gains=gains, sample_time=TS, output_dt=TS,
+                   saturate=True, sensors=Sensors(seed=3))
+    labels = [f"theta_m[{i}]" for i in range(2)] + [f"defl_m[{i}]" for i in range(2)]
+    readings = np.array([run.outputs[run.output_labels.index(k)] for k in labels]).T
+    refs = [np.concatenate([np.ravel(v) for v in paper_reference(t)]) for t in run.time]
+    estimator = design_estimator(arm, TS)
+    ctrl = digital_controller(arm, controller, TS, gains, feedback="output",
+                              estimator=estimator)
+    header, source = write_controller_c(tmp_path, arm, controller, TS, gains,
+                                        feedback="output", estimator=estimator)
+    text = source.read_text()
+    assert "malloc" not in text and text.count("#include") == 2
+    lib = _library(source)
+    nx = estimator.nstates
+    law_states = ctrl.nstates - nx
+    assert f"#define {source.stem.upper()}_N_ESTIMATES {nx}" in header.read_text()
+
+    class State(ctypes.Structure):
+        _fields_ = [("law", ctypes.c_double * max(law_states, 1)),
+                    ("x", ctypes.c_double * nx), ("started", ctypes.c_int)]
+
+    state = State()
+    getattr(lib, f"{source.stem}_init")(ctypes.byref(state))
+    step = getattr(lib, f"{source.stem}_step")
+    xc = np.concatenate([estimator.initial_state(readings[0]), np.zeros(law_states)])
+    command, estimate = (ctypes.c_double * 8)(), (ctypes.c_double * nx)()
+    python, c = [], []
+    for t, r, ref in zip(run.time, readings, refs):
+        u = np.concatenate([r, ref])
+        python.append(np.asarray(ctrl.output(t, xc, u)))
+        xc = ctrl.dynamics(t, xc, u)
+        step(ctypes.byref(state), (ctypes.c_double * 4)(*r), (ctypes.c_double * 6)(*ref),
+             command, estimate)
+        c.append(np.concatenate([command[:], estimate[:]]))
+    python, c = np.array(python), np.array(c)
+    assert python.shape == c.shape and np.abs(python[:, :2]).max() > 0.1
+    scale = np.maximum(np.abs(python).max(axis=0), 1e-12)
+    worst = (np.abs(c - python).max(axis=0) / scale).max()
+    assert worst <= 1e-9, worst       # measured: 4e-11 (sums in other orders)
+    assert np.abs(python[:, :2]).max() <= max(arm.params.torque_limit) + 1e-12
 
 
 def test_the_exported_source_is_self_contained_and_names_are_checked(tmp_path):

@@ -289,6 +289,11 @@ def test_design_command_writes_gains_margins_and_predicted_runs(tmp_path, capsys
     assert f"| rigid_only | {row['spectral_radius']:.4g} |" in report
     assert "fig_design_square_waves.png" in report and (out / "fig_design_square_waves.png"
                                                         ).exists()
+    # the design as C, the same text the file's gains give
+    from tlfmctl.export import controller_c_code
+    assert row["c_code"] == ["tlfm_rigid_only.h", "tlfm_rigid_only.c"]
+    assert [(out / name).read_text() for name in row["c_code"]] == list(
+        controller_c_code(design, "rigid_only", 0.004, gains))
     # its own files again: fine; a file of the user's: refused, exit 2, untouched
     assert main(argv) == 0
     (out / "design_report.md").write_text("my notes")

@@ -260,6 +260,27 @@ def test_to_csv_round_trips_and_never_overwrites_unasked(tmp_path):
         RUN.to_csv(path)
 
 
+def test_a_file_written_is_whole_or_the_old_one(tmp_path, monkeypatch):
+    """Issue 20: an error part-way (here a rename that fails, as on a full disk or a
+    kill before it) leaves the file that was there, byte for byte, and no scrap of the
+    new one beside it; before, to_csv left a partial file."""
+    import os
+
+    path = RUN.window(0.0, 0.1).to_csv(tmp_path / "copy.csv")
+    before = path.read_bytes()
+
+    def refuse(src, dst):
+        raise OSError("no space left on device")
+
+    monkeypatch.setattr(os, "replace", refuse)
+    with pytest.raises(OSError, match="no space"):
+        RUN.window(0.0, 0.2).to_csv(path, overwrite=True)
+    with pytest.raises(OSError, match="no space"):
+        identified_params().to_file(tmp_path / "arm.json")
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["copy.csv"]
+
+
 def test_the_rig_command_refuses_to_overwrite_a_user_s_file(tmp_path, capsys):
     from tlfmctl.cli import main
     (tmp_path / "rig_report.md").write_text("my notes")

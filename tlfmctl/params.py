@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._files import write_text
+
 __all__ = ["TLFMParams", "DE_LUCA_SICILIANO_EXAMPLE", "STEEL_YOUNGS_MODULUS", "check_real",
            "check_bool", "check_array", "hub_inertia", "GAUGE_NOISE_RMS", "GAUGE_BIAS",
            "PARAMS_FILE_FORMAT", "read_params_file"]
@@ -278,8 +280,7 @@ class TLFMParams:
         except (TypeError, ValueError) as error:
             raise ValueError(f"provenance must hold JSON values only (str, numbers, lists, "
                              f"dicts; finite): {error}") from None
-        path.write_text(text + "\n", encoding="utf-8")
-        return path
+        return write_text(path, text + "\n")
 
     @classmethod
     def from_file(cls, path):

@@ -12,6 +12,7 @@ from .. import __version__
 from ..analysis import loop_margins
 from ..closedloop import (SimulationDiverged, design_gains, linearize_sampled_loop,
                           sampled_loop_at_plant_input)
+from ..export import controller_c_code
 from ..lmi import LMISolverError
 from ..model import TLFM
 from ..params import TLFMParams, check_bool, check_instance, check_real
@@ -51,7 +52,10 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
     ----------
     out : str
         Output folder (created): ``gains.json`` (`tlfmctl.registry.Gains.to_dict` per
-        controller), ``design.json``, ``design_report.md`` and `DESIGN_FIGURE` ``.png``.
+        controller), ``design.json``, ``design_report.md``, `DESIGN_FIGURE` ``.png``
+        and each design as C99, ``tlfm_<controller>.h`` and ``.c``
+        (`tlfmctl.export.controller_c_code`, with its Kalman filter under output
+        feedback).
     params : TLFMParams, optional
         The arm (``--params FILE``); default the datasheet's.
     sample_time : float
@@ -108,10 +112,13 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
     if not 0 < window <= length:
         raise ValueError(f"window must be in (0, {length:g}] s, the logged run's length, "
                          f"got {window!r}")
+    sources = {c: [f"tlfm_{controller_spec(c).name}{ext}" for ext in (".h", ".c")]
+               for c in controllers}
     outputs = Outputs(out, markdown, force, names=["design.json", "gains.json",
                                                     "design_report.md",
-                                                    f"{DESIGN_FIGURE}.png"],
-                       command="tlfmctl design")
+                                                    f"{DESIGN_FIGURE}.png"]
+                      + [name for pair in sources.values() for name in pair],
+                      command="tlfmctl design")
     T = math.floor(window / ts + 1e-9) * ts
     design, plant = TLFM(design_params(params)), TLFM(params)
     output = feedback == "output"
@@ -135,6 +142,10 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
             continue
         gains_file[c] = g.to_dict()
         result["designs"][c] = _design_row(design, g, c, ts, feedback, start)
+        for name, text in zip(sources[c], controller_c_code(
+                design, c, ts, g, delay=delay, feedback=feedback)):
+            outputs.write_text(name, text)
+        result["designs"][c]["c_code"] = sources[c]
         try:
             runs[c] = simulate(c, gains=g, sample_time=ts, delay=delay,
                                sensors=Sensors() if output else None, **scene)
@@ -231,7 +242,9 @@ def design_markdown(result, image_prefix=""):
              "(`Gains.from_dict`). Margins: the sampled loop linearised at theta = "
              f"({result['linearised_at_rad'][0]:.3g}, {result['linearised_at_rad'][1]:.3g})"
              " rad, broken at each joint's torque, the other closed "
-             "(`analysis.loop_margins`); disk: balanced disk margin, 0 when unstable.", "",
+             "(`analysis.loop_margins`); disk: balanced disk margin, 0 when unstable. "
+             "Each design as C99 for the rig's real-time target: `tlfm_<design>.h` and "
+             "`.c` (`export.controller_c_code`; docs/rig.md says how to call it).", "",
              "| design | largest abs(z) | one sample late | disk margin | gain margin | "
              "phase margin (deg) | q (1/s) | fast gain norm |", "|---|---|---|---|---|---|---|---|"]
     for name, d in result["designs"].items():

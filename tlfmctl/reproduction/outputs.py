@@ -10,6 +10,7 @@ import os
 import numpy as np
 
 from .. import __version__
+from .._files import write_text
 from ..plots import FIGURES
 from ..studies import PAPER_TIP_CLAIMS
 
@@ -108,34 +109,33 @@ class Outputs:
     def wrote(self, path):
         self.written[self._key(os.path.abspath(path))] = _sha256(path)
 
-    def write_json(self, name, data):
+    def write_text(self, name, text):
+        """Write `text` to `name` in the folder (atomically) and record it; return its
+        path."""
+        path = write_text(self.path(name), text)
+        self.wrote(path)
+        return str(path)
+
+    def write_json(self, name, data, indent=1):
         """Write `data` as JSON to `name` in the folder (numpy scalars as floats) and
         record it; return its path."""
-        path = self.path(name)
-        with open(path, "w") as fh:
-            json.dump(data, fh, indent=1, default=float)
-        self.wrote(path)
-        return path
+        return self.write_text(name, json.dumps(data, indent=indent, default=float))
 
     def write_report(self, name, render, markdown):
         """Write ``render(image_prefix)`` to `name` in the folder and, if given, to
         `markdown` with image links relative to it; return the folder's copy."""
-        path = self.path(name)
-        with open(path, "w") as fh:
-            fh.write(render(""))
-        self.wrote(path)
+        path = self.write_text(name, render(""))
         if markdown is not None:
             prefix = os.path.relpath(self.out, os.path.dirname(os.path.abspath(markdown)))
-            with open(markdown, "w") as fh:
-                fh.write(render(prefix.rstrip("/") + "/"))
+            write_text(markdown, render(prefix.rstrip("/") + "/"))
             self.wrote(markdown)
         return path
 
     def close(self):
         files = dict(self.known)
         files.update(self.written)
-        with open(self.manifest_path, "w") as fh:
-            json.dump({"tlfmctl_version": __version__, "files": files}, fh, indent=1)
+        write_text(self.manifest_path, json.dumps(
+            {"tlfmctl_version": __version__, "files": files}, indent=1))
 
 
 TRADEOFF_FIGURE = "fig9_fast_design_tradeoff"

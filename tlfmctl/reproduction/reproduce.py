@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 
 import numpy as np
@@ -149,10 +148,7 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
             f"{time.perf_counter() - start:5.1f} s")
     if rig_sensors:
         sensor_runs = _rig_sensors_section(metrics, say)
-    path = outputs.path("metrics.json")
-    with open(path, "w") as fh:
-        json.dump(metrics, fh, indent=2)
-    outputs.wrote(path)
+    path = outputs.write_json("metrics.json", metrics, indent=2)
     say(f"wrote {path}")
     if trade is not None:
         studies[TRADEOFF_FIGURE] = trade

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import math
 import warnings
 from pathlib import Path
 
 import numpy as np
 
+from .._files import write_text
 from ..params import check_bool
 
 
@@ -123,12 +125,12 @@ class RigRun:
         path = Path(path)
         if path.exists() and not check_bool("overwrite", overwrite):
             raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
-        with open(path, "w", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(COLUMNS)
-            for row in zip(*(self.data[c] for c in COLUMNS)):
-                writer.writerow([f"{v:.10g}" for v in row])
-        return path
+        text = io.StringIO()
+        writer = csv.writer(text)
+        writer.writerow(COLUMNS)
+        for row in zip(*(self.data[c] for c in COLUMNS)):
+            writer.writerow([f"{v:.10g}" for v in row])
+        return write_text(path, text.getvalue())
 
 
 _JOINT_TOLERANCE = 20.0
