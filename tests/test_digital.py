@@ -159,6 +159,25 @@ def test_the_sampled_loop_refinement_lowers_its_cost_and_keeps_the_loop_stable(
         sampled_fast_gain(ARM, design_gains(ARM))
 
 
+@pytest.mark.slow
+def test_the_digital_design_is_the_same_whatever_the_last_bit(digital_gains):
+    """Issue 19: the 2 ms composite designed with the payload mass changed by one part in
+    1e12 has the same refined fast gain to 1e-6 relative (measured: 2e-10, and 3e-10
+    with OpenBLAS's Sandybridge kernel; before the tie-break and the Newton steps the
+    gains were 37 % apart). Its LMI start still moves (the min-gain bound is an infimum,
+    docs/model.md): the refinement ends at the same point from either."""
+    import dataclasses
+
+    g = digital_gains["composite"]
+    mass = ARM.params.payload_mass * (1 + 1e-12)
+    other = design_gains(TLFM(dataclasses.replace(ARM.params, payload_mass=mass)),
+                         sample_time=TS)
+    assert np.linalg.norm(other.k - g.k) <= 1e-6 * np.linalg.norm(g.k)
+    for d in (g.results["k_sampled"], other.results["k_sampled"]):
+        steps = int(d.message.split("; ")[1].split()[0])
+        assert steps >= 1 and d.radius < 1
+
+
 def test_the_loop_broken_at_the_plant_input_closes_to_the_sampled_loop(digital_gains):
     g = digital_gains["composite"]
     at = (np.pi / 4, -0.7)

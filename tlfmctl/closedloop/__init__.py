@@ -42,8 +42,9 @@ from .divergence import DIVERGENCE_LIMITS, SimulationDiverged
 from .response import LoopResponse
 from .linear import (linearize, linearize_loop, loop_at_plant_input, sampled_closed_loop,
                      sampled_loop_parts, sampled_open_loop)
-from .tuning import (REACHING_SCAN, SAMPLED_DESIGN_RATES, SAMPLED_DESIGN_SCALES,
-                     SampledDesign, design_gains, sampled_fast_gain)
+from .tuning import (POLISH_STEPS, REACHING_SCAN, SAMPLED_DESIGN_RATES,
+                     SAMPLED_DESIGN_SCALES, SAMPLED_GAIN_WEIGHT, SampledDesign, design_gains,
+                     sampled_fast_gain)
 from .wiring import (FAST_BLOCK, PAPER_INITIAL_ANGLE, ROLL_OFF_BLOCK, SENSOR_BLOCK,
                      SLOW_BLOCK, FusedClosedLoop, closed_loop, design_arm, initial_angles,
                      plant_arm, same_model)
@@ -57,6 +58,7 @@ __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "R
            "SUBSTEP_PHASE",
            "SimulationDiverged", "LoopResponse", "simulate", "linearize_loop", "loop_at_plant_input",
            "linearize_sampled_loop", "sampled_loop_at_plant_input", "SAMPLED_DESIGN_SCALES",
+           "SAMPLED_GAIN_WEIGHT", "POLISH_STEPS",
            "SAMPLED_DESIGN_RATES", "SampledDesign", "sampled_fast_gain", "ROSENBROCK_GAMMA",
            "ROSENBROCK_STEP",
            "sample_substeps", "held_stepper", "linearize", "create_digital_controller", "sampled_closed_loop",

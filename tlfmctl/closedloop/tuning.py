@@ -213,6 +213,23 @@ the joint's torque limit; the loop started from a 0.05 rad error at each joint a
 turn, kicked by a torque of 1 N m at each joint held over one sample."""
 
 
+SAMPLED_GAIN_WEIGHT = 1e-4
+"""Weight w of the tie-break `sampled_fast_gain` adds to its cost: w J_0 ||k||_F^2, J_0
+the cost with no fast loop. The quadratic cost alone is flat along some directions of k
+near its minimum (on the datasheet arm at 2 ms, gains of norm 4.9 and 16.3 came within
+0.1 % of each other's cost), so where the optimiser stopped picked the gain: a change of
+the payload mass by one part in 1e12 moved it by 37 %. With the term the minimum is
+strict (the Hessian's least eigenvalue there is the term's own 2 w J_0), and Newton steps
+on the exact gradient (`POLISH_STEPS`) end at it to round-off whatever the path; the
+quadratic cost is then about 0.1 % above the best found without the term."""
+
+
+POLISH_STEPS = 6
+"""Newton steps at most that `sampled_fast_gain` takes after L-BFGS-B (the Hessian by
+central differences of the exact gradient); it stops sooner when a step is below 1e-8
+of the gain's size."""
+
+
 @dataclasses.dataclass
 class SampledDesign:
     """The fast gain of a digital composite design, refined on the sampled loop.
@@ -233,7 +250,8 @@ class SampledDesign:
         `SAMPLED_DESIGN_RATES`.
     iterations : int
     message : str
-        The optimiser's (`scipy.optimize.minimize`, L-BFGS-B).
+        The optimiser's (`scipy.optimize.minimize`, L-BFGS-B), and the Newton steps
+        after it.
     """
 
     gain: np.ndarray
@@ -305,7 +323,11 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
     output feedback (Levine and Athans 1970, IEEE TAC 15(1); its discrete form, e.g.
     Makila and Toivonen 1987, Automatica 23(6)), solved by L-BFGS-B from the LMI gain
     with the exact gradient (two Lyapunov equations per angle); every accepted iterate
-    keeps the loop stable at every angle (abs(z) < 1).
+    keeps the loop stable at every angle (abs(z) < 1). The cost carries a tie-break,
+    `SAMPLED_GAIN_WEIGHT` times the cost without a fast loop times ||k||_F^2, which
+    makes its minimum strict, and Newton steps on the exact gradient (`POLISH_STEPS`)
+    end there: the gain is the same to about 1e-9 relative whatever the start, the
+    BLAS kernel or a last-bit change of the arm (issue 19).
 
     Parameters
     ----------
@@ -388,6 +410,13 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
 
     zero = np.zeros_like(gains.k)
     slow_cost = cost(zero)[0]
+    weight = SAMPLED_GAIN_WEIGHT * slow_cost
+    quadratic = cost
+
+    def cost(k):   # with the tie-break that makes the minimum strict
+        value, grad = quadratic(k)
+        return value + weight * float(np.sum(k * k)), grad + 2 * weight * k
+
     begin, where = (gains.k, "lmi") if math.isfinite(cost(gains.k)[0]) else (zero, "zero")
     start_cost = cost(begin)[0]
     barrier = 1e3 * start_cost
@@ -399,12 +428,44 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
         return (barrier, np.zeros(v.size)) if not math.isfinite(value) else (value,
                                                                             grad[free])
 
-    res = minimize(objective, begin[free], jac=True, method="L-BFGS-B")
+    res = minimize(objective, begin[free], jac=True, method="L-BFGS-B",
+                   options=dict(ftol=1e-12, gtol=1e-7, maxiter=5000, maxfun=10000))
+    v, steps, largest = _newton_polish(objective, res.x)
     k = zero.copy()
-    k[free] = res.x
+    k[free] = v
     value = cost(k)[0]
     if not value <= start_cost:
         k, value = begin.copy(), start_cost
     return SampledDesign(gain=k, cost=value, start_cost=start_cost, slow_cost=slow_cost,
                          start=where, radius=radius(k), iterations=int(res.nit),
-                         message=str(res.message))
+                         message=f"{res.message}; {steps} Newton steps, largest gradient "
+                                 f"entry {largest:.3g}")
+
+
+def _newton_polish(objective, v, steps=POLISH_STEPS):
+    """Newton steps on ``objective(v) -> (value, gradient)`` from v, the Hessian by
+    central differences of the gradient: (v, steps taken, largest gradient entry). It
+    stops at a step below 1e-8 of v's size, and before a step when the Hessian is not
+    positive definite or the step would raise the value beyond round-off."""
+    value, grad = objective(v)
+    taken = 0
+    for _ in range(steps):
+        hessian = np.empty((v.size, v.size))
+        for i in range(v.size):
+            delta = np.zeros(v.size)
+            delta[i] = 1e-6 * max(1.0, abs(v[i]))
+            hessian[:, i] = (objective(v + delta)[1] - objective(v - delta)[1]) / (
+                2 * delta[i])
+        try:
+            lower = np.linalg.cholesky((hessian + hessian.T) / 2)
+        except np.linalg.LinAlgError:
+            break
+        step = -np.linalg.solve(lower.T, np.linalg.solve(lower, grad))
+        new_value, new_grad = objective(v + step)
+        if not new_value <= value + 1e-10 * abs(value):
+            break
+        v, value, grad = v + step, new_value, new_grad
+        taken += 1
+        if np.abs(step).max() <= 1e-8 * max(1.0, np.abs(v).max()):
+            break
+    return v, taken, float(np.abs(grad).max())
