@@ -95,8 +95,13 @@ def test_the_wheel_lists_every_subpackage():
 
 @pytest.mark.slow
 def test_the_wheel_installs_in_a_fresh_venv_and_runs(tmp_path):
-    """Not editable mode: build the wheel, install it (and its dependencies, from pip's
-    cache) into a new virtual environment, run `tlfmctl info` from outside the tree."""
+    """Not editable mode: build the wheel, install it into a new virtual environment
+    that sees this one's packages (a path file, whose own path files are not read: not
+    this tree's editable install), `pip check` that its declared dependencies are met
+    there, run `tlfmctl info` from outside the tree. (Installing the dependencies afresh
+    took 90 s of the suite; what they are is checked all the same.)"""
+    import sysconfig
+
     wheels = tmp_path / "wheels"
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w",
                     str(wheels), str(ROOT)], check=True)
@@ -104,8 +109,15 @@ def test_the_wheel_installs_in_a_fresh_venv_and_runs(tmp_path):
     env_dir = tmp_path / "env"
     venv.create(env_dir, with_pip=True)
     bindir = env_dir / ("Scripts" if os.name == "nt" else "bin")
-    subprocess.run([str(bindir / "python"), "-m", "pip", "install", "-q", str(wheel)],
-                   check=True)
+    site = subprocess.run([str(bindir / "python"), "-c", "import sysconfig; "
+                           "print(sysconfig.get_paths()['purelib'])"], check=True,
+                          capture_output=True, text=True).stdout.strip()
+    (Path(site) / "outer.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    subprocess.run([str(bindir / "python"), "-m", "pip", "install", "-q", "--no-deps",
+                    str(wheel)], check=True)
+    checked = subprocess.run([str(bindir / "python"), "-m", "pip", "check"],
+                             capture_output=True, text=True)
+    assert checked.returncode == 0, checked.stdout + checked.stderr
     done = subprocess.run([str(bindir / "tlfmctl"), "info"], cwd=tmp_path, check=True,
                           capture_output=True, text=True)
     assert "natural frequencies at rest" in done.stdout and "2.671" in done.stdout

@@ -174,8 +174,7 @@ def test_the_digital_design_is_the_same_whatever_the_last_bit(digital_gains):
                          sample_time=TS)
     assert np.linalg.norm(other.k - g.k) <= 1e-6 * np.linalg.norm(g.k)
     for d in (g.results["k_sampled"], other.results["k_sampled"]):
-        steps = int(d.message.split("; ")[1].split()[0])
-        assert steps >= 1 and d.radius < 1
+        assert d.newton_steps >= 1 and d.radius < 1
 
 
 def test_the_loop_broken_at_the_plant_input_closes_to_the_sampled_loop(digital_gains):

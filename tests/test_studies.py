@@ -189,6 +189,26 @@ def test_one_failed_draw_keeps_the_others():
     assert mc.diverged[0] is None and mc.diverged[2] is None
 
 
+def test_an_error_every_draw_shares_is_raised_not_recorded(monkeypatch):
+    """Issue 20: a ValueError inside a draw (an option wrong for every draw, or a bug)
+    was turned into a NaN max_real, or recorded once per draw as "the draw failed"; now
+    it is raised, in the continuous and the digital Monte Carlo alike. A lost worker is
+    still recorded in its place (above)."""
+    from tlfmctl.studies import robustness
+
+    def broken(*args, **kwargs):
+        raise ValueError("gains were designed on another model")
+
+    monkeypatch.setattr(robustness, "linearize_loop", broken)
+    monkeypatch.setattr(robustness, "linearize_sampled_loop", broken)
+    with pytest.raises(ValueError, match="designed on another model"):
+        monte_carlo(2, T=0.1, seed=2)
+    with pytest.raises(ValueError, match="designed on another model"):
+        monte_carlo(2, T=0.1, seed=2, sample_time=0.002,
+                    gains=design_gains(ARM, "rigid_only", sample_time=0.002),
+                    controller="rigid_only")
+
+
 @pytest.mark.parametrize("kwargs, words", [
     (dict(band=-1.0), "band must be positive"), (dict(band=np.nan), "band must be finite"),
     (dict(after=-1.0), "after must be non-negative"), (dict(band=True), "real number"),

@@ -252,6 +252,9 @@ class SampledDesign:
     message : str
         The optimiser's (`scipy.optimize.minimize`, L-BFGS-B), and the Newton steps
         after it.
+    newton_steps : int
+        The Newton steps taken after L-BFGS-B (0: none was accepted, and the gain is
+        where L-BFGS-B stopped).
     """
 
     gain: np.ndarray
@@ -262,6 +265,7 @@ class SampledDesign:
     radius: float
     iterations: int
     message: str
+    newton_steps: int = 0
 
 
 def _gain_parts(arm, gains, theta, controller, ts, delay):
@@ -439,7 +443,7 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
     return SampledDesign(gain=k, cost=value, start_cost=start_cost, slow_cost=slow_cost,
                          start=where, radius=radius(k), iterations=int(res.nit),
                          message=f"{res.message}; {steps} Newton steps, largest gradient "
-                                 f"entry {largest:.3g}")
+                                 f"entry {largest:.3g}", newton_steps=steps)
 
 
 def _newton_polish(objective, v, steps=POLISH_STEPS):

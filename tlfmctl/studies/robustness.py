@@ -199,7 +199,7 @@ def _monte_carlo_draw(params, n_modes, draw, gains, controller, T, controller_mo
             lin = linearize_loop(design, gains, (np.pi / 4, np.pi / 6), controller=controller,
                                  plant=plant)
             max_real = float(lin.poles().real.max())
-        except (ValueError, np.linalg.LinAlgError):
+        except np.linalg.LinAlgError:   # numerics of this draw; a ValueError is a bug
             max_real = float("nan")
     try:
         response = simulate(controller, T=T, arm=design, gains=gains, plant=plant)
@@ -225,7 +225,7 @@ def _monte_carlo_chunk(params, n_modes, draws, gains, controller, T, controller_
                                               controller=controller, sample_time=sample_time,
                                               delay=delay, plant=plant, remodel=remodel)
                 rates.append(float(np.log(np.abs(loop.poles()).max()) / sample_time))
-            except (ValueError, np.linalg.LinAlgError):
+            except np.linalg.LinAlgError:   # numerics of this draw; a ValueError is a bug
                 rates.append(float("nan"))
         runs = sampled_runs(controller, plants, arm=designs, gains=gains,
                             sample_time=sample_time, T=T, delay=delay, chunk=chunk,
@@ -364,8 +364,7 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
                 for draw in draws]
         # a draw whose worker fails (not a diverged run: a crash, a lost worker) is
         # reported in its place; the finished draws are kept
-        results = [({}, f"the draw failed: {type(r).__name__}: {r}", float("nan"))
-                   if isinstance(r, Exception) else r
+        results = [_failed_draw(r) if isinstance(r, Exception) else r
                    for r in run_jobs(_monte_carlo_draw, jobs, executor, keep_errors=True,
                                        progress=progress, desc="monte_carlo")]
     else:
@@ -378,8 +377,7 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
                                               desc="monte_carlo",
                                               sizes=[len(j[2]) for j in jobs])):
             if isinstance(rows, Exception):
-                rows = [({}, f"the draw failed: {type(rows).__name__}: {rows}",
-                         float("nan"))] * len(job[2])
+                rows = [_failed_draw(rows)] * len(job[2])
             results.extend(rows)
     return MonteCarloResult(draws=draws, metrics=[r[0] for r in results],
                             diverged=[r[1] for r in results], controller=controller,
@@ -387,6 +385,15 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
                             params=params, n_modes=design.n_modes, gains=gains,
                             controller_model=controller_model, sample_time=sample_time,
                             delay=bool(delay))
+
+
+def _failed_draw(error):
+    """The row of a draw whose job raised: a crash or a lost worker is recorded in its
+    place; a ValueError or TypeError (an option the draws share, wrong for all of them)
+    is raised, not recorded once per draw (issue 20)."""
+    if isinstance(error, (ValueError, TypeError)):
+        raise error
+    return {}, f"the draw failed: {type(error).__name__}: {error}", float("nan")
 
 
 def monte_carlo_plot(result, ax=None):
