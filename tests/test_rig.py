@@ -134,6 +134,69 @@ def test_fit_recovers_parameters_of_a_synthetic_run():
     assert res.fit_before[0]["defl1_deg"] < 50
 
 
+@pytest.mark.slow
+def test_multistart_fits_find_the_synthetic_truth_and_say_how_far_apart_they_end():
+    """Issue 23: two starts (the default and a seeded draw within a factor of two)
+    on the synthetic run above; each ends at the truth, so the spread of the optima near
+    the best is small; the draws follow the seed; a typo in a start is refused."""
+    from tlfmctl.rig import fit_multistart
+
+    short = RUN.window(0.0, 2.0)
+    base = identified_params().replace(joint_coulomb=(identified_params().joint_coulomb[0],
+                                                      0.0))
+    truth = {"rigidity_scale_1": 0.6, "torque_scale_1": 0.8}
+    synthetic = replay(short, apply_parameters(base, truth))
+    found = fit_multistart(synthetic, base, starts=2, seed=4, parameters=list(truth),
+                           columns=STAGE_1, max_nfev=8)
+    assert len(found.fits) == 2 and found.fits[0].start == {"rigidity_scale_1": 0.5,
+                                                            "torque_scale_1": 0.46}
+    assert found.fits[1].start != found.fits[0].start
+    for name, value in truth.items():
+        assert found.best.values[name] == pytest.approx(value, rel=0.01)
+        low, high, spread = found.spread(within=10.0)[name]
+        assert low <= value * 1.01 and high >= value * 0.99 and spread < 0.05, (name, spread)
+    assert [row[0] for row in found.rows()] == [0, 1]
+    again = fit_multistart(synthetic, base, starts=2, seed=4, parameters=list(truth),
+                           columns=STAGE_1, max_nfev=1)
+    assert again.fits[1].start == found.fits[1].start
+    with pytest.raises(ValueError, match=r"start names \['rigidity_scale1'\]"):
+        fit(synthetic, base, parameters=list(truth), start={"rigidity_scale1": 0.7})
+    with pytest.raises(ValueError, match="diff_step must be"):
+        fit(synthetic, base, parameters=list(truth), diff_step=float("nan"))
+    with pytest.raises(ValueError, match="starts must be a positive whole number"):
+        fit_multistart(synthetic, base, starts=0)
+
+
+def test_cross_validation_scores_what_the_fit_did_not_see():
+    """Forward validation on one run: fitted on its first half, scored on the second
+    half of the whole replay from rest; on a synthetic run of a known arm the fitted
+    arm predicts the unseen half as well as the truth does. Two runs: each held out in
+    turn."""
+    from tlfmctl.rig import cross_validation
+
+    short = RUN.window(0.0, 3.0)
+    base = identified_params().replace(joint_coulomb=(identified_params().joint_coulomb[0],
+                                                      0.0))
+    truth = {"rigidity_scale_1": 0.6, "torque_scale_1": 0.8}
+    arm = apply_parameters(base, truth)
+    synthetic = replay(short, arm)
+    cv = cross_validation(synthetic, base, reference=arm, parameters=list(truth),
+                          columns=STAGE_1, start={"rigidity_scale_1": 0.8,
+                                                  "torque_scale_1": 1.05}, max_nfev=8)
+    (fold,) = cv.folds
+    assert fold["trained_on"].endswith("t < 1.5 s") and fold["scored_on"].endswith(
+        "t >= 1.5 s")
+    for column in STAGE_1:
+        assert fold["reference_held_out"][column] == pytest.approx(100.0)
+        assert fold["held_out"][column] > 95, fold["held_out"]
+    assert len(cv.rows()) == len(STAGE_1)
+    two = cross_validation([synthetic.window(0.0, 1.0), synthetic], base, reference=arm,
+                           parameters=["torque_scale_1"], columns=STAGE_1, max_nfev=2)
+    assert [f["scored_on"] for f in two.folds] == [synthetic.name] * 2
+    with pytest.raises(ValueError, match=r"split must be in \(0, 1\)"):
+        cross_validation(synthetic, split=1.0)
+
+
 def test_apply_parameters_names_what_it_does_not_know():
     with pytest.raises(ValueError, match="unknown parameter 'stiffness'"):
         apply_parameters(TLFMParams(), {"stiffness": 1.0})
@@ -294,6 +357,7 @@ def test_the_rig_command_refuses_to_overwrite_a_user_s_file(tmp_path, capsys):
 
 
 
+@pytest.mark.slow
 def test_the_rig_command_reads_a_run_of_ones_own_and_the_loop_that_made_it(tmp_path):
     """``tlfmctl rig --run FILE --columns ... --feedback partial``: a run made by the
     identified arm under Quanser's partial-state loop, written under other column names,
@@ -313,7 +377,8 @@ def test_the_rig_command_reads_a_run_of_ones_own_and_the_loop_that_made_it(tmp_p
     out = tmp_path / "out"
     assert main(["rig", "--run", str(path), "--columns",
                  "theta1_deg=encoder_1, defl2_deg=gauge_2", "--feedback", "partial",
-                 "--no-designs", "--jobs", "1", "--out", str(out)]) in (0, None)
+                 "--no-designs", "--jobs", "1", "--cross-validate", "--out", str(out)]
+                ) in (0, None)
     result = json.loads((out / "rig.json").read_text())
     assert result["run"] == "mine" and result["feedback"] == "partial"
     assert result["shipped"] is False and result["floors"] is None
@@ -325,6 +390,13 @@ def test_the_rig_command_reads_a_run_of_ones_own_and_the_loop_that_made_it(tmp_p
         assert rms["rms_full"] < rms["rms_partial"]
     report = (out / "rig_report.md").read_text()
     assert "from the run `mine`" in report and "partial-state LQR" in report
+    # fitted on the first half, scored on the second; the arm that made the run: ~100 %
+    cv = result["cross_validation"]
+    assert cv["trained_on"] == "mine t < 1.5 s" and cv["scored_on"] == "mine t >= 1.5 s"
+    assert min(cv["reference_held_out"].values()) > 99.0
+    assert all(np.isfinite(v) for v in cv["held_out"].values())
+    assert "## Cross-validation (NRMSE, %)" in report
+    assert f"| {cv['held_out']['theta1_deg']:.1f} |" in report
     assert "are not asked of a run of one's own" in report
     arm = json.loads((out / "identified_params.json").read_text())
     assert arm["provenance"]["runs"][0]["sha256"] == load_run(path, {
@@ -443,3 +515,20 @@ def test_sensor_study_compares_the_laws_with_quansers_on_the_same_sensors():
     comp = study.row("square_waves", "composite, output feedback")
     assert f"{1e3 * comp['tip_rms_m'][0]:.3g} / {1e3 * comp['tip_rms_m'][1]:.3g}" in text
     assert "## With the rig's sensors" in text
+
+
+def test_the_rig_report_gives_every_start_s_optimum_and_what_the_near_ones_leave_open():
+    """The refit section of the rig report from several starts: each start's cost and
+    values; the spread sentence only when another start ends near the best."""
+    from tlfmctl.reproduction.rig_validation import _refit_lines
+
+    starts = [{"cost": 0.114, "nfev": 18, "values": {"a": 0.45, "b": 1.5}},
+              {"cost": 0.449, "nfev": 18, "values": {"a": 0.74, "b": 1.47}}]
+    lines = "\n".join(_refit_lines({"refit": {"starts": starts, "spread": {}}}))
+    assert "| cost | 0.114 | 0.449 |" in lines and "| a | 0.45 | 0.74 |" in lines
+    assert "No other start ended within 5 % of the best cost (0.114)" in lines
+    starts[1]["cost"] = 0.116
+    spread = {"a": [0.45, 0.74, 0.64], "b": [1.47, 1.5, 0.02]}
+    lines = "\n".join(_refit_lines({"refit": {"starts": starts, "spread": spread}}))
+    assert "Starts 0, 1 ended within 5 %" in lines and "spread most in a (0.45 to 0.74" in lines
+    assert _refit_lines({"refit": {"starts": starts[:1], "spread": {}}}) == []

@@ -155,7 +155,14 @@ def _parser():
                      help="leave out the designs made on the identified arm (seven designs "
                           "and runs)")
     rig.add_argument("--fit", action="store_true",
-                     help="identify the parameters again first (about 9 min on 2 cores)")
+                     help="identify the parameters again first (about 1.5 min a start on "
+                          "2 cores)")
+    rig.add_argument("--starts", type=int, default=1,
+                     help="with --fit: fit from this many starts (the default one, then "
+                          "seeded draws) and report the spread of the optima")
+    rig.add_argument("--cross-validate", action="store_true",
+                     help="fit on the run's first half and score on its second half "
+                          "(about a minute)")
     rig.add_argument("--jobs", type=int, default=None,
                      help="processes for the Jacobians (default: the machine's cores)")
     des = sub.add_parser("design", help="digital designs for an arm: gains to a file, "
@@ -231,7 +238,8 @@ def main(argv=None):
         try:
             rig_report(args.out, markdown=args.markdown, force=args.force, refit=args.fit,
                        jobs=jobs, params=params, run=run, feedback=args.feedback,
-                       designs=not args.no_designs)
+                       designs=not args.no_designs, starts=args.starts,
+                       cross_validate=args.cross_validate)
         except (OSError, ValueError) as error:
             parser.exit(2, f"tlfmctl rig: error: {error}\n")
     elif args.command == "design":

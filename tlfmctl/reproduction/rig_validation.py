@@ -27,7 +27,8 @@ RIG_FLOORS = {"theta1_deg": 95.0, "theta2_deg": 95.0, "defl1_deg": 70.0, "defl2_
 
 
 def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress=print,
-               params=None, run=None, feedback="full", designs=True):
+               params=None, run=None, feedback="full", designs=True, starts=1,
+               cross_validate=False):
     """The model against a measured rig run (default the shipped one): fit tables,
     overlays, the sensitivity of the fit, and what the identified arm changes for the
     paper's and the digital designs.
@@ -60,6 +61,13 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
         Also run the paper's scenario with designs made on the identified arm (section
         "What the identified arm changes for the designs": seven designs and runs, three
         of them digital composite designs); ``--no-designs`` leaves it out.
+    starts : int
+        With `refit`, fit from this many starts (`tlfmctl.rig.fit_multistart`, seed 0):
+        the best is the refit, and the report gives every start's cost and the spread of
+        the optima near the best (``--starts``).
+    cross_validate : bool
+        Fit on the run's first half and score the fit on its second half, replayed from
+        rest (`tlfmctl.rig.cross_validation`; ``--cross-validate``, about a minute).
 
     The arm the report stands on (the stored identified one, or the refit) is written to
     `PARAMS_FILE` in `out`, with the run's checksum, the command and (refit) the fit's
@@ -76,13 +84,18 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     import matplotlib.pyplot as plt
 
     from ..plots import rig_plot
-    from ..rig import (DEFAULT_FIT, FIT_COLUMNS, HAND_CALIBRATION, apply_parameters, fit,
-                       fit_provenance, identified_params, load_run, replay)
+    from ..rig import (FIT_COLUMNS, HAND_CALIBRATION, apply_parameters, identified_params,
+                       load_run, replay)
     from ..rig.quanser import check_feedback, check_run
     from ..params import IDENTIFIED_PARAMS_COMMAND
 
     say = progress or (lambda text: None)
     refit = check_bool("refit", refit)
+    cross_validate = check_bool("cross_validate", cross_validate)
+    if isinstance(starts, bool) or not isinstance(starts, int) or starts < 1:
+        raise ValueError(f"starts must be a positive whole number, got {starts!r}")
+    if starts > 1 and not refit:
+        raise ValueError(f"starts={starts} is for a refit (refit=True, --fit)")
     designs = check_bool("designs", designs)
     feedback = check_feedback(feedback)
     if params is not None and not isinstance(params, TLFMParams):
@@ -105,15 +118,11 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
                   "runs": [{"name": run.name, "source": run.source, "samples": int(len(run.t)),
                             "sha256": run.checksum}]}
     if refit:
-        start = time.perf_counter()
-        res = fit(run, feedback=feedback, jobs=jobs)
-        provenance = fit_provenance(res, run, f"tlfmctl rig --fit --jobs {jobs}"
-                                    + ("" if shipped else f" --run ... --feedback {feedback}"))
-        arms["refit"] = res.params
-        result["refit"] = {"values": res.values, "std": res.std, "nfev": res.nfev,
-                           "seconds": res.seconds, "message": res.message,
-                           "inseparable": res.inseparable}
-        say(f"fitted {len(DEFAULT_FIT)} parameters in {time.perf_counter() - start:.0f} s")
+        arms["refit"], result["refit"], provenance = _refit_section(
+            run, feedback, jobs, starts, shipped, say)
+    if cross_validate:
+        result["cross_validation"] = _cross_validation_section(run, ident, feedback, jobs,
+                                                               say)
     sims, fits, times = _replays(run, arms, feedback, say)
     predicted = replay(run, ident, feedback=other)
     by_feedback = {feedback: sims["identified"], other: predicted}
@@ -148,6 +157,41 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     outputs.close()
     say(f"wrote {path}")
     return result
+
+
+def _refit_section(run, feedback, jobs, starts, shipped, say):
+    """`rig_report`'s refit from `starts` starts: (the best arm, rig.json's "refit",
+    the provenance of its file)."""
+    from ..rig import DEFAULT_FIT, fit_multistart, fit_provenance
+
+    start = time.perf_counter()
+    found = fit_multistart(run, starts=starts, seed=0, feedback=feedback, jobs=jobs)
+    res = found.best
+    command = (f"tlfmctl rig --fit --starts {starts} --jobs {jobs}"
+               + ("" if shipped else f" --run ... --feedback {feedback}"))
+    section = {"values": res.values, "std": res.std, "nfev": res.nfev,
+               "seconds": res.seconds, "message": res.message,
+               "inseparable": res.inseparable,
+               "starts": [{"start": f.start, "cost": f.cost, "nfev": f.nfev,
+                           "values": f.values} for f in found.fits],
+               "spread": {n: list(v) for n, v in found.spread().items()}}
+    say(f"fitted {len(DEFAULT_FIT)} parameters from {starts} starts in "
+        f"{time.perf_counter() - start:.0f} s")
+    return res.params, section, fit_provenance(res, run, command)
+
+
+def _cross_validation_section(run, ident, feedback, jobs, say):
+    """rig.json's "cross_validation": the fit on the run's first half, scored on its
+    second half, beside the identified arm (fitted on the whole shipped run)."""
+    from ..rig import cross_validation
+
+    start = time.perf_counter()
+    (fold,) = cross_validation(run, reference=ident, feedback=feedback, jobs=jobs).folds
+    say(f"cross-validated in {time.perf_counter() - start:.0f} s")
+    return {"trained_on": fold["trained_on"], "scored_on": fold["scored_on"],
+            "train": fold["train"], "held_out": fold["held_out"],
+            "reference_held_out": fold["reference_held_out"],
+            "values": fold["fit"].values, "cost": fold["fit"].cost}
 
 
 def _replays(run, arms, feedback, say):
@@ -225,10 +269,11 @@ def rig_markdown(result, image_prefix=""):
     fits = result["fits"]
     feedback = result.get("feedback", "full")
     other = "partial" if feedback == "full" else "full"
+    cv = " --cross-validate" if result.get("cross_validation") else ""
     source = ("Generated by `tlfmctl rig --out docs/rig --markdown docs/rig_report.md "
-              "--force` from the shipped run `quanser_2dsfl_fsf`"
+              f"--force{cv}` from the shipped run `quanser_2dsfl_fsf`"
               if result.get("shipped", True) else
-              f"Generated by `tlfmctl rig --run ...` from the run `{result['run']}`")
+              f"Generated by `tlfmctl rig --run ...{cv}` from the run `{result['run']}`")
     lines = ["# The model against the real rig", "",
              f"{source} ({result['samples']} samples at 500 Hz, Quanser's {feedback}-state "
              "LQR; docs/rig.md explains the loop, the model terms and the fit).", "",
@@ -261,6 +306,7 @@ def rig_markdown(result, image_prefix=""):
         value = ", ".join(f"{v:.4g}" for v in value) if isinstance(value, (list, tuple)) \
             else f"{value:.4g}"
         lines.append(f"| {field} | {value} |")
+    lines += _refit_lines(result) + _cross_validation_lines(result)
     sens = result["sensitivity"]
     lines += ["", "Sensitivity at the identified arm (`tlfmctl.rig.sensitivity`, every "
               "parameter of `FIT_PARAMETERS`, the hub inertias included): one-sigma "
@@ -335,3 +381,55 @@ def rig_markdown(result, image_prefix=""):
             "design made on the rest linearisation treats the joints as locked.")
     lines.append("")
     return "\n".join(lines)
+
+
+def _refit_lines(result):
+    """The report's lines on a refit from several starts (none without one): every
+    start's optimum, and the spread of those within 5 % of the best cost."""
+    refit = result.get("refit")
+    if not refit or len(refit.get("starts", [])) < 2:
+        return []
+    starts = refit["starts"]
+    best = min(r["cost"] for r in starts)
+    near = [i for i, r in enumerate(starts) if r["cost"] <= 1.05 * best]
+    lines = ["", f"**The refit from {len(starts)} starts** (`rig.fit_multistart`, seed 0: "
+             "start 0 the default, the others drawn within a factor of 2 of it): each "
+             "start's optimum.", "",
+             "| | " + " | ".join(f"start {i}" for i in range(len(starts))) + " |",
+             "|---|" + "---|" * len(starts),
+             "| cost | " + " | ".join(f"{r['cost']:.4g}" for r in starts) + " |",
+             "| evaluations | " + " | ".join(str(r["nfev"]) for r in starts) + " |"]
+    lines += [f"| {n} | " + " | ".join(f"{r['values'][n]:.4g}" for r in starts) + " |"
+              for n in starts[0]["values"]]
+    if len(near) < 2:
+        lines += ["", f"No other start ended within 5 % of the best cost ({best:.4g}): "
+                  "the others are local minima of the rough cost, and the spread of the "
+                  "optima near the best is not measured by these starts."]
+    else:
+        widest = max(refit["spread"].items(), key=lambda item: item[1][2])
+        lines += ["", f"Starts {', '.join(map(str, near))} ended within 5 % of the best "
+                  f"cost; their optima spread most in {widest[0]} ({widest[1][0]:.4g} to "
+                  f"{widest[1][1]:.4g}, {100 * widest[1][2]:.2g} % of the best's value)."]
+    return lines
+
+
+def _cross_validation_lines(result):
+    """The report's cross-validation table (none without one)."""
+    from ..rig import FIT_COLUMNS
+
+    cv = result.get("cross_validation")
+    if not cv:
+        return []
+    return ["", "## Cross-validation (NRMSE, %)", "",
+            f"`rig.cross_validation`: the default fit made on {cv['trained_on']} only, "
+            f"then the whole run replayed from rest and scored on {cv['scored_on']}, "
+            "which the fit did not see. The identified arm was fitted on the whole run: "
+            "on the second half its score is in-sample, the ceiling.", "",
+            "| arm | data | " + " | ".join(FIT_COLUMNS) + " |",
+            "|---|---|" + "---|" * len(FIT_COLUMNS),
+            "| fitted on the first half | first half (fitted) | "
+            + " | ".join(f"{cv['train'][c]:.1f}" for c in FIT_COLUMNS) + " |",
+            "| fitted on the first half | second half (unseen) | "
+            + " | ".join(f"{cv['held_out'][c]:.1f}" for c in FIT_COLUMNS) + " |",
+            "| identified (whole run) | second half | "
+            + " | ".join(f"{cv['reference_held_out'][c]:.1f}" for c in FIT_COLUMNS) + " |"]

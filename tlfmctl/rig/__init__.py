@@ -12,8 +12,9 @@ is the set fitted to the shipped run. This module reads only its own package dat
 
 The rooms, each importing only those before it: `runs` (measured runs and their files),
 `quanser` (Quanser's lab controller), `replays` (a run replayed on the model), `identify`
-(`fit` and the identified arm) and `sensing` (the rig's sensors, and output feedback on
-them against Quanser's LQR). This face re-exports their names, so every
+(`fit` and the identified arm), `sensing` (the rig's sensors, and output feedback on
+them against Quanser's LQR) and `trust` (fits from several starts, and scored on data
+they did not see). This face re-exports their names, so every
 ``tlfmctl.rig.<name>`` of 0.2 keeps working.
 """
 
@@ -22,8 +23,8 @@ import numpy as np  # noqa: F401 (the examples of the names below run here)
 from .._faces import own_public_classes
 from ..model import TLFM  # noqa: F401 (as numpy, for the examples)
 from .identify import (DEFAULT_FIT, FIT_PARAMETERS, FIT_STEP, FitResult, HAND_CALIBRATION,
-                       SEPARABLE, apply_parameters, fit, fit_provenance, identified_params,
-                       sensitivity)
+                       SEPARABLE, apply_parameters, default_start, fit, fit_provenance,
+                       identified_params, sensitivity)
 from .quanser import (QUANSER_BIAS_WINDOW, QUANSER_GAINS, QUANSER_GAUGE_FILTER,
                       QUANSER_RATE_FILTER, QUANSER_SAMPLE_TIME, quanser_lqr)
 from .replays import replay, replay_batch
@@ -31,6 +32,8 @@ from .runs import COLUMNS, FIT_COLUMNS, RigRun, SHIPPED_RUNS, UNITS, load_run
 from .sensing import (LoggedReference, QUIET_AFTER, SENSOR_SCENARIOS, SETTLE_BAND,
                            SETTLE_WITHIN, SensorStudy, design_params, gauge_noise_rms,
                            raw_gauge, sensor_run_metrics, sensor_study)
+from .trust import (START_FACTOR, CrossValidation, MultiStartFit, cross_validation,
+                    fit_multistart)
 
 __all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GAINS",
            "QUANSER_RATE_FILTER", "QUANSER_GAUGE_FILTER", "QUANSER_BIAS_WINDOW",
@@ -39,6 +42,8 @@ __all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GA
            "identified_params", "DEFAULT_FIT", "HAND_CALIBRATION", "SEPARABLE", "sensitivity",
            "FIT_STEP", "raw_gauge", "gauge_noise_rms", "QUIET_AFTER", "LoggedReference",
            "design_params", "SENSOR_SCENARIOS", "SensorStudy", "sensor_study",
-           "sensor_run_metrics", "SETTLE_BAND", "SETTLE_WITHIN"]
+           "sensor_run_metrics", "SETTLE_BAND", "SETTLE_WITHIN", "default_start",
+           "START_FACTOR", "MultiStartFit", "fit_multistart", "CrossValidation",
+           "cross_validation"]
 
 own_public_classes(globals())

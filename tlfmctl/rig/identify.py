@@ -239,9 +239,18 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
     unknown = [c for c in columns if c not in COLUMNS or c == "t_s"]
     if unknown or not columns:
         raise ValueError(f"columns must be names of {list(COLUMNS[1:])}, got {columns!r}")
-    defaults = {n: HAND_CALIBRATION.get(n, 1.0 if FIT_PARAMETERS[n][2] == "scale" else
-                                        _current(base, n)) for n in names}
-    begin = {**defaults, **({} if start is None else dict(start))}
+    start = {} if start is None else dict(start)
+    unknown = sorted(set(start) - set(names))
+    if unknown:   # a typo would be ignored, and the fit start where the user did not ask
+        raise ValueError(f"start names {unknown}, which are not among the parameters "
+                         f"fitted: {names}")
+    diff_step = check_real("diff_step", diff_step)
+    if not 0 < diff_step < 1:
+        raise ValueError(f"diff_step must be a relative step in (0, 1), got {diff_step!r}")
+    for name, value in (("max_nfev", max_nfev), ("jobs", jobs)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be a positive whole number, got {value!r}")
+    begin = {**default_start(names, base), **start}
     lower = np.array([FIT_PARAMETERS[n][3][0] for n in names])
     upper = np.array([FIT_PARAMETERS[n][3][1] for n in names])
     x0 = np.clip([begin[n] for n in names], lower, upper)
@@ -294,6 +303,14 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
 SEPARABLE = 0.95
 """Largest magnitude of a correlation between two estimates that still lets the data tell
 the parameters apart (`FitResult.inseparable`)."""
+
+
+def default_start(names, params=None):
+    """`fit`'s start for `names`: `HAND_CALIBRATION` where it has them, else the base's
+    value (1 for a scale)."""
+    base = TLFMParams() if params is None else params
+    return {n: HAND_CALIBRATION.get(n, 1.0 if FIT_PARAMETERS[n][2] == "scale" else
+                                    _current(base, n)) for n in names}
 
 
 def _spread(jac, fun, names):
