@@ -220,8 +220,9 @@ near its minimum (on the datasheet arm at 2 ms, gains of norm 4.9 and 16.3 came 
 0.1 % of each other's cost), so where the optimiser stopped picked the gain: a change of
 the payload mass by one part in 1e12 moved it by 37 %. With the term the minimum is
 strict (the Hessian's least eigenvalue there is the term's own 2 w J_0), and Newton steps
-on the exact gradient (`POLISH_STEPS`) end at it to round-off whatever the path; the
-quadratic cost is then about 0.1 % above the best found without the term."""
+on the exact gradient (`POLISH_STEPS`) end at it to round-off whatever the path. The
+quadratic cost there is 0.02 % above that of the gain found without the term, and 0.1 %
+above the least found without it (docs/model.md)."""
 
 
 POLISH_STEPS = 6
@@ -239,7 +240,8 @@ class SampledDesign:
     gain : ndarray, shape (2, 2 m)
         The fast gain k (tau_f = -k x_f, x_f as in eq. 37).
     cost, start_cost, slow_cost : float
-        The cost of `sampled_fast_gain` at the refined gain, at the gain it started from
+        The cost of `sampled_fast_gain`, its tie-break (`SAMPLED_GAIN_WEIGHT`) included,
+        at the refined gain, at the gain it started from
         (the LMI gain, or zero when the LMI gain does not keep the sampled loop stable)
         and with no fast loop (k = 0, digital rigid-only's slow law); inf where a loop
         is unstable.
