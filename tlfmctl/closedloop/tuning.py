@@ -115,7 +115,7 @@ def design_gains(arm, controller="composite", **options):
     every grid angle (``gains.results["delay"]`` is True). At T = 2 ms it takes
     q = 1.56 1/s (6.25 without it): a slower slow law, the price of the delay. It is an
     option, not yet the default (issue 22): its balanced disk margins at the joints'
-    torques are 0.40 / 0.46 without delay and 0.22 / 0.18 with it, short of 0.5.
+    torques are 0.42 / 0.32 without delay and 0.25 / 0.13 with it, short of 0.5.
 
     A design is remembered: the last `DESIGN_MEMO_SIZE` by the arm's parameters and
     mode count, the controller's spec and the options; a repeated design returns a copy
