@@ -162,9 +162,9 @@ def test_the_sampled_loop_refinement_lowers_its_cost_and_keeps_the_loop_stable(
 @pytest.mark.slow
 def test_the_digital_design_is_the_same_whatever_the_last_bit(digital_gains):
     """Issue 19: the 2 ms composite designed with the payload mass changed by one part in
-    1e12 has the same refined fast gain to 1e-6 relative (measured: 2e-10, and 3e-10
-    with OpenBLAS's Sandybridge kernel; before the tie-break and the Newton steps the
-    gains were 37 % apart). Its LMI start still moves (the min-gain bound is an infimum,
+    1e12 has the same refined fast gain to 1e-6 relative (measured: 3e-10, the two made
+    on OpenBLAS's Haswell and Sandybridge kernels; before the tie-break and the Newton
+    steps the gains were 37 % apart). Its LMI start still moves (the min-gain bound is an infimum,
     docs/model.md): the refinement ends at the same point from either."""
     import dataclasses
 

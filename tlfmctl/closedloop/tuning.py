@@ -225,10 +225,10 @@ quadratic cost there is 0.02 % above that of the gain found without the term, an
 above the least found without it (docs/model.md)."""
 
 
-POLISH_STEPS = 6
-"""Newton steps at most that `sampled_fast_gain` takes after L-BFGS-B (the Hessian by
-central differences of the exact gradient); it stops sooner when a step is below 1e-8
-of the gain's size."""
+POLISH_STEPS = 30
+"""Damped Newton steps at most that `sampled_fast_gain` takes after L-BFGS-B (the
+Hessian by forward differences of the exact gradient); it stops sooner when a step is
+below 1e-8 of the gain's size."""
 
 
 @dataclasses.dataclass
@@ -434,8 +434,7 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
         return (barrier, np.zeros(v.size)) if not math.isfinite(value) else (value,
                                                                             grad[free])
 
-    res = minimize(objective, begin[free], jac=True, method="L-BFGS-B",
-                   options=dict(ftol=1e-12, gtol=1e-7, maxiter=5000, maxfun=10000))
+    res = minimize(objective, begin[free], jac=True, method="L-BFGS-B")
     v, steps, largest = _newton_polish(objective, res.x)
     k = zero.copy()
     k[free] = v
@@ -449,10 +448,11 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
 
 
 def _newton_polish(objective, v, steps=POLISH_STEPS):
-    """Newton steps on ``objective(v) -> (value, gradient)`` from v, the Hessian by
-    central differences of the gradient: (v, steps taken, largest gradient entry). It
-    stops at a step below 1e-8 of v's size, and before a step when the Hessian is not
-    positive definite or the step would raise the value beyond round-off."""
+    """Damped Newton steps on ``objective(v) -> (value, gradient)`` from v: the Hessian by
+    forward differences of the gradient, its eigenvalues taken in magnitude (a saddle's
+    direction is descended, not climbed), damped by mu until a step does not raise the
+    value beyond round-off. Returns (v, steps taken, largest gradient entry); it stops
+    at a step below 1e-8 of v's size, or when no damping gives a step that is accepted."""
     value, grad = objective(v)
     taken = 0
     for _ in range(steps):
@@ -460,15 +460,17 @@ def _newton_polish(objective, v, steps=POLISH_STEPS):
         for i in range(v.size):
             delta = np.zeros(v.size)
             delta[i] = 1e-6 * max(1.0, abs(v[i]))
-            hessian[:, i] = (objective(v + delta)[1] - objective(v - delta)[1]) / (
-                2 * delta[i])
-        try:
-            lower = np.linalg.cholesky((hessian + hessian.T) / 2)
-        except np.linalg.LinAlgError:
-            break
-        step = -np.linalg.solve(lower.T, np.linalg.solve(lower, grad))
-        new_value, new_grad = objective(v + step)
-        if not new_value <= value + 1e-10 * abs(value):
+            hessian[:, i] = (objective(v + delta)[1] - grad) / delta[i]
+        w, basis = np.linalg.eigh((hessian + hessian.T) / 2)
+        top = float(np.abs(w).max())
+        w = np.maximum(np.abs(w), 1e-9 * top)
+        along = basis.T @ grad
+        for mu in (0.0, 1e-6, 1e-4, 1e-2, 1.0):
+            step = -basis @ (along / (w + mu * top))
+            new_value, new_grad = objective(v + step)
+            if new_value <= value + 1e-10 * abs(value):
+                break
+        else:
             break
         v, value, grad = v + step, new_value, new_grad
         taken += 1
