@@ -423,6 +423,24 @@ def check_positive(name, value, unit=None):
     return number
 
 
+def check_count(name, value):
+    """`value` as a positive whole number (a bool is not one), or a ValueError naming
+    `name` and the value.
+
+    Examples
+    --------
+    >>> check_count("starts", 4)
+    4
+    >>> check_count("starts", 0)
+    Traceback (most recent call last):
+    ...
+    ValueError: starts must be a positive whole number, got 0
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive whole number, got {value!r}")
+    return int(value)
+
+
 def check_instance(name, value, kind):
     """`value` when it is a `kind`, or a ValueError naming `name` and what it got.
 

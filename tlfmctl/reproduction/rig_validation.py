@@ -9,7 +9,7 @@ import numpy as np
 from ..closedloop import SimulationDiverged, design_gains, simulate
 from ..lmi import LMISolverError
 from ..model import TLFM
-from ..params import TLFMParams, check_bool
+from ..params import TLFMParams, check_bool, check_count
 from ..studies import run_metrics
 from .outputs import DIGITAL_SAMPLE_TIME, Outputs, PARAMS_FILE
 from .report import cell_text, pair_text
@@ -92,8 +92,7 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     say = progress or (lambda text: None)
     refit = check_bool("refit", refit)
     cross_validate = check_bool("cross_validate", cross_validate)
-    if isinstance(starts, bool) or not isinstance(starts, int) or starts < 1:
-        raise ValueError(f"starts must be a positive whole number, got {starts!r}")
+    starts = check_count("starts", starts)
     if starts > 1 and not refit:
         raise ValueError(f"starts={starts} is for a refit (refit=True, --fit)")
     designs = check_bool("designs", designs)

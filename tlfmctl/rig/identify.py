@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from ..closedloop import SimulationDiverged
-from ..params import IDENTIFIED_PARAMS, TLFMParams, check_instance, check_real
+from ..params import IDENTIFIED_PARAMS, TLFMParams, check_count, check_instance, check_real
 from .quanser import check_feedback
 from .replays import replay, replay_batch
 from .runs import COLUMNS, FIT_COLUMNS, RigRun
@@ -187,6 +187,14 @@ def _difference_jacobian(mapper, runs, base, names, v, f0, steps, n_modes, feedb
                      for c in cols], axis=1) / steps
 
 
+def check_runs(runs):
+    """`runs` (a RigRun, or a sequence of them) as a non-empty list, or a ValueError."""
+    runs = [runs] if isinstance(runs, RigRun) else list(runs)
+    if not runs or not all(isinstance(r, RigRun) for r in runs):
+        raise ValueError("runs must be a RigRun or a non-empty list of them")
+    return runs
+
+
 def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
         feedback="full", columns=FIT_COLUMNS, max_nfev=40, jobs=1, diff_step=FIT_STEP):
     """Identify arm parameters from measured runs by simulation-error least squares.
@@ -225,9 +233,7 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
     """
     from scipy.optimize import least_squares
 
-    runs = [runs] if isinstance(runs, RigRun) else list(runs)
-    if not runs or not all(isinstance(r, RigRun) for r in runs):
-        raise ValueError("runs must be a RigRun or a non-empty list of them")
+    runs = check_runs(runs)
     base = TLFMParams() if params is None else params
     check_instance("params", base, TLFMParams)
     names = list(parameters)
@@ -247,9 +253,7 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
     diff_step = check_real("diff_step", diff_step)
     if not 0 < diff_step < 1:
         raise ValueError(f"diff_step must be a relative step in (0, 1), got {diff_step!r}")
-    for name, value in (("max_nfev", max_nfev), ("jobs", jobs)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{name} must be a positive whole number, got {value!r}")
+    max_nfev, jobs = check_count("max_nfev", max_nfev), check_count("jobs", jobs)
     begin = {**default_start(names, base), **start}
     lower = np.array([FIT_PARAMETERS[n][3][0] for n in names])
     upper = np.array([FIT_PARAMETERS[n][3][1] for n in names])

@@ -8,28 +8,15 @@ import math
 
 import numpy as np
 
-from ..params import TLFMParams, check_real
-from .identify import DEFAULT_FIT, FIT_PARAMETERS, default_start, fit
+from ..params import TLFMParams, check_count, check_real
+from .identify import DEFAULT_FIT, FIT_PARAMETERS, check_runs, default_start, fit
 from .replays import replay
-from .runs import FIT_COLUMNS, RigRun
+from .runs import FIT_COLUMNS
 
 
 START_FACTOR = 2.0
 """`fit_multistart` draws each further start's parameters log-uniformly within this factor
 of the default start (`identify.default_start`), inside `FIT_PARAMETERS`' bounds."""
-
-
-def _positive_int(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive whole number, got {value!r}")
-    return int(value)
-
-
-def _runs(runs):
-    runs = [runs] if isinstance(runs, RigRun) else list(runs)
-    if not runs or not all(isinstance(r, RigRun) for r in runs):
-        raise ValueError("runs must be a RigRun or a non-empty list of them")
-    return runs
 
 
 @dataclasses.dataclass
@@ -106,8 +93,8 @@ def fit_multistart(runs, params=None, *, starts=4, seed=0, parameters=DEFAULT_FI
     -------
     MultiStartFit
     """
-    runs = _runs(runs)
-    starts = _positive_int("starts", starts)
+    runs = check_runs(runs)
+    starts = check_count("starts", starts)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise ValueError(f"seed must be a whole number, got {seed!r}")
     base = TLFMParams() if params is None else params
@@ -192,7 +179,7 @@ def cross_validation(runs, params=None, *, split=0.5, reference=None, **options)
     """
     from .identify import identified_params
 
-    runs = _runs(runs)
+    runs = check_runs(runs)
     split = check_real("split", split)
     if not 0 < split < 1:
         raise ValueError(f"split must be in (0, 1), got {split!r}")
