@@ -7,8 +7,10 @@ import pytest
 from tlfmctl import TLFM, TLFMParams
 from tlfmctl.controllers import (computed_torque_system, disturbance_system,
                                  fast_controller_system, paper_reference, plant_system,
-                                 reference_system, saturation_system, smc_system)
-from tlfmctl.perturbation import epsilon, quasi_steady_deflection, slow_mass_matrix, slow_system
+                                 reaching_law_system, reference_system, saturation_system,
+                                 smc_system)
+from tlfmctl.perturbation import (epsilon, quasi_steady_deflection, slow_bias_forces,
+                                  slow_mass_matrix, slow_system)
 
 ARM = TLFM(TLFMParams(joint_damping=(0.02, 0.01)))
 LAM = 11.8095 * np.eye(2)
@@ -105,6 +107,44 @@ def test_fast_law_is_minus_k_x_f():
     u = np.concatenate([theta, dtheta, eta, deta, tau_s])
     np.testing.assert_allclose(sys.output(0.0, [], u), -k @ xf, rtol=1e-12)
     assert sys.input_labels[-2:] == ["tau_s[0]", "tau_s[1]"]
+
+
+@pytest.mark.parametrize("arm", [ARM, TLFM(TLFMParams(payload_mass=0.5), n_modes=(3, 2))],
+                         ids=["default", "heavy, 3+2 modes"])
+def test_the_laws_on_floats_are_their_equations_from_the_full_model(arm):
+    """The slow laws and the fast law compute on floats, written out by hand: each is its
+    equation with M_s the Schur complement of eq. (6), h_s the full model's bias forces
+    at eta = 0 and delta-bar eq. (12) from the full model, over random states."""
+    rng = np.random.default_rng(7)
+    lam = np.array([[11.8, 0.7], [-0.4, 9.3]])
+    rho, phi = np.array([10.0, 4.0]), 0.6
+    kp, kd = np.array([[25.0, 1.0], [0.5, 20.0]]), np.array([[10.0, 0.2], [0.1, 9.0]])
+    m = arm.n_dof - 2
+    k = rng.normal(size=(2, 2 * m))
+    eps = epsilon(arm)
+    blocks = dict(smc=smc_system(arm, lam, rho, phi),
+                  reaching=reaching_law_system(arm, lam, 40.0, 2.0, 0.05),
+                  torque=computed_torque_system(arm, kp, kd, lam=lam))
+    fast = fast_controller_system(arm, k)
+    for _ in range(50):
+        u = rng.normal(size=10) * [1, 2, 3, 3, 1, 1, 1, 1, 5, 5]
+        u[6:8] = u[2:4] - 0.03 * rng.normal(size=2)   # inside and outside the layer
+        theta, dtheta, e, de = u[0:2], u[2:4], u[0:2] - u[4:6], u[2:4] - u[6:8]
+        s = de + lam @ e
+        m_s, h_s = slow_mass_matrix(arm, theta[1]), slow_bias_forces(arm, theta, dtheta)
+        friction = np.diag(arm.damping_matrix)[:2] * dtheta
+        want = {"smc": m_s @ (u[8:10] - lam @ de) + h_s + friction - rho * np.tanh(s / phi),
+                "reaching": m_s @ (u[8:10] - lam @ de - 40.0 * s
+                                   - 2.0 * np.clip(s / 0.05, -1, 1)) + h_s + friction,
+                "torque": m_s @ (u[8:10] - kd @ de - kp @ e) + h_s + friction}
+        for name, block in blocks.items():
+            np.testing.assert_allclose(block.output(0.0, [], u), np.concatenate(
+                [want[name], s]), rtol=1e-10, atol=1e-12, err_msg=name)
+        tau_s, eta, deta = rng.normal(size=2), 1e-3 * rng.normal(size=m), rng.normal(size=m)
+        xf = np.concatenate([eta / eps - quasi_steady_deflection(arm, theta, dtheta, tau_s),
+                             deta / np.sqrt(eps)])
+        got = fast.output(0.0, [], np.concatenate([theta, dtheta, eta, deta, tau_s]))
+        np.testing.assert_allclose(got, -k @ xf, rtol=1e-9, atol=1e-9 * np.abs(k @ xf).max())
 
 
 def test_saturation_clips_each_joint():

@@ -7,8 +7,9 @@ import pytest
 
 from tlfmctl import TLFM, TLFMParams
 from tlfmctl.analysis import delay_margin, loop_margins
-from tlfmctl.closedloop import (CONTROLLERS, SimulationDiverged, design_gains,
-                                digital_controller, linearize_loop, linearize_sampled_loop,
+from tlfmctl.closedloop import (CONTROLLERS, RATE_FILTER, SimulationDiverged,
+                                create_digital_controller, design_gains, digital_controller,
+                                linearize_loop, linearize_sampled_loop,
                                 sampled_fast_gain, sampled_loop_at_plant_input, simulate)
 from tlfmctl.controllers import paper_reference
 from tlfmctl.studies import max_stable_sample_time, run_metrics
@@ -41,6 +42,47 @@ def test_every_controller_is_a_discrete_time_system_with_the_named_signals(contr
         + [f"ddtheta_d[{i}]" for i in range(2)])
     assert ctrl.output_labels == ["tau[0]", "tau[1]", "tau_s[0]", "tau_s[1]", "tau_f[0]",
                                   "tau_f[1]", "s[0]", "s[1]"]
+
+
+@pytest.mark.parametrize("controller, digital", [
+    ("composite", False), ("composite", True), ("rigid_only", False), ("rigid_only", True),
+    ("computed_torque", False)])
+def test_the_digital_law_is_the_continuous_blocks_at_a_sample(controller, digital,
+                                                               digital_composite_gains):
+    """The digital controller's law is the engine's kernel (`laws.DigitalLawBatch`); at a
+    sample it is the continuous loop's IO blocks (slow law, then the fast law on its
+    torque) evaluated on the rates it sees, to round-off: the two are written apart."""
+    from tlfmctl.controllers import (computed_torque_system, fast_controller_system,
+                                     reaching_law_system, smc_system)
+
+    if digital:
+        gains = (digital_composite_gains if controller == "composite" else
+                 design_gains(ARM, controller, sample_time=TS))
+    else:
+        gains = design_gains(ARM, controller)
+    ctrl = create_digital_controller(ARM, gains, controller, TS)
+    if controller == "computed_torque":
+        slow = computed_torque_system(ARM, gains.kp, gains.kd, lam=gains.lam)
+    elif gains.reaching is not None:
+        slow = reaching_law_system(ARM, gains.lam, *gains.reaching)
+    else:
+        slow = smc_system(ARM, gains.lam, gains.rho)
+    m = ARM.n_dof - 2
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        u = rng.normal(size=ctrl.ninputs) * 0.3
+        x = 0.3 * rng.normal(size=ctrl.nstates)
+        seen = u.copy()
+        if ctrl.nstates:   # the rate filter's corner, as documented
+            a = np.exp(-2 * np.pi * RATE_FILTER * TS)
+            seen[2:4] = a * x[:2] + (1 - a) * u[2:4]
+        out = slow.output(0.0, [], np.r_[seen[0:4], seen[4 + 2 * m:]])
+        tau_f = (np.zeros(2) if gains.k is None or controller == "rigid_only" else
+                 fast_controller_system(ARM, gains.k).output(
+                     0.0, [], np.r_[seen[:4 + 2 * m], out[:2]]))
+        want = np.concatenate([out[:2] + tau_f, out[:2], tau_f, out[2:]])
+        np.testing.assert_allclose(ctrl.output(0.0, x, u), want, rtol=1e-11,
+                                   atol=1e-12 * np.abs(want).max())
 
 
 def test_the_controller_stepped_by_hand_equals_the_sampled_run(digital_gains):

@@ -12,7 +12,8 @@ sphinx = pytest.importorskip("sphinx")
 
 ROOT = Path(__file__).parent.parent
 MODULES = ["params", "modes", "model", "sensors", "perturbation", "lmi", "estimation",
-           "controllers", "registry", "interconnect", "stepping", "closedloop", "engine", "export",
+           "controllers", "registry", "interconnect", "stepping", "laws", "closedloop", "engine",
+           "export",
            "analysis", "studies", "rig", "plots", "reproduction", "cli", "coursework"]
 
 

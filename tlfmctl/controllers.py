@@ -167,6 +167,16 @@ def paper_reference(t):
     return (final - a * e1 + b * e2, 1.5 * a * e1 - 2.0 * b * e2, -2.25 * a * e1 + 4.0 * b * e2)
 
 
+def _paper_reference_signals(t, x, u, params):
+    """`paper_reference` at one time as one array of six, the reference block's output
+    (the same arithmetic, without its three arrays)."""
+    e1, e2 = math.exp(-1.5 * t), math.exp(-2.0 * t)
+    (a1, a2), (b1, b2), (f1, f2) = _REF_A, _REF_B, _REF_FINAL
+    return np.array([f1 - a1 * e1 + b1 * e2, f2 - a2 * e1 + b2 * e2,
+                     1.5 * a1 * e1 - 2.0 * b1 * e2, 1.5 * a2 * e1 - 2.0 * b2 * e2,
+                     -2.25 * a1 * e1 + 4.0 * b1 * e2, -2.25 * a2 * e1 + 4.0 * b2 * e2])
+
+
 _REF_A = (7 / 6, 7 / 5)
 _REF_B = (7 / 19, 7 / 11)
 _REF_FINAL = (math.pi / 4, math.pi / 6)
@@ -212,6 +222,8 @@ def reference_system(trajectory=paper_reference, name="reference"):
     def output(t, x, u, params):
         return np.concatenate([np.asarray(v, dtype=float).ravel() for v in trajectory(t)])
 
+    if trajectory is paper_reference:
+        output = _paper_reference_signals
     return ct.nlsys(None, _LastValue(output, key_on_time=True), inputs=[],
                     outputs=signal_labels("theta_d", 2) + signal_labels("dtheta_d", 2)
                     + signal_labels("ddtheta_d", 2), name=name)
@@ -241,7 +253,13 @@ def disturbance_system(amplitude=DISTURBANCE_AMPLITUDE, name="disturbance"):
     if not np.isfinite(amplitude):
         raise ValueError(f"amplitude must be finite, got {amplitude!r}")
 
+    amplitude = float(amplitude)
+
     def output(t, x, u, params):
+        if u.ndim == 1:   # one state, on floats (two joints); a batch (4, B) in numpy
+            th1, th2, w1, w2 = u.tolist()
+            return np.array([amplitude * math.sin(math.pi * th1) * math.sin(math.pi * w1),
+                             amplitude * math.sin(math.pi * th2) * math.sin(math.pi * w2)])
         return amplitude * np.sin(np.pi * u[:2]) * np.sin(np.pi * u[2:])
 
     return ct.nlsys(None, _LastValue(output), inputs=signal_labels("theta", 2) + signal_labels("dtheta", 2),
@@ -303,28 +321,43 @@ def smc_system(arm, lam, rho=10.0, phi=1.0, name="smc"):
         raise ValueError(f"rho must be non-negative and finite, got {rho!r}")
     if not np.isfinite(phi) or phi <= 0:
         raise ValueError(f"phi must be positive and finite, got {phi!r}")
-    return _sliding_law(terms, lam, name, torque=lambda s: rho * np.tanh(s / phi))
+    rho1, rho2 = rho.tolist()
+    phi = float(phi)
+    return _sliding_law(terms, lam, name, torque=lambda s1, s2: (
+        rho1 * math.tanh(s1 / phi), rho2 * math.tanh(s2 / phi)))
 
 
-def _sliding_law(terms, lam, name, torque=None, acceleration=None):
-    """The sliding-mode laws' block: s = e' + lambda e and
-    tau_s = M_s (theta_d'' - lambda e' - acceleration(s)) + h_s + D_1 theta' - torque(s),
-    M_s, h_s at the measured theta, eta = 0."""
-    d1 = terms.joint_damping
+def _sliding_law(terms, lam, name, torque=None, acceleration=None, rate_gain=None,
+                 error_gain=None):
+    """The slow laws' block: s = e' + lambda e and
+    tau_s = M_s (theta_d'' - G_1 e' - G_2 e - acceleration(s)) + h_s + D_1 theta'
+    - torque(s), M_s, h_s at the measured theta, eta = 0, with G_1 = `rate_gain`
+    (default lambda) and G_2 = `error_gain` (default none): the sliding-mode laws, and
+    computed torque with (k_d, k_p). Written on floats (two joints: numpy on arrays of
+    two would cost several times more); `torque` and `acceleration` take and return pairs
+    of floats."""
+    d1, d2 = terms.joint_damping.tolist()
+    l11, l12, l21, l22 = lam.ravel().tolist()
+    r11, r12, r21, r22 = (lam if rate_gain is None else rate_gain).ravel().tolist()
+    p11, p12, p21, p22 = (0.0,) * 4 if error_gain is None else error_gain.ravel().tolist()
 
     def output(t, x, u, params):
-        theta, dtheta = u[0:2], u[2:4]
-        e, de = theta - u[4:6], dtheta - u[6:8]
-        s = de + lam @ e
-        m = terms.joint_columns(theta[1])[:2]
-        h_s = terms.bias(theta[1], dtheta)[:2]
-        wanted = u[8:10] - lam @ de
+        th1, th2, w1, w2, r1, r2, v1, v2, a1, a2 = u.tolist()
+        e1, e2, de1, de2 = th1 - r1, th2 - r2, w1 - v1, w2 - v2
+        s1, s2 = de1 + (l11 * e1 + l12 * e2), de2 + (l21 * e1 + l22 * e2)
+        m11, m12, m21, m22, h1, h2 = terms.rigid_terms(th2, w1, w2)
+        g1, g2 = a1 - (r11 * de1 + r12 * de2), a2 - (r21 * de1 + r22 * de2)
+        if error_gain is not None:
+            g1, g2 = g1 - (p11 * e1 + p12 * e2), g2 - (p21 * e1 + p22 * e2)
         if acceleration is not None:
-            wanted = wanted - acceleration(s)
-        tau = m @ wanted + h_s + d1 * dtheta
+            f1, f2 = acceleration(s1, s2)
+            g1, g2 = g1 - f1, g2 - f2
+        tau1 = (m11 * g1 + m12 * g2) + h1 + d1 * w1
+        tau2 = (m21 * g1 + m22 * g2) + h2 + d2 * w2
         if torque is not None:
-            tau = tau - torque(s)
-        return np.concatenate([tau, s])
+            f1, f2 = torque(s1, s2)
+            tau1, tau2 = tau1 - f1, tau2 - f2
+        return np.array([tau1, tau2, s1, s2])
 
     return ct.nlsys(None, _LastValue(output), inputs=_SLOW_INPUTS,
                     outputs=signal_labels("tau_s", 2) + signal_labels("s", 2), name=name)
@@ -379,8 +412,10 @@ def reaching_law_system(arm, lam, rate, eps, boundary, name="reaching_law"):
                 or (positive and value == 0)):
             raise ValueError(f"{label} must be {'positive' if positive else 'non-negative'} "
                              f"and finite, got {value!r}")
-    return _sliding_law(terms, lam, name, acceleration=lambda s: rate * s + eps * np.clip(
-        s / boundary, -1.0, 1.0))
+    rate, eps, boundary = float(rate), float(eps), float(boundary)
+    return _sliding_law(terms, lam, name, acceleration=lambda s1, s2: (
+        rate * s1 + eps * min(max(s1 / boundary, -1.0), 1.0),
+        rate * s2 + eps * min(max(s2 / boundary, -1.0), 1.0)))
 
 
 def computed_torque_system(arm, kp, kd, lam=None, name="computed_torque"):
@@ -415,18 +450,7 @@ def computed_torque_system(arm, kp, kd, lam=None, name="computed_torque"):
     kp = _check_gain("kp", kp, (2, 2))
     kd = _check_gain("kd", kd, (2, 2))
     lam = kp @ np.linalg.inv(kd) if lam is None else _check_gain("lam", lam, (2, 2))
-    d1 = terms.joint_damping
-
-    def output(t, x, u, params):
-        theta, dtheta = u[0:2], u[2:4]
-        e, de = theta - u[4:6], dtheta - u[6:8]
-        m = terms.joint_columns(theta[1])[:2]
-        h_s = terms.bias(theta[1], dtheta)[:2]
-        tau = m @ (u[8:10] - kd @ de - kp @ e) + h_s + d1 * dtheta
-        return np.concatenate([tau, de + lam @ e])
-
-    return ct.nlsys(None, _LastValue(output), inputs=_SLOW_INPUTS,
-                    outputs=signal_labels("tau_s", 2) + signal_labels("s", 2), name=name)
+    return _sliding_law(terms, lam, name, rate_gain=kd, error_gain=kp)
 
 
 def fast_controller_system(arm, k, name="sfc"):
@@ -460,11 +484,13 @@ def fast_controller_system(arm, k, name="sfc"):
     eps = epsilon(arm)
     # -k x_f = -k1 (eta / eps - delta-bar) - k2 deta / sqrt(eps): scale once, not per call
     k_measured = np.hstack([k[:, :m] / eps, k[:, m:] / np.sqrt(eps)])
-    k1 = k[:, :m].copy()
+    # k1 delta-bar = (k1 Q) z, z from the joints' floats (SlowTerms.quasi_steady_basis)
+    k1_q = k[:, :m] @ terms.quasi_steady_matrix
 
     def output(t, x, u, params):
-        dbar = terms.quasi_steady(u[0:2], u[2:4], u[4 + 2 * m:])
-        return k1 @ dbar - k_measured @ u[4:4 + 2 * m]
+        _, theta2, w1, w2 = u[:4].tolist()
+        z = terms.quasi_steady_basis(theta2, w1, w2, float(u[-2]), float(u[-1]))
+        return k1_q @ z - k_measured @ u[4:4 + 2 * m]
 
     inputs = (signal_labels("theta", 2) + signal_labels("dtheta", 2) + signal_labels("eta", m)
               + signal_labels("deta", m) + signal_labels("tau_s", 2))

@@ -7,7 +7,7 @@ every model term it computes: M_s, h_s and delta-bar at the measured elbow angle
 header and a source: fixed-size arrays, no allocation, no library but ``math.h``, and
 three functions, ``<name>_init``, ``<name>_reset`` and
 ``<name>_step(state, readings, reference, command)``. The numbers are those of
-`tlfmctl.engine.DigitalLawBatch` (a batch of one), printed to 17 significant digits, so
+`tlfmctl.laws.DigitalLawBatch` (a batch of one), printed to 17 significant digits, so
 the C law is the Python law to round-off (tests/test_export.py compiles it with the
 system's C compiler and steps it against `digital_controller` on a 10 s run).
 With ``feedback="output"`` the controller on the rig's sensors is written whole: its
@@ -28,7 +28,7 @@ import numpy as np
 from ._files import write_text
 from .closedloop import design_gains, digital_controller
 from .controllers import signal_labels
-from .engine import DigitalLawBatch
+from .laws import DigitalLawBatch
 from .model import TLFM
 from .params import check_instance, check_positive
 from .registry import controller_spec

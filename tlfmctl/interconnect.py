@@ -7,10 +7,10 @@ right-hand-side call. `OrderedInterconnect` evaluates each block once, in depend
 which gives the same signals whenever the stateless blocks form an acyclic graph and the
 blocks with states have no direct feedthrough. To do that it reads the attributes
 python-control keeps on an interconnection (``syslist``, ``connect_map``, ``input_map``,
-the offsets) and overrides its private ``_compute_static_io``. Those are not public API:
-pyproject.toml pins the python-control versions this is tested against, `check_internals`
-says loudly when they move, and `OrderedInterconnect.from_interconnect` compares the
-ordered pass with python-control's own before it returns.
+the offsets) and overrides its private ``_compute_static_io`` and ``_rhs``. Those are
+not public API: pyproject.toml pins the python-control versions this is tested against,
+`check_internals` says loudly when they move, and `OrderedInterconnect.from_interconnect`
+compares the ordered pass with python-control's own before it returns.
 
 It knows nothing of arms or controllers; `tlfmctl.closedloop` uses it.
 """
@@ -81,10 +81,12 @@ def check_internals(system=None):
     if missing:
         raise RuntimeError(f"{where}: InterconnectedSystem no longer has {missing}; "
                            "tlfmctl.interconnect.OrderedInterconnect must be updated")
-    method = getattr(ct.InterconnectedSystem, "_compute_static_io", None)
-    if method is None or list(inspect.signature(method).parameters) != ["self", "t", "x", "u"]:
-        raise RuntimeError(f"{where}: InterconnectedSystem._compute_static_io(t, x, u) "
-                           "moved; tlfmctl.interconnect.OrderedInterconnect must be updated")
+    for name in ("_compute_static_io", "_rhs"):
+        method = getattr(ct.InterconnectedSystem, name, None)
+        if method is None or list(inspect.signature(method).parameters) != ["self", "t", "x",
+                                                                             "u"]:
+            raise RuntimeError(f"{where}: InterconnectedSystem.{name}(t, x, u) moved; "
+                               "tlfmctl.interconnect.OrderedInterconnect must be updated")
     for sub in system.syslist:
         if not callable(getattr(sub, "_out", None)):
             raise RuntimeError(f"{where}: subsystem {sub.name!r} has no _out(t, x, u)")
@@ -161,6 +163,9 @@ class OrderedInterconnect(ct.InterconnectedSystem):
                 if not np.allclose(a, b, rtol=1e-12, atol=1e-12):
                     raise ValueError("ordered evaluation differs from python-control's: a "
                                      "block declared strictly proper has feedthrough")
+            if not np.array_equal(new._rhs(t, x, u), ct.InterconnectedSystem._rhs(new, t, x, u)):
+                raise ValueError("the ordered right-hand side differs from python-control's "
+                                 "assembly of the same signals")
         return new
 
     def _schedule(self, strictly_proper):
@@ -184,8 +189,19 @@ class OrderedInterconnect(ct.InterconnectedSystem):
             order += ready
             done |= set(ready)
         self._plan = [self._feed(self.syslist[j], spans[j]) for j in order]
+        self._dynamic = [(self.syslist[j], slice(x0, x0 + nx), slice(i0, i0 + ni))
+                         for j, (i0, ni, _, _, x0, nx) in enumerate(spans) if nx]
         self._n_out = n_out
         self._external = bool(np.any(self.input_map))
+
+    def _rhs(self, t, x, u):
+        # python-control's own, with the blocks that have states listed once
+        x = np.asarray(x, dtype=float).reshape(-1)
+        ulist, _ = self._compute_static_io(t, x, np.asarray(u, dtype=float).reshape(-1))
+        xdot = np.empty(self.nstates)
+        for sub, states, inputs in self._dynamic:
+            xdot[states] = sub._rhs(t, x[states], ulist[inputs])
+        return xdot
 
     def _feed(self, sub, span):
         """How a block's inputs are gathered: by index when each input is one output

@@ -155,10 +155,23 @@ class SlowTerms:
         self._t = arm.rest_bias_tensor()[:, :2, :2].reshape(n, 4).copy()
         self.joint_damping = np.diag(arm.damping_matrix)[:2].copy()
         self._ks = np.diag(scaled_stiffness(arm)).copy()
-        # The slow and fast laws ask for the same terms at the same state in one
-        # evaluation of the loop: remember the last answer of each.
+        # quasi_steady and slow_accelerations ask for both at one state: remember the last
+        # answer of each.
         self._last_columns = (None, None)
         self._last_bias = (None, None)
+        # The joint rows as plain floats, and the tensor's two cross terms summed (h is
+        # quadratic in theta' alone at eta' = 0): the continuous loop's laws run on floats
+        # (rigid_terms, quasi_steady_basis), several times cheaper than numpy on arrays
+        # of two.
+        t = self._t
+        self._rigid = (tuple(self._n0[:2].ravel().tolist()), tuple(self._p[:2].ravel().tolist()),
+                       tuple((t[:2, 0]).tolist()), tuple((t[:2, 1] + t[:2, 2]).tolist()),
+                       tuple((t[:2, 3]).tolist()))
+        self.quasi_steady_matrix = np.column_stack(
+            [self._n0[2:], self._p[2:], -t[2:, 0], -(t[2:, 1] + t[2:, 2]), -t[2:, 3]]
+        ) / self._ks[:, None]
+        """Q, shape (n_dof - 2, 7): delta-bar = Q z with z from `quasi_steady_basis`."""
+        self._damping = tuple(self.joint_damping.tolist())
 
     def joint_columns(self, theta2):
         """The two joint columns of N at eta = 0, shape (n_dof, 2): M_s on top, then
@@ -181,6 +194,30 @@ class SlowTerms:
         h = math.sin(key[0]) * (self._t @ np.array([a * a, a * b, a * b, b * b]))
         self._last_bias = (key, h)
         return h
+
+    def rigid_terms(self, theta2, w1, w2):
+        """M_s and h_s at eta = 0 as six floats ``(m11, m12, m21, m22, h1, h2)``, with
+        theta2 and the joint rates w1, w2 given as floats: the same quantities as
+        `joint_columns` and `bias`, for the laws' inner loops."""
+        c, s = math.cos(theta2), math.sin(theta2)
+        (a11, a12, a21, a22), (p11, p12, p21, p22), t0, t1, t2 = self._rigid
+        aa, ab, bb = w1 * w1, w1 * w2, w2 * w2
+        return (a11 + c * p11, a12 + c * p12, a21 + c * p21, a22 + c * p22,
+                s * (t0[0] * aa + t1[0] * ab + t2[0] * bb),
+                s * (t0[1] * aa + t1[1] * ab + t2[1] * bb))
+
+    def quasi_steady_basis(self, theta2, w1, w2, tau1, tau2):
+        """The seven numbers z with delta-bar = `quasi_steady_matrix` @ z (eq. 12), from
+        floats: ``(i1, i2, c i1, c i2, s w1^2, s w1 w2, s w2^2)``, with c, s the cosine
+        and sine of theta2 and i = M_s^-1 (D_1 theta' + h_s - tau_s). A law that applies
+        a fixed matrix to delta-bar folds it into `quasi_steady_matrix` once."""
+        m11, m12, m21, m22, h1, h2 = self.rigid_terms(theta2, w1, w2)
+        d1, d2 = self._damping
+        r1, r2 = d1 * w1 + h1 - tau1, d2 * w2 + h2 - tau2
+        det = m11 * m22 - m12 * m21
+        i1, i2 = (m22 * r1 - m12 * r2) / det, (m11 * r2 - m21 * r1) / det
+        c, s = math.cos(theta2), math.sin(theta2)
+        return np.array([i1, i2, c * i1, c * i2, s * (w1 * w1), s * (w1 * w2), s * (w2 * w2)])
 
     def slow_accelerations(self, theta, dtheta, tau_s):
         """theta'' of eq. (14)."""

@@ -301,7 +301,7 @@ class ControllerSpec:
         (`digital_reaching_law` into ``Gains.reaching``; the slow block must read it,
         as the SMC's does).
     slow_kernel, fast_kernel : str or None
-        The array kernel of the batched engine (`tlfmctl.engine.DigitalLawBatch`) that
+        The array kernel of the batched engine (`tlfmctl.laws.DigitalLawBatch`) that
         computes the same law as the blocks: slow ``"sliding"`` (eq. 34, or Gao's
         reaching law when ``Gains.reaching`` is set) or ``"computed_torque"``, fast
         ``"state_feedback"`` (eq. 37). None (a block of one's own): the engine has no

@@ -29,6 +29,7 @@ keeps working.
 import numpy as np  # noqa: F401 (the examples of the names below run here)
 
 from .._faces import own_public_classes
+from ..laws import RATE_FILTER
 from ..model import TLFM  # noqa: F401 (as numpy, for the examples)
 
 from ..registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA,  # noqa: F401
@@ -37,7 +38,7 @@ from ..stepping import (ROSENBROCK_GAMMA, ROSENBROCK_STEP, SUBSTEP_PHASE, held_s
                         sample_substeps)
 from .api import (digital_controller, linearize_sampled_loop, sampled_loop_at_plant_input,
                   simulate)
-from .digital import RATE_FILTER, create_digital_controller
+from .digital import create_digital_controller
 from .divergence import DIVERGENCE_LIMITS, SimulationDiverged
 from .response import LoopResponse
 from .linear import (linearize, linearize_loop, loop_at_plant_input, sampled_closed_loop,

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..controllers import paper_reference, signal_labels
 from ..estimation import Estimator, design_estimator
+from ..laws import RATE_FILTER, DigitalLawBatch, has_kernel
 from ..model import TLFM
 from ..params import check_bool, check_instance, check_positive, check_real
 from ..registry import Gains, controller_spec
@@ -25,16 +26,6 @@ def _digital_inputs(m):
 def _digital_outputs():
     return (signal_labels("tau", 2) + signal_labels("tau_s", 2) + signal_labels("tau_f", 2)
             + signal_labels("s", 2))
-
-
-RATE_FILTER = 20.0
-"""Corner (Hz) of the first-order low-pass on the joint rates of a digital design. Why a
-filter: the elbow drive's torque acts on an instantaneous inertia of only 6.8e-5 kg m^2
-(1 / (N^-1)_22 at rest: its reaction is taken up by link 1's tip rotation), so an
-unfiltered rate gain above about 2 x 6.8e-5 / T = 0.07 N m s/rad on joint 2 makes the
-sampled loop unstable at T = 2 ms. Why 20 Hz, not the 40 Hz of Quanser's lab controller:
-with 40 Hz the largest stable reaching rate at 2 ms is about 5 1/s, which leaves joint 2
-0.1 rad off the paper's reference after 2 s (docs/model.md, "Digital control")."""
 
 
 def check_digital_options(arm, sample_time, delay, feedback):
@@ -162,11 +153,7 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
         if rate_filter <= 0:
             raise ValueError(f"rate_filter must be a positive corner (Hz) or False, got "
                              f"{rate_filter!r}")
-    blocks = loop_blocks(arm, gains, spec.name, False, False, paper_reference, phi)
-    slow, fast = blocks[SLOW_BLOCK].outfcn, blocks[FAST_BLOCK].outfcn
     m = arm.n_dof - 2
-    slow_index = np.r_[0:4, 4 + 2 * m:10 + 2 * m]
-    empty = np.zeros(0)
     filtered = rate_filter is not False
     a = math.exp(-2 * math.pi * rate_filter * ts) if filtered else 0.0
     nf = 2 if filtered else 0
@@ -175,13 +162,7 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
     def rates(x, u):
         return a * x[:2] + (1 - a) * u[2:4] if filtered else u[2:4]
 
-    def law(x, u):
-        u = u.copy()
-        u[2:4] = rates(x, u)
-        out = slow(0.0, empty, u[slow_index], None)
-        tau_f = fast(0.0, empty, np.concatenate([u[:4 + 2 * m], out[:2]]), None)
-        return np.concatenate([out[:2] + tau_f, out[:2], tau_f, out[2:]])
-
+    law = _law(arm, gains, spec, ts, phi, rate_filter, rates, remodel, resample)
     if feedback == "output":
         name = f"output_{spec.name}" if name is None else name
         return _output_feedback(arm, law, rates, nf, estimator, name)
@@ -203,6 +184,38 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
                         name=name)
     return ct.nlsys(update, output, inputs=_digital_inputs(m), outputs=outputs,
                     states=states, dt=ts, name=name)
+
+
+def _law(arm, gains, spec, ts, phi, rate_filter, rates, remodel, resample):
+    """``law(x, u) -> [tau, tau_s, tau_f, s]`` at one sample, x the rate filter's states
+    and u the controller's inputs: a batch of one of `DigitalLawBatch` (the law the engine
+    and the C export run), or the controller's IO blocks for a law of one's own."""
+    m = arm.n_dof - 2
+    f0 = 4 + 2 * m
+    if has_kernel(spec):
+        kernel = DigitalLawBatch(arm, gains, spec.name, ts, phi=phi, rate_filter=rate_filter,
+                                 remodel=remodel, resample=resample)
+
+        def law(x, u):
+            _, out = kernel.law(x[None, :2] if kernel.filtered else None, u[None, 0:2],
+                                u[None, 2:4], u[None, 4:f0],
+                                (u[f0:f0 + 2], u[f0 + 2:f0 + 4], u[f0 + 4:f0 + 6]))
+            return out[0]
+
+        return law
+    blocks = loop_blocks(arm, gains, spec.name, False, False, paper_reference, phi)
+    slow, fast = blocks[SLOW_BLOCK].outfcn, blocks[FAST_BLOCK].outfcn
+    slow_index = np.r_[0:4, f0:f0 + 6]
+    empty = np.zeros(0)
+
+    def law(x, u):
+        u = u.copy()
+        u[2:4] = rates(x, u)
+        out = slow(0.0, empty, u[slow_index], None)
+        tau_f = fast(0.0, empty, np.concatenate([u[:f0], out[:2]]), None)
+        return np.concatenate([out[:2] + tau_f, out[:2], tau_f, out[2:]])
+
+    return law
 
 
 def _checked_estimator(arm, ts, estimator, sensors):

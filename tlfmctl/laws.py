@@ -1,0 +1,251 @@
+"""The digital state-feedback laws of `CONTROLLERS` as array kernels over a batch axis:
+`DigitalLawBatch`, B members each with its own design model and gains.
+
+One kernel serves every digital run: `tlfmctl.closedloop.create_digital_controller`'s
+IO system is a batch of one of it (state feedback, and the law on a Kalman filter's
+estimates), the batched engine (`tlfmctl.engine`) runs it over B members, and
+`tlfmctl.export` writes it as C. So a member of a batch is its single run bit for bit,
+and the law is written once. A controller whose slow or fast law has no kernel (a block
+registered by a user) runs on its IO blocks (`has_kernel`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .params import check_bool, check_positive, check_real
+from .perturbation import epsilon, scaled_stiffness
+from .registry import Gains, controller_spec
+from .stepping import arms_of_one_count
+
+__all__ = ["RATE_FILTER", "DigitalLawBatch", "has_kernel", "member_matvec"]
+
+
+RATE_FILTER = 20.0
+"""Corner (Hz) of the first-order low-pass on the joint rates of a digital design. Why a
+filter: the elbow drive's torque acts on an instantaneous inertia of only 6.8e-5 kg m^2
+(1 / (N^-1)_22 at rest: its reaction is taken up by link 1's tip rotation), so an
+unfiltered rate gain above about 2 x 6.8e-5 / T = 0.07 N m s/rad on joint 2 makes the
+sampled loop unstable at T = 2 ms. Why 20 Hz, not the 40 Hz of Quanser's lab controller:
+with 40 Hz the largest stable reaching rate at 2 ms is about 5 1/s, which leaves joint 2
+0.1 rad off the paper's reference after 2 s (docs/model.md, "Digital control")."""
+
+
+def _slow_kind(spec, gains):
+    """How a controller's slow law enters the kernel: "sliding" (eq. 34), "reaching"
+    (Gao's reaching law) or "computed_torque"; a user's block has no kernel."""
+    if spec.slow_kernel == "sliding":
+        return "sliding" if gains.reaching is None else "reaching"
+    if spec.slow_kernel == "computed_torque":
+        return "computed_torque"
+    raise ValueError(f"controller {spec.name!r} has a slow law the batched engine has no "
+                     "kernel for (a registered block of one's own): run it with simulate()")
+
+
+class DigitalLawBatch:
+    """The digital state-feedback law of a controller of `CONTROLLERS` for B members, as
+    one array kernel: `tlfmctl.closedloop.digital_controller`'s law (state feedback),
+    member b with its own design model and gains.
+
+    Per member: s = e' + lambda e on the rates the law sees (filtered or not),
+    tau_s = M_s (theta_d'' - G_1 e' - G_2 e - a(s)) + h_s + D_1 theta' - r(s) with
+    (G_1, G_2, a, r) = (lambda, 0, 0, rho tanh(s / phi)) for eq. (34),
+    (lambda, 0, q s + eps sat(s / boundary), 0) for the digital reaching law and
+    (k_d, k_p, 0, 0) for computed torque; tau_f = k_1 delta-bar - k x_f measured
+    (`tlfmctl.controllers.fast_controller_system`), zero without a fast loop.
+
+    Parameters
+    ----------
+    designs : TLFM or sequence of TLFM
+        The design models (one for all, or one per member; one mode count).
+    gains : Gains or sequence of Gains
+        One for all or one per member, all digital designs or all continuous ones.
+    controller : str
+        A name of `CONTROLLERS`.
+    sample_time : float
+    phi : float
+        Boundary layer of eq. (34)'s tanh.
+    delay : bool
+        Each sample's torque applied one sample late.
+    rate_filter : float or False, optional
+        As in `digital_controller` (default `RATE_FILTER` for digital gains).
+    size : int, optional
+        B, when both designs and gains are one for all.
+    remodel : bool
+        Run digital gains on another design model than their own on purpose; without
+        it that is a ValueError (`tlfmctl.registry.Gains.check_model`).
+    resample : bool
+        Run digital gains at another sample time than their own on purpose; without it
+        that is a ValueError (`tlfmctl.registry.Gains.check_sample_time`).
+    """
+
+    def __init__(self, designs, gains, controller="composite", sample_time=0.002, *,
+                 phi=1.0, delay=False, rate_filter=None, size=None, remodel=False,
+                 resample=False):
+        spec = controller_spec(controller)
+        remodel = check_bool("remodel", remodel)
+        resample = check_bool("resample", resample)
+        designs = arms_of_one_count("designs", designs)
+        gains = tuple(gains) if isinstance(gains, (list, tuple)) else (gains,)
+        for i, g in enumerate(gains):
+            if not isinstance(g, Gains):
+                raise ValueError(f"gains[{i}] must be a Gains (from design_gains), got "
+                                 f"{type(g).__name__}")
+        counts = {len(designs), len(gains), 1 if size is None else int(size)} - {1}
+        if len(counts) > 1:
+            raise ValueError(f"designs ({len(designs)}), gains ({len(gains)}) and size "
+                             f"({size}) must agree on the number of members (or be one)")
+        b = counts.pop() if counts else 1
+        self.size = b
+        self.sample_time = ts = check_positive("sample_time", sample_time, "s")
+        self.delay = check_bool("delay", delay)
+        if not np.isfinite(phi) or phi <= 0:
+            raise ValueError(f"phi must be positive and finite, got {phi!r}")
+        for g in gains:
+            g.check_sample_time(ts, resample)
+        for i in range(b):
+            gains[i % len(gains)].check_model(designs[i % len(designs)], remodel)
+        digital = {g.sample_time is not None for g in gains}
+        if len(digital) > 1:
+            raise ValueError("gains mix digital and continuous designs: the rate filter "
+                             "would differ between members")
+        if rate_filter is None:
+            rate_filter = RATE_FILTER if digital.pop() else False
+        if rate_filter is not False:
+            rate_filter = check_real("rate_filter", rate_filter)
+            if rate_filter <= 0:
+                raise ValueError(f"rate_filter must be a positive corner (Hz) or False, "
+                                 f"got {rate_filter!r}")
+        self.filtered = rate_filter is not False
+        self._a = math.exp(-2 * math.pi * rate_filter * ts) if self.filtered else 0.0
+        designs = designs * b if len(designs) == 1 else designs
+        gains = gains * b if len(gains) == 1 else gains
+        self.designs = designs
+        n = self.n_dof = designs[0].n_dof
+        m = self.n_flex = n - 2
+        shape = (2, 2 * m)
+        kinds = {_slow_kind(spec, g) for g in gains}
+        if len(kinds) > 1:
+            raise ValueError(f"gains mix slow laws {sorted(kinds)}")
+        self.kind = kinds.pop()
+        eye = np.eye(2)
+        lam, g1, g2, rho, rate, eps_r, boundary = [], [], [], [], [], [], []
+        k1, kmeas, n0, p, t, d1, ks = [], [], [], [], [], [], []
+        terms = {}
+        for i, (arm, g) in enumerate(zip(designs, gains)):
+            lam_i = np.asarray(g.lam, dtype=float) * (eye if np.ndim(g.lam) == 0 else 1)
+            lam.append(lam_i)
+            if self.kind == "computed_torque":
+                g1.append(np.asarray(g.kd, dtype=float) * np.ones((2, 2)) if np.ndim(g.kd) else
+                          g.kd * eye)
+                g2.append(np.asarray(g.kp, dtype=float) * np.ones((2, 2)) if np.ndim(g.kp) else
+                          g.kp * eye)
+            else:
+                g1.append(lam_i)
+                g2.append(np.zeros((2, 2)))
+            rho.append(np.broadcast_to(g.rho, (2,)) if self.kind == "sliding" else np.zeros(2))
+            q, e, bd = g.reaching if self.kind == "reaching" else (0.0, 0.0, 1.0)
+            rate.append(q)
+            eps_r.append(e)
+            boundary.append(bd)
+            fast = spec.fast_block is not None
+            if fast and spec.fast_kernel != "state_feedback":
+                raise ValueError(f"controller {spec.name!r} has a fast law the batched "
+                                 "engine has no kernel for: run it with simulate()")
+            if fast and g.k is None:
+                raise ValueError(f"gains[{i}] has no fast gain (k is None) for "
+                                 f"{spec.name!r}")
+            k = np.zeros(shape) if not fast else np.asarray(getattr(g.k, "gain", g.k), float)
+            if k.shape != shape:
+                raise ValueError(f"gains[{i}] has a fast gain of shape {k.shape}; the design "
+                                 f"model has n_modes={arm.n_modes} (shape {shape})")
+            if id(arm) not in terms:      # each design model's terms once
+                cols, pm, _ = arm.mass_matrix_terms()
+                terms[id(arm)] = (epsilon(arm), cols[:, :2], pm[:, :2],
+                                  arm.rest_bias_tensor()[:, :2, :2].reshape(n, 4),
+                                  np.diag(arm.damping_matrix)[:2],
+                                  np.diag(scaled_stiffness(arm)))
+            ep, n0_i, p_i, t_i, d1_i, ks_i = terms[id(arm)]
+            k1.append(k[:, :m])
+            kmeas.append(np.hstack([k[:, :m] / ep, k[:, m:] / np.sqrt(ep)]))
+            n0.append(n0_i)
+            p.append(p_i)
+            t.append(t_i)
+            d1.append(d1_i)
+            ks.append(ks_i)
+        stack = np.stack
+        self._lam, self._g1, self._g2 = stack(lam), stack(g1), stack(g2)
+        self._rho, self._phi = stack(rho), float(phi)
+        self._rate = np.array(rate)[:, None]
+        self._eps = np.array(eps_r)[:, None]
+        self._boundary = np.array(boundary)[:, None]
+        self._k1, self._kmeas = stack(k1), stack(kmeas)
+        self._n0, self._p, self._t = stack(n0), stack(p), stack(t)
+        self._d1, self._ks = stack(d1), stack(ks)
+        self.n_states = (2 if self.filtered else 0) + (8 if self.delay else 0)
+
+    def initial_state(self):
+        """The law's states at t = 0: filtered rates and (with delay) last outputs, zero."""
+        return np.zeros((self.size, self.n_states))
+
+    def law(self, xf, theta, dtheta, x_fast, ref):
+        """(rates seen, [tau, tau_s, tau_f, s]) of every member: xf the filter states
+        (B, 2), theta and dtheta (B, 2), x_fast = [eta; eta'] in the design model's modes
+        (B, 2 m), ref the reference (theta_d, theta_d', theta_d'') each (2,) or (B, 2)."""
+        r = self._a * xf + (1 - self._a) * dtheta if self.filtered else dtheta
+        e = theta - ref[0]
+        de = r - ref[1]
+        s = de + member_matvec(self._lam, e)
+        c, sn = np.cos(theta[:, 1:2, None]), np.sin(theta[:, 1:2])
+        cols = self._n0 + c * self._p
+        a, bb = r[:, 0:1], r[:, 1:2]
+        h = sn * member_matvec(self._t, np.concatenate([a * a, a * bb, a * bb, bb * bb], axis=1))
+        wanted = ref[2] - member_matvec(self._g1, de) - member_matvec(self._g2, e)
+        wanted = wanted - (self._rate * s + self._eps * np.clip(s / self._boundary, -1, 1))
+        tau_s = member_matvec(cols[:, :2], wanted) + h[:, :2] + self._d1 * r
+        tau_s = tau_s - self._rho * np.tanh(s / self._phi)
+        inner = _solve2(cols[:, :2], self._d1 * r + h[:, :2] - tau_s)
+        dbar = (member_matvec(cols[:, 2:], inner) - h[:, 2:]) / self._ks
+        tau_f = member_matvec(self._k1, dbar) - member_matvec(self._kmeas, x_fast)
+        return r, np.concatenate([tau_s + tau_f, tau_s, tau_f, s], axis=1)
+
+    def step(self, xc, theta, dtheta, x_fast, ref):
+        """(outputs at this sample, next states), as the controller system's output and
+        update functions."""
+        xf = xc[:, :2] if self.filtered else None
+        r, out = self.law(xf, theta, dtheta, x_fast, ref)
+        parts = [r] if self.filtered else []
+        if self.delay:
+            parts.append(out)
+            out = xc[:, -8:]
+        return out, (np.concatenate(parts, axis=1) if parts else xc)
+
+
+def member_matvec(a, v):
+    """a[b] @ v[b] for every member b: a (B, r, c), v (B, c) -> (B, r)."""
+    return (a @ v[..., None])[..., 0]
+
+
+def _solve2(m, v):
+    """A 2 x 2 solve by Cramer's rule (as `tlfmctl.perturbation.SlowTerms` does) over
+    members: m (B, 2, 2), v (B, 2)."""
+    det = m[:, 0, 0] * m[:, 1, 1] - m[:, 0, 1] * m[:, 1, 0]
+    return np.stack([m[:, 1, 1] * v[:, 0] - m[:, 0, 1] * v[:, 1],
+                     m[:, 0, 0] * v[:, 1] - m[:, 1, 0] * v[:, 0]], axis=1) / det[:, None]
+
+
+def has_kernel(spec):
+    """Whether `DigitalLawBatch` has a kernel for controller spec `spec`: a slow law of
+    eq. (34), the reaching law or computed torque, and no fast law or the state feedback
+    of eq. (37).
+
+    Examples
+    --------
+    >>> from tlfmctl.registry import controller_spec
+    >>> has_kernel(controller_spec("composite"))
+    True
+    """
+    return spec.slow_kernel in ("sliding", "computed_torque") and (
+        spec.fast_block is None or spec.fast_kernel == "state_feedback")
