@@ -185,6 +185,12 @@ class DigitalLawBatch:
         self._n0, self._p, self._t = stack(n0), stack(p), stack(t)
         self._d1, self._ks = stack(d1), stack(ks)
         self.n_states = (2 if self.filtered else 0) + (8 if self.delay else 0)
+        # member 0's rows, for law_one; k1 None where the member has no fast gain
+        self._one = {name: getattr(self, f"_{name}")[0] for name in (
+            "lam", "g1", "g2", "n0", "p", "t", "d1", "ks", "rho", "rate", "eps", "boundary",
+            "k1", "kmeas")}
+        if not np.any(self._one["k1"]) and not np.any(self._one["kmeas"]):
+            self._one["k1"] = None
 
     def initial_state(self):
         """The law's states at t = 0: filtered rates and (with delay) last outputs, zero."""
@@ -210,6 +216,42 @@ class DigitalLawBatch:
         dbar = (member_matvec(cols[:, 2:], inner) - h[:, 2:]) / self._ks
         tau_f = member_matvec(self._k1, dbar) - member_matvec(self._kmeas, x_fast)
         return r, np.concatenate([tau_s + tau_f, tau_s, tau_f, s], axis=1)
+
+    def law_one(self, xf, theta, dtheta, x_fast, ref):
+        """`law` of a batch of one, on 1-D arrays (xf (2,) or None, theta, dtheta (2,),
+        x_fast (2 m,), ref three (2,)): the same operations in the same order on the
+        member's rows, less the terms that are zero for its kind (exactly zero: the sums
+        are unchanged), without the batch axis's reshapes, which would make a single
+        run's law twice as slow. `create_digital_controller` steps it; the tests hold a
+        batch's members to their single runs (bit for bit where measured)."""
+        one = self._one
+        r = self._a * xf + (1 - self._a) * dtheta if self.filtered else dtheta
+        e = theta - ref[0]
+        de = r - ref[1]
+        s = de + one["lam"] @ e
+        theta2 = float(theta[1])
+        cols = one["n0"] + math.cos(theta2) * one["p"]
+        a, bb = float(r[0]), float(r[1])
+        h = math.sin(theta2) * (one["t"] @ np.array([a * a, a * bb, a * bb, bb * bb]))
+        wanted = ref[2] - one["g1"] @ de
+        if self.kind == "computed_torque":
+            wanted = wanted - one["g2"] @ e
+        elif self.kind == "reaching":
+            wanted = wanted - (one["rate"] * s + one["eps"] * np.minimum(np.maximum(
+                s / one["boundary"], -1), 1))
+        tau_s = cols[:2] @ wanted + h[:2] + one["d1"] * r
+        if self.kind == "sliding":
+            tau_s = tau_s - one["rho"] * np.tanh(s / self._phi)
+        if one["k1"] is None:
+            tau_f = np.zeros(2)
+        else:
+            m, v = cols[:2], one["d1"] * r + h[:2] - tau_s
+            det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+            inner = np.array([m[1, 1] * v[0] - m[0, 1] * v[1],
+                              m[0, 0] * v[1] - m[1, 0] * v[0]]) / det
+            dbar = (cols[2:] @ inner - h[2:]) / one["ks"]
+            tau_f = one["k1"] @ dbar - one["kmeas"] @ x_fast
+        return r, np.concatenate([tau_s + tau_f, tau_s, tau_f, s])
 
     def step(self, xc, theta, dtheta, x_fast, ref):
         """(outputs at this sample, next states), as the controller system's output and

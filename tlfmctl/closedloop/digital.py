@@ -197,10 +197,8 @@ def _law(arm, gains, spec, ts, phi, rate_filter, rates, remodel, resample):
                                  remodel=remodel, resample=resample)
 
         def law(x, u):
-            _, out = kernel.law(x[None, :2] if kernel.filtered else None, u[None, 0:2],
-                                u[None, 2:4], u[None, 4:f0],
-                                (u[f0:f0 + 2], u[f0 + 2:f0 + 4], u[f0 + 4:f0 + 6]))
-            return out[0]
+            return kernel.law_one(x[:2] if kernel.filtered else None, u[0:2], u[2:4],
+                                  u[4:f0], (u[f0:f0 + 2], u[f0 + 2:f0 + 4], u[f0 + 4:f0 + 6]))[1]
 
         return law
     blocks = loop_blocks(arm, gains, spec.name, False, False, paper_reference, phi)
