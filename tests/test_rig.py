@@ -135,6 +135,37 @@ def test_fit_recovers_parameters_of_a_synthetic_run():
 
 
 @pytest.mark.slow
+def test_runs_of_both_of_quansers_loops_are_fitted_at_once():
+    """Issue 23: a run under full-state and one under partial-state feedback, replayed on
+    a known arm, fitted together with each run's own loop: the fit finds the arm and fits
+    both runs. At the true arm the cost is zero with each run's own loop and not with
+    full-state feedback for both: the loops are used per run, not one for all."""
+    from tlfmctl.rig import run_feedbacks
+
+    short = RUN.window(0.0, 2.0)
+    base = identified_params().replace(joint_coulomb=(identified_params().joint_coulomb[0],
+                                                      0.0))
+    truth = {"rigidity_scale_1": 0.6, "torque_scale_1": 0.8}
+    arm = apply_parameters(base, truth)
+    runs = [replay(short, arm, feedback="full"), replay(short, arm, feedback="partial")]
+    assert np.abs(runs[0]["defl1_deg"] - runs[1]["defl1_deg"]).max() > 0.05   # they differ
+    start = {"rigidity_scale_1": 0.8, "torque_scale_1": 1.05}
+    both = fit(runs, base, parameters=list(truth), columns=STAGE_1, start=start, max_nfev=8,
+               feedback=("full", "partial"))
+    for name, value in truth.items():
+        assert both.values[name] == pytest.approx(value, rel=0.01), both.values
+    assert min(f["defl1_deg"] for f in both.fit_after) > 95
+    at_truth = {loops: fit(runs, base, parameters=list(truth), columns=STAGE_1, start=truth,
+                           max_nfev=1, feedback=loops).cost
+                for loops in (("full", "partial"), "full")}
+    assert at_truth[("full", "partial")] < 1e-12 < 1e-3 < at_truth["full"], at_truth
+    with pytest.raises(ValueError, match=r"one of them per run \(2 runs\)"):
+        run_feedbacks(runs, ("full",))
+    with pytest.raises(ValueError, match="'full' or 'partial'"):
+        run_feedbacks(runs, ("full", "fsf"))
+
+
+@pytest.mark.slow
 def test_multistart_fits_find_the_synthetic_truth_and_say_how_far_apart_they_end():
     """Issue 23: two starts (the default and a seeded draw within a factor of two)
     on the synthetic run above; each ends at the truth, so the spread of the optima near

@@ -24,7 +24,7 @@ from .._faces import own_public_classes
 from ..model import TLFM  # noqa: F401 (as numpy, for the examples)
 from .identify import (DEFAULT_FIT, FIT_PARAMETERS, FIT_STEP, FitResult, HAND_CALIBRATION,
                        SEPARABLE, apply_parameters, default_start, fit, fit_provenance,
-                       identified_params, sensitivity)
+                       identified_params, run_feedbacks, sensitivity)
 from .quanser import (QUANSER_BIAS_WINDOW, QUANSER_GAINS, QUANSER_GAUGE_FILTER,
                       QUANSER_RATE_FILTER, QUANSER_SAMPLE_TIME, quanser_lqr)
 from .replays import replay, replay_batch
@@ -44,6 +44,6 @@ __all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GA
            "design_params", "SENSOR_SCENARIOS", "SensorStudy", "sensor_study",
            "sensor_run_metrics", "SETTLE_BAND", "SETTLE_WITHIN", "default_start",
            "START_FACTOR", "MultiStartFit", "fit_multistart", "CrossValidation",
-           "cross_validation"]
+           "cross_validation", "run_feedbacks"]
 
 own_public_classes(globals())

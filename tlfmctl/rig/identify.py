@@ -13,7 +13,7 @@ from ..closedloop import SimulationDiverged
 from ..params import IDENTIFIED_PARAMS, TLFMParams, check_count, check_instance, check_real
 from .quanser import check_feedback
 from .replays import replay, replay_batch
-from .runs import COLUMNS, FIT_COLUMNS, RigRun
+from .runs import COLUMNS, FIT_COLUMNS, RigRun, load_run  # noqa: F401 (load_run: examples)
 
 
 FIT_PARAMETERS = {
@@ -134,16 +134,39 @@ class FitResult:
         return [(c, self.fit_before[0][c], self.fit_after[0][c]) for c in FIT_COLUMNS]
 
 
-def _residuals(runs, base, names, v, n_modes, feedback, columns=FIT_COLUMNS):
-    return _batch_residuals(runs, base, names, [v], n_modes, feedback, columns)[0]
+def run_feedbacks(runs, feedback):
+    """The loop that produced each of `runs` (a list): `feedback` is one of "full" and
+    "partial" for all of them, or a sequence of them, one per run.
+
+    Examples
+    --------
+    >>> run = load_run("quanser_2dsfl_fsf")
+    >>> run_feedbacks([run, run], ("full", "partial"))
+    ['full', 'partial']
+    """
+    if isinstance(feedback, str):
+        return [check_feedback(feedback)] * len(runs)
+    try:
+        given = list(feedback)
+    except TypeError:
+        given = None
+    if given is None or len(given) != len(runs):
+        raise ValueError(f"feedback must be 'full' or 'partial', or one of them per run "
+                         f"({len(runs)} runs), got {feedback!r}")
+    return [check_feedback(f) for f in given]
 
 
-def _batch_residuals(runs, base, names, vs, n_modes, feedback, columns=FIT_COLUMNS):
+def _residuals(runs, base, names, v, n_modes, feedbacks, columns=FIT_COLUMNS):
+    return _batch_residuals(runs, base, names, [v], n_modes, feedbacks, columns)[0]
+
+
+def _batch_residuals(runs, base, names, vs, n_modes, feedbacks, columns=FIT_COLUMNS):
     """The fit's residual vector at each parameter vector of `vs` (None where a replay
-    diverges), every run replayed for all of them in one batch (`replay_batch`)."""
+    diverges), every run replayed under its own loop (`feedbacks`, one per run) for all
+    of them in one batch (`replay_batch`)."""
     params = [apply_parameters(base, dict(zip(names, v))) for v in vs]
     out = [[] for _ in vs]
-    for run in runs:
+    for run, feedback in zip(runs, feedbacks):
         spreads = [np.std(run[c]) or 1.0 for c in columns]
         for i, sim in enumerate(replay_batch(run, params, n_modes=n_modes,
                                              feedback=feedback)):
@@ -159,13 +182,13 @@ def _batch_residuals(runs, base, names, vs, n_modes, feedback, columns=FIT_COLUM
 
 def _columns(args):
     """The residuals of a chunk of the Jacobian's columns, one batch."""
-    runs, base, names, v, js, steps, n_modes, feedback, columns = args
+    runs, base, names, v, js, steps, n_modes, feedbacks, columns = args
     vs = []
     for j, step in zip(js, steps):
         w = np.array(v, dtype=float)
         w[j] += step
         vs.append(w)
-    return _batch_residuals(runs, base, names, vs, n_modes, feedback, columns)
+    return _batch_residuals(runs, base, names, vs, n_modes, feedbacks, columns)
 
 
 def _diverged(runs):
@@ -174,13 +197,13 @@ def _diverged(runs):
     return 10.0 / math.sqrt(len(runs[0].t))
 
 
-def _difference_jacobian(mapper, runs, base, names, v, f0, steps, n_modes, feedback,
+def _difference_jacobian(mapper, runs, base, names, v, f0, steps, n_modes, feedbacks,
                          columns, chunks=1):
     """Forward differences of `_residuals` at v with `steps`, a column per parameter:
     the columns in `chunks` batches (`replay_batch`), run by ``mapper`` (`map`, or an
     executor's, one chunk per worker)."""
     order = np.array_split(np.arange(len(v)), max(1, min(int(chunks), len(v))))
-    tasks = [(runs, base, names, v, list(js), [steps[j] for j in js], n_modes, feedback,
+    tasks = [(runs, base, names, v, list(js), [steps[j] for j in js], n_modes, feedbacks,
               columns) for js in order if len(js)]
     cols = [c for part in mapper(_columns, tasks) for c in part]
     return np.stack([(np.full_like(f0, _diverged(runs)) if c is None else c) - f0
@@ -218,7 +241,9 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
         Starting values; default `HAND_CALIBRATION` where it has them, else the base's
         (1 for a scale).
     n_modes : int
-    feedback : {"full", "partial"}
+    feedback : {"full", "partial"} or sequence of them
+        The loop that produced the runs, Quanser's full- or partial-state feedback: one
+        for all, or one per run (runs of both loops fitted at once).
     columns : sequence of str
         The columns compared (default `FIT_COLUMNS`).
     max_nfev : int
@@ -240,7 +265,7 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
     for name in names:
         if name not in FIT_PARAMETERS:
             raise ValueError(f"unknown parameter {name!r}; known: {list(FIT_PARAMETERS)}")
-    feedback = check_feedback(feedback)
+    feedbacks = run_feedbacks(runs, feedback)
     columns = list(columns)
     unknown = [c for c in columns if c not in COLUMNS or c == "t_s"]
     if unknown or not columns:
@@ -265,7 +290,7 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
         key = np.asarray(v, dtype=float).tobytes()
         if state.get("key") == key:       # least_squares asks f(v), then J(v): once
             return state["value"]
-        r = _residuals(runs, base, names, v, n_modes, feedback, columns)
+        r = _residuals(runs, base, names, v, n_modes, feedbacks, columns)
         if r is None:  # a diverging replay: a fit far worse than any converging one
             r = np.full(state.get("size", sum(len(x.t) for x in runs) * len(columns)),
                         _diverged(runs))
@@ -282,7 +307,7 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
         steps = diff_step * np.maximum(np.abs(v), 1e-2)
         steps = np.where(v + steps > upper, -steps, steps)
         return _difference_jacobian(executor.map if executor else map, runs, base, names,
-                                    v, f0, steps, n_modes, feedback, columns,
+                                    v, f0, steps, n_modes, feedbacks, columns,
                                     chunks=int(jobs))
 
     try:
@@ -294,8 +319,9 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
     values = dict(zip(names, (float(v) for v in res.x)))
     fitted = apply_parameters(base, values)
     before = [replay(r, apply_parameters(base, dict(zip(names, x0))), n_modes=n_modes,
-                     feedback=feedback).nrmse(r) for r in runs]
-    after = [replay(r, fitted, n_modes=n_modes, feedback=feedback).nrmse(r) for r in runs]
+                     feedback=f).nrmse(r) for r, f in zip(runs, feedbacks)]
+    after = [replay(r, fitted, n_modes=n_modes, feedback=f).nrmse(r)
+             for r, f in zip(runs, feedbacks)]
     # (a diverging replay at the start or the end raises here, naming when)
     sd, corr, pairs = _spread(res.jac, res.fun, names)
     return FitResult(values=values, params=fitted, start=dict(zip(names, map(float, x0))),
@@ -337,7 +363,8 @@ def sensitivity(runs, params=None, *, parameters=tuple(FIT_PARAMETERS), n_modes=
     `fit` (forward differences, relative step `diff_step`, on `jobs` processes) for
     `parameters` taken as values of `params` (a scale is 1 there), and from it each
     parameter's one-sigma spread, their correlations and the pairs the data cannot
-    separate. Default every parameter of `FIT_PARAMETERS`, the hub inertias included.
+    separate. Default every parameter of `FIT_PARAMETERS`, the hub inertias included;
+    `feedback` as in `fit` (one loop for all runs, or one per run).
 
     Returns
     -------
@@ -350,11 +377,12 @@ def sensitivity(runs, params=None, *, parameters=tuple(FIT_PARAMETERS), n_modes=
     names = list(parameters)
     v = np.array([1.0 if FIT_PARAMETERS[n][2] == "scale" else _current(base, n)
                   for n in names])
-    f0 = _residuals(runs, base, names, v, n_modes, check_feedback(feedback))
+    feedbacks = run_feedbacks(runs, feedback)
+    f0 = _residuals(runs, base, names, v, n_modes, feedbacks)
     if f0 is None:
         raise SimulationDiverged("the replay diverges at the parameters given", 0.0, "state")
     steps = diff_step * np.maximum(np.abs(v), 1e-2)
-    options = (runs, base, names, v, f0, steps, n_modes, feedback, FIT_COLUMNS)
+    options = (runs, base, names, v, f0, steps, n_modes, feedbacks, FIT_COLUMNS)
     if jobs > 1:
         from ..workers import process_pool
         with process_pool(int(jobs)) as pool:

@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from ..params import TLFMParams, check_count, check_real
-from .identify import DEFAULT_FIT, FIT_PARAMETERS, check_runs, default_start, fit
+from .identify import DEFAULT_FIT, FIT_PARAMETERS, check_runs, default_start, fit, run_feedbacks
 from .replays import replay
 from .runs import FIT_COLUMNS
 
@@ -143,11 +143,11 @@ class CrossValidation:
                  f["reference_held_out"][c]) for f in self.folds for c in self.columns]
 
 
-def _held_out_score(run, arm, start, options):
-    """NRMSE (%) of `arm`'s replay of the whole `run` from rest, on its samples from
-    `start` (s) on: the part a fit on the samples before it did not see."""
-    sim = replay(run, arm, n_modes=options.get("n_modes", 2),
-                 feedback=options.get("feedback", "full"))
+def _held_out_score(run, arm, start, feedback, options):
+    """NRMSE (%) of `arm`'s replay of the whole `run` (under its loop, `feedback`) from
+    rest, on its samples from `start` (s) on: the part a fit on the samples before it
+    did not see."""
+    sim = replay(run, arm, n_modes=options.get("n_modes", 2), feedback=feedback)
     return sim.window(start).nrmse(run.window(start), options.get("columns", FIT_COLUMNS))
 
 
@@ -185,28 +185,32 @@ def cross_validation(runs, params=None, *, split=0.5, reference=None, **options)
         raise ValueError(f"split must be in (0, 1), got {split!r}")
     reference = identified_params() if reference is None else reference
     columns = list(options.get("columns", FIT_COLUMNS))
+    feedbacks = run_feedbacks(runs, options.pop("feedback", "full"))
     folds = []
     if len(runs) == 1:
-        run = runs[0]
+        run, loop = runs[0], feedbacks[0]
         cut = run.t[0] + split * (run.t[-1] - run.t[0])
         cut = float(run.t[np.searchsorted(run.t, cut)])
         train = run.window(run.t[0], cut)
-        fitted = fit(train, params, **options)
+        fitted = fit(train, params, feedback=loop, **options)
         folds.append(dict(trained_on=f"{run.name} t < {cut:g} s",
                           scored_on=f"{run.name} t >= {cut:g} s", fit=fitted,
                           train=fitted.fit_after[0],
-                          held_out=_held_out_score(run, fitted.params, cut, options),
-                          reference_held_out=_held_out_score(run, reference, cut, options)))
+                          held_out=_held_out_score(run, fitted.params, cut, loop, options),
+                          reference_held_out=_held_out_score(run, reference, cut, loop,
+                                                             options)))
     else:
-        for i, held in enumerate(runs):
+        for i, (held, loop) in enumerate(zip(runs, feedbacks)):
             others = runs[:i] + runs[i + 1:]
-            fitted = fit(others, params, **options)
+            fitted = fit(others, params, feedback=feedbacks[:i] + feedbacks[i + 1:],
+                         **options)
             folds.append(dict(
                 trained_on=", ".join(r.name for r in others), scored_on=held.name,
                 fit=fitted, train={c: float(np.mean([f[c] for f in fitted.fit_after]))
                                    for c in columns},
-                held_out=_held_out_score(held, fitted.params, held.t[0], options),
-                reference_held_out=_held_out_score(held, reference, held.t[0], options)))
+                held_out=_held_out_score(held, fitted.params, held.t[0], loop, options),
+                reference_held_out=_held_out_score(held, reference, held.t[0], loop,
+                                                   options)))
     return CrossValidation(folds=folds, columns=columns)
 
 
