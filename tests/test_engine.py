@@ -144,7 +144,7 @@ def test_bad_batches_say_what_is_wrong(arm, digital):
     gains = digital("rigid_only")
     with pytest.raises(ValueError, match=r"plants\[1\] must be a TLFM"):
         sampled_runs("rigid_only", [arm, "arm"], arm=arm, gains=gains, T=0.1)
-    with pytest.raises(ValueError, match="chunk must be a positive integer"):
+    with pytest.raises(ValueError, match="chunk must be a positive whole number"):
         sampled_runs("rigid_only", [arm], arm=arm, gains=gains, T=0.1, chunk=0)
     with pytest.raises(ValueError, match=r"gains must be one Gains or one per plant \(2\)"):
         sampled_runs("rigid_only", [arm, arm], arm=arm, gains=[gains] * 3, T=0.1)

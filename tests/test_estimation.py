@@ -251,7 +251,7 @@ def test_bad_sensor_and_feedback_arguments_name_what_is_wrong(estimator):
         digital_controller(ARM, feedback="output", delay=True)
     with pytest.raises(ValueError, match="gauge_noise must be positive"):
         design_estimator(ARM, sensors=Sensors.exact())
-    with pytest.raises(ValueError, match="grid must be a positive integer"):
+    with pytest.raises(ValueError, match="grid must be a positive whole number"):
         design_estimator(ARM, grid=0)
     other = design_estimator(TLFM(n_modes=3), TS, grid=1)
     with pytest.raises(ValueError, match="another model"):

@@ -66,7 +66,7 @@ def test_monte_carlo_and_sweep_same_on_a_dask_cluster(serial):
 
 
 @pytest.mark.parametrize("kwargs, words", [
-    (dict(n_draws=0), "n_draws must be a positive integer"),
+    (dict(n_draws=0), "n_draws must be a positive whole number"),
     (dict(ranges={"mass": (0, 1)}), "ranges has unknown key 'mass'"),
     (dict(ranges={"payload_mass": (1.0, 0.5)}), "must have low <= high"),
 ])

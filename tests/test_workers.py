@@ -65,7 +65,7 @@ def test_pool_runs_work_and_says_its_size():
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
 def test_pool_size_is_checked(bad):
-    with pytest.raises(ValueError, match="workers must be an integer"):
+    with pytest.raises(ValueError, match="workers must be a positive whole number"):
         process_pool(bad)
 
 

@@ -38,7 +38,7 @@ from .controllers import (DISTURBANCE_AMPLITUDE, disturbance_system, modal_map,
                           paper_reference, signal_labels)
 from .model import SMALL_DEFLECTION_RANGE, TLFM
 from .laws import DigitalLawBatch, member_matvec
-from .params import check_bool, check_instance, check_positive
+from .params import check_bool, check_count, check_instance, check_positive
 from .registry import controller_spec
 from .sensors import gauge_matrix
 from .stepping import (ArmBatch, arms_of_one_count, held_batch_stepper, run_times,
@@ -364,8 +364,7 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
     if len(designs) not in (1, b):
         raise ValueError(f"arm must be one TLFM or one per plant ({b}), got {len(designs)}")
     designs = designs * b if len(designs) == 1 else designs
-    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
-        raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
+    check_count("chunk", chunk)
     spec = controller_spec(controller)
     ts = check_positive("sample_time", sample_time, "s")
     per_output, _, _ = sample_grid(*run_times(T, output_dt), ts)

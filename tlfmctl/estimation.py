@@ -20,7 +20,8 @@ import control as ct
 import numpy as np
 
 from .model import TLFM
-from .params import IDENTIFIED_PARAMS, check_array, check_instance, check_positive, check_real
+from .params import (IDENTIFIED_PARAMS, check_array, check_count, check_instance, check_positive,
+                     check_real)
 from .sensors import Sensors, encoder_resolution, gauge_matrix
 
 __all__ = ["rest_linearisation", "design_estimator", "Estimator", "ESTIMATOR_GRID",
@@ -292,8 +293,7 @@ def design_estimator(arm, sample_time=0.002, *, sensors=None, torque_noise=None,
     if disturbance and dd <= 0:
         raise ValueError(f"disturbance_drift must be positive (N m), got "
                          f"{disturbance_drift!r}")
-    if isinstance(grid, bool) or not isinstance(grid, (int, np.integer)) or grid < 1:
-        raise ValueError(f"grid must be a positive integer, got {grid!r}")
+    check_count("grid", grid)
     n = arm.n_dof
     nd = 2 if disturbance else 0
     nx = 2 * n + 2 + nd

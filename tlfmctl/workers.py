@@ -15,6 +15,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 from threadpoolctl import threadpool_limits
 
+from .params import check_count
+
 __all__ = ["process_pool", "PARENT_POLL", "one_blas_thread", "Progress", "PROGRESS_DELAY",
            "PROGRESS_LINE_EVERY"]
 
@@ -85,8 +87,7 @@ def process_pool(workers, *, poll=PARENT_POLL):
     ...     sorted(pool.map(abs, [-2, 1]))
     [1, 2]
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer of at least 1, got {workers!r}")
+    workers = check_count("workers", workers)
     if not (isinstance(poll, (int, float)) and poll > 0):
         raise ValueError(f"poll must be a positive number of seconds, got {poll!r}")
     return _Pool(workers, float(poll))

@@ -6,7 +6,7 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
-from ..params import check_array, check_real
+from ..params import check_array, check_count, check_real
 
 
 def plant_matrices(system, index=None):
@@ -65,10 +65,7 @@ def check_sample_time(dt):
 
 
 def check_iterations(max_iterations):
-    if (isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer))
-            or max_iterations < 1):
-        raise ValueError(f"max_iterations must be a positive integer, got {max_iterations!r}")
-    return int(max_iterations)
+    return check_count("max_iterations", max_iterations)
 
 
 def check_initial_states(initial_states, n):

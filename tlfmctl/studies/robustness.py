@@ -15,7 +15,8 @@ from ..closedloop import (SimulationDiverged, design_gains, linearize_loop,
 from ..engine import sampled_runs
 from ..model import TLFM
 from ..modes import MAX_MODES
-from ..params import TLFMParams, check_bool, check_instance, check_positive, check_real
+from ..params import (TLFMParams, check_bool, check_count, check_instance, check_positive,
+                      check_real)
 from ..registry import controller_spec
 from .jobs import check_executor, run_jobs
 from .metrics import PAPER_TIP_CLAIMS, run_metrics
@@ -328,8 +329,7 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
     >>> len(mc.metrics), mc.diverged, mc.stable_fraction
     (2, [None, None], 1.0)
     """
-    if isinstance(n_draws, bool) or not isinstance(n_draws, (int, np.integer)) or n_draws < 1:
-        raise ValueError(f"n_draws must be a positive integer, got {n_draws!r}")
+    check_count("n_draws", n_draws)
     controller_spec(controller)
     check_controller_model(controller_model)
     T = check_positive("T", T, "s")
@@ -341,8 +341,7 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
         sample_time = check_positive("sample_time", sample_time, "s")
     elif check_bool("delay", delay):
         raise ValueError("delay=True needs sample_time=: a continuous loop has no samples")
-    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
-        raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
+    check_count("chunk", chunk)
     design = TLFM(params, n_modes)
     if gains is None:
         gains = design_gains(design, controller, sample_time=sample_time)
