@@ -10,7 +10,8 @@ import pytest
 
 from tlfmctl import TLFM, simulate
 from tlfmctl.closedloop import design_gains
-from tlfmctl.studies import METRIC_FIELDS, fast_design_family, run_metrics, spillover_study
+from tlfmctl.studies import (METRIC_FIELDS, MISMATCH_CASES, fast_design_family, run_metrics,
+                             spillover_study)
 from tlfmctl.cli import main
 from tlfmctl.reproduction import reproduce
 from tlfmctl.reproduction.report import _spillover_section
@@ -105,9 +106,11 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     # family of 13 is what `tlfmctl reproduce` maps)
     family = {**fast_design_family(TLFM(), decays=(0.2,), bounded_decays=(), hinf_weights=()),
               "none": np.zeros((2, 8))}
+    # model mismatch on two of its cases (each controller on each: tests/test_mismatch.py)
+    cases = {k: MISMATCH_CASES[k] for k in ("nominal", "payload 0.5 kg, unknown")}
     metrics = reproduce(str(out), controllers=("composite", "rigid_only"), markdown=str(md),
                         progress=None, spillover=False, monte_carlo_draws=2,
-                        rig_sensors=False, tradeoff=family)   # rig sensors: below
+                        rig_sensors=False, tradeoff=family, mismatch=cases)   # sensors: below
     on_disk = json.loads((out / "metrics.json").read_text())
     for key in ("epsilon", "lambda", "k", "fast_closed_loop_poles", "runs"):
         assert key in on_disk
@@ -147,7 +150,7 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     # model mismatch: each controller on each case, the table's rows from the metrics
     mm = on_disk["model_mismatch"]
     assert "## Model mismatch" in report
-    assert len(mm["runs"]) == 2 * len(mm["cases"])
+    assert list(mm["cases"]) == list(cases) and len(mm["runs"]) == 2 * len(cases)
     for row in mm["runs"]:
         tip = row["metrics"]["max_abs_tip_deflection_after_2s_m"]
         assert (f"| {row['controller']} | {row['case']} | {1e3 * tip[0]:.3g}, "

@@ -55,10 +55,11 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
         serially, half that on two workers): a report section, a table and
         ``fig9_fast_design_tradeoff.png``; a dict (name to fast gain) maps those designs
         instead.
-    mismatch : bool
+    mismatch : bool or dict
         Also run `controllers` on plants they do not know (`tlfmctl.studies.model_mismatch`:
         a 0.5 kg payload, unknown and known, and three modes per link): a section, a table
-        and ``fig10_model_mismatch.png``.
+        and ``fig10_model_mismatch.png``; a dict (name to case, as
+        `tlfmctl.studies.MISMATCH_CASES`) runs those cases instead.
     spillover : bool
         Also run `tlfmctl.studies.spillover_study` (45 cases, about 2 min serially): a
         section and ``fig11_spillover.png``.
@@ -110,9 +111,10 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     bars = None if progress else False        # the long studies' own progress bars
     if not isinstance(tradeoff, dict):
         tradeoff = check_bool("tradeoff", tradeoff)
-    mismatch, spillover, digital, rig_sensors = (check_bool(name, value) for name, value in (
-        ("mismatch", mismatch), ("spillover", spillover), ("digital", digital),
-        ("rig_sensors", rig_sensors)))
+    if not isinstance(mismatch, dict):
+        mismatch = MISMATCH_CASES if check_bool("mismatch", mismatch) else {}
+    spillover, digital, rig_sensors = (check_bool(name, value) for name, value in (
+        ("spillover", spillover), ("digital", digital), ("rig_sensors", rig_sensors)))
     if (isinstance(monte_carlo_draws, bool) or not isinstance(monte_carlo_draws, (int, np.integer))
             or monte_carlo_draws < 0):
         raise ValueError(f"monte_carlo_draws must be a non-negative integer, got "
@@ -132,8 +134,8 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     if tradeoff:
         trade = _tradeoff_section(metrics, arm, tradeoff, executor, bars, say)
     if mismatch:
-        studies[MISMATCH_FIGURE] = _mismatch_section(metrics, params, controllers, executor,
-                                                     bars, say)
+        studies[MISMATCH_FIGURE] = _mismatch_section(metrics, params, controllers, mismatch,
+                                                     executor, bars, say)
     if spillover:
         studies[SPILLOVER_FIGURE] = _spillover_section(metrics, arm, params, executor, bars,
                                                        say)
@@ -249,11 +251,11 @@ def _tradeoff_section(metrics, arm, tradeoff, executor, bars, say):
     return trade
 
 
-def _mismatch_section(metrics, params, controllers, executor, bars, say):
-    """The model-mismatch runs into `metrics`; returns the study."""
+def _mismatch_section(metrics, params, controllers, cases, executor, bars, say):
+    """The model-mismatch runs of `cases` into `metrics`; returns the study."""
     start = time.perf_counter()
-    mm = model_mismatch(params, controllers, executor=executor, progress=bars)
-    metrics["model_mismatch"] = {"cases": MISMATCH_CASES, "runs": mm.rows()}
+    mm = model_mismatch(params, controllers, cases=cases, executor=executor, progress=bars)
+    metrics["model_mismatch"] = {"cases": cases, "runs": mm.rows()}
     say(f"ran {len(mm.rows())} model-mismatch runs in {time.perf_counter() - start:5.1f} s")
     return mm
 
