@@ -223,7 +223,11 @@ class DigitalLawBatch:
         member's rows, less the terms that are zero for its kind (exactly zero: the sums
         are unchanged), without the batch axis's reshapes, which would make a single
         run's law twice as slow. `create_digital_controller` steps it; the tests hold a
-        batch's members to their single runs (bit for bit where measured)."""
+        batch's members to their single runs (bit for bit where measured). The delay, a
+        state of the controller, is the caller's (`step` holds it for a batch)."""
+        if self.size != 1:
+            raise ValueError(f"law_one is the law of a batch of one; this batch has "
+                             f"{self.size} members: use law")
         one = self._one
         r = self._a * xf + (1 - self._a) * dtheta if self.filtered else dtheta
         e = theta - ref[0]
