@@ -17,9 +17,10 @@ once:
   current), disturbance, sub-steps (`tlfmctl.stepping`'s rules) and divergence watch as
   `tlfmctl.closedloop.simulate`. A member that diverges is stopped and reported, the
   others go on. Each member's plant is stepped as in its single run, and its law is the
-  single controller's own kernel (`create_digital_controller` is a batch of one of it),
-  so a member's result is its single run's bit for bit (the tests hold it to 1e-9
-  relative, and the chaotic metrics of a Monte Carlo draw exactly).
+  single controller's (`create_digital_controller` steps `DigitalLawBatch.law_one`, the
+  same operations on one member), so a member's result is its single run's: bit for bit
+  on the machines measured (the tests hold it to 1e-9 relative, and the chaotic metrics
+  of a Monte Carlo draw exactly).
 
 What it does not do yet: output feedback (the Kalman filter on the rig's sensors), a
 controller system of one's own (say `tlfmctl.rig.quanser_lqr`), and a slow or fast law

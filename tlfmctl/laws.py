@@ -1,12 +1,16 @@
 """The digital state-feedback laws of `CONTROLLERS` as array kernels over a batch axis:
 `DigitalLawBatch`, B members each with its own design model and gains.
 
-One kernel serves every digital run: `tlfmctl.closedloop.create_digital_controller`'s
-IO system is a batch of one of it (state feedback, and the law on a Kalman filter's
-estimates), the batched engine (`tlfmctl.engine`) runs it over B members, and
-`tlfmctl.export` writes it as C. So a member of a batch is its single run bit for bit,
-and the law is written once. A controller whose slow or fast law has no kernel (a block
-registered by a user) runs on its IO blocks (`has_kernel`).
+One kernel serves every digital run: the batched engine (`tlfmctl.engine`) runs `law`
+over B members; `tlfmctl.closedloop.create_digital_controller`'s IO system steps
+`law_one`, the same operations in the same order on one member's rows (state feedback,
+and the law on a Kalman filter's estimates); `tlfmctl.export` writes it as C. So a member
+of a batch is its single run (bit for bit on the machines measured; the tests hold it to
+1e-9 relative and a Monte Carlo draw's chaotic metrics exactly). A controller whose slow
+or fast law has no kernel (a block registered by a user) runs on its IO blocks
+(`has_kernel`). The continuous loop's IO blocks (`tlfmctl.controllers`) compute the same
+equations on floats, one state at a time; tests/test_digital.py holds the two together at
+a sample.
 """
 
 from __future__ import annotations
