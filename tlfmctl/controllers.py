@@ -155,11 +155,8 @@ def paper_reference(t):
     array([-0.0128, -0.24  ])
     """
     if np.ndim(t) == 0:  # the simulation's path: plain floats are several times faster
-        e1, e2 = math.exp(-1.5 * t), math.exp(-2.0 * t)
-        (a1, a2), (b1, b2), (f1, f2) = _REF_A, _REF_B, _REF_FINAL
-        return (np.array([f1 - a1 * e1 + b1 * e2, f2 - a2 * e1 + b2 * e2]),
-                np.array([1.5 * a1 * e1 - 2.0 * b1 * e2, 1.5 * a2 * e1 - 2.0 * b2 * e2]),
-                np.array([-2.25 * a1 * e1 + 4.0 * b1 * e2, -2.25 * a2 * e1 + 4.0 * b2 * e2]))
+        v = _paper_reference_floats(t)
+        return np.array(v[0:2]), np.array(v[2:4]), np.array(v[4:6])
     t = np.asarray(t, dtype=float)
     shape = (2,) + (1,) * t.ndim
     a, b, final = (np.array(c).reshape(shape) for c in (_REF_A, _REF_B, _REF_FINAL))
@@ -167,14 +164,18 @@ def paper_reference(t):
     return (final - a * e1 + b * e2, 1.5 * a * e1 - 2.0 * b * e2, -2.25 * a * e1 + 4.0 * b * e2)
 
 
-def _paper_reference_signals(t, x, u, params):
-    """`paper_reference` at one time as one array of six, the reference block's output
-    (the same arithmetic, without its three arrays)."""
+def _paper_reference_floats(t):
+    """`paper_reference` at one time as six floats: theta_d, theta_d', theta_d''."""
     e1, e2 = math.exp(-1.5 * t), math.exp(-2.0 * t)
     (a1, a2), (b1, b2), (f1, f2) = _REF_A, _REF_B, _REF_FINAL
-    return np.array([f1 - a1 * e1 + b1 * e2, f2 - a2 * e1 + b2 * e2,
-                     1.5 * a1 * e1 - 2.0 * b1 * e2, 1.5 * a2 * e1 - 2.0 * b2 * e2,
-                     -2.25 * a1 * e1 + 4.0 * b1 * e2, -2.25 * a2 * e1 + 4.0 * b2 * e2])
+    return (f1 - a1 * e1 + b1 * e2, f2 - a2 * e1 + b2 * e2,
+            1.5 * a1 * e1 - 2.0 * b1 * e2, 1.5 * a2 * e1 - 2.0 * b2 * e2,
+            -2.25 * a1 * e1 + 4.0 * b1 * e2, -2.25 * a2 * e1 + 4.0 * b2 * e2)
+
+
+def _paper_reference_signals(t, x, u, params):
+    """The reference block's output for `paper_reference`: the six in one array."""
+    return np.array(_paper_reference_floats(t))
 
 
 _REF_A = (7 / 6, 7 / 5)
@@ -222,9 +223,8 @@ def reference_system(trajectory=paper_reference, name="reference"):
     def output(t, x, u, params):
         return np.concatenate([np.asarray(v, dtype=float).ravel() for v in trajectory(t)])
 
-    if trajectory is paper_reference:
-        output = _paper_reference_signals
-    return ct.nlsys(None, _LastValue(output, key_on_time=True), inputs=[],
+    fast = _paper_reference_signals if trajectory is paper_reference else output
+    return ct.nlsys(None, _LastValue(fast, key_on_time=True), inputs=[],
                     outputs=signal_labels("theta_d", 2) + signal_labels("dtheta_d", 2)
                     + signal_labels("ddtheta_d", 2), name=name)
 

@@ -189,11 +189,12 @@ class DigitalLawBatch:
         self._n0, self._p, self._t = stack(n0), stack(p), stack(t)
         self._d1, self._ks = stack(d1), stack(ks)
         self.n_states = (2 if self.filtered else 0) + (8 if self.delay else 0)
-        # member 0's rows, for law_one; k1 None where the member has no fast gain
+        # member 0's rows, for law_one; k1 None where the member has no fast gain (kmeas
+        # is k rescaled: zero exactly when k is)
         self._one = {name: getattr(self, f"_{name}")[0] for name in (
             "lam", "g1", "g2", "n0", "p", "t", "d1", "ks", "rho", "rate", "eps", "boundary",
             "k1", "kmeas")}
-        if not np.any(self._one["k1"]) and not np.any(self._one["kmeas"]):
+        if not np.any(self._one["kmeas"]):
             self._one["k1"] = None
 
     def initial_state(self):

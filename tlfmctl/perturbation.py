@@ -155,10 +155,6 @@ class SlowTerms:
         self._t = arm.rest_bias_tensor()[:, :2, :2].reshape(n, 4).copy()
         self.joint_damping = np.diag(arm.damping_matrix)[:2].copy()
         self._ks = np.diag(scaled_stiffness(arm)).copy()
-        # quasi_steady and slow_accelerations ask for both at one state: remember the last
-        # answer of each.
-        self._last_columns = (None, None)
-        self._last_bias = (None, None)
         # The joint rows as plain floats, and the tensor's two cross terms summed (h is
         # quadratic in theta' alone at eta' = 0): the continuous loop's laws run on floats
         # (rigid_terms, quasi_steady_basis), several times cheaper than numpy on arrays
@@ -176,32 +172,22 @@ class SlowTerms:
     def joint_columns(self, theta2):
         """The two joint columns of N at eta = 0, shape (n_dof, 2): M_s on top, then
         N_eta,theta."""
-        theta2 = float(theta2)
-        last = self._last_columns  # one read: safe when threads share the arm
-        if last[0] == theta2:
-            return last[1]
-        columns = self._n0 + math.cos(theta2) * self._p
-        self._last_columns = (theta2, columns)
-        return columns
+        return self._n0 + math.cos(float(theta2)) * self._p
 
     def bias(self, theta2, dtheta):
         """h at eta = 0, eta' = 0, shape (n_dof,): the joint rows are h_s, the others h_f."""
-        key = (float(theta2), float(dtheta[0]), float(dtheta[1]))
-        last = self._last_bias
-        if last[0] == key:
-            return last[1]
-        _, a, b = key
-        h = math.sin(key[0]) * (self._t @ np.array([a * a, a * b, a * b, b * b]))
-        self._last_bias = (key, h)
-        return h
+        a, b = float(dtheta[0]), float(dtheta[1])
+        return math.sin(float(theta2)) * (self._t @ np.array([a * a, a * b, a * b, b * b]))
 
     def rigid_terms(self, theta2, w1, w2):
         """M_s and h_s at eta = 0 as six floats ``(m11, m12, m21, m22, h1, h2)``, with
         theta2 and the joint rates w1, w2 given as floats: the same quantities as
         `joint_columns` and `bias`, for the laws' inner loops."""
-        c, s = math.cos(theta2), math.sin(theta2)
+        return self._rigid_at(math.cos(theta2), math.sin(theta2), w1 * w1, w1 * w2, w2 * w2)
+
+    def _rigid_at(self, c, s, aa, ab, bb):
+        """`rigid_terms` from cos theta2, sin theta2 and the rates' products."""
         (a11, a12, a21, a22), (p11, p12, p21, p22), t0, t1, t2 = self._rigid
-        aa, ab, bb = w1 * w1, w1 * w2, w2 * w2
         return (a11 + c * p11, a12 + c * p12, a21 + c * p21, a22 + c * p22,
                 s * (t0[0] * aa + t1[0] * ab + t2[0] * bb),
                 s * (t0[1] * aa + t1[1] * ab + t2[1] * bb))
@@ -211,13 +197,14 @@ class SlowTerms:
         floats: ``(i1, i2, c i1, c i2, s w1^2, s w1 w2, s w2^2)``, with c, s the cosine
         and sine of theta2 and i = M_s^-1 (D_1 theta' + h_s - tau_s). A law that applies
         a fixed matrix to delta-bar folds it into `quasi_steady_matrix` once."""
-        m11, m12, m21, m22, h1, h2 = self.rigid_terms(theta2, w1, w2)
+        c, s = math.cos(theta2), math.sin(theta2)
+        aa, ab, bb = w1 * w1, w1 * w2, w2 * w2
+        m11, m12, m21, m22, h1, h2 = self._rigid_at(c, s, aa, ab, bb)
         d1, d2 = self._damping
         r1, r2 = d1 * w1 + h1 - tau1, d2 * w2 + h2 - tau2
         det = m11 * m22 - m12 * m21
         i1, i2 = (m22 * r1 - m12 * r2) / det, (m11 * r2 - m21 * r1) / det
-        c, s = math.cos(theta2), math.sin(theta2)
-        return np.array([i1, i2, c * i1, c * i2, s * (w1 * w1), s * (w1 * w2), s * (w2 * w2)])
+        return np.array([i1, i2, c * i1, c * i2, s * aa, s * ab, s * bb])
 
     def slow_accelerations(self, theta, dtheta, tau_s):
         """theta'' of eq. (14)."""

@@ -384,13 +384,16 @@ def rig_markdown(result, image_prefix=""):
 
 def _refit_lines(result):
     """The report's lines on a refit from several starts (none without one): every
-    start's optimum, and the spread of those within 5 % of the best cost."""
+    start's optimum, and the spread of those within `NEAR_BEST` of the best cost."""
     refit = result.get("refit")
     if not refit or len(refit.get("starts", [])) < 2:
         return []
+    from ..rig import NEAR_BEST
+
     starts = refit["starts"]
     best = min(r["cost"] for r in starts)
-    near = [i for i, r in enumerate(starts) if r["cost"] <= 1.05 * best]
+    near = [i for i, r in enumerate(starts) if r["cost"] <= (1 + NEAR_BEST) * best]
+    percent = f"{100 * NEAR_BEST:g} %"
     lines = ["", f"**The refit from {len(starts)} starts** (`rig.fit_multistart`, seed 0: "
              "start 0 the default, the others drawn within a factor of 2 of it): each "
              "start's optimum.", "",
@@ -401,13 +404,13 @@ def _refit_lines(result):
     lines += [f"| {n} | " + " | ".join(f"{r['values'][n]:.4g}" for r in starts) + " |"
               for n in starts[0]["values"]]
     if len(near) < 2:
-        lines += ["", f"No other start ended within 5 % of the best cost ({best:.4g}): "
+        lines += ["", f"No other start ended within {percent} of the best cost ({best:.4g}): "
                   "the others are local minima of the rough cost, and the spread of the "
                   "optima near the best is not measured by these starts."]
     else:
         widest = max(refit["spread"].items(), key=lambda item: item[1][2])
-        lines += ["", f"Starts {', '.join(map(str, near))} ended within 5 % of the best "
-                  f"cost; their optima spread most in {widest[0]} ({widest[1][0]:.4g} to "
+        lines += ["", f"Starts {', '.join(map(str, near))} ended within {percent} of the "
+                  f"best cost; their optima spread most in {widest[0]} ({widest[1][0]:.4g} to "
                   f"{widest[1][1]:.4g}, {100 * widest[1][2]:.2g} % of the best's value)."]
     return lines
 

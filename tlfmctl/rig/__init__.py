@@ -32,8 +32,8 @@ from .runs import COLUMNS, FIT_COLUMNS, RigRun, SHIPPED_RUNS, UNITS, load_run
 from .sensing import (LoggedReference, QUIET_AFTER, SENSOR_SCENARIOS, SETTLE_BAND,
                            SETTLE_WITHIN, SensorStudy, design_params, gauge_noise_rms,
                            raw_gauge, sensor_run_metrics, sensor_study)
-from .trust import (START_FACTOR, CrossValidation, MultiStartFit, cross_validation,
-                    fit_multistart)
+from .trust import (NEAR_BEST, START_FACTOR, CrossValidation, MultiStartFit,
+                    cross_validation, fit_multistart)
 
 __all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GAINS",
            "QUANSER_RATE_FILTER", "QUANSER_GAUGE_FILTER", "QUANSER_BIAS_WINDOW",
@@ -43,7 +43,7 @@ __all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GA
            "FIT_STEP", "raw_gauge", "gauge_noise_rms", "QUIET_AFTER", "LoggedReference",
            "design_params", "SENSOR_SCENARIOS", "SensorStudy", "sensor_study",
            "sensor_run_metrics", "SETTLE_BAND", "SETTLE_WITHIN", "default_start",
-           "START_FACTOR", "MultiStartFit", "fit_multistart", "CrossValidation",
+           "NEAR_BEST", "START_FACTOR", "MultiStartFit", "fit_multistart", "CrossValidation",
            "cross_validation", "run_feedbacks"]
 
 own_public_classes(globals())

@@ -13,7 +13,7 @@ from ..closedloop import SimulationDiverged
 from ..params import IDENTIFIED_PARAMS, TLFMParams, check_count, check_instance, check_real
 from .quanser import check_feedback
 from .replays import replay, replay_batch
-from .runs import COLUMNS, FIT_COLUMNS, RigRun, load_run  # noqa: F401 (load_run: examples)
+from .runs import COLUMNS, FIT_COLUMNS, RigRun
 
 
 FIT_PARAMETERS = {
@@ -58,6 +58,16 @@ HAND_CALIBRATION = {"rigidity_scale_1": 0.5, "rigidity_scale_2": 0.8, "modal_dam
 gauges start at Quanser's calibration, gain 1)."""
 
 
+def check_parameters(names):
+    """`names` as a list when each is a name of `FIT_PARAMETERS`, or a ValueError naming
+    the first that is not."""
+    names = list(names)
+    for name in names:
+        if name not in FIT_PARAMETERS:
+            raise ValueError(f"unknown parameter {name!r}; known: {list(FIT_PARAMETERS)}")
+    return names
+
+
 def apply_parameters(base, values):
     """`base` (TLFMParams) with the parameters of `FIT_PARAMETERS` set to `values`: a
     "scale" multiplies `base` 's own value (so scales are relative to the base, the
@@ -70,10 +80,10 @@ def apply_parameters(base, values):
     (0.5, (0.4, 0.0))
     """
     check_instance("base", base, TLFMParams)
+    values = dict(values)
+    check_parameters(values)
     changes = {}
-    for name, value in dict(values).items():
-        if name not in FIT_PARAMETERS:
-            raise ValueError(f"unknown parameter {name!r}; known: {list(FIT_PARAMETERS)}")
+    for name, value in values.items():
         field, index, kind, _ = FIT_PARAMETERS[name]
         value = check_real(name, value)
         current = changes.get(field, getattr(base, field))
@@ -140,6 +150,7 @@ def run_feedbacks(runs, feedback):
 
     Examples
     --------
+    >>> from tlfmctl.rig import load_run
     >>> run = load_run("quanser_2dsfl_fsf")
     >>> run_feedbacks([run, run], ("full", "partial"))
     ['full', 'partial']
@@ -261,10 +272,7 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
     runs = check_runs(runs)
     base = TLFMParams() if params is None else params
     check_instance("params", base, TLFMParams)
-    names = list(parameters)
-    for name in names:
-        if name not in FIT_PARAMETERS:
-            raise ValueError(f"unknown parameter {name!r}; known: {list(FIT_PARAMETERS)}")
+    names = check_parameters(parameters)
     feedbacks = run_feedbacks(runs, feedback)
     columns = list(columns)
     unknown = [c for c in columns if c not in COLUMNS or c == "t_s"]
@@ -372,9 +380,9 @@ def sensitivity(runs, params=None, *, parameters=tuple(FIT_PARAMETERS), n_modes=
         ``names``, ``std`` (dict), ``correlation`` (ndarray), ``inseparable`` (list of
         (name, name, correlation)).
     """
-    runs = [runs] if isinstance(runs, RigRun) else list(runs)
+    runs = check_runs(runs)
     base = TLFMParams() if params is None else params
-    names = list(parameters)
+    names = check_parameters(parameters)
     v = np.array([1.0 if FIT_PARAMETERS[n][2] == "scale" else _current(base, n)
                   for n in names])
     feedbacks = run_feedbacks(runs, feedback)

@@ -9,9 +9,15 @@ import math
 import numpy as np
 
 from ..params import TLFMParams, check_count, check_real
-from .identify import DEFAULT_FIT, FIT_PARAMETERS, check_runs, default_start, fit, run_feedbacks
+from .identify import (DEFAULT_FIT, FIT_PARAMETERS, check_parameters, check_runs, default_start,
+                       fit, run_feedbacks)
 from .replays import replay
 from .runs import FIT_COLUMNS
+
+
+NEAR_BEST = 0.05
+"""How close (relative) to the best cost a start's optimum must end to count as one the
+data cannot tell from the best (`MultiStartFit.spread`, the rig report's refit table)."""
 
 
 START_FACTOR = 2.0
@@ -37,7 +43,7 @@ class MultiStartFit:
         """The fit of the least cost."""
         return min(self.fits, key=lambda f: f.cost)
 
-    def spread(self, within=0.05):
+    def spread(self, within=NEAR_BEST):
         """Per parameter: (least, largest, relative range) of the optima whose cost is
         within `within` (relative) of the best's, the range over the best's value: how
         far apart the ends the data cannot tell from the best lie.
@@ -98,10 +104,7 @@ def fit_multistart(runs, params=None, *, starts=4, seed=0, parameters=DEFAULT_FI
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise ValueError(f"seed must be a whole number, got {seed!r}")
     base = TLFMParams() if params is None else params
-    names = list(parameters)
-    unknown = [n for n in names if n not in FIT_PARAMETERS]
-    if unknown:
-        raise ValueError(f"unknown parameters {unknown}; known: {list(FIT_PARAMETERS)}")
+    names = check_parameters(parameters)
     given = dict(options.pop("start", None) or {})
     first = {**default_start(names, base), **given}
     rng = np.random.default_rng(int(seed))
@@ -214,5 +217,5 @@ def cross_validation(runs, params=None, *, split=0.5, reference=None, **options)
     return CrossValidation(folds=folds, columns=columns)
 
 
-__all__ = ["START_FACTOR", "MultiStartFit", "fit_multistart", "CrossValidation",
+__all__ = ["NEAR_BEST", "START_FACTOR", "MultiStartFit", "fit_multistart", "CrossValidation",
            "cross_validation"]
