@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tlfmctl.params import GAUGE_NOISE_RMS, TLFMParams
-from tlfmctl.rig import (COLUMNS, QUANSER_GAUGE_FILTER, LoggedReference, RigRun,
+from tlfmctl.rig import (COLUMNS, FIT_COLUMNS, QUANSER_GAUGE_FILTER, LoggedReference, RigRun,
                          apply_parameters, design_params, fit, gauge_noise_rms,
                          identified_params, load_run, quanser_lqr, raw_gauge, replay,
                          sensor_study)
@@ -422,7 +422,7 @@ def test_the_rig_command_reads_a_run_of_ones_own_and_the_loop_that_made_it(tmp_p
     report = (out / "rig_report.md").read_text()
     assert "from the run `mine`" in report and "partial-state LQR" in report
     # fitted on the first half, scored on the second; the arm that made the run: ~100 %
-    cv = result["cross_validation"]
+    (cv,) = result["cross_validation"]
     assert cv["trained_on"] == "mine t < 1.5 s" and cv["scored_on"] == "mine t >= 1.5 s"
     assert min(cv["reference_held_out"].values()) > 99.0
     assert all(np.isfinite(v) for v in cv["held_out"].values())
@@ -432,6 +432,83 @@ def test_the_rig_command_reads_a_run_of_ones_own_and_the_loop_that_made_it(tmp_p
     arm = json.loads((out / "identified_params.json").read_text())
     assert arm["provenance"]["runs"][0]["sha256"] == load_run(path, {
         "theta1_deg": "encoder_1", "defl2_deg": "gauge_2"}).checksum
+
+
+@pytest.mark.slow
+def test_the_rig_command_replays_several_runs_each_under_its_own_loop(tmp_path):
+    """``tlfmctl rig --run a.csv --run b.csv --feedback full --feedback partial``: two runs
+    made by the identified arm, one under each of Quanser's loops, come in as two runs;
+    each is replayed under its own loop (the identified arm fits both to round-off of the
+    file, which one loop for both would not: the partial-state run's deflections are the
+    undamped ones), the report has a table and a figure for the second, and the arm file
+    names both runs. (The leave-one-run-out cross-validation it asks with
+    --cross-validate is `rig.cross_validation`'s, tested above; its table below.)"""
+    import json
+
+    from tlfmctl.cli import main
+
+    paths = []
+    for name, loop, (t0, t1) in (("a", "full", (0.0, 1.5)), ("b", "partial", (2.0, 3.5))):
+        window = RUN.window(t0, t1)
+        paths.append(replay(window, identified_params(), feedback=loop).to_csv(
+            tmp_path / f"{name}.csv"))
+    out = tmp_path / "out"
+    assert main(["rig", "--run", str(paths[0]), "--run", str(paths[1]), "--feedback",
+                 "full", "--feedback", "partial", "--no-designs", "--jobs", "1",
+                 "--out", str(out)]) in (0, None)
+    result = json.loads((out / "rig.json").read_text())
+    assert [(r["name"], r["feedback"]) for r in result["runs"]] == [("a", "full"),
+                                                                     ("b", "partial")]
+    for entry in result["runs"]:
+        assert min(entry["fits"]["identified"].values()) > 99.0, entry
+    assert result["fits"] == result["runs"][0]["fits"]
+    swapped = replay(load_run(paths[1]), identified_params(), feedback="full")
+    assert swapped.nrmse(load_run(paths[1]))["defl1_deg"] < 99.0   # the loop matters
+    assert (out / "fig_rig_run2.png").stat().st_size > 0
+    report = (out / "rig_report.md").read_text()
+    assert "and 1 more (below)" in report and "**Run 2, `b`**" in report
+    assert "fig_rig_run2.png" in report and "The run (the first) is full-state" in report
+    arm = json.loads((out / "identified_params.json").read_text())
+    assert [r["sha256"] for r in arm["provenance"]["runs"]] == [
+        load_run(p).checksum for p in paths]
+
+
+def test_the_rig_report_gives_a_row_per_held_out_run():
+    """With several runs the report's cross-validation is leave one run out: for each
+    fold, the fit on the others (its mean fit there), the held-out run, the identified
+    arm on it; with one run, the first half against the second."""
+    from tlfmctl.reproduction.rig_validation import _cross_validation_lines
+
+    score = {c: 90.0 for c in FIT_COLUMNS}
+    folds = [{"trained_on": "b", "scored_on": "a", "train": score,
+              "held_out": {**score, "theta1_deg": 81.25}, "reference_held_out": score},
+             {"trained_on": "a", "scored_on": "b", "train": score,
+              "held_out": {**score, "theta1_deg": 77.5}, "reference_held_out": score}]
+    text = "\n".join(_cross_validation_lines({"cross_validation": folds}))
+    assert "leave one run out: each of the 2 runs" in text
+    assert "| fitted on b | a (unseen) | 81.2 |" in text
+    assert "| fitted on a | b (unseen) | 77.5 |" in text and "| identified | b | 90.0 |" in text
+    one = "\n".join(_cross_validation_lines({"cross_validation": [
+        {**folds[0], "trained_on": "r t < 1 s", "scored_on": "r t >= 1 s"}]}))
+    assert "| fitted on the first half | second half (unseen) | 81.2 |" in one
+    assert _cross_validation_lines({}) == []
+
+
+def test_the_rig_command_takes_one_loop_for_all_runs_or_one_per_run(tmp_path, capsys):
+    from tlfmctl.cli import main
+
+    path = str(RUN.window(0.0, 0.1).to_csv(tmp_path / "mine.csv"))
+    for argv, words in (
+            (["--run", path, "--run", path, "--feedback", "full", "--feedback", "partial",
+              "--feedback", "full"], "--feedback given 3 times for 2 run(s)"),
+            (["--feedback", "full", "--feedback", "partial"],
+             "--feedback given 2 times for 1 run(s)"),
+            (["--run", path, "--run", str(tmp_path / "gone.csv")], "--run (run 2 of 2)")):
+        with pytest.raises(SystemExit) as stop:
+            main(["rig", *argv, "--out", str(tmp_path / "out")])
+        assert stop.value.code == 2
+        assert words in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
 def test_the_rig_command_names_what_it_cannot_read(tmp_path, capsys):

@@ -101,19 +101,37 @@ def _pairs(parser, option, text):
     return pairs
 
 
-def _read_run(parser, paths, columns, units):
-    """The RigRun of --run FILE [FILE ...] (None without it), or the parser's error."""
-    if paths is None:
+def _read_runs(parser, runs, columns, units):
+    """The RigRuns of the --run FILE [FILE ...] options, one run each (None without
+    them), or the parser's error naming the run it cannot read."""
+    if runs is None:
         if columns is not None or units is not None:
             parser.error("--columns and --units describe the file of --run FILE")
         return None
     from .rig import load_run
 
     columns, units = _pairs(parser, "--columns", columns), _pairs(parser, "--units", units)
-    try:
-        return load_run(paths[0] if len(paths) == 1 else paths, columns, units)
-    except (OSError, ValueError) as error:
-        parser.error(f"--run: {error}")
+    read = []
+    for n, paths in enumerate(runs, start=1):
+        try:
+            read.append(load_run(paths[0] if len(paths) == 1 else paths, columns, units))
+        except (OSError, ValueError) as error:
+            which = f" (run {n} of {len(runs)})" if len(runs) > 1 else ""
+            parser.error(f"--run{which}: {error}")
+    return read
+
+
+def _run_feedbacks(parser, feedbacks, runs):
+    """--feedback: one loop for all runs (default full), or one per --run, in order."""
+    if feedbacks is None:
+        return "full"
+    if len(feedbacks) == 1:
+        return feedbacks[0]
+    count = 1 if runs is None else len(runs)
+    if len(feedbacks) != count:
+        parser.error(f"--feedback given {len(feedbacks)} times for {count} run(s): give it "
+                     "once for all runs or once per --run")
+    return feedbacks
 
 
 def _parser():
@@ -139,18 +157,21 @@ def _parser():
                                      "tables, overlays, sensitivity (docs/rig.md)")
     _output_arguments(rig)
     _params_argument(rig)
-    rig.add_argument("--run", nargs="+", default=None, metavar="FILE",
+    rig.add_argument("--run", nargs="+", action="append", default=None, metavar="FILE",
                      help="a run of your own rig instead of the shipped one: a CSV file, or "
-                          "one or several QUARC .mat logs (tlfmctl.rig.load_run, docs/rig.md)")
+                          "one or several QUARC .mat logs (tlfmctl.rig.load_run, docs/rig.md); "
+                          "once per run for several runs, fitted together with --fit")
     rig.add_argument("--columns", default=None, metavar="COLUMN=NAME,...",
                      help="where each run column is in the file (load_run's columns), e.g. "
                           "theta1_deg=enc1,defl1_deg=gauge1 or theta1_deg=angles[0]")
     rig.add_argument("--units", default=None, metavar="COLUMN=UNIT,...",
                      help="the unit each column is written in (load_run's units), e.g. "
                           "theta1_deg=rad")
-    rig.add_argument("--feedback", choices=("full", "partial"), default="full",
+    rig.add_argument("--feedback", choices=("full", "partial"), action="append",
+                     default=None,
                      help="the loop that produced the run: Quanser's full- or partial-state "
-                          "feedback (default full)")
+                          "feedback (default full); once for all runs, or once per --run "
+                          "in their order")
     rig.add_argument("--no-designs", action="store_true",
                      help="leave out the designs made on the identified arm (seven designs "
                           "and runs)")
@@ -162,7 +183,7 @@ def _parser():
                           "seeded draws) and report the spread of the optima")
     rig.add_argument("--cross-validate", action="store_true",
                      help="fit on the run's first half and score on its second half "
-                          "(about a minute)")
+                          "(about a minute); with several runs, leave one run out")
     rig.add_argument("--jobs", type=int, default=None,
                      help="processes for the Jacobians (default: the machine's cores)")
     des = sub.add_parser("design", help="digital designs for an arm: gains to a file, "
@@ -234,10 +255,11 @@ def main(argv=None):
         if jobs < 1:
             parser.error(f"--jobs must be at least 1, got {args.jobs}")
         params = _read_params(parser, args.params)
-        run = _read_run(parser, args.run, args.columns, args.units)
+        runs = _read_runs(parser, args.run, args.columns, args.units)
+        feedback = _run_feedbacks(parser, args.feedback, runs)
         try:
             rig_report(args.out, markdown=args.markdown, force=args.force, refit=args.fit,
-                       jobs=jobs, params=params, run=run, feedback=args.feedback,
+                       jobs=jobs, params=params, run=runs, feedback=feedback,
                        designs=not args.no_designs, starts=args.starts,
                        cross_validate=args.cross_validate)
         except (OSError, ValueError) as error:

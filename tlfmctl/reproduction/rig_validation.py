@@ -49,14 +49,18 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     progress : callable or None
     params : TLFMParams, optional
         An arm of one's own (``--params FILE``), replayed beside the others.
-    run : RigRun, optional
-        A run of one's own rig (`tlfmctl.rig.load_run`, ``--run FILE``) instead of the
-        shipped `quanser_2dsfl_fsf`; its sample time must be the loop's, 2 ms. The fit
-        floors (`RIG_FLOORS`) are asked of the shipped run only.
-    feedback : {"full", "partial"}
+    run : RigRun or sequence of RigRun, optional
+        Runs of one's own rig (`tlfmctl.rig.load_run`, ``--run FILE``, the option once
+        per run) instead of the shipped `quanser_2dsfl_fsf`; their sample time must be
+        the loop's, 2 ms. The fit floors (`RIG_FLOORS`) are asked of the shipped run
+        only. With several runs the refit, the sensitivity and the cross-validation use
+        them all (the cross-validation leaves one run out at a time), every arm is
+        replayed on each (rig.json's "runs"), and the figures and the prediction of the
+        other loop stand on the first.
+    feedback : {"full", "partial"} or sequence of them
         The loop that produced the run, Quanser's full- or partial-state feedback
-        (``--feedback``): the replays, the sensitivity and the fit use it, and the
-        report predicts the other one.
+        (``--feedback``), one for all runs or one per run: the replays, the sensitivity
+        and the fit use it, and the report predicts the other one on the first run.
     designs : bool
         Also run the paper's scenario with designs made on the identified arm (section
         "What the identified arm changes for the designs": seven designs and runs, three
@@ -70,7 +74,7 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
         rest (`tlfmctl.rig.cross_validation`; ``--cross-validate``, about a minute).
 
     The arm the report stands on (the stored identified one, or the refit) is written to
-    `PARAMS_FILE` in `out`, with the run's checksum, the command and (refit) the fit's
+    `PARAMS_FILE` in `out`, with the runs' checksums, the command and (refit) the fit's
     table (`tlfmctl.rig.fit_provenance`).
 
     Returns
@@ -86,7 +90,8 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     from ..plots import rig_plot
     from ..rig import (FIT_COLUMNS, HAND_CALIBRATION, apply_parameters, identified_params,
                        load_run, replay)
-    from ..rig.quanser import check_feedback, check_run
+    from ..rig import run_feedbacks
+    from ..rig.quanser import check_run
     from ..params import IDENTIFIED_PARAMS_COMMAND
 
     say = progress or (lambda text: None)
@@ -96,14 +101,17 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     if starts > 1 and not refit:
         raise ValueError(f"starts={starts} is for a refit (refit=True, --fit)")
     designs = check_bool("designs", designs)
-    feedback = check_feedback(feedback)
     if params is not None and not isinstance(params, TLFMParams):
         raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
     shipped = run is None
-    run = load_run("quanser_2dsfl_fsf") if shipped else check_run(run)
+    runs = _report_runs(run, check_run, load_run)
+    feedbacks = run_feedbacks(runs, feedback)
+    run, feedback = runs[0], feedbacks[0]
+    others = [f"fig_rig_run{i + 1}" for i in range(1, len(runs))]
     outputs = Outputs(out, markdown, force,
                        names=["rig.json", "rig_report.md", PARAMS_FILE]
-                       + [f"{s}.png" for s in RIG_FIGURES], command="tlfmctl rig")
+                       + [f"{s}.png" for s in RIG_FIGURES + tuple(others)],
+                       command="tlfmctl rig")
     sheet, ident = TLFMParams(), identified_params()
     arms = {"datasheet": sheet, "hand calibration": apply_parameters(sheet, HAND_CALIBRATION),
             "identified": ident}
@@ -114,32 +122,39 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     if params is not None:
         arms["yours (--params)"] = params
     provenance = {"command": IDENTIFIED_PARAMS_COMMAND,
-                  "runs": [{"name": run.name, "source": run.source, "samples": int(len(run.t)),
-                            "sha256": run.checksum}]}
+                  "runs": [{"name": r.name, "source": r.source, "samples": int(len(r.t)),
+                            "sha256": r.checksum} for r in runs]}
     if refit:
         arms["refit"], result["refit"], provenance = _refit_section(
-            run, feedback, jobs, starts, shipped, say)
+            runs, feedbacks, jobs, starts, shipped, say)
     if cross_validate:
-        result["cross_validation"] = _cross_validation_section(run, ident, feedback, jobs,
-                                                               say)
-    sims, fits, times = _replays(run, arms, feedback, say)
+        result["cross_validation"] = _cross_validation_section(runs, ident, feedbacks,
+                                                               jobs, say)
+    replays = [_replays(r, arms, f, say) for r, f in zip(runs, feedbacks)]
+    sims, fits, times = replays[0]
     predicted = replay(run, ident, feedback=other)
     by_feedback = {feedback: sims["identified"], other: predicted}
     result["fits"] = fits
     result["replay_seconds"] = times
+    result["runs"] = [{"name": r.name, "feedback": f, "samples": int(len(r.t)),
+                       "fits": fitted} for r, f, (_, fitted, _) in zip(runs, feedbacks,
+                                                                     replays)]
     result["partial"] = {c: {f"rms_{f}": float(np.sqrt(np.mean(by_feedback[f][c]**2)))
                              for f in ("full", "partial")} for c in FIT_COLUMNS}
-    result["sensitivity"] = _sensitivity_section(run, ident, feedback, jobs, say)
+    result["sensitivity"] = _sensitivity_section(runs, ident, feedbacks, jobs, say)
     result["identified"] = {f: getattr(ident, f) for f in (
         "flexural_rigidity", "modal_damping", "joint_damping", "joint_coulomb",
         "drive_efficiency", "gauge_gain")}
     result["consequences"] = _rig_consequences(sheet, ident, say) if designs else None
-    for stem, cplt in zip(RIG_FIGURES, (
+    for stem, cplt in zip(RIG_FIGURES + tuple(others), (
             rig_plot(run, {"identified": sims["identified"],
                            "hand calibration": sims["hand calibration"]}),
             rig_plot(run, {"datasheet": sims["datasheet"]}),
             rig_plot(run, {f"identified, {f} state": by_feedback[f]
-                           for f in ("full", "partial")}))):
+                           for f in ("full", "partial")}),
+            *(rig_plot(r, {label: sims_r[label] for label in ("identified", "refit")
+                           if label in sims_r})
+              for r, (sims_r, _, _) in zip(runs[1:], replays[1:])))):
         path = outputs.path(f"{stem}.png")
         cplt.figure.savefig(path, dpi=90)
         outputs.wrote(path)
@@ -158,39 +173,53 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     return result
 
 
-def _refit_section(run, feedback, jobs, starts, shipped, say):
-    """`rig_report`'s refit from `starts` starts: (the best arm, rig.json's "refit",
-    the provenance of its file)."""
+def _report_runs(run, check_run, load_run):
+    """`rig_report`'s runs as a list: the shipped one without `run`, else each checked."""
+    if run is None:
+        return [load_run("quanser_2dsfl_fsf")]
+    runs = [run] if not isinstance(run, (list, tuple)) else list(run)
+    if not runs:
+        raise ValueError("run must be a RigRun or a non-empty list of them, got []")
+    return [check_run(r) for r in runs]
+
+
+def _refit_section(runs, feedbacks, jobs, starts, shipped, say):
+    """`rig_report`'s refit on `runs` from `starts` starts: (the best arm, rig.json's
+    "refit", the provenance of its file)."""
     from ..rig import DEFAULT_FIT, fit_multistart, fit_provenance
 
     start = time.perf_counter()
-    found = fit_multistart(run, starts=starts, seed=0, feedback=feedback, jobs=jobs)
+    found = fit_multistart(runs, starts=starts, seed=0, feedback=feedbacks, jobs=jobs)
     res = found.best
     command = (f"tlfmctl rig --fit --starts {starts} --jobs {jobs}"
-               + ("" if shipped else f" --run ... --feedback {feedback}"))
+               + ("" if shipped else "".join(f" --run ... --feedback {f}"
+                                             for f in feedbacks)))
     section = {"values": res.values, "std": res.std, "nfev": res.nfev,
                "seconds": res.seconds, "message": res.message,
                "inseparable": res.inseparable,
                "starts": [{"start": f.start, "cost": f.cost, "nfev": f.nfev,
                            "values": f.values} for f in found.fits],
                "spread": {n: list(v) for n, v in found.spread().items()}}
-    say(f"fitted {len(DEFAULT_FIT)} parameters from {starts} starts in "
-        f"{time.perf_counter() - start:.0f} s")
-    return res.params, section, fit_provenance(res, run, command)
+    say(f"fitted {len(DEFAULT_FIT)} parameters on {len(runs)} run(s) from {starts} starts "
+        f"in {time.perf_counter() - start:.0f} s")
+    return res.params, section, fit_provenance(res, runs, command)
 
 
-def _cross_validation_section(run, ident, feedback, jobs, say):
-    """rig.json's "cross_validation": the fit on the run's first half, scored on its
-    second half, beside the identified arm (fitted on the whole shipped run)."""
+def _cross_validation_section(runs, ident, feedbacks, jobs, say):
+    """rig.json's "cross_validation", a list of folds: with one run, the fit on its
+    first half scored on its second half; with several, each run held out in turn and
+    the fit made on the others; beside the identified arm (fitted on the whole shipped
+    run) on the same held-out data."""
     from ..rig import cross_validation
 
     start = time.perf_counter()
-    (fold,) = cross_validation(run, reference=ident, feedback=feedback, jobs=jobs).folds
-    say(f"cross-validated in {time.perf_counter() - start:.0f} s")
-    return {"trained_on": fold["trained_on"], "scored_on": fold["scored_on"],
-            "train": fold["train"], "held_out": fold["held_out"],
-            "reference_held_out": fold["reference_held_out"],
-            "values": fold["fit"].values, "cost": fold["fit"].cost}
+    found = cross_validation(runs, reference=ident, feedback=feedbacks, jobs=jobs)
+    say(f"cross-validated {len(found.folds)} fold(s) in {time.perf_counter() - start:.0f} s")
+    return [{"trained_on": fold["trained_on"], "scored_on": fold["scored_on"],
+             "train": fold["train"], "held_out": fold["held_out"],
+             "reference_held_out": fold["reference_held_out"],
+             "values": fold["fit"].values, "cost": fold["fit"].cost}
+            for fold in found.folds]
 
 
 def _replays(run, arms, feedback, say):
@@ -207,12 +236,12 @@ def _replays(run, arms, feedback, say):
     return sims, fits, times
 
 
-def _sensitivity_section(run, ident, feedback, jobs, say):
-    """`tlfmctl.rig.sensitivity` at the identified arm, as rig.json holds it."""
+def _sensitivity_section(runs, ident, feedbacks, jobs, say):
+    """`tlfmctl.rig.sensitivity` on `runs` at the identified arm, as rig.json holds it."""
     from ..rig import sensitivity
 
     start = time.perf_counter()
-    sens = sensitivity(run, ident, feedback=feedback, jobs=jobs)
+    sens = sensitivity(runs, ident, feedback=feedbacks, jobs=jobs)
     names = sens["names"]
     section = {"std": sens["std"], "inseparable": sens["inseparable"],
                "correlation": np.round(sens["correlation"], 4).tolist(),
@@ -272,7 +301,9 @@ def rig_markdown(result, image_prefix=""):
     source = ("Generated by `tlfmctl rig --out docs/rig --markdown docs/rig_report.md "
               f"--force{cv}` from the shipped run `quanser_2dsfl_fsf`"
               if result.get("shipped", True) else
-              f"Generated by `tlfmctl rig --run ...{cv}` from the run `{result['run']}`")
+              f"Generated by `tlfmctl rig --run ...{cv}` from the run `{result['run']}`"
+              + (f" and {len(result['runs']) - 1} more (below)"
+                 if len(result.get("runs", [])) > 1 else ""))
     lines = ["# The model against the real rig", "",
              f"{source} ({result['samples']} samples at 500 Hz, Quanser's {feedback}-state "
              "LQR; docs/rig.md explains the loop, the model terms and the fit).", "",
@@ -297,7 +328,9 @@ def rig_markdown(result, image_prefix=""):
         lines += ["", "The floors the identified arm meets on the shipped run are not asked "
                   "of a run of one's own: the table says how far each arm carries over."]
     lines += ["", f"![identified]({image_prefix}fig_rig_identified.png)", "",
-              f"![datasheet]({image_prefix}fig_rig_datasheet.png)", "",
+              f"![datasheet]({image_prefix}fig_rig_datasheet.png)"]
+    lines += _other_runs_lines(result, image_prefix)
+    lines += ["",
               "## The identified parameters", "",
               f"`tlfmctl.rig.identified_params()`, from `{result['identified_command']}`:", "",
               "| field | value |", "|---|---|"]
@@ -322,7 +355,8 @@ def rig_markdown(result, image_prefix=""):
               "known, a weaker drive and a heavier hub do not move this arm alike.", "",
               "## Full- and partial-state feedback", "",
               "Quanser's lab switch masks the deflection states (`feedback=\"partial\"`). "
-              f"The {'shipped run' if result.get('shipped', True) else 'run'} is "
+              f"The {'shipped run' if result.get('shipped', True) else 'run'}"
+              f"{' (the first)' if len(result.get('runs', [])) > 1 else ''} is "
               f"{feedback}-state only, so the identified arm predicts the "
               f"{other}-state behaviour without refitting, on the same references:", "",
               "| column | RMS, full state | RMS, partial state |", "|---|---|---|"]
@@ -415,23 +449,58 @@ def _refit_lines(result):
     return lines
 
 
-def _cross_validation_lines(result):
-    """The report's cross-validation table (none without one)."""
+def _other_runs_lines(result, image_prefix):
+    """The report's fit tables of the runs after the first (none with one run)."""
     from ..rig import FIT_COLUMNS
 
-    cv = result.get("cross_validation")
-    if not cv:
+    lines = []
+    for n, entry in enumerate(result.get("runs", [])[1:], start=2):
+        lines += ["", f"**Run {n}, `{entry['name']}`** ({entry['samples']} samples, "
+                  f"Quanser's {entry['feedback']}-state LQR), replayed on each arm:", "",
+                  "| arm | " + " | ".join(FIT_COLUMNS) + " |",
+                  "|---|" + "---|" * len(FIT_COLUMNS)]
+        lines += [f"| {label} | " + " | ".join(f"{row[c]:.1f}" for c in FIT_COLUMNS) + " |"
+                  for label, row in entry["fits"].items()]
+        lines += ["", f"![run {n}]({image_prefix}fig_rig_run{n}.png)"]
+    return lines
+
+
+def _cross_validation_lines(result):
+    """The report's cross-validation table (none without one): one fold for one run
+    (its first half fitted, its second scored), one per run held out for several."""
+    from ..rig import FIT_COLUMNS
+
+    folds = result.get("cross_validation")
+    if not folds:
         return []
-    return ["", "## Cross-validation (NRMSE, %)", "",
-            f"`rig.cross_validation`: the default fit made on {cv['trained_on']} only, "
-            f"then the whole run replayed from rest and scored on {cv['scored_on']}, "
-            "which the fit did not see. The identified arm was fitted on the whole run: "
-            "on the second half its score is in-sample, the ceiling.", "",
-            "| arm | data | " + " | ".join(FIT_COLUMNS) + " |",
-            "|---|---|" + "---|" * len(FIT_COLUMNS),
-            "| fitted on the first half | first half (fitted) | "
-            + " | ".join(f"{cv['train'][c]:.1f}" for c in FIT_COLUMNS) + " |",
-            "| fitted on the first half | second half (unseen) | "
-            + " | ".join(f"{cv['held_out'][c]:.1f}" for c in FIT_COLUMNS) + " |",
-            "| identified (whole run) | second half | "
-            + " | ".join(f"{cv['reference_held_out'][c]:.1f}" for c in FIT_COLUMNS) + " |"]
+    head = ["| arm | data | " + " | ".join(FIT_COLUMNS) + " |",
+            "|---|---|" + "---|" * len(FIT_COLUMNS)]
+    if len(folds) == 1:
+        cv = folds[0]
+        return ["", "## Cross-validation (NRMSE, %)", "",
+                f"`rig.cross_validation`: the default fit made on {cv['trained_on']} only, "
+                f"then the whole run replayed from rest and scored on {cv['scored_on']}, "
+                "which the fit did not see. The identified arm was fitted on the whole "
+                "shipped run: on the second half its score is in-sample, the ceiling.", "",
+                *head,
+                "| fitted on the first half | first half (fitted) | "
+                + " | ".join(f"{cv['train'][c]:.1f}" for c in FIT_COLUMNS) + " |",
+                "| fitted on the first half | second half (unseen) | "
+                + " | ".join(f"{cv['held_out'][c]:.1f}" for c in FIT_COLUMNS) + " |",
+                "| identified (whole run) | second half | "
+                + " | ".join(f"{cv['reference_held_out'][c]:.1f}" for c in FIT_COLUMNS)
+                + " |"]
+    lines = ["", "## Cross-validation (NRMSE, %)", "",
+             f"`rig.cross_validation`, leave one run out: each of the {len(folds)} runs "
+             "held out in turn, the default fit made on the others, and the held-out run "
+             "replayed and scored (the fit did not see it). The identified arm is scored "
+             "on the same run beside it.", "", *head]
+    for cv in folds:
+        lines += [f"| fitted on {cv['trained_on']} | {cv['trained_on']} (fitted, mean) | "
+                  + " | ".join(f"{cv['train'][c]:.1f}" for c in FIT_COLUMNS) + " |",
+                  f"| fitted on {cv['trained_on']} | {cv['scored_on']} (unseen) | "
+                  + " | ".join(f"{cv['held_out'][c]:.1f}" for c in FIT_COLUMNS) + " |",
+                  f"| identified | {cv['scored_on']} | "
+                  + " | ".join(f"{cv['reference_held_out'][c]:.1f}" for c in FIT_COLUMNS)
+                  + " |"]
+    return lines
