@@ -90,19 +90,23 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
 
     Examples
     --------
+    The paper's run alone, without the studies (its check against a tight-tolerance
+    reference and Figures 2-8 included), is
+    ``reproduce(out, controllers=("composite",), tradeoff=False, mismatch=False,
+    spillover=False, monte_carlo_draws=0, digital=False, rig_sensors=False)``; what a run
+    writes is tested in tests/test_reproduction.py. A folder holding a file of one's own
+    under one of its names is refused before any work:
+
     >>> import os, tempfile
     >>> out = tempfile.mkdtemp()
-    >>> quick = dict(tradeoff=False, mismatch=False, spillover=False, monte_carlo_draws=0,
-    ...              digital=False, rig_sensors=False)
-    >>> metrics = reproduce(out, controllers=("composite",), progress=None, **quick)
-    >>> sorted(f for f in os.listdir(out) if not f.endswith(".png"))
-    ['.tlfmctl-reproduce.json', 'metrics.json', 'report.md']
-    >>> with open(os.path.join(out, "report.md"), "a") as fh:
+    >>> with open(os.path.join(out, "report.md"), "w") as fh:
     ...     _ = fh.write("my notes")
     >>> reproduce(out, controllers=("composite",), progress=None)
     Traceback (most recent call last):
     ...
     FileExistsError: reproduce would overwrite ...report.md, which it did not write (or which changed since): choose another folder, or pass force=True (tlfmctl reproduce --force)
+    >>> open(os.path.join(out, "report.md")).read()
+    'my notes'
     """
     import matplotlib
 
