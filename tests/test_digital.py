@@ -12,6 +12,7 @@ from tlfmctl.closedloop import (CONTROLLERS, RATE_FILTER, SimulationDiverged,
                                 linearize_loop, linearize_sampled_loop,
                                 sampled_fast_gain, sampled_loop_at_plant_input, simulate)
 from tlfmctl.controllers import paper_reference
+from tlfmctl.lmi import LMISolverError
 from tlfmctl.studies import max_stable_sample_time, run_metrics
 
 ARM = TLFM()
@@ -331,6 +332,47 @@ def test_a_design_for_one_sample_of_delay_holds_with_and_without_it(
     assert np.all(np.array(runs["late"]["max_abs_error_after_2s_rad"]) < 0.02)
     with pytest.raises(ValueError, match="delay=True designs for one sample"):
         design_gains(ARM, delay=True)
+
+
+@pytest.mark.slow
+def test_a_disk_margin_design_holds_the_perturbed_loops_and_widens_the_margins():
+    """design_gains(disk_margin=0.5) on a one-mode arm (a small design; the datasheet
+    arm's numbers are in design_gains' docstring): the loop broken at the plant input
+    and closed again through each joint's torque multiplied as a disk margin of 0.5
+    stands for (gain 0.6 and 1.67, phase 28 deg) is stable, checked here from the loop
+    (`sampled_loop_at_plant_input`, not the design's own model) at the design angle and
+    at two angles between the design's; the default design loses at least one of those
+    loops, and its balanced disk margins (`loop_margins`) are narrower at each joint."""
+    from tlfmctl.closedloop.tuning import disk_multipliers
+
+    arm = TLFM(n_modes=1)
+    plain = design_gains(arm, sample_time=TS)
+    robust = design_gains(arm, sample_time=TS, disk_margin=0.5)
+    assert robust.results["disk_margin"] == 0.5 and "disk_margin" not in plain.results
+    at = (np.pi / 4, np.pi / 6)
+
+    def radius(g, theta, f):
+        loop = sampled_loop_at_plant_input(arm, g, theta, sample_time=TS)
+        m = np.linalg.inv(np.eye(2) + f @ loop.D)
+        return float(np.abs(np.linalg.eigvals(loop.A - loop.B @ m @ f @ loop.C)).max())
+
+    angles = [at, (np.pi / 4, np.radians(-45.0)), (np.pi / 4, np.radians(75.0))]
+    assert max(radius(robust, th, f) for th in angles for f in disk_multipliers(0.5)) < 1
+    assert max(radius(plain, th, f) for th in angles for f in disk_multipliers(0.5)) > 1
+    assert radius(robust, at, np.eye(2)) < 1
+    margins = {n: loop_margins(sampled_loop_at_plant_input(arm, g, at, sample_time=TS))
+               .disk_margin for n, g in (("plain", plain), ("robust", robust))}
+    assert np.all(margins["robust"] > margins["plain"] + 0.1), margins
+    # asked more than the slow law alone holds: said, with the slow law's radius
+    with pytest.raises(LMISolverError, match="no start for the fast gain"):
+        design_gains(arm, sample_time=TS, disk_margin=1.2)
+    for options, words in (({"disk_margin": 0.5}, "needs sample_time"),
+                           ({"disk_margin": 2.0, "sample_time": TS}, r"in \(0, 2\)"),
+                           ({"disk_margin": float("nan"), "sample_time": TS}, "disk_margin")):
+        with pytest.raises(ValueError, match=words):
+            design_gains(arm, **options)
+    with pytest.raises(ValueError, match="'rigid_only' does not have"):
+        design_gains(arm, "rigid_only", sample_time=TS, disk_margin=0.5)
 
 
 def test_gains_run_at_the_sample_time_they_were_designed_for():

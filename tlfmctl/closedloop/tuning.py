@@ -117,6 +117,20 @@ def design_gains(arm, controller="composite", **options):
     option, not yet the default (issue 22): its balanced disk margins at the joints'
     torques are 0.42 / 0.32 without delay and 0.25 / 0.13 with it, short of 0.5.
 
+    ``disk_margin=alpha`` (with ``sample_time``, for the composite) refines the fast gain
+    on the loops with each joint's torque perturbed as a balanced disk margin alpha
+    stands for as well (`sampled_fast_gain`'s ``disk_margin``; ``gains.results
+    ["disk_margin"]``). Measured at T = 2 ms on the datasheet arm, alpha = 0.5 (a 70 s
+    design against 20 s): balanced disk margins at the joints' torques at
+    (pi/4, pi/6) 0.49 / 0.47 against the default's 0.29 / 0.32 (0.41 against 0.20 at
+    theta2 = +-90 deg); on the paper's scenario (saturated) the tips 0.06 / 0.06 mm after
+    2 s against 0.12 / 0.20, joint 2 slower (0.014 rad off after 2 s against 0.007);
+    one sample late, the run tracks to 0.001 / 0.022 rad with 0.44 / 0.35 mm tip RMS
+    where the default's rings (1.9 / 4.5 mm), though the loop linearised at rest one
+    sample late is not stable (largest abs(z) 1.035). With ``delay=True`` as well it has
+    no start: the slower slow law of the delay design alone does not hold the perturbed
+    loops one sample late. An option, not yet the default (issue 22).
+
     A design is remembered: the last `DESIGN_MEMO_SIZE` by the arm's parameters and
     mode count, the controller's spec and the options; a repeated design returns a copy
     of the first one (a digital design takes about 12 s). ``design_gains.cache_clear()``
@@ -128,7 +142,8 @@ def design_gains(arm, controller="composite", **options):
     controller : str
     **options
         ``alpha``, ``rho``, ``solver``, ``sample_time`` of
-        `tlfmctl.registry.lmi_gains`, and ``delay`` (bool, with ``sample_time``).
+        `tlfmctl.registry.lmi_gains`, ``delay`` (bool, with ``sample_time``) and
+        ``disk_margin`` (float in (0, 2), with ``sample_time``).
 
     Returns
     -------
@@ -168,14 +183,26 @@ def _design_gains(arm, controller="composite", **options):
         raise ValueError("delay=True designs for one sample of computation delay and "
                          "needs sample_time=: a continuous design has no samples")
     delays = (False, True) if delay else (False,)
+    disk = options.pop("disk_margin", None)
+    if disk is not None:
+        disk_multipliers(disk)                     # checked before any design
+        if options.get("sample_time") is None:
+            raise ValueError(f"disk_margin={disk!r} shapes a digital fast gain and needs "
+                             "sample_time=")
+        if not controller_spec(controller).sampled_design:
+            raise ValueError(f"disk_margin={disk!r} shapes the fast gain refined on the "
+                             f"sampled loop, which {controller!r} does not have (the "
+                             "composite has)")
     gains = registry.lmi_gains(arm, controller, **options)
     if gains.reaching is not None and controller_spec(gains.controller).sampled_design:
         start = gains.k
         gains.k = np.zeros_like(start)
         gains = _digital_reaching(arm, gains, gains.controller, delays)
         gains.k = start
-        design = sampled_fast_gain(arm, gains, delays=delays)
+        design = sampled_fast_gain(arm, gains, delays=delays, disk_margin=disk)
         gains.k, gains.results["k_sampled"] = design.gain, design
+        if disk is not None:
+            gains.results["disk_margin"] = float(disk)
     elif gains.reaching is not None:
         gains = _digital_reaching(arm, gains, gains.controller, delays)
     if delay:
@@ -249,7 +276,7 @@ class SampledDesign:
         "lmi" or "zero".
     radius : float
         Largest abs(z) of the refined sampled loop over the design grid, at the rates of
-        `SAMPLED_DESIGN_RATES`.
+        `SAMPLED_DESIGN_RATES` (the loop as designed, without the disk's perturbations).
     iterations : int
     message : str
         The optimiser's (`scipy.optimize.minimize`, L-BFGS-B), and the Newton steps
@@ -270,13 +297,17 @@ class SampledDesign:
     newton_steps: int = 0
 
 
-def _gain_parts(arm, gains, theta, controller, ts, delay):
+def _gain_parts(arm, gains, theta, controller, ts, delay, multipliers=()):
     """The sampled loop at rest at theta as an affine function of the fast gain,
     A(k) = a0 - bk k x: the controller is linear in k, and tau_f = -k x z is its fast
     torque on the loop's state z. b is where a torque held on the plant enters. Without
     delay tau_f acts through the torque (bk = b); with one sample of delay it enters the
     stored command (the controller's ``last_tau`` and ``last_tau_f``). x and bk come from
-    unit perturbations of k: each enters the controller's Jacobian with coefficient 1."""
+    unit perturbations of k: each enters the controller's Jacobian with coefficient 1.
+
+    Returns (a0, b, bk, x), then one (a0, b, bk, x) for each of `multipliers`: the same
+    loop with the torque reaching the plant multiplied by F (a (2, 2) diagonal, complex
+    for a phase), the perturbations a disk margin stands for."""
     def parts(k):
         sampled, _, jac, _ = sampled_loop_parts(arm, dataclasses.replace(gains, k=k), theta,
                                             controller=controller, sample_time=ts,
@@ -309,11 +340,64 @@ def _gain_parts(arm, gains, theta, controller, ts, delay):
     bk = np.zeros((nz, 2))
     bk[:n2] = sampled.B @ c[:2]
     bk[n2:] = c[2:]
-    return a0, b, bk, x
+    out = [(a0, b, bk, x)]
+    for f in multipliers:
+        held = sampled.B @ f                          # the torque as the plant takes it
+        af = a0.astype(held.dtype)
+        af[:n2, :n2] = sampled.A + held @ jac0[:2, :n2]
+        af[:n2, n2:] = held @ jac0[:2, n2:]
+        bf = np.zeros((nz, 2), dtype=held.dtype)
+        bf[:n2] = held
+        bkf = bf.copy()
+        bkf[:n2] = held @ c[:2]
+        bkf[n2:] = c[2:]
+        out.append((af, bf, bkf, x))
+    return out
+
+
+DISK_MARGIN_SUBGRID = 3
+"""`sampled_fast_gain` with a disk margin adds the loops with the torque perturbed at
+every this-many-th angle of the mirrored design grid (every 30 deg on the default grid):
+the margin moves slowly with the elbow, the perturbed loops are costly (complex ones)."""
+
+
+def disk_multipliers(alpha):
+    """The torque multipliers a balanced disk margin alpha stands for at each joint, one
+    joint at a time (the others nominal): the disk's gains (1 - alpha/2) / (1 + alpha/2)
+    and its inverse, and its phase exp(i 2 atan(alpha / 2)) (the conjugate phase gives
+    the conjugate loop, the same stability and cost). Alpha 0.5: gains 0.6 and 1.67,
+    phase 28.1 deg.
+
+    Examples
+    --------
+    >>> [np.round(np.diag(f), 3).tolist() for f in disk_multipliers(0.5)[:3]]
+    [[(0.6+0j), (1+0j)], [(1.667+0j), (1+0j)], [(0.882+0.471j), (1+0j)]]
+    """
+    alpha = check_real("disk_margin", alpha)
+    if not 0 < alpha < 2:
+        raise ValueError(f"disk_margin must be in (0, 2) (a balanced disk: gains "
+                         f"(1 - a/2)/(1 + a/2) to its inverse), got {alpha!r}")
+    low = (1 - alpha / 2) / (1 + alpha / 2)
+    out = []
+    for joint in (0, 1):
+        for f in (low, 1 / low, np.exp(2j * math.atan(alpha / 2))):
+            m = np.eye(2, dtype=complex)
+            m[joint, joint] = f
+            out.append(m)
+    return out
+
+
+def _quadratic_terms(a, q, w):
+    """(P, G) of a sampled loop's quadratic cost, A' P A - P + Q = 0 and
+    A G A' - G + W = 0 (conjugate transposes for a complex loop)."""
+    if np.iscomplexobj(a):
+        from scipy.linalg import solve_discrete_lyapunov
+        return solve_discrete_lyapunov(a.conj().T, q), solve_discrete_lyapunov(a, w)
+    return discrete_lyapunov(a.T, q), discrete_lyapunov(a, w)
 
 
 @one_blas_thread
-def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
+def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None):
     """The fast gain of a digital design refined on the whole sampled loop.
 
     The LMI-SFC designed on the ZOH fast subsystem (15) alone ignores what the sampled
@@ -347,6 +431,15 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
     delays : tuple of bool
         The loops designed on, each at every angle and rate: without delay (False) and
         with one sample of computation delay (True); the cost is summed over them.
+    disk_margin : float, optional
+        Also design on the loops with the torque perturbed as a balanced disk margin of
+        this size stands for (`disk_multipliers`: one joint at a time, its gain to
+        0.6 and 1.67 and its phase by 28 deg for 0.5), at every `DISK_MARGIN_SUBGRID`-th
+        angle and at the rates 0.5 q and q (the rate 2 q is itself a gain margin on the
+        slow law, and with the torque gain on top of it leaves the slow law unstable):
+        their cost is added, so each is kept stable and away from instability. This
+        does not certify the margin (the disk's other points are not in the set):
+        `tlfmctl.analysis.loop_margins` measures it.
 
     Returns
     -------
@@ -384,39 +477,48 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
                                            gains.design_modes, arm.n_modes) != 0)
     tip = arm.tip_matrix
     q, eps, _ = gains.reaching
-    parts = []
-    for theta2, rate, late in itertools.product(
-            _mirrored_grid(arm), [f * q for f in SAMPLED_DESIGN_RATES], delays):
-        model = dataclasses.replace(gains, reaching=(rate, eps, eps / rate))
-        a0, b, bk, x = _gain_parts(arm, model, (np.pi / 4, theta2), controller, ts, late)
-        nz = a0.shape[0]
-        c = np.zeros((4, nz))
-        c[:2, :n] = tip / scales["tip"]
-        c[2, 0] = c[3, 1] = 1.0 / scales["error"]
-        start = np.zeros((nz, 2))
-        start[0, 0] = start[1, 1] = scales["initial_error"]
-        w = b @ b.T * scales["kick"]**2 + start @ start.T
-        parts.append((a0, bk, x, c.T @ c, w))
+    grid = _mirrored_grid(arm)
+    perturbed = () if disk_margin is None else disk_multipliers(disk_margin)
+    parts, nominal = [], []
+    for i, theta2, rate, late in ((i, t, r, d) for (i, t), r, d in itertools.product(
+            enumerate(grid), SAMPLED_DESIGN_RATES, delays)):
+        model = dataclasses.replace(gains, reaching=(rate * q, eps, eps / (rate * q)))
+        robust = perturbed if i % DISK_MARGIN_SUBGRID == 0 and rate <= 1.0 else ()
+        for j, (a0, b, bk, x) in enumerate(_gain_parts(arm, model, (np.pi / 4, theta2),
+                                                       controller, ts, late, robust)):
+            nz = a0.shape[0]
+            c = np.zeros((4, nz))
+            c[:2, :n] = tip / scales["tip"]
+            c[2, 0] = c[3, 1] = 1.0 / scales["error"]
+            start = np.zeros((nz, 2))
+            start[0, 0] = start[1, 1] = scales["initial_error"]
+            w = (b @ b.conj().T).real * scales["kick"]**2 + start @ start.T
+            parts.append((a0, bk, x, c.T @ c, w))
+            if j == 0:
+                nominal.append(parts[-1])
 
     def radius(k):
         return max(float(np.abs(eigvals(a0 - b @ k @ x)).max())
-                   for a0, b, x, _, _ in parts)
+                   for a0, b, x, _, _ in nominal)
 
-    def cost(k):
+    def cost(k, models=parts):
         total, grad = 0.0, np.zeros_like(k)
-        for a0, b, x, q, w in parts:
+        for a0, b, x, q, w in models:
             a = a0 - b @ k @ x
-            if not np.isfinite(a).all() or np.abs(eigvals(a)).max() >= 1.0:
+            if not np.isfinite(a).all() or np.abs(
+                    np.linalg.eigvals(a) if np.iscomplexobj(a) else eigvals(a)).max() >= 1:
                 return math.inf, grad
-            p = discrete_lyapunov(a.T, q + x.T @ k.T @ r @ k @ x)
-            gram = discrete_lyapunov(a, w)
-            total += float(np.trace(p @ w))
-            grad += 2 * r @ k @ x @ gram @ x.T - 2 * b.T @ p @ a @ gram @ x.T
+            p, gram = _quadratic_terms(a, q + x.T @ k.T @ r @ k @ x, w)
+            total += float(np.trace(p @ w).real)
+            grad += (2 * r @ k @ x @ gram @ x.T - 2 * b.conj().T @ p @ a @ gram @ x.T).real
         return total, grad
 
     zero = np.zeros_like(gains.k)
     slow_cost = cost(zero)[0]
-    weight = SAMPLED_GAIN_WEIGHT * slow_cost
+    # the tie-break's scale: the cost without a fast loop (of the unperturbed loops when
+    # the slow law alone does not hold a disk margin's perturbed ones)
+    weight = SAMPLED_GAIN_WEIGHT * (slow_cost if math.isfinite(slow_cost) else
+                                    cost(zero, nominal)[0])
     quadratic = cost
 
     def cost(k):   # with the tie-break that makes the minimum strict
@@ -425,6 +527,15 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,)):
 
     begin, where = (gains.k, "lmi") if math.isfinite(cost(gains.k)[0]) else (zero, "zero")
     start_cost = cost(begin)[0]
+    if not math.isfinite(start_cost):
+        perturbed = (f" with each joint's torque perturbed as disk_margin={disk_margin!r} "
+                     "stands for" if disk_margin is not None else "")
+        raise LMISolverError(
+            f"no start for the fast gain at T = {ts:g} s: neither the LMI gain nor k = 0 "
+            f"(the slow law alone, reaching rate {q:.3g} 1/s) keeps every design loop "
+            f"stable{perturbed} (largest abs(z) with k = 0: "
+            f"{max(float(np.abs(np.linalg.eigvals(p[0])).max()) for p in parts):.4g}); "
+            "ask a smaller disk margin, or a shorter sample time")
     barrier = 1e3 * start_cost
 
     def objective(v):
