@@ -396,6 +396,49 @@ def _quadratic_terms(a, q, w):
     return discrete_lyapunov(a.T, q), discrete_lyapunov(a, w)
 
 
+def _checked_scales(scales):
+    """`SAMPLED_DESIGN_SCALES` with the entries of `scales` over it, each checked."""
+    given = {} if scales is None else dict(scales)
+    checked = dict(SAMPLED_DESIGN_SCALES)
+    for key, value in given.items():
+        if key not in checked:
+            raise ValueError(f"scales has unknown entry {key!r}; known: "
+                             f"{list(SAMPLED_DESIGN_SCALES)}")
+        checked[key] = check_real(f"scales[{key!r}]", value)
+        if checked[key] <= 0:
+            raise ValueError(f"scales[{key!r}] must be positive, got {value!r}")
+    return checked
+
+
+def _design_loops(arm, gains, scales, delays, perturbed):
+    """The loops `sampled_fast_gain` designs on, each (a0, bk, x, Q, W) of its quadratic
+    cost: every angle of the mirrored grid at every rate of `SAMPLED_DESIGN_RATES` and
+    delay of `delays`, and, at every `DISK_MARGIN_SUBGRID`-th angle and the rates up to
+    q, the same loop with the torque multiplied by each of `perturbed`. Returns (all of
+    them, the unperturbed ones)."""
+    ts, controller = gains.sample_time, gains.controller or "composite"
+    n, tip = arm.n_dof, arm.tip_matrix
+    q, eps, _ = gains.reaching
+    parts, nominal = [], []
+    for (i, theta2), rate, late in itertools.product(enumerate(_mirrored_grid(arm)),
+                                                     SAMPLED_DESIGN_RATES, delays):
+        model = dataclasses.replace(gains, reaching=(rate * q, eps, eps / (rate * q)))
+        robust = perturbed if i % DISK_MARGIN_SUBGRID == 0 and rate <= 1.0 else ()
+        for j, (a0, b, bk, x) in enumerate(_gain_parts(arm, model, (np.pi / 4, theta2),
+                                                       controller, ts, late, robust)):
+            nz = a0.shape[0]
+            c = np.zeros((4, nz))
+            c[:2, :n] = tip / scales["tip"]
+            c[2, 0] = c[3, 1] = 1.0 / scales["error"]
+            start = np.zeros((nz, 2))
+            start[0, 0] = start[1, 1] = scales["initial_error"]
+            w = (b @ b.conj().T).real * scales["kick"]**2 + start @ start.T
+            parts.append((a0, bk, x, c.T @ c, w))
+            if j == 0:
+                nominal.append(parts[-1])
+    return parts, nominal
+
+
 @one_blas_thread
 def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None):
     """The fast gain of a digital design refined on the whole sampled loop.
@@ -409,9 +452,10 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
     each at the multiples of the design's reaching rate q of `SAMPLED_DESIGN_RATES` (the
     law outside its boundary layer, at rest, and the 6 dB margin on q that
     `design_gains` asks of the slow law), with the weights of `SAMPLED_DESIGN_SCALES` (Q
-    on tips and joint errors, R on the fast torque, W the starting errors and kicks). This is discrete-time optimal static
-    output feedback (Levine and Athans 1970, IEEE TAC 15(1); its discrete form, e.g.
-    Makila and Toivonen 1987, Automatica 23(6)), solved by L-BFGS-B from the LMI gain
+    on tips and joint errors, R on the fast torque, W the starting errors and kicks).
+    This is discrete-time optimal static output feedback (Levine and Athans 1970, IEEE
+    TAC 15(1); its discrete form, e.g. Makila and Toivonen 1987, Automatica 23(6)),
+    solved by L-BFGS-B from the LMI gain
     with the exact gradient (two Lyapunov equations per angle); every accepted iterate
     keeps the loop stable at every angle (abs(z) < 1). The cost carries a tie-break,
     `SAMPLED_GAIN_WEIGHT` times the cost without a fast loop times ||k||_F^2, which
@@ -459,43 +503,15 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
         raise ValueError("gains must be a digital design with a fast gain (sample_time "
                          f"and k set), got sample_time={gains.sample_time!r}, k "
                          f"{'None' if gains.k is None else 'set'}")
-    ts, controller = gains.sample_time, gains.controller or "composite"
-    n = arm.n_dof
-    given = {} if scales is None else dict(scales)
-    scales = dict(SAMPLED_DESIGN_SCALES)
-    for key, value in given.items():
-        if key not in scales:
-            raise ValueError(f"scales has unknown entry {key!r}; known: "
-                             f"{list(SAMPLED_DESIGN_SCALES)}")
-        scales[key] = check_real(f"scales[{key!r}]", value)
-        if scales[key] <= 0:
-            raise ValueError(f"scales[{key!r}] must be positive, got {value!r}")
+    ts = gains.sample_time
+    scales = _checked_scales(scales)
+    perturbed = () if disk_margin is None else disk_multipliers(disk_margin)
     limits = np.asarray(arm.params.torque_limit, dtype=float)
     r = np.diag(1.0 / limits**2)
     free = (np.ones_like(gains.k, dtype=bool) if gains.design_modes is None
             else registry.embed_fast_gain(np.ones((2, 2 * sum(gains.design_modes))),
                                            gains.design_modes, arm.n_modes) != 0)
-    tip = arm.tip_matrix
-    q, eps, _ = gains.reaching
-    grid = _mirrored_grid(arm)
-    perturbed = () if disk_margin is None else disk_multipliers(disk_margin)
-    parts, nominal = [], []
-    for i, theta2, rate, late in ((i, t, r, d) for (i, t), r, d in itertools.product(
-            enumerate(grid), SAMPLED_DESIGN_RATES, delays)):
-        model = dataclasses.replace(gains, reaching=(rate * q, eps, eps / (rate * q)))
-        robust = perturbed if i % DISK_MARGIN_SUBGRID == 0 and rate <= 1.0 else ()
-        for j, (a0, b, bk, x) in enumerate(_gain_parts(arm, model, (np.pi / 4, theta2),
-                                                       controller, ts, late, robust)):
-            nz = a0.shape[0]
-            c = np.zeros((4, nz))
-            c[:2, :n] = tip / scales["tip"]
-            c[2, 0] = c[3, 1] = 1.0 / scales["error"]
-            start = np.zeros((nz, 2))
-            start[0, 0] = start[1, 1] = scales["initial_error"]
-            w = (b @ b.conj().T).real * scales["kick"]**2 + start @ start.T
-            parts.append((a0, bk, x, c.T @ c, w))
-            if j == 0:
-                nominal.append(parts[-1])
+    parts, nominal = _design_loops(arm, gains, scales, delays, perturbed)
 
     def radius(k):
         return max(float(np.abs(eigvals(a0 - b @ k @ x)).max())
@@ -528,12 +544,12 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
     begin, where = (gains.k, "lmi") if math.isfinite(cost(gains.k)[0]) else (zero, "zero")
     start_cost = cost(begin)[0]
     if not math.isfinite(start_cost):
-        perturbed = (f" with each joint's torque perturbed as disk_margin={disk_margin!r} "
-                     "stands for" if disk_margin is not None else "")
+        asked = (f" with each joint's torque perturbed as disk_margin={disk_margin!r} "
+                 "stands for" if disk_margin is not None else "")
         raise LMISolverError(
             f"no start for the fast gain at T = {ts:g} s: neither the LMI gain nor k = 0 "
-            f"(the slow law alone, reaching rate {q:.3g} 1/s) keeps every design loop "
-            f"stable{perturbed} (largest abs(z) with k = 0: "
+            f"(the slow law alone, reaching rate {gains.reaching[0]:.3g} 1/s) keeps every "
+            f"design loop stable{asked} (largest abs(z) with k = 0: "
             f"{max(float(np.abs(np.linalg.eigvals(p[0])).max()) for p in parts):.4g}); "
             "ask a smaller disk margin, or a shorter sample time")
     barrier = 1e3 * start_cost

@@ -85,9 +85,7 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    from ..plots import rig_plot
     from ..rig import (FIT_COLUMNS, HAND_CALIBRATION, apply_parameters, identified_params,
                        load_run, replay)
     from ..rig import run_feedbacks
@@ -107,11 +105,9 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     runs = _report_runs(run, check_run, load_run)
     feedbacks = run_feedbacks(runs, feedback)
     run, feedback = runs[0], feedbacks[0]
-    others = [f"fig_rig_run{i + 1}" for i in range(1, len(runs))]
     outputs = Outputs(out, markdown, force,
                        names=["rig.json", "rig_report.md", PARAMS_FILE]
-                       + [f"{s}.png" for s in RIG_FIGURES + tuple(others)],
-                       command="tlfmctl rig")
+                       + [f"{s}.png" for s in _figure_stems(runs)], command="tlfmctl rig")
     sheet, ident = TLFMParams(), identified_params()
     arms = {"datasheet": sheet, "hand calibration": apply_parameters(sheet, HAND_CALIBRATION),
             "identified": ident}
@@ -146,19 +142,7 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
         "flexural_rigidity", "modal_damping", "joint_damping", "joint_coulomb",
         "drive_efficiency", "gauge_gain")}
     result["consequences"] = _rig_consequences(sheet, ident, say) if designs else None
-    for stem, cplt in zip(RIG_FIGURES + tuple(others), (
-            rig_plot(run, {"identified": sims["identified"],
-                           "hand calibration": sims["hand calibration"]}),
-            rig_plot(run, {"datasheet": sims["datasheet"]}),
-            rig_plot(run, {f"identified, {f} state": by_feedback[f]
-                           for f in ("full", "partial")}),
-            *(rig_plot(r, {label: sims_r[label] for label in ("identified", "refit")
-                           if label in sims_r})
-              for r, (sims_r, _, _) in zip(runs[1:], replays[1:])))):
-        path = outputs.path(f"{stem}.png")
-        cplt.figure.savefig(path, dpi=90)
-        outputs.wrote(path)
-        plt.close(cplt.figure)
+    _write_figures(outputs, runs, [own for own, _, _ in replays], by_feedback)
     outputs.write_json("rig.json", result)
     path = outputs.path(PARAMS_FILE)     # the arm the report stands on, as a file
     fitted = arms["refit"] if refit else ident
@@ -171,6 +155,34 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     outputs.close()
     say(f"wrote {path}")
     return result
+
+
+def _figure_stems(runs):
+    """`RIG_FIGURES`, then ``fig_rig_run2`` ... for the runs after the first."""
+    return list(RIG_FIGURES) + [f"fig_rig_run{i + 1}" for i in range(1, len(runs))]
+
+
+def _write_figures(outputs, runs, sims, by_feedback):
+    """`RIG_FIGURES` on the first run (its replays on the identified and hand-calibrated
+    arms, on the datasheet arm, and the identified arm under both loops), then one
+    figure per further run (the identified arm, and the refit when there is one)."""
+    import matplotlib.pyplot as plt
+
+    from ..plots import rig_plot
+
+    first = sims[0]
+    plots = [rig_plot(runs[0], {"identified": first["identified"],
+                                "hand calibration": first["hand calibration"]}),
+             rig_plot(runs[0], {"datasheet": first["datasheet"]}),
+             rig_plot(runs[0], {f"identified, {f} state": by_feedback[f]
+                                for f in ("full", "partial")})]
+    plots += [rig_plot(run, {label: own[label] for label in ("identified", "refit")
+                             if label in own}) for run, own in zip(runs[1:], sims[1:])]
+    for stem, cplt in zip(_figure_stems(runs), plots):
+        path = outputs.path(f"{stem}.png")
+        cplt.figure.savefig(path, dpi=90)
+        outputs.wrote(path)
+        plt.close(cplt.figure)
 
 
 def _report_runs(run, check_run, load_run):
@@ -366,13 +378,20 @@ def rig_markdown(result, image_prefix=""):
     if result["consequences"] is None:
         lines += ["The designs on the identified arm were left out (`--no-designs`).", ""]
         return "\n".join(lines)
+    lines += _consequences_lines(result["consequences"])
+    return "\n".join(lines)
+
+
+def _consequences_lines(consequences):
+    """The report's section on what the identified arm changes for the designs."""
+    lines = []
     lines += ["## What the identified arm changes for the designs", "",
               "The paper's scenario on the identified arm as the plant (the controller "
               "does not model Coulomb friction), continuous and at 500 Hz with torques "
               "saturated (`simulate(sample_time=0.002, saturate=True)`):", "",
               "| design | fast gain norm | error after 2 s (rad) | tip RMS (mm) | tip after "
               "2 s (mm) | diverged |", "|---|---|---|---|---|---|"]
-    for row in result["consequences"]:
+    for row in consequences:
         m = row["metrics"]
         norm = row.get("fast_gain_norm")
         lines.append(f"| {row['label']} | {'-' if norm is None else f'{norm:.3g}'} | "
@@ -380,7 +399,7 @@ def rig_markdown(result, image_prefix=""):
                      f"{cell_text(m, 'rms_tip_deflection_m', 1e3)} | "
                      f"{cell_text(m, 'max_abs_tip_deflection_after_2s_m', 1e3)} | "
                      f"{'yes: ' + row['error'][:80] if row['error'] else 'no'} |")
-    rows = {r["label"]: r for r in result["consequences"]}
+    rows = {r["label"]: r for r in consequences}
     paper = rows.get("paper's composite, designed on the identified arm")
     coulomb = rows.get("digital composite, designed on the identified arm with its Coulomb "
                        "friction")
@@ -413,7 +432,7 @@ def rig_markdown(result, image_prefix=""):
             "the smoothed friction linearises to F / v_s (hundreds of N m s/rad), so every "
             "design made on the rest linearisation treats the joints as locked.")
     lines.append("")
-    return "\n".join(lines)
+    return lines
 
 
 def _refit_lines(result):
