@@ -363,9 +363,10 @@ def test_a_disk_margin_design_holds_the_perturbed_loops_and_widens_the_margins()
     margins = {n: loop_margins(sampled_loop_at_plant_input(arm, g, at, sample_time=TS))
                .disk_margin for n, g in (("plain", plain), ("robust", robust))}
     assert np.all(margins["robust"] > margins["plain"] + 0.1), margins
-    # asked more than the slow law alone holds: said, with the slow law's radius
+    # more than the default slow law holds: the fast-gain refinement says so, with the
+    # slow law's radius; design_gains slows the slow law until a start holds
     with pytest.raises(LMISolverError, match="no start for the fast gain"):
-        design_gains(arm, sample_time=TS, disk_margin=1.2)
+        sampled_fast_gain(arm, plain, disk_margin=1.2)
     for options, words in (({"disk_margin": 0.5}, "needs sample_time"),
                            ({"disk_margin": 2.0, "sample_time": TS}, r"in \(0, 2\)"),
                            ({"disk_margin": float("nan"), "sample_time": TS}, "disk_margin")):

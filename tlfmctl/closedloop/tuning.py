@@ -33,10 +33,46 @@ def _mirrored_grid(arm):
     return np.unique(np.concatenate([grid, -grid]))
 
 
-def _digital_reaching(arm, gains, controller, delays=(False,)):
+def _perturbed_radius(arm, gains, controller, delays, perturbed):
+    """Largest abs(z) of the sampled loop (with its gains) linearised at rest with the
+    torque multiplied by each of `perturbed`, at every `DISK_MARGIN_SUBGRID`-th angle
+    of the mirrored grid and the rates 0.5 q and q: the loops `sampled_fast_gain`
+    designs on with a disk margin, which the slow law must hold before a fast gain
+    can (0 without `perturbed`)."""
+    if not perturbed:
+        return 0.0
+    q, eps, _ = gains.reaching
+    largest = 0.0
+    for theta2 in _mirrored_grid(arm)[::DISK_MARGIN_SUBGRID]:
+        for rate, late in itertools.product((0.5 * q, q), delays):
+            model = dataclasses.replace(gains, reaching=(rate, eps, eps / rate))
+            sampled, _, jac, _ = sampled_loop_parts(
+                arm, model, (np.pi / 4, theta2), controller=controller,
+                sample_time=gains.sample_time, delay=late)
+            for f in perturbed:
+                a = _torque_perturbed(sampled, jac, f)
+                largest = max(largest, float(np.abs(np.linalg.eigvals(a)).max()))
+    return largest
+
+
+def _torque_perturbed(sampled, jac, f):
+    """The sampled loop's matrix at rest, [[A + B f J_x, B f J_c], [J_update]], with
+    the torque the controller commands multiplied by f on its way to the plant."""
+    n2 = sampled.nstates
+    held = sampled.B @ f
+    a = np.zeros((jac.shape[1], jac.shape[1]), dtype=held.dtype)
+    a[:n2, :n2] = sampled.A + held @ jac[:2, :n2]
+    a[:n2, n2:] = held @ jac[:2, n2:]
+    a[n2:] = jac[2:]
+    return a
+
+
+def _digital_reaching(arm, gains, controller, delays=(False,), perturbed=(), start=None):
     """The reaching rate of `REACHING_SCAN`, from `linearize_sampled_loop` at every
     elbow angle of the design grid and its mirror; (q, eps, eps / q) into `gains`, the
-    scan (q, largest abs(z)) into ``gains.results["reaching"]``."""
+    scan (q, largest abs(z)) into ``gains.results["reaching"]``. With `perturbed` (a
+    disk margin's multipliers) q must also leave `sampled_fast_gain` a start: the loops
+    it designs on stable (`_perturbed_radius`) with the gains' k or with `start`."""
     grid = _mirrored_grid(arm)
     top, eps, _ = gains.reaching
     scan = []
@@ -47,14 +83,18 @@ def _digital_reaching(arm, gains, controller, delays=(False,)):
             arm, trial, (np.pi / 4, t), controller=controller, delay=late,
             sample_time=gains.sample_time).poles()).max()) for t in grid for late in delays)
         scan.append((q, radius))
-        if j >= 3 and radius < 1 and scan[j - 3][1] < 1:
+        if j >= 3 and radius < 1 and scan[j - 3][1] < 1 and (not perturbed or min(
+                _perturbed_radius(arm, candidate, controller, delays, perturbed)
+                for candidate in (trial, dataclasses.replace(trial, k=start))
+                if candidate.k is not None) < 1):
             gains.reaching = trial.reaching
             gains.results["reaching"] = scan
             return gains
     raise LMISolverError(
         f"no digital reaching rate from {top:g} down to {scan[-1][0]:.3g} 1/s keeps the "
-        f"sampled {controller!r} loop stable at twice the rate, at T = "
-        f"{gains.sample_time:g} s (largest |z| per rate: "
+        f"sampled {controller!r} loop stable at twice the rate"
+        + (", with the disk margin's perturbed loops stable at the rate" if perturbed
+           else "") + f", at T = {gains.sample_time:g} s (largest |z| per rate: "
         + ", ".join(f"{q:.3g}: {r:.4g}" for q, r in scan) + "); try a shorter sample time")
 
 
@@ -119,17 +159,19 @@ def design_gains(arm, controller="composite", **options):
 
     ``disk_margin=alpha`` (with ``sample_time``, for the composite) refines the fast gain
     on the loops with each joint's torque perturbed as a balanced disk margin alpha
-    stands for as well (`sampled_fast_gain`'s ``disk_margin``; ``gains.results
-    ["disk_margin"]``). Measured at T = 2 ms on the datasheet arm, alpha = 0.5 (a 70 s
-    design against 20 s): balanced disk margins at the joints' torques at
-    (pi/4, pi/6) 0.49 / 0.47 against the default's 0.29 / 0.32 (0.41 against 0.20 at
-    theta2 = +-90 deg); on the paper's scenario (saturated) the tips 0.06 / 0.06 mm after
-    2 s against 0.12 / 0.20, joint 2 slower (0.014 rad off after 2 s against 0.007);
-    one sample late, the run tracks to 0.001 / 0.022 rad with 0.44 / 0.35 mm tip RMS
-    where the default's rings (1.9 / 4.5 mm), though the loop linearised at rest one
-    sample late is not stable (largest abs(z) 1.035). With ``delay=True`` as well it has
-    no start: the slower slow law of the delay design alone does not hold the perturbed
-    loops one sample late. An option, not yet the default (issue 22).
+    stands for as well (`sampled_fast_gain`'s ``disk_margin``), and takes the largest
+    reaching rate of the scan that leaves it a start (``gains.results["disk_margin"]``).
+    Measured with alpha = 0.5 (2026-12-20; docs/model.md, "Designed for a disk margin"):
+    at 2 ms on the datasheet arm the disk margins at the joints' torques at (pi/4, pi/6)
+    are 0.54 / 0.70 against the default's 0.29 / 0.32 (at least 0.53 over theta2 against
+    0.20), the paper's run (saturated) is 0.0003 / 0.0046 rad off after 2 s (0.0005 /
+    0.0067) with about the same tip RMS, and one sample late it still tracks (0.0007 /
+    0.013 rad, where the default's rings), one whole sample of delay margin against none.
+    At 1 ms (q 15.7 against 25): 0.52 / 0.55 against 0.18 / 0.17. On the identified arm
+    (designed without its Coulomb friction, run with it) the margins are 0.49 / 0.60
+    against 0.27 / 0.19, but joint 2 tracks worse (0.047 rad after 2 s against 0.021).
+    A design takes about 90 s (the default 15 s). An option, not yet the default
+    (issue 22).
 
     A design is remembered: the last `DESIGN_MEMO_SIZE` by the arm's parameters and
     mode count, the controller's spec and the options; a repeated design returns a copy
@@ -197,7 +239,8 @@ def _design_gains(arm, controller="composite", **options):
     if gains.reaching is not None and controller_spec(gains.controller).sampled_design:
         start = gains.k
         gains.k = np.zeros_like(start)
-        gains = _digital_reaching(arm, gains, gains.controller, delays)
+        gains = _digital_reaching(arm, gains, gains.controller, delays,
+                                  () if disk is None else disk_multipliers(disk), start)
         gains.k = start
         design = sampled_fast_gain(arm, gains, delays=delays, disk_margin=disk)
         gains.k, gains.results["k_sampled"] = design.gain, design
@@ -343,9 +386,7 @@ def _gain_parts(arm, gains, theta, controller, ts, delay, multipliers=()):
     out = [(a0, b, bk, x)]
     for f in multipliers:
         held = sampled.B @ f                          # the torque as the plant takes it
-        af = a0.astype(held.dtype)
-        af[:n2, :n2] = sampled.A + held @ jac0[:2, :n2]
-        af[:n2, n2:] = held @ jac0[:2, n2:]
+        af = _torque_perturbed(sampled, jac0, f)
         bf = np.zeros((nz, 2), dtype=held.dtype)
         bf[:n2] = held
         bkf = bf.copy()
@@ -361,28 +402,36 @@ every this-many-th angle of the mirrored design grid (every 30 deg on the defaul
 the margin moves slowly with the elbow, the perturbed loops are costly (complex ones)."""
 
 
+DISK_POINTS = 5
+"""How many points of the disk's boundary `disk_multipliers` takes at each joint, from
+the largest gain through the largest phase to the smallest gain (the other half of the
+boundary gives the conjugate loops, the same stability and cost). With three (the two
+gains and the phase) the margins measured after the design were 0.47 where 0.5 was asked;
+with five, 0.53 (docs/model.md, "Designed for a disk margin")."""
+
+
 def disk_multipliers(alpha):
     """The torque multipliers a balanced disk margin alpha stands for at each joint, one
-    joint at a time (the others nominal): the disk's gains (1 - alpha/2) / (1 + alpha/2)
-    and its inverse, and its phase exp(i 2 atan(alpha / 2)) (the conjugate phase gives
-    the conjugate loop, the same stability and cost). Alpha 0.5: gains 0.6 and 1.67,
-    phase 28.1 deg.
+    joint at a time (the others nominal): `DISK_POINTS` points
+    f = (1 + d alpha/2) / (1 - d alpha/2), d = exp(i theta), theta from 0 to pi, of the
+    disk's boundary. For alpha 0.5: the gains 1.67 and 0.6 (theta 0 and pi) and the
+    phase 28.1 deg at unit gain (theta pi/2).
 
     Examples
     --------
-    >>> [np.round(np.diag(f), 3).tolist() for f in disk_multipliers(0.5)[:3]]
-    [[(0.6+0j), (1+0j)], [(1.667+0j), (1+0j)], [(0.882+0.471j), (1+0j)]]
+    >>> [complex(np.round(f[0, 0], 3)) for f in disk_multipliers(0.5)[:5]]
+    [(1.667+0j), (1.322+0.499j), (0.882+0.471j), (0.662+0.25j), (0.6+0j)]
     """
     alpha = check_real("disk_margin", alpha)
     if not 0 < alpha < 2:
         raise ValueError(f"disk_margin must be in (0, 2) (a balanced disk: gains "
                          f"(1 - a/2)/(1 + a/2) to its inverse), got {alpha!r}")
-    low = (1 - alpha / 2) / (1 + alpha / 2)
     out = []
     for joint in (0, 1):
-        for f in (low, 1 / low, np.exp(2j * math.atan(alpha / 2))):
+        for theta in np.linspace(0.0, math.pi, DISK_POINTS):
+            d = np.exp(1j * theta)
             m = np.eye(2, dtype=complex)
-            m[joint, joint] = f
+            m[joint, joint] = (1 + d * alpha / 2) / (1 - d * alpha / 2)
             out.append(m)
     return out
 
