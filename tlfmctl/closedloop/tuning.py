@@ -37,8 +37,8 @@ def _perturbed_radius(arm, gains, controller, delays, perturbed):
     """Largest abs(z) of the sampled loop (with its gains) linearised at rest with the
     torque multiplied by each of `perturbed`, at every `DISK_MARGIN_SUBGRID`-th angle
     of the mirrored grid and the rates 0.5 q and q: the loops `sampled_fast_gain`
-    designs on with a disk margin, which the slow law must hold before a fast gain
-    can (0 without `perturbed`)."""
+    designs on with a disk margin, which its start (k = 0 or the LMI gain) must hold
+    (0 without `perturbed`)."""
     if not perturbed:
         return 0.0
     q, eps, _ = gains.reaching
@@ -504,8 +504,8 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
     on tips and joint errors, R on the fast torque, W the starting errors and kicks).
     This is discrete-time optimal static output feedback (Levine and Athans 1970, IEEE
     TAC 15(1); its discrete form, e.g. Makila and Toivonen 1987, Automatica 23(6)),
-    solved by L-BFGS-B from the LMI gain
-    with the exact gradient (two Lyapunov equations per angle); every accepted iterate
+    solved by L-BFGS-B from the LMI gain with the exact gradient (two Lyapunov
+    equations per angle); every accepted iterate
     keeps the loop stable at every angle (abs(z) < 1). The cost carries a tie-break,
     `SAMPLED_GAIN_WEIGHT` times the cost without a fast loop times ||k||_F^2, which
     makes its minimum strict, and Newton steps on the exact gradient (`POLISH_STEPS`)
@@ -526,13 +526,15 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
         with one sample of computation delay (True); the cost is summed over them.
     disk_margin : float, optional
         Also design on the loops with the torque perturbed as a balanced disk margin of
-        this size stands for (`disk_multipliers`: one joint at a time, its gain to
-        0.6 and 1.67 and its phase by 28 deg for 0.5), at every `DISK_MARGIN_SUBGRID`-th
+        this size stands for (`disk_multipliers`: one joint at a time, `DISK_POINTS`
+        points of the disk's boundary, for 0.5 from gain 1.67 through 28 deg of phase to
+        gain 0.6), at every `DISK_MARGIN_SUBGRID`-th
         angle and at the rates 0.5 q and q (the rate 2 q is itself a gain margin on the
         slow law, and with the torque gain on top of it leaves the slow law unstable):
         their cost is added, so each is kept stable and away from instability. This
         does not certify the margin (the disk's other points are not in the set):
-        `tlfmctl.analysis.loop_margins` measures it.
+        `tlfmctl.analysis.loop_margins` measures it. No start that holds them is an
+        `LMISolverError`.
 
     Returns
     -------
