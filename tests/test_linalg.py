@@ -27,6 +27,25 @@ def test_discrete_lyapunov_is_scipys_bit_for_bit_and_solves_the_equation(n):
             assert np.abs(m @ x @ m.T - x + q).max() <= 1e-9 * np.abs(x).max()
 
 
+@pytest.mark.parametrize("n", [4, 14])
+def test_complex_discrete_lyapunov_and_eigvals_are_scipys_and_numpys_bit_for_bit(n):
+    """A loop with a complex torque multiplier (a disk margin's phase) is complex: its
+    Lyapunov equation A X A^H - X + Q = 0 and its spectrum, as scipy and numpy solve
+    them, and X Hermitian."""
+    rng = np.random.default_rng(100 + n)
+    for _ in range(5):
+        a = _stable(rng, n, 0.97) * np.exp(0.5j) + 0.05j * rng.normal(size=(n, n))
+        a *= 0.97 / np.abs(np.linalg.eigvals(a)).max()
+        w = rng.normal(size=(n, n))
+        q = w @ w.T
+        for m in (a, a.conj().T):
+            x = _linalg.discrete_lyapunov(m, q)
+            assert np.array_equal(x, sl.solve_discrete_lyapunov(m, q))
+            assert np.abs(m @ x @ m.conj().T - x + q).max() <= 1e-9 * np.abs(x).max()
+            assert np.abs(x - x.conj().T).max() <= 1e-9 * np.abs(x).max()
+        assert np.array_equal(_linalg.eigvals(a), np.linalg.eigvals(a))
+
+
 def test_eigvals_solve_and_lu_are_numpys_and_scipys_bit_for_bit():
     rng = np.random.default_rng(1)
     a = rng.normal(size=(5, 3, 12, 12)) + 12 * np.eye(12)

@@ -29,8 +29,10 @@ __all__ = ["solve", "lu_factor", "lu_solve", "eigvals", "discrete_lyapunov"]
 
 _GEES, _GETRF, _GETRS = get_lapack_funcs(("gees", "getrf", "getrs"), (np.zeros((1, 1)),))
 _TRSYL, = get_lapack_funcs(("trsyl",), (np.zeros((1, 1)), np.zeros((1, 1))))
+_ZGEES, _ZTRSYL = get_lapack_funcs(("gees", "trsyl"), (np.zeros((1, 1), dtype=complex),))
 _LWORK = {}
-"""gees's optimal workspace by order, as `scipy.linalg.schur` asks it on every call."""
+"""gees's optimal workspace by order (and kind), as `scipy.linalg.schur` asks it on
+every call."""
 
 
 def _no_sort(x, y=None):
@@ -69,26 +71,28 @@ def lu_solve(factors, b):
 
 
 def eigvals(a):
-    """`numpy.linalg.eigvals(a)` of a float64 stack (..., n, n), always complex (numpy
-    drops a zero imaginary part; `abs` of either is the same)."""
+    """`numpy.linalg.eigvals(a)` of a float64 (or complex128) stack (..., n, n), always
+    complex (numpy drops a zero imaginary part; `abs` of either is the same)."""
     if _gufuncs is None:                    # pragma: no cover
         return np.linalg.eigvals(a)
-    return _gufuncs.eigvals(a, signature="d->D")
+    return _gufuncs.eigvals(a, signature="D->D" if np.iscomplexobj(a) else "d->D")
 
 
 def _inv(a):
     if _gufuncs is None:                    # pragma: no cover
         return np.linalg.inv(a)
-    return _gufuncs.inv(a, signature="d->d")
+    return _gufuncs.inv(a, signature="D->D" if np.iscomplexobj(a) else "d->d")
 
 
 def _schur(a):
-    """`scipy.linalg.schur(a, output="real")` of a real float64 matrix."""
-    n = a.shape[0]
-    lwork = _LWORK.get(n)
+    """`scipy.linalg.schur(a, output="real")` of a float64 matrix (of a complex128 one:
+    its complex Schur form, as scipy gives it for complex input)."""
+    n, gees = a.shape[0], _ZGEES if np.iscomplexobj(a) else _GEES
+    lwork = _LWORK.get((n, gees.typecode))
     if lwork is None:
-        lwork = _LWORK[n] = _GEES(_no_sort, a, lwork=-1)[-2][0].real.astype(np.int_)
-    result = _GEES(_no_sort, a, lwork=lwork, overwrite_a=False, sort_t=0)
+        lwork = _LWORK[n, gees.typecode] = gees(_no_sort, a, lwork=-1)[-2][0].real.astype(
+            np.int_)
+    result = gees(_no_sort, a, lwork=lwork, overwrite_a=False, sort_t=0)
     info = result[-1]
     if info < 0:                            # pragma: no cover - a bug of ours
         raise ValueError(f"illegal value in {-info}-th argument of internal gees")
@@ -98,10 +102,13 @@ def _schur(a):
 
 
 def _continuous_lyapunov(a, q):
-    """`scipy.linalg.solve_continuous_lyapunov(a, q)`, real: Bartels-Stewart."""
+    """`scipy.linalg.solve_continuous_lyapunov(a, q)`: Bartels-Stewart."""
     r, u = _schur(a)
     f = u.conj().T.dot(q.dot(u))
-    y, scale, info = _TRSYL(r, r, f, tranb="T")
+    if np.iscomplexobj(r) or np.iscomplexobj(f):
+        y, scale, info = _ZTRSYL(r, r, f.astype(complex), tranb="C")
+    else:
+        y, scale, info = _TRSYL(r, r, f, tranb="T")
     if info < 0:                            # pragma: no cover - a bug of ours
         raise ValueError(f"?TRSYL exited with illegal value in argument {-info}")
     if info == 1:
@@ -113,7 +120,7 @@ def _continuous_lyapunov(a, q):
 
 
 def discrete_lyapunov(a, q):
-    """X of A X A' - X + Q = 0 for real float64 a, q (n, n): what
+    """X of A X A^H - X + Q = 0 for float64 (or complex128) a, q (n, n): what
     `scipy.linalg.solve_discrete_lyapunov(a, q)` returns, by its own method for the size
     (the bilinear transformation to a continuous equation from n = 10, the direct
     Kronecker solve below, which is left to scipy)."""

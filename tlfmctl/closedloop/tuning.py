@@ -440,8 +440,7 @@ def _quadratic_terms(a, q, w):
     """(P, G) of a sampled loop's quadratic cost, A' P A - P + Q = 0 and
     A G A' - G + W = 0 (conjugate transposes for a complex loop)."""
     if np.iscomplexobj(a):
-        from scipy.linalg import solve_discrete_lyapunov
-        return solve_discrete_lyapunov(a.conj().T, q), solve_discrete_lyapunov(a, w)
+        return discrete_lyapunov(a.conj().T, q), discrete_lyapunov(a, w)
     return discrete_lyapunov(a.T, q), discrete_lyapunov(a, w)
 
 
@@ -572,8 +571,7 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
         total, grad = 0.0, np.zeros_like(k)
         for a0, b, x, q, w in models:
             a = a0 - b @ k @ x
-            if not np.isfinite(a).all() or np.abs(
-                    np.linalg.eigvals(a) if np.iscomplexobj(a) else eigvals(a)).max() >= 1:
+            if not np.isfinite(a).all() or np.abs(eigvals(a)).max() >= 1:
                 return math.inf, grad
             p, gram = _quadratic_terms(a, q + x.T @ k.T @ r @ k @ x, w)
             total += float(np.trace(p @ w).real)
