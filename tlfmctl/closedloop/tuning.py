@@ -33,33 +33,37 @@ def _mirrored_grid(arm):
     return np.unique(np.concatenate([grid, -grid]))
 
 
-def _perturbed_radius(arm, gains, controller, delays, perturbed):
-    """Largest abs(z) of the sampled loop (with its gains) linearised at rest with the
-    torque multiplied by each of `perturbed`, at every `DISK_MARGIN_SUBGRID`-th angle
-    of the mirrored grid and the rates 0.5 q and q: the loops `sampled_fast_gain`
-    designs on with a disk margin, which its start (k = 0 or the LMI gain) must hold
-    (0 without `perturbed`)."""
-    if not perturbed:
-        return 0.0
+def _perturbed_loops_at(arm, q):
+    """Where `sampled_fast_gain` designs on the loops a disk margin stands for: every
+    `DISK_MARGIN_SUBGRID`-th angle of the mirrored grid, at the rates of
+    `DISK_MARGIN_RATES` (multiples of q), as (theta2, rate) pairs."""
+    return [(theta2, f * q) for theta2 in _mirrored_grid(arm)[::DISK_MARGIN_SUBGRID]
+            for f in DISK_MARGIN_RATES]
+
+
+def _holds_perturbed(arm, gains, controller, delays, perturbed):
+    """Whether the sampled loop with its gains, linearised at rest with the torque
+    multiplied by each of `perturbed`, is stable (abs(z) < 1) wherever
+    `sampled_fast_gain` designs on it (`_perturbed_loops_at`): what the refinement's
+    start (k = 0 or the LMI gain) must hold."""
     q, eps, _ = gains.reaching
-    largest = 0.0
-    for theta2 in _mirrored_grid(arm)[::DISK_MARGIN_SUBGRID]:
-        for rate, late in itertools.product((0.5 * q, q), delays):
-            model = dataclasses.replace(gains, reaching=(rate, eps, eps / rate))
-            sampled, _, jac, _ = sampled_loop_parts(
-                arm, model, (np.pi / 4, theta2), controller=controller,
-                sample_time=gains.sample_time, delay=late)
-            for f in perturbed:
-                a = _torque_perturbed(sampled, jac, f)
-                largest = max(largest, float(np.abs(np.linalg.eigvals(a)).max()))
-    return largest
+    for (theta2, rate), late in itertools.product(_perturbed_loops_at(arm, q), delays):
+        model = dataclasses.replace(gains, reaching=(rate, eps, eps / rate))
+        sampled, _, jac, _ = sampled_loop_parts(
+            arm, model, (np.pi / 4, theta2), controller=controller,
+            sample_time=gains.sample_time, delay=late)
+        if any(np.abs(eigvals(_torque_perturbed(sampled, jac, f))).max() >= 1
+               for f in perturbed):
+            return False
+    return True
 
 
-def _torque_perturbed(sampled, jac, f):
+def _torque_perturbed(sampled, jac, f=None):
     """The sampled loop's matrix at rest, [[A + B f J_x, B f J_c], [J_update]], with
-    the torque the controller commands multiplied by f on its way to the plant."""
+    the torque the controller commands multiplied by f on its way to the plant (none:
+    as it is)."""
     n2 = sampled.nstates
-    held = sampled.B @ f
+    held = sampled.B if f is None else sampled.B @ f
     a = np.zeros((jac.shape[1], jac.shape[1]), dtype=held.dtype)
     a[:n2, :n2] = sampled.A + held @ jac[:2, :n2]
     a[:n2, n2:] = held @ jac[:2, n2:]
@@ -72,7 +76,7 @@ def _digital_reaching(arm, gains, controller, delays=(False,), perturbed=(), sta
     elbow angle of the design grid and its mirror; (q, eps, eps / q) into `gains`, the
     scan (q, largest abs(z)) into ``gains.results["reaching"]``. With `perturbed` (a
     disk margin's multipliers) q must also leave `sampled_fast_gain` a start: the loops
-    it designs on stable (`_perturbed_radius`) with the gains' k or with `start`."""
+    it designs on stable (`_holds_perturbed`) with the gains' k or with `start`."""
     grid = _mirrored_grid(arm)
     top, eps, _ = gains.reaching
     scan = []
@@ -83,10 +87,10 @@ def _digital_reaching(arm, gains, controller, delays=(False,), perturbed=(), sta
             arm, trial, (np.pi / 4, t), controller=controller, delay=late,
             sample_time=gains.sample_time).poles()).max()) for t in grid for late in delays)
         scan.append((q, radius))
-        if j >= 3 and radius < 1 and scan[j - 3][1] < 1 and (not perturbed or min(
-                _perturbed_radius(arm, candidate, controller, delays, perturbed)
+        if j >= 3 and radius < 1 and scan[j - 3][1] < 1 and (not perturbed or any(
+                _holds_perturbed(arm, candidate, controller, delays, perturbed)
                 for candidate in (trial, dataclasses.replace(trial, k=start))
-                if candidate.k is not None) < 1):
+                if candidate.k is not None)):
             gains.reaching = trial.reaching
             gains.results["reaching"] = scan
             return gains
@@ -374,25 +378,15 @@ def _gain_parts(arm, gains, theta, controller, ts, delay, multipliers=()):
     unit[1, j0] = 1.0
     c[:, 1] = (jac0 - parts(unit)[1])[:, c0] / x[j0, c0]
     c = np.round(c, 6)                               # entries are 0 or 1
-    a0 = np.zeros((nz, nz))
-    a0[:n2, :n2] = sampled.A + sampled.B @ jac0[:2, :n2]
-    a0[:n2, n2:] = sampled.B @ jac0[:2, n2:]
-    a0[n2:] = jac0[2:]
-    b = np.zeros((nz, 2))
-    b[:n2] = sampled.B
-    bk = np.zeros((nz, 2))
-    bk[:n2] = sampled.B @ c[:2]
-    bk[n2:] = c[2:]
-    out = [(a0, b, bk, x)]
-    for f in multipliers:
-        held = sampled.B @ f                          # the torque as the plant takes it
-        af = _torque_perturbed(sampled, jac0, f)
-        bf = np.zeros((nz, 2), dtype=held.dtype)
-        bf[:n2] = held
-        bkf = bf.copy()
-        bkf[:n2] = held @ c[:2]
-        bkf[n2:] = c[2:]
-        out.append((af, bf, bkf, x))
+    out = []
+    for f in (None, *multipliers):
+        held = sampled.B if f is None else sampled.B @ f   # the torque as the plant takes it
+        b = np.zeros((nz, 2), dtype=held.dtype)
+        b[:n2] = held
+        bk = np.zeros((nz, 2), dtype=held.dtype)
+        bk[:n2] = held @ c[:2]
+        bk[n2:] = c[2:]
+        out.append((_torque_perturbed(sampled, jac0, f), b, bk, x))
     return out
 
 
@@ -400,6 +394,13 @@ DISK_MARGIN_SUBGRID = 3
 """`sampled_fast_gain` with a disk margin adds the loops with the torque perturbed at
 every this-many-th angle of the mirrored design grid (every 30 deg on the default grid):
 the margin moves slowly with the elbow, the perturbed loops are costly (complex ones)."""
+
+
+DISK_MARGIN_RATES = (0.5, 1.0)
+"""The multiples of the reaching rate q at which `sampled_fast_gain` adds a disk
+margin's perturbed loops: those of `SAMPLED_DESIGN_RATES` but 2 q, itself a gain margin
+on the slow law, which with the torque's gain on top of it leaves the slow law
+unstable."""
 
 
 DISK_POINTS = 5
@@ -439,9 +440,7 @@ def disk_multipliers(alpha):
 def _quadratic_terms(a, q, w):
     """(P, G) of a sampled loop's quadratic cost, A' P A - P + Q = 0 and
     A G A' - G + W = 0 (conjugate transposes for a complex loop)."""
-    if np.iscomplexobj(a):
-        return discrete_lyapunov(a.conj().T, q), discrete_lyapunov(a, w)
-    return discrete_lyapunov(a.T, q), discrete_lyapunov(a, w)
+    return discrete_lyapunov(a.conj().T, q), discrete_lyapunov(a, w)
 
 
 def _checked_scales(scales):
@@ -461,17 +460,18 @@ def _checked_scales(scales):
 def _design_loops(arm, gains, scales, delays, perturbed):
     """The loops `sampled_fast_gain` designs on, each (a0, bk, x, Q, W) of its quadratic
     cost: every angle of the mirrored grid at every rate of `SAMPLED_DESIGN_RATES` and
-    delay of `delays`, and, at every `DISK_MARGIN_SUBGRID`-th angle and the rates up to
-    q, the same loop with the torque multiplied by each of `perturbed`. Returns (all of
-    them, the unperturbed ones)."""
+    delay of `delays`, and, where `_perturbed_loops_at` says, the same loop with the
+    torque multiplied by each of `perturbed`. Returns (all of them, the unperturbed
+    ones)."""
     ts, controller = gains.sample_time, gains.controller or "composite"
     n, tip = arm.n_dof, arm.tip_matrix
     q, eps, _ = gains.reaching
+    where = set(_perturbed_loops_at(arm, q))
     parts, nominal = [], []
-    for (i, theta2), rate, late in itertools.product(enumerate(_mirrored_grid(arm)),
-                                                     SAMPLED_DESIGN_RATES, delays):
+    for theta2, rate, late in itertools.product(_mirrored_grid(arm), SAMPLED_DESIGN_RATES,
+                                                delays):
         model = dataclasses.replace(gains, reaching=(rate * q, eps, eps / (rate * q)))
-        robust = perturbed if i % DISK_MARGIN_SUBGRID == 0 and rate <= 1.0 else ()
+        robust = perturbed if (theta2, rate * q) in where else ()
         for j, (a0, b, bk, x) in enumerate(_gain_parts(arm, model, (np.pi / 4, theta2),
                                                        controller, ts, late, robust)):
             nz = a0.shape[0]
@@ -528,8 +528,7 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
         this size stands for (`disk_multipliers`: one joint at a time, `DISK_POINTS`
         points of the disk's boundary, for 0.5 from gain 1.67 through 28 deg of phase to
         gain 0.6), at every `DISK_MARGIN_SUBGRID`-th
-        angle and at the rates 0.5 q and q (the rate 2 q is itself a gain margin on the
-        slow law, and with the torque gain on top of it leaves the slow law unstable):
+        angle and at the rates of `DISK_MARGIN_RATES`:
         their cost is added, so each is kept stable and away from instability. This
         does not certify the margin (the disk's other points are not in the set):
         `tlfmctl.analysis.loop_margins` measures it. No start that holds them is an
@@ -599,7 +598,7 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
             f"no start for the fast gain at T = {ts:g} s: neither the LMI gain nor k = 0 "
             f"(the slow law alone, reaching rate {gains.reaching[0]:.3g} 1/s) keeps every "
             f"design loop stable{asked} (largest abs(z) with k = 0: "
-            f"{max(float(np.abs(np.linalg.eigvals(p[0])).max()) for p in parts):.4g}); "
+            f"{max(float(np.abs(eigvals(p[0])).max()) for p in parts):.4g}); "
             "ask a smaller disk margin, or a shorter sample time")
     barrier = 1e3 * start_cost
 

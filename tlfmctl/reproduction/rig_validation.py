@@ -86,11 +86,9 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
 
     matplotlib.use("Agg")
 
-    from ..rig import (FIT_COLUMNS, HAND_CALIBRATION, apply_parameters, identified_params,
-                       load_run, replay)
-    from ..rig import run_feedbacks
-    from ..rig.quanser import check_run
     from ..params import IDENTIFIED_PARAMS_COMMAND
+    from ..rig import (FIT_COLUMNS, HAND_CALIBRATION, apply_parameters, identified_params,
+                       replay, run_feedbacks)
 
     say = progress or (lambda text: None)
     refit = check_bool("refit", refit)
@@ -102,7 +100,7 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     if params is not None and not isinstance(params, TLFMParams):
         raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
     shipped = run is None
-    runs = _report_runs(run, check_run, load_run)
+    runs = _report_runs(run)
     feedbacks = run_feedbacks(runs, feedback)
     run, feedback = runs[0], feedbacks[0]
     outputs = Outputs(out, markdown, force,
@@ -185,8 +183,11 @@ def _write_figures(outputs, runs, sims, by_feedback):
         plt.close(cplt.figure)
 
 
-def _report_runs(run, check_run, load_run):
+def _report_runs(run):
     """`rig_report`'s runs as a list: the shipped one without `run`, else each checked."""
+    from ..rig import load_run
+    from ..rig.quanser import check_run
+
     if run is None:
         return [load_run("quanser_2dsfl_fsf")]
     runs = [run] if not isinstance(run, (list, tuple)) else list(run)
