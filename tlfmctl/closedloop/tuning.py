@@ -174,8 +174,8 @@ def design_gains(arm, controller="composite", **options):
     At 1 ms (q 15.7 against 25): 0.52 / 0.55 against 0.18 / 0.17. On the identified arm
     (designed without its Coulomb friction, run with it) the margins are 0.49 / 0.60
     against 0.27 / 0.19, but joint 2 tracks worse (0.047 rad after 2 s against 0.021).
-    A design takes about 90 s (the default 15 s). An option, not yet the default
-    (issue 22).
+    A design took 85-110 s (the default 12-20 s) before the complex solves of `_linalg`
+    made it about 0.7 of that. An option, not yet the default (issue 22).
 
     A design is remembered: the last `DESIGN_MEMO_SIZE` by the arm's parameters and
     mode count, the controller's spec and the options; a repeated design returns a copy
