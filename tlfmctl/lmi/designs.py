@@ -281,11 +281,9 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
       1996): L (x) P + M (x) (A_c P) + M^T (x) (A_c P)^T < 0 for each region. With ``dt``
       only disks (z-plane).
     - ``gain_bound``: ||S||_2 <= gain_bound with P >= I, so ||k||_2 <= gain_bound.
-    - ``objective="min_gain"``: minimise that bound kappa: the smallest gain bound the
-      LMI can certify with P >= I, not the smallest gain that meets the rest (on the
-      default arm's ten fast plants, decay 0.2 gives ||k|| = 5.69 this way, while the
-      input-bounded design of `tlfmctl.studies.fast_design_family` meets the same decay
-      with ||k|| = 0.055); otherwise the design is a feasibility problem.
+    - ``objective="min_gain"``: minimise that bound kappa, the smallest the LMI can
+      certify with P >= I, not the smallest gain that meets the rest (see
+      `tlfmctl.studies.fast_design_family`); otherwise a feasibility problem.
     - ``input_bound`` (one per input or one for all) with ``initial_states`` (rows): the
       ellipsoid E = {x : x^T P^-1 x <= 1} contains every initial state ([[1, x0^T],
       [x0, P]] >= 0) and on E every input stays within its bound ([[u_i^2, S_i],
@@ -351,6 +349,47 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
     """
     if objective not in (None, "min_gain"):
         raise ValueError(f"objective must be None or 'min_gain', got {objective!r}")
+    plants, dt = _checked_plants(systems, dt)
+    n, m = plants[0][1].shape
+    margin = check_positive("margin", margin)
+    max_iterations = check_iterations(max_iterations)
+    if gain_bound is not None:
+        gain_bound = check_positive("gain_bound", gain_bound)
+    regions = design_regions(decay, region, dt)
+    bounds_in = _checked_input_bound(input_bound, initial_states, gain_bound, objective, n, m)
+    found, left_out, fallback = _reach_plan(plants, regions, dt)
+    k, sol, eigenvalues, variables, kappa, reduction = _solve_reduced(
+        plants, regions, dt, found, left_out, fallback, gain_bound=gain_bound,
+        objective=objective, bounds_in=bounds_in, margin=margin, solver=solver,
+        max_iterations=max_iterations)
+    poles = np.array([np.linalg.eigvals(a - b @ k) for a, b in plants])
+    if reduction is not None:
+        _check_left_out_poles(poles, regions, dt, *reduction)
+    if objective == "min_gain":
+        variables["kappa"] = float(kappa.value)
+    options = [f"dt {dt:g}" if dt is not None else "",
+               f"decay {decay}" if decay is not None else "",
+               f"gain bound {gain_bound}" if gain_bound is not None else "",
+               f"region {region}" if region is not None else "",
+               (f"input bound {bounds_in[0].tolist()} from {len(bounds_in[1])} initial states"
+                if bounds_in is not None else ""),
+               f"objective {objective}" if objective else ""]
+    if reduction is not None:
+        options.append(f"on {reduction[0].shape[0]} of {n} modal coordinates "
+                       f"({len(reduction[1])} modes out of reach left where they are)")
+    words = ", ".join(w for w in options if w)
+    return LMIResult(gain=k, status=sol.status, solver=sol.solver, iterations=sol.iterations,
+                     solve_time=sol.solve_time, objective=sol.objective, variables=variables,
+                     lmi_max_eigenvalues=eigenvalues[0], lmi_relative_margins=eigenvalues[1],
+                     closed_loop_poles=poles,
+                     design=f"state feedback (38) on {len(plants)} plant(s)"
+                     + (f", {words}" if words else ""))
+
+
+def _checked_plants(systems, dt):
+    """`robust_state_feedback`'s plants as (A, B) pairs of one shape, and their sample
+    time: `dt`, or the one the sampled `StateSpace` plants carry; a mix of timebases, an
+    empty list or a plant no input reaches is refused by name."""
     if systems is None or isinstance(systems, (str, bytes)):
         raise ValueError(f"systems must be a sequence of plants (StateSpace or (A, B)), got "
                          f"{systems!r}")
@@ -393,35 +432,33 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
         if not np.any(b):
             raise ValueError(f"B{'' if len(plants) == 1 else f'[{i}]'} is zero: no input "
                              "reaches the plant, so there is no gain to design")
-    margin = check_positive("margin", margin)
-    max_iterations = check_iterations(max_iterations)
-    if gain_bound is not None:
-        gain_bound = check_positive("gain_bound", gain_bound)
-    regions = design_regions(decay, region, dt)
-    bounded = input_bound is not None
-    if bounded:
-        if initial_states is None:
-            raise ValueError("input_bound needs initial_states: the rows whose convex hull "
-                             "the bound must hold from")
-        if gain_bound is not None or objective == "min_gain":
-            raise ValueError("input_bound cannot be combined with gain_bound or "
-                             "objective='min_gain' (the ellipsoid fixes P's scale)")
-        u_max = check_input_bound(input_bound, m)
-        x0 = check_initial_states(initial_states, n)
-    elif initial_states is not None:
-        raise ValueError("initial_states is used only with input_bound")
-    # Modes the inputs do not reach (REACH_RATIO) are left out of the design when they
-    # already lie in every region: the design is made on the other modes, in the real
-    # modal coordinates of the first plant (x_R = W_R x), and k = k_R W_R. On that plant
-    # the closed loop is block triangular, so the left-out modes keep their eigenvalues
-    # exactly; on the others the coupling is checked by the poles below. If the solve
-    # fails, the weakest-reached of the remaining modes that already lie in every region
-    # (modal input below FALLBACK_RATIO) are left out too, one at a time.
-    full_plants, full_x0 = plants, (x0 if bounded else None)
+    return plants, dt
+
+
+def _checked_input_bound(input_bound, initial_states, gain_bound, objective, n, m):
+    """(u_max, x0) of an input-bounded design, checked, or None without `input_bound`."""
+    if input_bound is None:
+        if initial_states is not None:
+            raise ValueError("initial_states is used only with input_bound")
+        return None
+    if initial_states is None:
+        raise ValueError("input_bound needs initial_states: the rows whose convex hull "
+                         "the bound must hold from")
+    if gain_bound is not None or objective == "min_gain":
+        raise ValueError("input_bound cannot be combined with gain_bound or "
+                         "objective='min_gain' (the ellipsoid fixes P's scale)")
+    return check_input_bound(input_bound, m), check_initial_states(initial_states, n)
+
+
+def _reach_plan(plants, regions, dt):
+    """Which modes of the first plant the design leaves out (`REACH_RATIO`) and which it
+    may leave out if the solve fails (`FALLBACK_RATIO`), weakest reached first:
+    (`_modal_reach`'s answer or None, left_out, fallback). A mode out of reach outside a
+    region asked for is an `LMIInfeasibleError`."""
     found = _modal_reach(*plants[0])
     left_out, fallback = [], []
     if found is not None:
-        lam, reach, t_modal, w_modal, groups = found
+        lam, reach = found[:2]
         for mode in np.argsort(reach):
             reg = _outside(lam[mode], regions)
             if reach[mode] < REACH_RATIO:
@@ -431,15 +468,32 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
                 left_out.append(mode)
             elif reach[mode] < FALLBACK_RATIO and reg is None:
                 fallback.append(mode)
-    # A feasibility problem is tried as posed, then scaled if that fails (a proof of
-    # infeasibility, LMIInfeasibleError, is not caught: it ends the design); a problem
-    # with a gain norm only as posed (the norm is not invariant under scaling).
-    attempts = (False, True) if gain_bound is None and objective is None else (False,)
+    return found, left_out, fallback
+
+
+def _solve_reduced(full_plants, regions, dt, found, left_out, fallback, *, bounds_in,
+                   **options):
+    """(38) solved on the modes not left out, with the fallback's modes left out one at a
+    time while it fails: (k on the full state, solution, eigenvalues, variables, kappa,
+    reduction), reduction (W_R, left-out eigenvalues) or None.
+
+    Modes the inputs do not reach are left out of the design when they already lie in
+    every region: the design is made on the other modes, in the real modal coordinates
+    of the first plant (x_R = W_R x), and k = k_R W_R. On that plant the closed loop is
+    block triangular, so the left-out modes keep their eigenvalues exactly; on the others
+    the coupling is checked by the poles (`_check_left_out_poles`). A feasibility problem
+    is tried as posed, then scaled if that fails (a proof of infeasibility,
+    LMIInfeasibleError, is not caught: it ends the design); a problem with a gain norm
+    only as posed (the norm is not invariant under scaling)."""
+    plain = options["gain_bound"] is None and options["objective"] is None
+    attempts = (False, True) if plain else (False,)
+    left_out, fallback = list(left_out), list(fallback)
     first_error = None
     while True:
         reduction = None
-        plants = full_plants
+        plants, x0 = full_plants, None if bounds_in is None else bounds_in[1]
         if left_out:
+            lam, _, t_modal, w_modal, groups = found
             kept = [c for mode, cols in enumerate(groups) if mode not in left_out
                     for c in cols]
             # orthonormal rows for the same subspace, so that ||k|| = ||k_R|| (gain bounds)
@@ -447,58 +501,38 @@ def robust_state_feedback(systems, *, dt=None, decay=None, gain_bound=None, regi
             w_r, t_r = q.T, t_modal[:, kept] @ r.T
             reduction = (w_r, [lam[mode] for mode in left_out])
             plants = [(w_r @ a @ t_r, w_r @ b) for a, b in full_plants]
-        solved = None
+            x0 = None if x0 is None else x0 @ w_r.T
         for scaled in attempts:
             try:
-                solved = _pose_and_solve(
-                    plants, regions, dt, gain_bound=gain_bound, objective=objective,
-                    bounds_in=((u_max, full_x0 if reduction is None else full_x0 @ w_r.T)
-                               if bounded else None), margin=margin, solver=solver,
-                    max_iterations=max_iterations, scaled=scaled)
-                break
+                sol, eigenvalues, k, variables, kappa = _pose_and_solve(
+                    plants, regions, dt, bounds_in=(None if bounds_in is None
+                                                    else (bounds_in[0], x0)),
+                    scaled=scaled, **options)
             except LMISolverError as error:
                 first_error = first_error or error
-        if solved is not None:
-            sol, eigenvalues, k, variables, kappa = solved
-            break
+                continue
+            if reduction is not None:
+                variables.update(P_coordinates=reduction[0], modes_left=np.array(reduction[1]))
+                k = k @ reduction[0]
+            return k, sol, eigenvalues, variables, kappa, reduction
         if not fallback:
             raise LMISolverError(f"{first_error}. {_reach_hint(found)}") from first_error
         left_out.append(fallback.pop(0))
-    n = plants[0][0].shape[0]
-    if reduction is not None:
-        w_r, left = reduction
-        variables.update(P_coordinates=w_r, modes_left=np.array(left))
-        k = k @ w_r
-    poles = np.array([np.linalg.eigvals(a - b @ k) for a, b in full_plants])
-    if reduction is not None:
-        for i, row in enumerate(poles):
-            for reg in regions:
-                bad = row[~reg.contains(row)]
-                if bad.size:
-                    raise LMISolverError(
-                        f"state_feedback: designed on the {n} reached modal coordinates, "
-                        f"the closed loop of systems[{i}] has a pole at {bad[0]:.4g} "
-                        f"outside {describe_region(reg, dt)}: the left-out modes "
-                        f"{np.round(np.array(left), 4).tolist()} couple back on it; design "
-                        "each plant on its own, or on fewer plants")
-    if objective == "min_gain":
-        variables["kappa"] = float(kappa.value)
-    options = [f"dt {dt:g}" if dt is not None else "",
-               f"decay {decay}" if decay is not None else "",
-               f"gain bound {gain_bound}" if gain_bound is not None else "",
-               f"region {region}" if region is not None else "",
-               f"input bound {u_max.tolist()} from {len(x0)} initial states" if bounded else "",
-               f"objective {objective}" if objective else ""]
-    if reduction is not None:
-        options.append(f"on {n} of {full_plants[0][0].shape[0]} modal coordinates "
-                       f"({len(reduction[1])} modes out of reach left where they are)")
-    words = ", ".join(w for w in options if w)
-    return LMIResult(gain=k, status=sol.status, solver=sol.solver, iterations=sol.iterations,
-                     solve_time=sol.solve_time, objective=sol.objective, variables=variables,
-                     lmi_max_eigenvalues=eigenvalues[0], lmi_relative_margins=eigenvalues[1],
-                     closed_loop_poles=poles,
-                     design=f"state feedback (38) on {len(full_plants)} plant(s)"
-                     + (f", {words}" if words else ""))
+
+
+def _check_left_out_poles(poles, regions, dt, w_r, left):
+    """An `LMISolverError` when a plant's closed loop, designed on the reached modes
+    `w_r`, has a pole outside a region: the left-out modes `left` couple back on it."""
+    for i, row in enumerate(poles):
+        for reg in regions:
+            bad = row[~reg.contains(row)]
+            if bad.size:
+                raise LMISolverError(
+                    f"state_feedback: designed on the {w_r.shape[0]} reached modal "
+                    f"coordinates, the closed loop of systems[{i}] has a pole at "
+                    f"{bad[0]:.4g} outside {describe_region(reg, dt)}: the left-out modes "
+                    f"{np.round(np.array(left), 4).tolist()} couple back on it; design "
+                    "each plant on its own, or on fewer plants")
 
 
 def _reach_hint(found):
