@@ -96,21 +96,8 @@ def hinf_state_feedback(A, Bw, Bu, Cz, Dzu=None, *, Dzw=None, dt=None, solver="c
     (True, True)
     """
     dt = check_sample_time(dt)
-    a = check_matrix("A", A)
-    n = a.shape[0]
-    if n == 0 or a.shape != (n, n):
-        raise ValueError(f"A must be square with at least one state, got shape {a.shape}")
-    bw = check_matrix("Bw", Bw)
-    bu = check_matrix("Bu", Bu)
-    cz = check_matrix("Cz", Cz)
-    for name, mat in (("Bw", bw), ("Bu", bu)):
-        if mat.shape[0] != n:
-            raise ValueError(f"{name} must have {n} rows like A, got shape {mat.shape}")
-    if cz.shape[1] != n:
-        raise ValueError(f"Cz must have {n} columns like A, got shape {cz.shape}")
-    q_out, m, p_in = cz.shape[0], bu.shape[1], bw.shape[1]
-    dzu = np.zeros((q_out, m)) if Dzu is None else check_matrix("Dzu", Dzu, (q_out, m))
-    dzw = np.zeros((q_out, p_in)) if Dzw is None else check_matrix("Dzw", Dzw, (q_out, p_in))
+    a, bw, bu, cz, dzu, dzw = _checked_hinf_plant(A, Bw, Bu, Cz, Dzu, Dzw)
+    n, m = bu.shape
     margin = check_positive("margin", margin)
     max_iterations = check_iterations(max_iterations)
 
@@ -132,22 +119,9 @@ def hinf_state_feedback(A, Bw, Bu, Cz, Dzu=None, *, Dzw=None, dt=None, solver="c
     qv = picos.SymmetricVariable("Q", n)
     y = picos.RealVariable("Y", (m, n))
     gamma = picos.RealVariable("gamma")
-    acq = a * qv - bu * y
-    ccq = cz * qv - dzu * y
-
-    bwc, dzwc = picos.Constant(bw), picos.Constant(dzw)
 
     def brl(g):
-        if dt is None:
-            return ((acq + acq.T & bwc & ccq.T)
-                    // (bwc.T & -g * np.eye(p_in) & dzwc.T)
-                    // (ccq & dzwc & -g * np.eye(q_out)))
-        zero_np, zero_qn = np.zeros((n, q_out)), np.zeros((q_out, n))
-        zero_pn = np.zeros((p_in, n))
-        return -(((qv & acq & bwc & zero_np)
-                  // (acq.T & qv & zero_pn.T & ccq.T)
-                  // (bwc.T & zero_pn & g * np.eye(p_in) & dzwc.T)
-                  // (zero_qn & ccq & dzwc & g * np.eye(q_out))))
+        return _bounded_real_lemma(a, bw, bu, cz, dzu, dzw, qv, y, g, dt)
 
     lemma = brl(gamma)
     problem.set_objective("min", gamma)
@@ -179,3 +153,43 @@ def hinf_state_feedback(A, Bw, Bu, Cz, Dzu=None, *, Dzw=None, dt=None, solver="c
                       closed_loop_norm=norm,
                       design="H-infinity state feedback (bounded real lemma)"
                       + (f", dt {dt:g}" if dt is not None else ""))
+
+
+def _checked_hinf_plant(A, Bw, Bu, Cz, Dzu, Dzw):
+    """`hinf_state_feedback`'s (A, Bw, Bu, Cz, Dzu, Dzw) as float arrays of agreeing
+    shapes (the D terms zero when None), or a ValueError naming the one that is not."""
+    a = check_matrix("A", A)
+    n = a.shape[0]
+    if n == 0 or a.shape != (n, n):
+        raise ValueError(f"A must be square with at least one state, got shape {a.shape}")
+    bw = check_matrix("Bw", Bw)
+    bu = check_matrix("Bu", Bu)
+    cz = check_matrix("Cz", Cz)
+    for name, mat in (("Bw", bw), ("Bu", bu)):
+        if mat.shape[0] != n:
+            raise ValueError(f"{name} must have {n} rows like A, got shape {mat.shape}")
+    if cz.shape[1] != n:
+        raise ValueError(f"Cz must have {n} columns like A, got shape {cz.shape}")
+    q_out, m, p_in = cz.shape[0], bu.shape[1], bw.shape[1]
+    dzu = np.zeros((q_out, m)) if Dzu is None else check_matrix("Dzu", Dzu, (q_out, m))
+    dzw = np.zeros((q_out, p_in)) if Dzw is None else check_matrix("Dzw", Dzw, (q_out, p_in))
+    return a, bw, bu, cz, dzu, dzw
+
+
+def _bounded_real_lemma(a, bw, bu, cz, dzu, dzw, qv, y, g, dt):
+    """The lemma's matrix at gamma `g` for the PICOS variables Q = `qv`, Y = `y`
+    (negative definite when the bound holds), continuous or, with `dt`, discrete."""
+    n, q_out, p_in = a.shape[0], cz.shape[0], bw.shape[1]
+    acq = a * qv - bu * y
+    ccq = cz * qv - dzu * y
+    bwc, dzwc = picos.Constant(bw), picos.Constant(dzw)
+    if dt is None:
+        return ((acq + acq.T & bwc & ccq.T)
+                // (bwc.T & -g * np.eye(p_in) & dzwc.T)
+                // (ccq & dzwc & -g * np.eye(q_out)))
+    zero_np, zero_qn = np.zeros((n, q_out)), np.zeros((q_out, n))
+    zero_pn = np.zeros((p_in, n))
+    return -(((qv & acq & bwc & zero_np)
+              // (acq.T & qv & zero_pn.T & ccq.T)
+              // (bwc.T & zero_pn & g * np.eye(p_in) & dzwc.T)
+              // (zero_qn & ccq & dzwc & g * np.eye(q_out))))
