@@ -115,6 +115,132 @@ class BatchResponse:
                             substeps=self.substeps)
 
 
+def _check_members(law, plants):
+    """A ValueError unless `law` and `plants` are batches of one size whose plants hold
+    at least their design models' modes."""
+    if not isinstance(law, DigitalLawBatch):
+        raise ValueError(f"law must be a DigitalLawBatch, got {type(law).__name__}")
+    if not isinstance(plants, ArmBatch):
+        raise ValueError(f"plants must be an ArmBatch, got {type(plants).__name__}")
+    if plants.size != law.size:
+        raise ValueError(f"plants hold {plants.size} members, law {law.size}")
+    for i, (d, p) in enumerate(zip(law.designs, plants.arms)):
+        if any(cp < cd for cp, cd in zip(p.n_modes, d.n_modes)):
+            raise ValueError(f"plants[{i}] has n_modes={p.n_modes}, fewer than its design "
+                             f"model's {d.n_modes}")
+
+
+def _batch_substeps(plants, ts, per_output, substeps):
+    """Integration steps per sample: `substeps` checked, or the members' largest
+    `sample_substeps`."""
+    if substeps is None:
+        return max(sample_substeps(p, ts, per_output) for p in plants.arms)
+    sub = int(substeps)
+    if sub < 1 or sub != substeps or sub % per_output:
+        raise ValueError(f"substeps must be a positive multiple of {per_output}, got "
+                         f"{substeps!r}")
+    return sub
+
+
+def _batch_command(law, plants, saturate):
+    """``command(out) -> (tau, current or None)``: the laws' torques (B, 2) clipped to
+    each plant's torque limits (`saturate` True), or through its drives ("current": the
+    design model's torque constant to current, clipped to the plant's current limits,
+    the plant's torque constant back), or as they are."""
+    torque_limit = np.array([p.params.torque_limit for p in plants.arms], dtype=float)
+    amps = np.array([p.params.current_limit for p in plants.arms], dtype=float)
+    gain = np.array([p.params.torque_per_amp for p in plants.arms], dtype=float)
+    design_gain = np.array([d.params.torque_per_amp for d in law.designs], dtype=float)
+
+    def command(out):
+        u = out[:, :2]
+        if saturate == "current":
+            amp = np.clip(u / design_gain, -amps, amps)
+            return gain * amp, amp
+        return (np.clip(u, -torque_limit, torque_limit) if saturate else u), None
+    return command
+
+
+def _batch_labels(m_p, current, disturbance):
+    """The output labels of a `BatchResponse`, in `sampled_batch_response`'s row order."""
+    return (signal_labels("theta", 2) + signal_labels("dtheta", 2)
+            + signal_labels("theta_d", 2) + signal_labels("eta", m_p)
+            + signal_labels("deta", m_p) + signal_labels("tip", 2) + signal_labels("defl", 2)
+            + signal_labels("s", 2) + signal_labels("tau_s", 2) + signal_labels("tau_f", 2)
+            + signal_labels("tau", 2) + (signal_labels("current", 2) if current else [])
+            + (signal_labels("d", 2) if disturbance else []))
+
+
+class _BatchRecord:
+    """What `sampled_batch_response` records of B members: their output rows, states
+    and times, and which members stopped and why (a stopped member's rows are NaN)."""
+
+    _SIGNALS = ["theta[0]", "theta[1]", "dtheta[0]", "dtheta[1]", "tip[0]", "tip[1]"]
+
+    def __init__(self, plants, gauge, tip, dist, n_labels, n_rec, keep_states, what):
+        b, n = plants.size, plants.n_dof
+        self.b, self.n, self.gauge, self.tip, self.dist, self.what = b, n, gauge, tip, dist, what
+        self.limits = np.concatenate([
+            np.full((b, 2), DIVERGENCE_LIMITS["theta"]),
+            np.full((b, 2), DIVERGENCE_LIMITS["dtheta"]),
+            SMALL_DEFLECTION_RANGE * np.array([p.params.link_length for p in plants.arms])],
+            1)
+        self.outputs = np.full((b, n_labels, n_rec), np.nan)
+        self.states = np.full((b, 2 * n, n_rec), np.nan) if keep_states else None
+        self.times = np.empty(n_rec)
+        self.stopped = np.zeros(b, dtype=bool)
+        self.diverged = [None] * b
+        self._column = 0
+        self._empty = np.zeros(0)
+
+    def screen(self, t, x):
+        """Stop the running members whose state at `t` left its range or is not finite."""
+        n = self.n
+        q, qd = x[:, :n], x[:, n:]
+        ratio = np.abs(np.concatenate([q[:, :2], qd[:, :2], member_matvec(self.tip, q)], 1)
+                       ) / self.limits
+        ratio = np.where(np.isfinite(ratio), ratio, np.inf)
+        bad = (ratio.max(axis=1) >= 1.0) | ~np.all(np.isfinite(x), axis=1)
+        for i in np.nonzero(bad & ~self.stopped)[0]:
+            signal = self._SIGNALS[int(ratio[i].argmax())]
+            self.diverged[i] = SimulationDiverged(
+                f"{self.what} diverged at t = {t:.4f} s: member {i}: {signal} left its range "
+                f"(|theta| < 2 pi rad, |dtheta| < 100 rad/s, |tip| < "
+                f"{SMALL_DEFLECTION_RANGE:g} l)", t, signal)
+            self.stopped[i] = True
+
+    def screen_law(self, t, out):
+        """Stop the running members whose law's output at `t` is not finite (zeroed)."""
+        bad = ~np.all(np.isfinite(out), axis=1) & ~self.stopped
+        for i in np.nonzero(bad)[0]:
+            self.diverged[i] = SimulationDiverged(
+                f"the digital controller of member {i} produced a non-finite output "
+                f"at t = {t:.4f} s", t, "controller")
+        self.stopped[bad] = True
+        out[bad] = 0.0
+
+    def keep(self, t, x, out, tau, current, ref):
+        """One recorded point: the members' signals at `t` (NaN for the stopped)."""
+        n, b = self.n, self.b
+        q, qd = x[:, :n], x[:, n:]
+        parts = [q[:, :2], qd[:, :2], np.broadcast_to(ref[0], (b, 2)), q[:, 2:], qd[:, 2:],
+                 member_matvec(self.tip, q), member_matvec(self.gauge, q), out[:, 6:8],
+                 out[:, 2:4], out[:, 4:6], tau]
+        if current is not None:
+            parts.append(current)
+        if self.dist is not None:
+            parts.append(self.dist(0.0, self._empty, np.concatenate(
+                [q[:, :2], qd[:, :2]], axis=1).T, None).T)
+        row = np.concatenate(parts, axis=1)
+        row[self.stopped] = np.nan
+        i = self._column
+        self.outputs[:, :, i] = row
+        if self.states is not None:
+            self.states[:, :, i] = np.where(self.stopped[:, None], np.nan, x)
+        self.times[i] = t
+        self._column += 1
+
+
 def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
                            trajectory=paper_reference, disturbance=True, saturate=False,
                            sensor_points=None, substeps=None, keep_states=False,
@@ -156,16 +282,7 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
     >>> runs.outputs.shape, runs.diverged
     ((2, 28, 101), [None, None])
     """
-    if not isinstance(law, DigitalLawBatch):
-        raise ValueError(f"law must be a DigitalLawBatch, got {type(law).__name__}")
-    if not isinstance(plants, ArmBatch):
-        raise ValueError(f"plants must be an ArmBatch, got {type(plants).__name__}")
-    if plants.size != law.size:
-        raise ValueError(f"plants hold {plants.size} members, law {law.size}")
-    for i, (d, p) in enumerate(zip(law.designs, plants.arms)):
-        if any(cp < cd for cp, cd in zip(p.n_modes, d.n_modes)):
-            raise ValueError(f"plants[{i}] has n_modes={p.n_modes}, fewer than its design "
-                             f"model's {d.n_modes}")
+    _check_members(law, plants)
     T, output_dt = run_times(T, output_dt)
     if saturate != "current":
         saturate = check_bool("saturate", saturate)
@@ -173,125 +290,49 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
     ts = law.sample_time
     per_output, every, samples = sample_grid(T, output_dt, ts)
     b, n = plants.size, plants.n_dof
-    m_p, m_d = n - 2, law.n_flex
-    if substeps is None:
-        sub = max(sample_substeps(p, ts, per_output) for p in plants.arms)
-    else:
-        sub = int(substeps)
-        if sub < 1 or sub != substeps or sub % per_output:
-            raise ValueError(f"substeps must be a positive multiple of {per_output}, got "
-                             f"{substeps!r}")
+    m_p = n - 2
+    sub = _batch_substeps(plants, ts, per_output, substeps)
     h = ts / sub
     record = sub // per_output
     theta0 = _member_angles(theta0, b)
-    maps = []
-    for d, p in zip(law.designs, plants.arms):
-        sensed = sensor_points is not None or not same_model(d, p)
-        maps.append(modal_map(d, p, sensor_points) if sensed else np.eye(m_d))
-    tmap = np.stack(maps)
+    tmap = np.stack([modal_map(d, p, sensor_points)
+                     if sensor_points is not None or not same_model(d, p)
+                     else np.eye(law.n_flex) for d, p in zip(law.designs, plants.arms)])
     gauge = np.stack([gauge_matrix(p) for p in plants.arms])
     tip = np.stack([p.tip_matrix for p in plants.arms])
-    limits = np.concatenate([np.full((b, 2), DIVERGENCE_LIMITS["theta"]),
-                             np.full((b, 2), DIVERGENCE_LIMITS["dtheta"]),
-                             SMALL_DEFLECTION_RANGE * np.array([p.params.link_length
-                                                                for p in plants.arms])], 1)
-    torque_limit = np.array([p.params.torque_limit for p in plants.arms], dtype=float)
-    amps = np.array([p.params.current_limit for p in plants.arms], dtype=float)
-    gain = np.array([p.params.torque_per_amp for p in plants.arms], dtype=float)
-    design_gain = np.array([d.params.torque_per_amp for d in law.designs], dtype=float)
     dist = disturbance_system().outfcn if disturbance else None
-    empty = np.zeros(0)
-
-    def push(q, qd):
-        return dist(0.0, empty, np.concatenate([q, qd], axis=1).T, None).T
-
-    def command(out):
-        u = out[:, :2]
-        if saturate == "current":
-            amp = np.clip(u / design_gain, -amps, amps)
-            return gain * amp, amp
-        return (np.clip(u, -torque_limit, torque_limit) if saturate else u), None
-
+    command = _batch_command(law, plants, saturate)
     hold = held_batch_stepper(plants, h, DISTURBANCE_AMPLITUDE if disturbance else 0.0)
     x0 = np.zeros((b, 2 * n))
     x0[:, :2] = theta0
     x = x0.copy()
     xc = law.initial_state()
     n_rec = sum(per_output for k in range(samples) if k % every == 0) + (samples % every == 0)
-    labels = (signal_labels("theta", 2) + signal_labels("dtheta", 2)
-              + signal_labels("theta_d", 2) + signal_labels("eta", m_p)
-              + signal_labels("deta", m_p) + signal_labels("tip", 2) + signal_labels("defl", 2)
-              + signal_labels("s", 2) + signal_labels("tau_s", 2) + signal_labels("tau_f", 2)
-              + signal_labels("tau", 2) + (signal_labels("current", 2)
-                                          if saturate == "current" else [])
-              + (signal_labels("d", 2) if dist is not None else []))
-    outputs = np.full((b, len(labels), n_rec), np.nan)
-    states = np.full((b, 2 * n, n_rec), np.nan) if keep_states else None
-    times = np.empty(n_rec)
-    stopped = np.zeros(b, dtype=bool)
-    diverged = [None] * b
-    what = f"sampled simulation of {name or 'batch'!r}"
-    column = [0]
+    labels = _batch_labels(m_p, saturate == "current", dist is not None)
+    rec = _BatchRecord(plants, gauge, tip, dist, len(labels), n_rec, keep_states,
+                       f"sampled simulation of {name or 'batch'!r}")
+    stopped = rec.stopped
 
     def reference(t):
         return [np.asarray(v, dtype=float).ravel() for v in trajectory(t)]
 
-    def keep(t, x, out, tau, current, ref):
-        i = column[0]
-        q, qd = x[:, :n], x[:, n:]
-        parts = [q[:, :2], qd[:, :2], np.broadcast_to(ref[0], (b, 2)), q[:, 2:], qd[:, 2:],
-                 member_matvec(tip, q), member_matvec(gauge, q), out[:, 6:8], out[:, 2:4],
-                 out[:, 4:6], tau]
-        if current is not None:
-            parts.append(current)
-        if dist is not None:
-            parts.append(push(q[:, :2], qd[:, :2]))
-        row = np.concatenate(parts, axis=1)
-        row[stopped] = np.nan
-        outputs[:, :, i] = row
-        if states is not None:
-            states[:, :, i] = np.where(stopped[:, None], np.nan, x)
-        times[i] = t
-        column[0] += 1
-
-    def stop(members, t, signal):
-        for i in members:
-            diverged[i] = SimulationDiverged(
-                f"{what} diverged at t = {t:.4f} s: member {i}: {signal[i]} left its range "
-                f"(|theta| < 2 pi rad, |dtheta| < 100 rad/s, |tip| < "
-                f"{SMALL_DEFLECTION_RANGE:g} l)", t, signal[i])
-        stopped[members] = True
-
-    names = ["theta[0]", "theta[1]", "dtheta[0]", "dtheta[1]", "tip[0]", "tip[1]"]
     with np.errstate(all="ignore"):
         for k in range(samples + 1):
             t = k * ts
             ref = reference(t)
-            q, qd = x[:, :n], x[:, n:]
-            ratio = np.abs(np.concatenate([q[:, :2], qd[:, :2], member_matvec(tip, q)], 1)) / limits
-            ratio = np.where(np.isfinite(ratio), ratio, np.inf)
-            bad = ((ratio.max(axis=1) >= 1.0) | ~np.all(np.isfinite(x), axis=1)) & ~stopped
-            if bad.any():
-                stop(np.nonzero(bad)[0], t, [names[j] for j in ratio.argmax(axis=1)])
+            rec.screen(t, x)
             if stopped.any():          # a stopped member holds a harmless state
                 x[stopped] = x0[stopped]
                 xc[stopped] = 0.0
+            q, qd = x[:, :n], x[:, n:]
             x_fast = np.concatenate([member_matvec(tmap, q[:, 2:]),
                                      member_matvec(tmap, qd[:, 2:])], axis=1)
-            out, xc_next = law.step(xc, q[:, :2], qd[:, :2], x_fast, ref)
-            bad = ~np.all(np.isfinite(out), axis=1) & ~stopped
-            if bad.any():
-                for i in np.nonzero(bad)[0]:
-                    diverged[i] = SimulationDiverged(
-                        f"the digital controller of member {i} produced a non-finite output "
-                        f"at t = {t:.4f} s", t, "controller")
-                stopped[bad] = True
-                out[bad] = 0.0
-            xc = xc_next
+            out, xc = law.step(xc, q[:, :2], qd[:, :2], x_fast, ref)
+            rec.screen_law(t, out)
             tau, current = command(out)
             if k == samples:
                 if k % every == 0:
-                    keep(t, x, out, tau, current, ref)
+                    rec.keep(t, x, out, tau, current, ref)
                 break
             step = hold(t, x, tau)
             if k % every:
@@ -299,12 +340,12 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
                 continue
             for j in range(0, sub, record):
                 tj = t + j * h
-                keep(tj, x, out, tau, current, ref if j == 0 else reference(tj))
+                rec.keep(tj, x, out, tau, current, ref if j == 0 else reference(tj))
                 x = step(tj, x, record, stopped)
     state_labels = (list(plants.arms[0].state_names) + signal_labels("dtheta", 2)
                     + signal_labels("deta", m_p))
-    return BatchResponse(times, outputs, states, labels, state_labels, diverged,
-                         name or "batch", ts, sub, samples)
+    return BatchResponse(rec.times, rec.outputs, rec.states, labels, state_labels,
+                         rec.diverged, name or "batch", ts, sub, samples)
 
 
 def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,

@@ -38,7 +38,7 @@ from ..stepping import (ROSENBROCK_GAMMA, ROSENBROCK_STEP, SUBSTEP_PHASE, held_s
                         sample_substeps)
 from .api import (digital_controller, linearize_sampled_loop, sampled_loop_at_plant_input,
                   simulate)
-from .digital import create_digital_controller
+from .digital import DigitalController, create_digital_controller
 from .divergence import DIVERGENCE_LIMITS, SimulationDiverged
 from .response import LoopResponse
 from .linear import (linearize, linearize_loop, loop_at_plant_input, sampled_closed_loop,
@@ -62,7 +62,7 @@ __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "R
            "SAMPLED_GAIN_WEIGHT", "POLISH_STEPS",
            "SAMPLED_DESIGN_RATES", "SampledDesign", "sampled_fast_gain", "ROSENBROCK_GAMMA",
            "ROSENBROCK_STEP",
-           "sample_substeps", "held_stepper", "linearize", "create_digital_controller", "sampled_closed_loop",
-           "sampled_open_loop"]
+           "sample_substeps", "held_stepper", "linearize", "create_digital_controller",
+           "DigitalController", "sampled_closed_loop", "sampled_open_loop"]
 
 own_public_classes(globals())

@@ -29,6 +29,40 @@ def _deprecated_keyword(old, new, value):
     return value
 
 
+def _controller_and_sample_time(controller, sample_time, delay):
+    """`simulate`'s controller checked: (its `ControllerSpec`, or None for a controller
+    system of one's own, and the sample time, a system's own ``dt`` by default)."""
+    if not isinstance(controller, ct.InputOutputSystem):
+        return controller_spec(controller), sample_time
+    if not ct.isdtime(controller, strict=True):
+        raise ValueError(f"controller {controller.name!r} must be discrete-time (a dt), "
+                         f"got dt = {controller.dt!r}")
+    if sample_time is None:
+        sample_time = controller.dt
+    elif abs(check_real("sample_time", sample_time) - controller.dt) > 1e-12:
+        raise ValueError(f"sample_time = {sample_time!r} is not the controller's "
+                         f"dt = {controller.dt!r}")
+    if delay:
+        raise ValueError("delay=True is for controllers of CONTROLLERS")
+    return None, sample_time
+
+
+def _sampled_controller(controller, design, ts, gains, phi, delay, sensors, remodel):
+    """The discrete controller a sampled run steps: a system of one's own as given, or
+    the `digital_controller` of a name (on the sensors' readings with `sensors`)."""
+    if isinstance(controller, ct.InputOutputSystem):
+        if gains is not None:
+            raise ValueError("gains= designs a controller of CONTROLLERS; a controller "
+                             "system brings its own")
+        return controller
+    if sensors is not None:
+        noisy = min(sensors.gauge_noise) > 0
+        return digital_controller(design, controller, ts, gains, phi=phi, feedback="output",
+                                  sensors=sensors if noisy else None, remodel=remodel)
+    return digital_controller(design, controller, ts, gains, phi=phi, delay=delay,
+                              remodel=remodel)
+
+
 def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_dt=1e-3,
              gains=None, theta0=None, disturbance=True, saturate=False,
              trajectory=paper_reference, phi=1.0, method="Radau", rtol=2e-4, atol=None,
@@ -151,22 +185,7 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         arm = _deprecated_keyword("params", "arm", params)
     if dt is not None:
         output_dt = _deprecated_keyword("dt", "output_dt", dt)
-    own = isinstance(controller, ct.InputOutputSystem)
-    if own:
-        if not ct.isdtime(controller, strict=True):
-            raise ValueError(f"controller {controller.name!r} must be discrete-time (a dt), "
-                             f"got dt = {controller.dt!r}")
-        if sample_time is None:
-            sample_time = controller.dt
-        elif abs(check_real("sample_time", sample_time) - controller.dt) > 1e-12:
-            raise ValueError(f"sample_time = {sample_time!r} is not the controller's "
-                             f"dt = {controller.dt!r}")
-        if delay:
-            raise ValueError("delay=True is for controllers of CONTROLLERS")
-        label = controller.name
-    else:
-        spec = controller_spec(controller)
-        label = spec.name
+    spec, sample_time = _controller_and_sample_time(controller, sample_time, delay)
     T, output_dt = run_times(T, output_dt)
     rtol = check_real("rtol", rtol)
     if not 1e-10 <= rtol < 0.1:
@@ -186,26 +205,15 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
             saturate = check_bool("saturate", saturate)
         ts = check_positive("sample_time", sample_time, "s")
         sample_grid(T, output_dt, ts)   # before a design that may take seconds
-        if own:
-            if gains is not None:
-                raise ValueError("gains= designs a controller of CONTROLLERS; a controller "
-                                 "system brings its own")
-            ctrl = controller
-        elif sensors is not None:
-            noisy = min(sensors.gauge_noise) > 0
-            ctrl = digital_controller(design, spec.name, sample_time, gains, phi=phi,
-                                      feedback="output", sensors=sensors if noisy else None,
-                                      remodel=remodel)
-        else:
-            ctrl = digital_controller(design, spec.name, sample_time, gains, phi=phi,
-                                      delay=delay, remodel=remodel)
+        ctrl = _sampled_controller(controller if spec is None else spec.name, design, ts,
+                                   gains, phi, delay, sensors, remodel)
         x0 = np.zeros(2 * plant.n_dof)
         x0[:2] = initial_angles(theta0)
-        response = sampled_response(ctrl, design, plant, T=T, output_dt=output_dt, x0=x0,
-                                     trajectory=trajectory, disturbance=disturbance,
-                                     saturate=saturate, sensor_points=sensor_points,
-                                     name=label, sensors=sensors)
-        return response
+        return sampled_response(ctrl, design, plant, T=T, output_dt=output_dt, x0=x0,
+                                trajectory=trajectory, disturbance=disturbance,
+                                saturate=saturate, sensor_points=sensor_points,
+                                name=ctrl.name if spec is None else spec.name,
+                                sensors=sensors)
     if check_bool("delay", delay):
         raise ValueError("delay=True needs sample_time=: a continuous loop has no samples")
     if sensors is not None:

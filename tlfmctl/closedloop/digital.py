@@ -39,6 +39,56 @@ def check_digital_options(arm, sample_time, delay, feedback):
     return ts, delay
 
 
+class DigitalController(ct.NonlinearIOSystem):
+    """A digital controller of `CONTROLLERS` (`create_digital_controller`): a
+    discrete-time `control.NonlinearIOSystem` that says what it runs on.
+
+    Attributes
+    ----------
+    estimator : tlfmctl.estimation.Estimator or None
+        The Kalman filter of an output-feedback controller (its states come first;
+        start them at ``estimator.initial_state(y0)``); None for state feedback.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM, design_gains
+    >>> arm = TLFM()
+    >>> ctrl = create_digital_controller(arm, design_gains(arm, "rigid_only",
+    ...                                                    sample_time=0.002), "rigid_only")
+    >>> isinstance(ctrl, ct.NonlinearIOSystem), ctrl.estimator
+    (True, None)
+    """
+
+    def __init__(self, updfcn, outfcn, *, estimator=None, **kwargs):
+        super().__init__(updfcn, outfcn, **kwargs)
+        self.estimator = estimator
+
+
+def _check_design_gains(arm, gains, spec, ts, resample, remodel):
+    """A ValueError unless `gains` is a `Gains` for this controller at `ts` on `arm`
+    (or `resample` / `remodel` say that it is run elsewhere on purpose)."""
+    if not isinstance(gains, Gains):
+        raise ValueError(f"gains must be a tlfmctl.registry.Gains (designed for this arm: "
+                         f"design_gains(arm, {spec.name!r}, sample_time={ts:g})), got "
+                         f"{type(gains).__name__}")
+    gains.check_sample_time(ts, check_bool("resample", resample))
+    gains.check_model(arm, check_bool("remodel", remodel))
+
+
+def _checked_rate_filter(rate_filter, gains):
+    """The rate filter's corner (Hz), or False for none: default `RATE_FILTER` for a
+    digital design and none for continuous gains."""
+    if rate_filter is None:
+        return RATE_FILTER if gains.sample_time is not None else False
+    if rate_filter is False:
+        return False
+    rate_filter = check_real("rate_filter", rate_filter)
+    if rate_filter <= 0:
+        raise ValueError(f"rate_filter must be a positive corner (Hz) or False, got "
+                         f"{rate_filter!r}")
+    return rate_filter
+
+
 def create_digital_controller(arm, gains, controller="composite", sample_time=0.002, *,
                               phi=1.0, delay=False, rate_filter=None, feedback="state",
                               estimator=None, sensors=None, name=None, resample=False,
@@ -133,12 +183,7 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
     """
     spec = controller_spec(controller)
     ts, delay = check_digital_options(arm, sample_time, delay, feedback)
-    if not isinstance(gains, Gains):
-        raise ValueError(f"gains must be a tlfmctl.registry.Gains (designed for this arm: "
-                         f"design_gains(arm, {spec.name!r}, sample_time={ts:g})), got "
-                         f"{type(gains).__name__}")
-    gains.check_sample_time(ts, check_bool("resample", resample))
-    gains.check_model(arm, check_bool("remodel", remodel))
+    _check_design_gains(arm, gains, spec, ts, resample, remodel)
     if feedback == "output":
         if delay:
             raise ValueError("delay=True is for state feedback; an output-feedback "
@@ -146,18 +191,10 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
         estimator = _checked_estimator(arm, ts, estimator, sensors)
     elif estimator is not None or sensors is not None:
         raise ValueError("estimator= and sensors= are for feedback='output'")
-    if rate_filter is None:
-        rate_filter = RATE_FILTER if gains.sample_time is not None else False
-    if rate_filter is not False:
-        rate_filter = check_real("rate_filter", rate_filter)
-        if rate_filter <= 0:
-            raise ValueError(f"rate_filter must be a positive corner (Hz) or False, got "
-                             f"{rate_filter!r}")
-    m = arm.n_dof - 2
+    rate_filter = _checked_rate_filter(rate_filter, gains)
     filtered = rate_filter is not False
     a = math.exp(-2 * math.pi * rate_filter * ts) if filtered else 0.0
     nf = 2 if filtered else 0
-    outputs = _digital_outputs()
 
     def rates(x, u):
         return a * x[:2] + (1 - a) * u[2:4] if filtered else u[2:4]
@@ -166,6 +203,15 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
     if feedback == "output":
         name = f"output_{spec.name}" if name is None else name
         return _output_feedback(arm, law, rates, nf, estimator, name)
+    name = f"digital_{spec.name}" if name is None else name
+    return _state_feedback(law, rates, nf, delay, arm.n_dof - 2, ts, name)
+
+
+def _state_feedback(law, rates, nf, delay, m, ts, name):
+    """The state-feedback controller's system: `law` on the rates filtered by `rates`
+    (`nf` filter states), its outputs held one sample with `delay`."""
+    filtered = nf > 0
+    outputs = _digital_outputs()
 
     def update(t, x, u, params):
         parts = [rates(x, u)] if filtered else []
@@ -178,12 +224,11 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
 
     states = (signal_labels("dtheta_f", 2) if filtered else []) + (
         [f"last_{o}" for o in outputs] if delay else [])
-    name = f"digital_{spec.name}" if name is None else name
     if not states:
-        return ct.nlsys(None, output, inputs=_digital_inputs(m), outputs=outputs, dt=ts,
-                        name=name)
-    return ct.nlsys(update, output, inputs=_digital_inputs(m), outputs=outputs,
-                    states=states, dt=ts, name=name)
+        return DigitalController(None, output, inputs=_digital_inputs(m), outputs=outputs,
+                                 dt=ts, name=name)
+    return DigitalController(update, output, inputs=_digital_inputs(m), outputs=outputs,
+                             states=states, dt=ts, name=name)
 
 
 def _law(arm, gains, spec, ts, phi, rate_filter, rates, remodel, resample):
@@ -265,8 +310,7 @@ def _output_feedback(arm, law, rates, nf, estimator, name):
 
     inputs = (signal_labels("theta", 2) + signal_labels("defl", 2) + signal_labels("theta_d", 2)
               + signal_labels("dtheta_d", 2) + signal_labels("ddtheta_d", 2))
-    system = ct.nlsys(update, output, inputs=inputs, outputs=_digital_outputs() + est_labels,
-                      states=est_labels + (signal_labels("dtheta_f", 2) if nf else []),
-                      dt=estimator.sample_time, name=name)
-    system.estimator = estimator
-    return system
+    return DigitalController(update, output, inputs=inputs,
+                             outputs=_digital_outputs() + est_labels,
+                             states=est_labels + (signal_labels("dtheta_f", 2) if nf else []),
+                             dt=estimator.sample_time, name=name, estimator=estimator)

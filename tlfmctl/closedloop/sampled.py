@@ -8,6 +8,7 @@ import numpy as np
 from ..controllers import DISTURBANCE_AMPLITUDE, modal_map, signal_labels
 from ..sensors import gauge_matrix
 from ..stepping import ArmBatch, held_batch_stepper, held_stepper, sample_grid, sample_substeps
+from .digital import DigitalController
 from .divergence import DivergenceWatch, SimulationDiverged, out_of_range
 from .response import LoopResponse
 from .wiring import disturbance_block, same_model
@@ -84,6 +85,29 @@ def _held(plant, h, disturbance, rhs):
     return hold
 
 
+def _controller_start(ctrl, u0):
+    """The digital controller's state at t = 0: zero, with the estimator of a
+    `DigitalController` (if it has one) started from the first reading `u0`; a
+    controller system of one's own starts at zero."""
+    estimator = ctrl.estimator if isinstance(ctrl, DigitalController) else None
+    xc = np.zeros(ctrl.nstates)
+    if estimator is not None:
+        xc[:estimator.nstates] = estimator.initial_state(u0[:4])
+    return xc
+
+
+def _run_labels(m_p, law_labels, measured, current):
+    """The output labels of a sampled run, in `sampled_response`'s row order (the
+    disturbance's two last)."""
+    return (signal_labels("theta", 2) + signal_labels("dtheta", 2)
+            + signal_labels("theta_d", 2) + signal_labels("eta", m_p)
+            + signal_labels("deta", m_p) + signal_labels("tip", 2) + signal_labels("defl", 2)
+            + law_labels + signal_labels("tau", 2)
+            + (signal_labels("theta_m", 2) + signal_labels("defl_m", 2) if measured else [])
+            + (signal_labels("current", 2) if current else [])
+            + signal_labels("d", 2))
+
+
 def sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, disturbance,
                       saturate, sensor_points, name, sensors=None):
     """The sampled-data run: the discrete controller at t = k T fed by name (`_READS`)
@@ -144,10 +168,7 @@ def sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, distu
     times, rows, states, sample_times = [], [], [], ts * np.arange(samples)
     first = signals(x, reference(0.0))
     u0 = np.concatenate([first[g] for g, _ in reads])
-    estimator = getattr(ctrl, "estimator", None)
-    xc = np.zeros(ctrl.nstates)
-    if estimator is not None:
-        xc[:estimator.nstates] = estimator.initial_state(u0[:4])
+    xc = _controller_start(ctrl, u0)
     current = None
 
     def keep(t, x, out, tau, current, values, ref):
@@ -192,13 +213,8 @@ def sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, distu
                 tj = t + j * h
                 keep(tj, x, out, tau, current, values, ref if j == 0 else reference(tj))
                 x = step(tj, x, record)
-    labels = (signal_labels("theta", 2) + signal_labels("dtheta", 2)
-              + signal_labels("theta_d", 2) + signal_labels("eta", m_p)
-              + signal_labels("deta", m_p) + signal_labels("tip", 2) + signal_labels("defl", 2)
-              + [ctrl.output_labels[i] for i in extra] + signal_labels("tau", 2)
-              + (signal_labels("theta_m", 2) + signal_labels("defl_m", 2) if measured else [])
-              + (signal_labels("current", 2) if current is not None else [])
-              + signal_labels("d", 2))
+    labels = _run_labels(m_p, [ctrl.output_labels[i] for i in extra], measured,
+                         current is not None)
     outputs = np.array(rows).T
     if dist is None:
         outputs, labels = outputs[:-2], labels[:-2]

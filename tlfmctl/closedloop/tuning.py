@@ -488,6 +488,28 @@ def _design_loops(arm, gains, scales, delays, perturbed):
 
 
 @one_blas_thread
+def _free_entries(arm, gains):
+    """Which entries of the fast gain the refinement may move: all of them, or with a
+    design on fewer modes than `arm` (``gains.design_modes``) those of its own modes."""
+    if gains.design_modes is None:
+        return np.ones_like(gains.k, dtype=bool)
+    return registry.embed_fast_gain(np.ones((2, 2 * sum(gains.design_modes))),
+                                    gains.design_modes, arm.n_modes) != 0
+
+
+def _no_start(gains, disk_margin, parts):
+    """The `LMISolverError` of a refinement with no stable start: neither the LMI gain
+    nor k = 0 keeps every design loop `parts` stable."""
+    asked = (f" with each joint's torque perturbed as disk_margin={disk_margin!r} "
+             "stands for" if disk_margin is not None else "")
+    return LMISolverError(
+        f"no start for the fast gain at T = {gains.sample_time:g} s: neither the LMI gain "
+        f"nor k = 0 (the slow law alone, reaching rate {gains.reaching[0]:.3g} 1/s) keeps "
+        f"every design loop stable{asked} (largest abs(z) with k = 0: "
+        f"{max(float(np.abs(eigvals(p[0])).max()) for p in parts):.4g}); "
+        "ask a smaller disk margin, or a shorter sample time")
+
+
 def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None):
     """The fast gain of a digital design refined on the whole sampled loop.
 
@@ -504,12 +526,11 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
     This is discrete-time optimal static output feedback (Levine and Athans 1970, IEEE
     TAC 15(1); its discrete form, e.g. Makila and Toivonen 1987, Automatica 23(6)),
     solved by L-BFGS-B from the LMI gain with the exact gradient (two Lyapunov
-    equations per angle); every accepted iterate
-    keeps the loop stable at every angle (abs(z) < 1). The cost carries a tie-break,
-    `SAMPLED_GAIN_WEIGHT` times the cost without a fast loop times ||k||_F^2, which
-    makes its minimum strict, and Newton steps on the exact gradient (`POLISH_STEPS`)
-    end there: the gain is the same to about 1e-9 relative whatever the start, the
-    BLAS kernel or a last-bit change of the arm (issue 19).
+    equations per angle); every accepted iterate keeps the loop stable at every angle.
+    The cost carries a tie-break, `SAMPLED_GAIN_WEIGHT` times the cost without a fast
+    loop times ||k||_F^2, which makes its minimum strict, and Newton steps on the exact
+    gradient (`POLISH_STEPS`) end there: the gain is the same to about 1e-9 relative
+    whatever the start, the BLAS kernel or a last-bit change of the arm (issue 19).
 
     Parameters
     ----------
@@ -527,9 +548,8 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
         Also design on the loops with the torque perturbed as a balanced disk margin of
         this size stands for (`disk_multipliers`: one joint at a time, `DISK_POINTS`
         points of the disk's boundary, for 0.5 from gain 1.67 through 28 deg of phase to
-        gain 0.6), at every `DISK_MARGIN_SUBGRID`-th
-        angle and at the rates of `DISK_MARGIN_RATES`:
-        their cost is added, so each is kept stable and away from instability. This
+        gain 0.6), at every `DISK_MARGIN_SUBGRID`-th angle and at the rates of
+        `DISK_MARGIN_RATES`: their cost is added, so each is kept stable. This
         does not certify the margin (the disk's other points are not in the set):
         `tlfmctl.analysis.loop_margins` measures it. No start that holds them is an
         `LMISolverError`.
@@ -552,14 +572,11 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
         raise ValueError("gains must be a digital design with a fast gain (sample_time "
                          f"and k set), got sample_time={gains.sample_time!r}, k "
                          f"{'None' if gains.k is None else 'set'}")
-    ts = gains.sample_time
     scales = _checked_scales(scales)
     perturbed = () if disk_margin is None else disk_multipliers(disk_margin)
     limits = np.asarray(arm.params.torque_limit, dtype=float)
     r = np.diag(1.0 / limits**2)
-    free = (np.ones_like(gains.k, dtype=bool) if gains.design_modes is None
-            else registry.embed_fast_gain(np.ones((2, 2 * sum(gains.design_modes))),
-                                           gains.design_modes, arm.n_modes) != 0)
+    free = _free_entries(arm, gains)
     parts, nominal = _design_loops(arm, gains, scales, delays, perturbed)
 
     def radius(k):
@@ -592,14 +609,7 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
     begin, where = (gains.k, "lmi") if math.isfinite(cost(gains.k)[0]) else (zero, "zero")
     start_cost = cost(begin)[0]
     if not math.isfinite(start_cost):
-        asked = (f" with each joint's torque perturbed as disk_margin={disk_margin!r} "
-                 "stands for" if disk_margin is not None else "")
-        raise LMISolverError(
-            f"no start for the fast gain at T = {ts:g} s: neither the LMI gain nor k = 0 "
-            f"(the slow law alone, reaching rate {gains.reaching[0]:.3g} 1/s) keeps every "
-            f"design loop stable{asked} (largest abs(z) with k = 0: "
-            f"{max(float(np.abs(eigvals(p[0])).max()) for p in parts):.4g}); "
-            "ask a smaller disk margin, or a shorter sample time")
+        raise _no_start(gains, disk_margin, parts)
     barrier = 1e3 * start_cost
 
     def objective(v):

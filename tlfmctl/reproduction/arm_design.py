@@ -33,6 +33,56 @@ DESIGN_AT = (math.pi / 4, math.pi / 6)
 """Where `design_report` linearises the sampled loops (the paper's final configuration)."""
 
 
+def _checked_design_options(sample_time, feedback, delay, controllers):
+    """`design_report`'s options checked by name: (T, delay, controllers)."""
+    ts = float(check_real("sample_time", sample_time))
+    if not ts > 0:
+        raise ValueError(f"sample_time must be positive, got {sample_time!r}")
+    if feedback not in ("state", "output"):
+        raise ValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
+    delay = check_bool("delay", delay)
+    if delay and feedback == "output":
+        raise ValueError("delay=True is for state feedback: the output-feedback "
+                         "controller's estimator would need the delayed torque too")
+    controllers = tuple(controllers)
+    if not controllers:
+        raise ValueError("controllers must name at least one controller")
+    for c in controllers:
+        controller_spec(c)
+    return ts, delay, controllers
+
+
+def _write_prediction_figure(outputs, runs, ts, feedback, delay):
+    """`DESIGN_FIGURE` of `runs` into `outputs` (Agg, closed after)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = _prediction_figure(runs, ts, feedback, delay)
+    path = outputs.path(f"{DESIGN_FIGURE}.png")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    outputs.wrote(path)
+
+
+def _run_quanser_lqr(params, ts, scene, runs, result, say):
+    """Quanser's lab LQR on the rig's sensors in `scene`, into `runs` (or its divergence
+    into ``result["runs"]``)."""
+    from ..closedloop import simulate
+    from ..rig import quanser_lqr
+    from ..sensors import Sensors
+
+    start = time.perf_counter()
+    label = "Quanser's LQR (rig's sensors)"
+    try:
+        runs[label] = simulate(quanser_lqr(params, sample_time=ts), sensors=Sensors(),
+                               **scene)
+    except SimulationDiverged as error:
+        result["runs"][label] = {"error": str(error)}
+    say(f"ran {label} in {time.perf_counter() - start:5.1f} s")
+
+
 def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback="state",
                   delay=False, controllers=DESIGN_CONTROLLERS, window=None, markdown=None,
                   force=False, progress=print):
@@ -80,32 +130,15 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
     dict
         What ``design.json`` holds.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from ..closedloop import simulate
-    from ..rig import LoggedReference, design_params, load_run, quanser_lqr, sensor_run_metrics
+    from ..rig import LoggedReference, design_params, load_run, sensor_run_metrics
     from ..sensors import Sensors
 
     say = progress or (lambda text: None)
     params = TLFMParams() if params is None else params
     check_instance("params", params, TLFMParams)
-    ts = float(check_real("sample_time", sample_time))
-    if not ts > 0:
-        raise ValueError(f"sample_time must be positive, got {sample_time!r}")
-    if feedback not in ("state", "output"):
-        raise ValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
-    delay = check_bool("delay", delay)
-    if delay and feedback == "output":
-        raise ValueError("delay=True is for state feedback: the output-feedback "
-                         "controller's estimator would need the delayed torque too")
-    controllers = tuple(controllers)
-    if not controllers:
-        raise ValueError("controllers must name at least one controller")
-    for c in controllers:
-        controller_spec(c)
+    ts, delay, controllers = _checked_design_options(sample_time, feedback, delay,
+                                                     controllers)
     run = load_run("quanser_2dsfl_fsf")
     length = LoggedReference(run).duration
     window = length if window is None else check_real("window", window)
@@ -152,14 +185,7 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
         except SimulationDiverged as error:
             result["runs"][c] = {"error": str(error)}
         say(f"designed and ran {c} in {time.perf_counter() - start:5.1f} s")
-    start = time.perf_counter()
-    label = "Quanser's LQR (rig's sensors)"
-    try:
-        runs[label] = simulate(quanser_lqr(params, sample_time=ts), sensors=Sensors(),
-                               **scene)
-    except SimulationDiverged as error:
-        result["runs"][label] = {"error": str(error)}
-    say(f"ran {label} in {time.perf_counter() - start:5.1f} s")
+    _run_quanser_lqr(params, ts, scene, runs, result, say)
     for name, r in runs.items():      # the sensor study's metrics of a square-wave run
         result["runs"][name] = sensor_run_metrics(r, plant, square=True)
     outputs.write_json("gains.json", {
@@ -167,11 +193,7 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
         "designed_for_delay": delay,
         "design_model": "rig.design_params(params): Coulomb friction left out",
         "params": dataclasses.asdict(params), "gains": gains_file})
-    fig = _prediction_figure(runs, ts, feedback, delay)
-    path = outputs.path(f"{DESIGN_FIGURE}.png")
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    outputs.wrote(path)
+    _write_prediction_figure(outputs, runs, ts, feedback, delay)
     outputs.write_json("design.json", result)
     path = outputs.write_report("design_report.md", lambda prefix: design_markdown(
         result, image_prefix=prefix), markdown)

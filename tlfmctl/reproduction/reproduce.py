@@ -29,6 +29,27 @@ from .outputs import (DIGITAL_FIGURES, DIGITAL_SAMPLE_TIME, INTEGRATION_CHECK, M
 from .report import report_markdown, sensor_figures, time_within
 
 
+def _checked_sections(tradeoff, mismatch, spillover, digital, rig_sensors,
+                      monte_carlo_draws, controllers):
+    """`reproduce`'s section switches checked by name: (tradeoff, mismatch cases,
+    spillover, digital, rig_sensors, controllers with "composite" first)."""
+    if not isinstance(tradeoff, dict):
+        tradeoff = check_bool("tradeoff", tradeoff)
+    if not isinstance(mismatch, dict):
+        mismatch = MISMATCH_CASES if check_bool("mismatch", mismatch) else {}
+    spillover, digital, rig_sensors = (check_bool(name, value) for name, value in (
+        ("spillover", spillover), ("digital", digital), ("rig_sensors", rig_sensors)))
+    if (isinstance(monte_carlo_draws, bool)
+            or not isinstance(monte_carlo_draws, (int, np.integer)) or monte_carlo_draws < 0):
+        raise ValueError(f"monte_carlo_draws must be a non-negative integer, got "
+                         f"{monte_carlo_draws!r}")
+    controllers = ["composite"] + [c for c in controllers if c != "composite"]
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown:
+        raise ValueError(f"controllers must be names of {list(CONTROLLERS)}, got {unknown}")
+    return tradeoff, mismatch, spillover, digital, rig_sensors, controllers
+
+
 def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
               progress=print, force=False, tradeoff=True, mismatch=True, spillover=True,
               monte_carlo_draws=64, digital=True, rig_sensors=True, executor=None):
@@ -113,22 +134,10 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     matplotlib.use("Agg")                     # the studies draw figures too (Figure 16)
     say = progress or (lambda text: None)
     bars = None if progress else False        # the long studies' own progress bars
-    if not isinstance(tradeoff, dict):
-        tradeoff = check_bool("tradeoff", tradeoff)
-    if not isinstance(mismatch, dict):
-        mismatch = MISMATCH_CASES if check_bool("mismatch", mismatch) else {}
-    spillover, digital, rig_sensors = (check_bool(name, value) for name, value in (
-        ("spillover", spillover), ("digital", digital), ("rig_sensors", rig_sensors)))
-    if (isinstance(monte_carlo_draws, bool) or not isinstance(monte_carlo_draws, (int, np.integer))
-            or monte_carlo_draws < 0):
-        raise ValueError(f"monte_carlo_draws must be a non-negative integer, got "
-                         f"{monte_carlo_draws!r}")
+    tradeoff, mismatch, spillover, digital, rig_sensors, controllers = _checked_sections(
+        tradeoff, mismatch, spillover, digital, rig_sensors, monte_carlo_draws, controllers)
     params = TLFMParams() if params is None else params
     arm = TLFM(params)
-    controllers = ["composite"] + [c for c in controllers if c != "composite"]
-    unknown = [c for c in controllers if c not in CONTROLLERS]
-    if unknown:
-        raise ValueError(f"controllers must be names of {list(CONTROLLERS)}, got {unknown}")
     outputs = Outputs(out, markdown, force)
     runs, metrics_runs, gains_by = _paper_runs(arm, params, controllers, say)
     metrics = _headline_metrics(arm, params, runs, gains_by["composite"], say)
@@ -148,23 +157,30 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
             metrics, params, int(monte_carlo_draws), executor, bars, say)
     if digital:
         start = time.perf_counter()
-        metrics["digital"], digital_runs, poles = _digital_study(arm, params, controllers)
-        studies["fig16_sampled_poles"] = poles
+        metrics["digital"], digital_runs, studies["fig16_sampled_poles"] = _digital_study(
+            arm, params, controllers)
         say(f"ran {len(digital_runs)} digital runs at {1 / DIGITAL_SAMPLE_TIME:g} Hz in "
             f"{time.perf_counter() - start:5.1f} s")
     if rig_sensors:
         sensor_runs = _rig_sensors_section(metrics, say)
-    path = outputs.write_json("metrics.json", metrics, indent=2)
-    say(f"wrote {path}")
     if trade is not None:
         studies[TRADEOFF_FIGURE] = trade
-    written = _write_figures(outputs, runs, studies, digital_runs, sensor_runs)
+    _write_outputs(outputs, metrics, (runs, studies, digital_runs, sensor_runs), out,
+                   markdown, say)
+    return metrics
+
+
+def _write_outputs(outputs, metrics, figures, out, markdown, say):
+    """metrics.json, the figures of `figures` (`_write_figures`' arguments) and
+    report.md into `outputs` (folder `out`), closed after."""
+    path = outputs.write_json("metrics.json", metrics, indent=2)
+    say(f"wrote {path}")
+    written = _write_figures(outputs, *figures)
     say(f"wrote {written} figures to {out}")
     path = outputs.write_report("report.md", lambda prefix: report_markdown(
         metrics, image_prefix=prefix), markdown)
     outputs.close()
     say(f"wrote {path}")
-    return metrics
 
 
 def _paper_runs(arm, params, controllers, say):

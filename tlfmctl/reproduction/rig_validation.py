@@ -26,6 +26,19 @@ RIG_FLOORS = {"theta1_deg": 95.0, "theta2_deg": 95.0, "defl1_deg": 70.0, "defl2_
 """The NRMSE fits (%) the identified arm is asked to reach on the shipped run (issue 11)."""
 
 
+def _checked_rig_options(refit, cross_validate, starts, designs, params):
+    """`rig_report`'s switches checked by name: (refit, cross_validate, starts, designs)."""
+    refit = check_bool("refit", refit)
+    cross_validate = check_bool("cross_validate", cross_validate)
+    starts = check_count("starts", starts)
+    if starts > 1 and not refit:
+        raise ValueError(f"starts={starts} is for a refit (refit=True, --fit)")
+    designs = check_bool("designs", designs)
+    if params is not None and not isinstance(params, TLFMParams):
+        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    return refit, cross_validate, starts, designs
+
+
 def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress=print,
                params=None, run=None, feedback="full", designs=True, starts=1,
                cross_validate=False):
@@ -91,14 +104,8 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
                        replay, run_feedbacks)
 
     say = progress or (lambda text: None)
-    refit = check_bool("refit", refit)
-    cross_validate = check_bool("cross_validate", cross_validate)
-    starts = check_count("starts", starts)
-    if starts > 1 and not refit:
-        raise ValueError(f"starts={starts} is for a refit (refit=True, --fit)")
-    designs = check_bool("designs", designs)
-    if params is not None and not isinstance(params, TLFMParams):
-        raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+    refit, cross_validate, starts, designs = _checked_rig_options(
+        refit, cross_validate, starts, designs, params)
     shipped = run is None
     runs = _report_runs(run)
     feedbacks = run_feedbacks(runs, feedback)
@@ -143,10 +150,9 @@ def rig_report(out, *, markdown=None, force=False, refit=False, jobs=1, progress
     _write_figures(outputs, runs, [own for own, _, _ in replays], by_feedback)
     outputs.write_json("rig.json", result)
     path = outputs.path(PARAMS_FILE)     # the arm the report stands on, as a file
-    fitted = arms["refit"] if refit else ident
-    fitted_fits = fits["refit" if refit else "identified"]   # NaN: a column that is still
-    fitted.to_file(path, provenance={**provenance, "fits": {
-        c: v if np.isfinite(v) else None for c, v in fitted_fits.items()}}, overwrite=True)
+    used = "refit" if refit else "identified"  # a fit of NaN (a still column) as None
+    arms[used].to_file(path, provenance={**provenance, "fits": {
+        c: v if np.isfinite(v) else None for c, v in fits[used].items()}}, overwrite=True)
     outputs.wrote(path)
     path = outputs.write_report("rig_report.md", lambda prefix: rig_markdown(
         result, image_prefix=prefix), markdown)

@@ -350,14 +350,7 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
             raise ValueError(f"ranges[{key!r}] = {bounds[key]} allows plants with fewer modes "
                              f"than the design model's {c} on that link: start it at {c} or "
                              f"more")
-    rng = np.random.default_rng(seed)
-    draws = []
-    for _ in range(int(n_draws)):
-        draw = {}
-        for key, (low, high) in bounds.items():
-            draw[key] = (int(rng.integers(int(low), int(high) + 1)) if key in _MODE_KEYS
-                         else float(rng.uniform(low, high)))
-        draws.append(draw)
+    draws = _monte_carlo_draws(n_draws, seed, bounds)
     if sample_time is None:
         jobs = [(params, design.n_modes, draw, gains, controller, T, controller_model)
                 for draw in draws]
@@ -384,6 +377,20 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
                             params=params, n_modes=design.n_modes, gains=gains,
                             controller_model=controller_model, sample_time=sample_time,
                             delay=bool(delay))
+
+
+def _monte_carlo_draws(n_draws, seed, bounds):
+    """The draws of `monte_carlo`, from one generator seeded with `seed`: per draw, each
+    key of `bounds` drawn uniformly (the mode counts as integers, both ends included)."""
+    rng = np.random.default_rng(seed)
+    draws = []
+    for _ in range(int(n_draws)):
+        draw = {}
+        for key, (low, high) in bounds.items():
+            draw[key] = (int(rng.integers(int(low), int(high) + 1)) if key in _MODE_KEYS
+                         else float(rng.uniform(low, high)))
+        draws.append(draw)
+    return draws
 
 
 def _failed_draw(error):
