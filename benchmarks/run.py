@@ -167,6 +167,18 @@ def bench_simulation():
     def io_path():
         state["io"] = simulate(gains=gains)
 
+    import control as ct
+
+    from tlfmctl.closedloop import closed_loop
+    ordered_loop = closed_loop(arm, gains, name="composite")
+
+    def ordered_path():  # the OrderedInterconnect itself, as simulate ran it to 2026-12-20
+        with threadpool_limits(limits=1, user_api="blas"):
+            state["ordered"] = ct.input_output_response(
+                ordered_loop, [0.0, 10.0], 0, x0, evaluation_times=timepts,
+                solve_ivp_kwargs=dict(method="Radau", rtol=2e-4, atol=atol,
+                                      jac=fused.jacobian))
+
     def fused_path():  # with one BLAS thread, as simulate() runs
         with threadpool_limits(limits=1, user_api="blas"):
             state["fused"] = solve_ivp(fused, (0.0, 10.0), x0, method="Radau", rtol=2e-4,
@@ -198,21 +210,28 @@ def bench_simulation():
         state["output"] = simulate(output_ctrl, sample_time=0.002, saturate=True,
                                    sensors=Sensors())
 
-    times = interleaved({"io": io_path, "fused": fused_path, "fused+outputs": fused_with_outputs,
+    times = interleaved({"io": io_path, "ordered": ordered_path, "fused": fused_path,
+                         "fused+outputs": fused_with_outputs,
                          "plant3": unknown_plant, "digital": digital,
                          "output": output_feedback}, number=1, repeat=5)
     plain = median_time(lambda: simulate(gains=gains, ordered=False), number=1, repeat=3)
     agree_states = np.abs(state["io"].states - state["fused"].y).max()
+    same = (np.array_equal(state["io"].states, state["ordered"].states)
+            and np.array_equal(state["io"].outputs, state["ordered"].outputs))
     agree_outputs = np.abs(state["io"].outputs - state["signals"]).max()
     print("paper scenario, composite, 10 s at 1 kHz output (Radau, rtol 2e-4, fused Jacobian)")
-    print(f"  input_output_response (OrderedInterconnect) {times['io']:6.2f} s   (target < 2 s)")
+    print(f"  simulate: input_output_response on the fused loop {times['io']:6.2f} s   "
+          f"(target < 2 s)")
+    print(f"  input_output_response (OrderedInterconnect) {times['ordered']:6.2f} s   (ratio "
+          f"simulate / this {times['io'] / times['ordered']:.2f})")
     print(f"  input_output_response (python-control's own interconnect) {plain:6.2f} s")
     print(f"  solve_ivp on the fused right-hand side      {times['fused']:6.2f} s")
     print(f"  ... plus the same output signals at 10,001 points {times['fused+outputs']:6.2f} s")
     print(f"  ratio io / fused integration                {times['io'] / times['fused']:6.2f}")
     print(f"  ratio io / fused with outputs               "
           f"{times['io'] / times['fused+outputs']:6.2f}   (target <= 1.5)")
-    print(f"  agreement: states {agree_states:.1e}, outputs {agree_outputs:.1e}")
+    print(f"  agreement: states {agree_states:.1e}, outputs {agree_outputs:.1e}; simulate "
+          f"and the OrderedInterconnect {'bit for bit' if same else 'DIFFER'}")
     print(f"  the same controller on a 3-mode plant       {times['plant3']:6.2f} s   "
           f"(ratio to the default run {times['plant3'] / times['io']:.2f})")
     print(f"  the digital composite at 500 Hz (5,000 samples, {state['digital'].substeps} RK4 "

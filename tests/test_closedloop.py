@@ -167,6 +167,32 @@ def test_bad_arguments(kwargs, words):
         simulate(**kwargs)
 
 
+def test_simulate_integrates_the_fused_loop_as_the_interconnection_would(gains):
+    """simulate runs the loop fused into one pass (FusedClosedLoop.system) under
+    input_output_response: its states and outputs are those of the same call on the
+    OrderedInterconnect of closed_loop, bit for bit, with the same signal names."""
+    from threadpoolctl import threadpool_limits
+
+    for options in (dict(), dict(saturate=True, plant=TLFM(n_modes=3))):
+        ours = simulate(T=0.3, gains=gains["composite"], **options)
+        loop = closed_loop(ARM, gains["composite"], name="composite", **options)
+        fused = FusedClosedLoop(ARM, gains["composite"], **options)
+        n = loop.nstates
+        atol = np.full(n, 1e-9)
+        m = (options.get("plant") or ARM).n_dof
+        atol[[0, 1, m, m + 1]] = 1e-7
+        x0 = np.zeros(n)
+        x0[0] = 0.05
+        t = np.linspace(0.0, 0.3, 301)
+        with threadpool_limits(limits=1, user_api="blas"):
+            theirs = ct.input_output_response(
+                loop, [0.0, 0.3], 0, x0, evaluation_times=t, solve_ivp_kwargs=dict(
+                    method="Radau", rtol=2e-4, atol=atol, jac=fused.jacobian))
+        assert ours.output_labels == theirs.output_labels
+        np.testing.assert_array_equal(ours.states, theirs.states)
+        np.testing.assert_array_equal(ours.outputs, theirs.outputs)
+
+
 def test_a_nan_from_a_block_mid_run_names_the_block_and_the_time():
     """0.1 reported 'algebraic loop detected' for a disturbance that turned NaN."""
     def out(t, x, u, params):

@@ -401,3 +401,26 @@ def test_unchecked_accelerations_equal_checked():
     q, qd, tau = np.r_[0.1, 0.4, 1e-3, 0, 0, 2e-4], np.r_[1.0, -1, 0, 0.1, 0, 0], np.r_[1.0, .2]
     np.testing.assert_array_equal(arm.accelerations(q, qd, tau),
                                   arm.accelerations(q, qd, tau, check=False))
+
+
+@pytest.mark.parametrize("modes, params", [
+    (2, TLFMParams()),
+    ((4, 3), TLFMParams(payload_mass=0.4, modal_damping=0.05, joint_damping=(0.02, 0.01),
+                        joint_coulomb=(0.3, 0.1)))])
+def test_the_continuous_plants_compiled_derivative_is_the_models(modes, params):
+    """plant_system's right-hand side (compiled, `_kernels.state_derivative`) against
+    TLFM.accelerations (numpy) at random states and torques, the disturbance input
+    added to the torque: the same equations to round-off."""
+    from tlfmctl.controllers import plant_system
+
+    arm = TLFM(params, modes)
+    system = plant_system(arm)
+    n = arm.n_dof
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = np.concatenate([rng.uniform(-3, 3, 2), 1e-3 * rng.normal(size=n - 2)])
+        qd = rng.normal(size=n) * np.r_[3.0, 3.0, np.full(n - 2, 0.1)]
+        u = rng.normal(size=4)
+        expected = np.concatenate([qd, arm.accelerations(q, qd, u[:2] + u[2:])])
+        got = system._rhs(0.0, np.concatenate([q, qd]), u)
+        np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12 * np.abs(expected).max())

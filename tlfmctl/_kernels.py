@@ -1,5 +1,7 @@
 """The sampled-data engine's inner loop, compiled: the arm's q'' and its RK4 and ROS2
-steps under a held torque, for B members at once (numba, `cache=True`).
+steps under a held torque, for B members at once (numba, `cache=True`); and the
+continuous plant's right-hand side for one state (`state_derivative`, 6 to 7 times
+cheaper a call than the numpy path, measured 2026-12-21).
 
 Between two samples a digital run integrates the arm with 4 to 40 sub-steps, each 4
 (RK4) or 2 (ROS2) evaluations of q''. As numpy calls each evaluation cost 25 to 65 us
@@ -21,7 +23,8 @@ import numpy as np
 
 from .model import COULOMB_SMOOTHING
 
-__all__ = ["tables", "accelerations", "rk4_steps", "ros2_factor", "ros2_steps"]
+__all__ = ["tables", "accelerations", "state_derivative", "rk4_steps", "ros2_factor",
+           "ros2_steps"]
 
 _V_S = COULOMB_SMOOTHING
 
@@ -123,6 +126,20 @@ def accelerations(n0, nt, ht, k, d, c, q, qd, tau):
         for j in range(m):
             _qdd(arm, q[i, j], qd[i, j], tau[i, j, 0], tau[i, j, 1], out[i, j], mass, g,
                  forms)
+    return out
+
+
+@numba.njit(cache=True)
+def state_derivative(n0, nt, ht, k, d, c, x, tau0, tau1):
+    """x' = (q', q'') of one arm at x = (q, q') (2 n), joint torques (tau0, tau1); the
+    tables of one member (`tables` without the member axis). The continuous plant's
+    right-hand side (`tlfmctl.controllers.plant_system`)."""
+    n = x.shape[0] // 2
+    mass, g, forms = _scratch(n)
+    out = np.empty(2 * n)
+    for i in range(n):
+        out[i] = x[n + i]
+    _qdd((n0, nt, ht, k, d, c), x[:n], x[n:], tau0, tau1, out[n:], mass, g, forms)
     return out
 
 

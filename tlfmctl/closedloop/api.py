@@ -119,7 +119,10 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         1.1e-8 rad and 7.4e-9 m of Radau at rtol = 1e-9, atol = 1e-12 (measured; the
         tests hold it to 1e-6 rad and 1e-7 m against rtol = 1e-8, atol = 1e-11).
     ordered : bool
-        Use `tlfmctl.interconnect.OrderedInterconnect` (same signals, fewer evaluations).
+        Integrate the loop's blocks called once each in signal-flow order, fused into one
+        right-hand side (`FusedClosedLoop.system`: the signals of `closed_loop`'s
+        `tlfmctl.interconnect.OrderedInterconnect` bit for bit, in fewer calls); False
+        integrates python-control's own interconnection (slower; for comparison).
     plant : TLFM, optional
         The arm integrated, with its own parameters and mode count (at least the design
         model's per link); default the design model.

@@ -1,6 +1,7 @@
 """The continuous engine: one run of the closed loop through
-`control.input_output_response` with an implicit method on the fused loop's Jacobian
-(`FusedClosedLoop`), watched for divergence, BLAS held to one thread."""
+`control.input_output_response` with an implicit method, the loop fused into one
+right-hand side with its Jacobian (`FusedClosedLoop`), watched for divergence, BLAS held
+to one thread."""
 
 from __future__ import annotations
 
@@ -32,6 +33,10 @@ def continuous_response(design, plant, gains, name, *, T, output_dt, theta0, dis
                    roll_off=roll_off)
     system = closed_loop(design, gains, ordered=ordered, name=name, **options)
     fused = FusedClosedLoop(design, gains, **options)
+    if ordered:
+        # the same blocks in one pass (bit for bit the interconnection's signals, a test
+        # holds it), in fewer calls
+        system = fused.system(system)
     extra = system.nstates - 2 * plant.n_dof   # the roll-off's torques (N m), from 0
     x0 = np.zeros(system.nstates)
     x0[:2] = initial_angles(theta0)

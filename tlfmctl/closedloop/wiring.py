@@ -10,7 +10,7 @@ import numpy as np
 from ..controllers import (disturbance_system, fast_controller_system, modal_sensor_system,
                            paper_reference, plant_system, reference_system, roll_off_system,
                            saturation_system, signal_labels)
-from ..interconnect import OrderedInterconnect
+from ..interconnect import NonFiniteSignal, OrderedInterconnect
 from ..model import TLFM
 from ..params import TLFMParams, check_array, check_bool, check_instance
 from ..registry import Gains, controller_spec
@@ -343,6 +343,34 @@ class FusedClosedLoop:
         if self._roll_off is None:
             return dx
         return np.concatenate([dx, self._roll_off.updfcn(t, x[n2:], self._tau_f_cmd, None)])
+
+    def system(self, loop):
+        """This loop as a `control.NonlinearIOSystem` with the signals, states and name
+        of `loop` (its `closed_loop`): what `simulate` integrates, python-control's
+        `input_output_response` calling one pass per evaluation. A NaN or infinity is
+        named by block (`NonFiniteSignal`) as `loop`'s own evaluation names it.
+
+        Examples
+        --------
+        >>> from tlfmctl import TLFM, design_gains
+        >>> arm, gains = TLFM(), design_gains(TLFM())
+        >>> sys = FusedClosedLoop(arm, gains).system(closed_loop(arm, gains))
+        >>> sys.nstates, sys.noutputs, sys.output_labels[-2:]
+        (12, 26, ['d[0]', 'd[1]'])
+        """
+        empty = np.zeros(0)
+
+        def screened(values, t, x):
+            if not np.isfinite(values.sum()):   # one sum screens them all
+                loop._out(t, x, empty)          # names the block (NonFiniteSignal)
+                raise NonFiniteSignal(f"the loop's right-hand side is not finite at t = "
+                                      f"{t:.6g} s", "arm", float(t))
+            return values
+
+        return ct.nlsys(lambda t, x, u, p: screened(self(t, x), t, x),
+                        lambda t, x, u, p: screened(self.signals(t, x), t, x),
+                        inputs=0, outputs=loop.output_labels, states=loop.state_labels,
+                        name=loop.name)
 
     def signals(self, t, x):
         """The outputs of `closed_loop` at (t, x), in the same order, from one pass.
