@@ -212,11 +212,12 @@ for row in full_sweep.table()[::6]:
 
 The controller designed once on the nominal arm; each draw a plant with its own payload
 (mass and inertia), link stiffnesses, elbow mass, modal damping and 2-4 modes per link.
-Each draw runs the paper's scenario and linearises the loop at rest. Eight draws here
+Each draw runs the paper's scenario (5 s here, 10 s in `tlfmctl reproduce`) and linearises
+the loop at rest. Eight draws here
 (`tlfmctl reproduce` makes 64; docs/reproduction.md has them).
 """),
     code("""
-mc = studies.monte_carlo(8, seed=0)
+mc = studies.monte_carlo(8, seed=0, T=5.0)
 print(f"stable: {mc.stable_fraction:.0%} of {len(mc.draws)}; largest real part at rest "
       f"{np.nanmax(mc.max_real):.3f} 1/s")
 w = mc.worst()
@@ -286,9 +287,15 @@ for n in names[:3]:
     m = analysis.state_feedback_margins((a, b), gains[n].k)
     print(f"{n:<15} GM {np.round(m.gain_margin, 3)}  PM {np.round(m.phase_margin, 1)}  disk {np.round(m.disk_margin, 3)}")
 """),
-    md("## Time responses on the full arm"),
+    md("""
+## Time responses on the full arm
+
+The paper's scenario for 5 s (its 10 s in `tlfmctl reproduce`): the metrics read after 2 s
+(settling, tip deflection and torque) are the same as over 10 s; the RMS over the run is
+over these 5 s.
+"""),
     code("""
-runs = {n: tlfmctl.simulate(n, T=10.0, gains=gains[n]) for n in names}
+runs = {n: tlfmctl.simulate(n, T=5.0, gains=gains[n]) for n in names}
 fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
 for n, r in runs.items():
     for i, ax in enumerate(axes):
@@ -347,12 +354,12 @@ Each fast design in the composite law on the full arm, the paper's scenario: the
 deflection left after 2 s against the peak torque after the first sample, with the paper's
 claims (black) and the rig's limits (red). `tlfmctl reproduce` runs the whole family (13
 designs, the H-infinity ones too: their large gains make the loop stiff, and each run takes
-a stiff integrator about 100 s) and tabulates it in its report; here a few of them.
+a stiff integrator about 100 s) and tabulates it in its report; here a few of them, 5 s each.
 """),
     code("""
 family = studies.fast_design_family(arm, decays=(0.05, 0.2, 1.0), bounded_decays=(0.2,),
                                     hinf_weights=())
-trade = studies.fast_design_tradeoff(arm, family)
+trade = studies.fast_design_tradeoff(arm, family, T=5.0)
 for row in trade.rows():
     print(f"{row['name']:<24} ||k|| {row['gain_norm']:9.3g}  tip after 2 s "
           f"{np.round(np.array(row['tip_after_m']) * 1e3, 3)} mm  peak torque "
@@ -372,11 +379,12 @@ decay with a gain a hundred times smaller, and leaves more vibration.
 
 The same four controllers, designed on the nominal arm, on a plant with a 0.5 kg payload
 and on one with three modes per link (fed the plant's deflections in their own two modes).
-`tlfmctl reproduce` adds computed torque and the heavy arm known to the controller.
+`tlfmctl reproduce` adds computed torque and the heavy arm known to the controller, and
+runs 10 s where these run 5 s (the tip deflection after 2 s is the same).
 """),
     code("""
 cases = {k: studies.MISMATCH_CASES[k] for k in ("nominal", "payload 0.5 kg, unknown", "3 modes per link")}
-mm = studies.model_mismatch(controllers=names, cases=cases)
+mm = studies.model_mismatch(controllers=names, cases=cases, T=5.0)
 for n in names:
     print(f"{n:<15}" + "".join(
         f"  {k}: tip {1e3 * mm.value('max_abs_tip_deflection_after_2s_m', n, k):7.3f} mm"

@@ -25,10 +25,12 @@ def gains():
 @pytest.fixture(scope="module")
 def heavy_run(gains):
     """The nominal composite controller on a heavier, stiffer-link-2 plant with three
-    modes per link, recorded every 0.1 ms at tight tolerances."""
+    modes per link, recorded every 0.1 ms at tight tolerances (rtol 1e-7: the residual
+    of the equations below is 1.35e-3 at rtol 1e-7, 1e-8 and 1e-9 alike, the central
+    differences' error, measured 2026-12-21; 1e-9 took three times as long)."""
     plant = TLFM(HEAVY, 3)
-    return plant, simulate(T=0.4, gains=gains, plant=plant, output_dt=1e-4, rtol=1e-9,
-                           atol=1e-13)
+    return plant, simulate(T=0.4, gains=gains, plant=plant, output_dt=1e-4, rtol=1e-7,
+                           atol=1e-11)
 
 
 def test_default_plant_is_the_design_model_bit_for_bit(gains):
@@ -60,7 +62,7 @@ def test_the_recorded_trajectory_obeys_the_plants_equations(heavy_run):
 @pytest.mark.slow
 def test_a_plant_the_controller_does_not_know_is_integrated_not_the_model(gains):
     plant = TLFM(HEAVY)
-    r = simulate(T=0.4, gains=gains, plant=plant, output_dt=1e-4, rtol=1e-9, atol=1e-13)
+    r = simulate(T=0.4, gains=gains, plant=plant, output_dt=1e-4, rtol=1e-7, atol=1e-11)
     n = plant.n_dof
     q, qd = r.states[:n].T, r.states[n:].T
     tau = np.stack([r.outputs[f"tau[{i}]"] + r.outputs[f"d[{i}]"] for i in range(2)], axis=1)
