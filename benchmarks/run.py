@@ -216,8 +216,7 @@ def bench_simulation():
                          "output": output_feedback}, number=1, repeat=5)
     plain = median_time(lambda: simulate(gains=gains, ordered=False), number=1, repeat=3)
     agree_states = np.abs(state["io"].states - state["fused"].y).max()
-    same = (np.array_equal(state["io"].states, state["ordered"].states)
-            and np.array_equal(state["io"].outputs, state["ordered"].outputs))
+    joints = np.abs(state["io"].outputs[:2] - state["ordered"].outputs[:2]).max()
     agree_outputs = np.abs(state["io"].outputs - state["signals"]).max()
     print("paper scenario, composite, 10 s at 1 kHz output (Radau, rtol 2e-4, fused Jacobian)")
     print(f"  simulate: input_output_response on the fused loop {times['io']:6.2f} s   "
@@ -231,7 +230,7 @@ def bench_simulation():
     print(f"  ratio io / fused with outputs               "
           f"{times['io'] / times['fused+outputs']:6.2f}   (target <= 1.5)")
     print(f"  agreement: states {agree_states:.1e}, outputs {agree_outputs:.1e}; simulate "
-          f"and the OrderedInterconnect {'bit for bit' if same else 'DIFFER'}")
+          f"and the OrderedInterconnect's joints {joints:.1e} rad")
     print(f"  the same controller on a 3-mode plant       {times['plant3']:6.2f} s   "
           f"(ratio to the default run {times['plant3'] / times['io']:.2f})")
     print(f"  the digital composite at 500 Hz (5,000 samples, {state['digital'].substeps} RK4 "

@@ -407,20 +407,20 @@ def test_unchecked_accelerations_equal_checked():
     (2, TLFMParams()),
     ((4, 3), TLFMParams(payload_mass=0.4, modal_damping=0.05, joint_damping=(0.02, 0.01),
                         joint_coulomb=(0.3, 0.1)))])
-def test_the_continuous_plants_compiled_derivative_is_the_models(modes, params):
-    """plant_system's right-hand side (compiled, `_kernels.state_derivative`) against
-    TLFM.accelerations (numpy) at random states and torques, the disturbance input
-    added to the torque: the same equations to round-off."""
-    from tlfmctl.controllers import plant_system
+def test_the_compiled_state_derivative_is_the_models(modes, params):
+    """`_kernels.state_derivative` (what the continuous runs integrate, through
+    FusedClosedLoop) against TLFM.accelerations (numpy) at random states and torques:
+    the same equations to round-off."""
+    from tlfmctl import _kernels
 
     arm = TLFM(params, modes)
-    system = plant_system(arm)
+    tables = tuple(t[0] for t in _kernels.tables([arm]))
     n = arm.n_dof
     rng = np.random.default_rng(3)
     for _ in range(20):
         q = np.concatenate([rng.uniform(-3, 3, 2), 1e-3 * rng.normal(size=n - 2)])
         qd = rng.normal(size=n) * np.r_[3.0, 3.0, np.full(n - 2, 0.1)]
-        u = rng.normal(size=4)
-        expected = np.concatenate([qd, arm.accelerations(q, qd, u[:2] + u[2:])])
-        got = system._rhs(0.0, np.concatenate([q, qd]), u)
+        tau = rng.normal(size=2)
+        expected = np.concatenate([qd, arm.accelerations(q, qd, tau)])
+        got = _kernels.state_derivative(*tables, np.concatenate([q, qd]), tau[0], tau[1])
         np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12 * np.abs(expected).max())

@@ -1,6 +1,6 @@
 """The sampled-data engine's inner loop, compiled: the arm's q'' and its RK4 and ROS2
 steps under a held torque, for B members at once (numba, `cache=True`); and the
-continuous plant's right-hand side for one state (`state_derivative`, 6 to 7 times
+continuous runs' plant right-hand side for one state (`state_derivative`, 6 to 7 times
 cheaper a call than the numpy path, measured 2026-12-21).
 
 Between two samples a digital run integrates the arm with 4 to 40 sub-steps, each 4
@@ -132,8 +132,9 @@ def accelerations(n0, nt, ht, k, d, c, q, qd, tau):
 @numba.njit(cache=True)
 def state_derivative(n0, nt, ht, k, d, c, x, tau0, tau1):
     """x' = (q', q'') of one arm at x = (q, q') (2 n), joint torques (tau0, tau1); the
-    tables of one member (`tables` without the member axis). The continuous plant's
-    right-hand side (`tlfmctl.controllers.plant_system`)."""
+    tables of one member (`tables` without the member axis). What the continuous runs
+    integrate for the plant (`tlfmctl.closedloop.FusedClosedLoop`); the plant block of
+    `tlfmctl.controllers.plant_system` computes the same with numpy."""
     n = x.shape[0] // 2
     mass, g, forms = _scratch(n)
     out = np.empty(2 * n)

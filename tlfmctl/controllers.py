@@ -29,7 +29,6 @@ import math
 import control as ct
 import numpy as np
 
-from . import _kernels
 from .model import TLFM
 from .modes import mode_projection
 from .params import check_instance
@@ -124,10 +123,8 @@ def plant_system(arm, name="arm"):
     out[2 * n, 2:2 + m1.n_modes] = m1.tip_value
     out[2 * n + 1, 2 + m1.n_modes:n] = m2.tip_value
 
-    tables = tuple(t[0] for t in _kernels.tables([arm]))
-
-    def update(t, x, u, params):   # compiled: TLFM.accelerations' terms to round-off
-        return _kernels.state_derivative(*tables, x, u[0] + u[2], u[1] + u[3])
+    def update(t, x, u, params):
+        return np.concatenate([x[n:], arm.accelerations(x[:n], x[n:], u[:2] + u[2:], check=False)])
 
     def output(t, x, u, params):
         return out @ x

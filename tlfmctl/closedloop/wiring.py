@@ -7,6 +7,7 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
+from .. import _kernels
 from ..controllers import (disturbance_system, fast_controller_system, modal_sensor_system,
                            paper_reference, plant_system, reference_system, roll_off_system,
                            saturation_system, signal_labels)
@@ -292,9 +293,11 @@ class FusedClosedLoop:
     """The same closed loop as `closed_loop`, evaluated as one right-hand side.
 
     It calls the very blocks that `closed_loop` wires, once each in signal-flow order
-    (plant outputs, reference, slow law, fast law, disturbance, plant dynamics), instead
-    of python-control's repeated passes. It gives `simulate` its Jacobian and the
-    benchmark its reference speed; a test checks it equals the interconnection.
+    (plant outputs, reference, slow law, fast law, disturbance), instead of
+    python-control's repeated passes, and the plant's dynamics compiled
+    (`tlfmctl._kernels.state_derivative`, the plant block's equations to round-off). It
+    is what `simulate` integrates, with its Jacobian; tests check it equals the
+    interconnection (its signals bit for bit, its right-hand side to 1e-13).
 
     Parameters
     ----------
@@ -307,6 +310,9 @@ class FusedClosedLoop:
         self.blocks = loop_blocks(arm, gains, controller, disturbance, saturate, trajectory, phi,
                               plant, sensor_points, roll_off)
         self.n = self.blocks["arm"].nstates // 2
+        # the plant's x' compiled (`_kernels.state_derivative`): the plant block's
+        # equations to round-off, at a sixth of its numpy cost a call
+        self._tables = tuple(t[0] for t in _kernels.tables([plant_arm(arm, plant)]))
         self._roll_off = self.blocks.get(ROLL_OFF_BLOCK)
         self._saturate = "saturation" in self.blocks
         self._sensor = self.blocks.get(SENSOR_BLOCK)
@@ -337,9 +343,9 @@ class FusedClosedLoop:
 
     def __call__(self, t, x):
         y, ref, slow, tau_f, tau, d = self._pass(t, x)
-        u = np.concatenate([tau, np.zeros(2) if d is None else d])
         n2 = 2 * self.n
-        dx = self.blocks["arm"].updfcn(t, x[:n2], u, None)
+        force = tau if d is None else tau + d
+        dx = _kernels.state_derivative(*self._tables, x[:n2], force[0], force[1])
         if self._roll_off is None:
             return dx
         return np.concatenate([dx, self._roll_off.updfcn(t, x[n2:], self._tau_f_cmd, None)])

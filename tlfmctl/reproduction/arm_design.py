@@ -15,7 +15,7 @@ from ..closedloop import (SimulationDiverged, design_gains, linearize_sampled_lo
 from ..export import controller_c_code
 from ..lmi import LMISolverError
 from ..model import TLFM
-from ..params import TLFMParams, check_bool, check_instance, check_real
+from ..params import TLFMParams, check_bool, check_instance, check_positive, check_real
 from ..registry import controller_spec
 from .outputs import DIGITAL_SAMPLE_TIME, Outputs
 from .report import pair_text
@@ -35,9 +35,7 @@ DESIGN_AT = (math.pi / 4, math.pi / 6)
 
 def _checked_design_options(sample_time, feedback, delay, controllers):
     """`design_report`'s options checked by name: (T, delay, controllers)."""
-    ts = float(check_real("sample_time", sample_time))
-    if not ts > 0:
-        raise ValueError(f"sample_time must be positive, got {sample_time!r}")
+    ts = check_positive("sample_time", sample_time, "s")
     if feedback not in ("state", "output"):
         raise ValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
     delay = check_bool("delay", delay)
