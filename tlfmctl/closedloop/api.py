@@ -120,9 +120,10 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         tests hold it to 1e-6 rad and 1e-7 m against rtol = 1e-8, atol = 1e-11).
     ordered : bool
         Integrate the loop's blocks called once each in signal-flow order, fused into one
-        right-hand side (`FusedClosedLoop.system`: the signals of `closed_loop`'s
-        `tlfmctl.interconnect.OrderedInterconnect` bit for bit, in fewer calls); False
-        integrates python-control's own interconnection (slower; for comparison).
+        right-hand side with the plant's dynamics compiled (`FusedClosedLoop.system`: a
+        run agrees with one of `closed_loop`'s `tlfmctl.interconnect.OrderedInterconnect`
+        to round-off, 6e-9 rad on the paper's scenario); False integrates python-control's
+        own interconnection (slower; for comparison).
     plant : TLFM, optional
         The arm integrated, with its own parameters and mode count (at least the design
         model's per link); default the design model.

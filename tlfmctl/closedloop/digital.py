@@ -51,7 +51,9 @@ class DigitalController(ct.NonlinearIOSystem):
 
     Examples
     --------
+    >>> import control as ct
     >>> from tlfmctl import TLFM, design_gains
+    >>> from tlfmctl.closedloop import create_digital_controller
     >>> arm = TLFM()
     >>> ctrl = create_digital_controller(arm, design_gains(arm, "rigid_only",
     ...                                                    sample_time=0.002), "rigid_only")
