@@ -430,3 +430,25 @@ def test_gains_run_on_the_design_model_they_were_designed_on():
     paper = design_gains(ARM, "rigid_only")
     assert digital_controller(heavy, "rigid_only", TS, paper).dt == TS
     assert design_gains(heavy, "rigid_only").design_model == heavy.fingerprint
+
+
+def test_the_sampled_loop_refinement_runs_on_one_blas_thread(digital_composite_gains,
+                                                             monkeypatch):
+    """sampled_fast_gain, called on its own (not through design_gains), holds BLAS to one
+    thread like the design that calls it (`workers.one_blas_thread`): its round-off
+    then does not depend on the core count."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from tlfmctl.closedloop import sampled_fast_gain, tuning
+
+    seen = []
+
+    def probe(*args):
+        seen.append({p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"})
+        raise RuntimeError("probed")
+
+    monkeypatch.setattr(tuning, "_design_loops", probe)
+    with threadpool_limits(limits=2, user_api="blas"), pytest.raises(RuntimeError,
+                                                                     match="probed"):
+        sampled_fast_gain(ARM, digital_composite_gains)
+    assert seen and seen[0] <= {1}

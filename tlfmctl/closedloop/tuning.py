@@ -487,7 +487,6 @@ def _design_loops(arm, gains, scales, delays, perturbed):
     return parts, nominal
 
 
-@one_blas_thread
 def _free_entries(arm, gains):
     """Which entries of the fast gain the refinement may move: all of them, or with a
     design on fewer modes than `arm` (``gains.design_modes``) those of its own modes."""
@@ -510,6 +509,7 @@ def _no_start(gains, disk_margin, parts):
         "ask a smaller disk margin, or a shorter sample time")
 
 
+@one_blas_thread
 def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None):
     """The fast gain of a digital design refined on the whole sampled loop.
 
