@@ -34,7 +34,7 @@ import dataclasses
 import numpy as np
 
 from .closedloop import (DIVERGENCE_LIMITS, LoopResponse, SimulationDiverged, design_arm,
-                         design_gains, initial_angles, same_model)
+                         design_gains, initial_angles, same_model, sampled_run_labels)
 from .controllers import (DISTURBANCE_AMPLITUDE, disturbance_system, modal_map,
                           paper_reference, signal_labels)
 from .model import SMALL_DEFLECTION_RANGE, TLFM
@@ -159,16 +159,6 @@ def _batch_command(law, plants, saturate):
             return gain * amp, amp
         return (np.clip(u, -torque_limit, torque_limit) if saturate else u), None
     return command
-
-
-def _batch_labels(m_p, current, disturbance):
-    """The output labels of a `BatchResponse`, in `sampled_batch_response`'s row order."""
-    return (signal_labels("theta", 2) + signal_labels("dtheta", 2)
-            + signal_labels("theta_d", 2) + signal_labels("eta", m_p)
-            + signal_labels("deta", m_p) + signal_labels("tip", 2) + signal_labels("defl", 2)
-            + signal_labels("s", 2) + signal_labels("tau_s", 2) + signal_labels("tau_f", 2)
-            + signal_labels("tau", 2) + (signal_labels("current", 2) if current else [])
-            + (signal_labels("d", 2) if disturbance else []))
 
 
 class _BatchRecord:
@@ -308,7 +298,9 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
     x = x0.copy()
     xc = law.initial_state()
     n_rec = sum(per_output for k in range(samples) if k % every == 0) + (samples % every == 0)
-    labels = _batch_labels(m_p, saturate == "current", dist is not None)
+    labels = sampled_run_labels(m_p, signal_labels("s", 2) + signal_labels("tau_s", 2)
+                                + signal_labels("tau_f", 2), current=saturate == "current",
+                                disturbance=dist is not None)
     rec = _BatchRecord(plants, gauge, tip, dist, len(labels), n_rec, keep_states,
                        f"sampled simulation of {name or 'batch'!r}")
     stopped = rec.stopped

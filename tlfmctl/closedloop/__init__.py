@@ -40,7 +40,7 @@ from .api import (digital_controller, linearize_sampled_loop, sampled_loop_at_pl
                   simulate)
 from .digital import DigitalController, create_digital_controller
 from .divergence import DIVERGENCE_LIMITS, SimulationDiverged
-from .response import LoopResponse
+from .response import LoopResponse, sampled_run_labels
 from .linear import (linearize, linearize_loop, loop_at_plant_input, sampled_closed_loop,
                      sampled_loop_parts, sampled_open_loop)
 from .tuning import (POLISH_STEPS, REACHING_SCAN, SAMPLED_DESIGN_RATES,
@@ -57,7 +57,8 @@ __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "R
            "DIVERGENCE_LIMITS", "Gains", "design_gains", "design_arm", "plant_arm",
            "closed_loop", "FusedClosedLoop", "RATE_FILTER", "digital_controller",
            "SUBSTEP_PHASE",
-           "SimulationDiverged", "LoopResponse", "simulate", "linearize_loop", "loop_at_plant_input",
+           "SimulationDiverged", "LoopResponse", "sampled_run_labels", "simulate",
+           "linearize_loop", "loop_at_plant_input",
            "linearize_sampled_loop", "sampled_loop_at_plant_input", "SAMPLED_DESIGN_SCALES",
            "SAMPLED_GAIN_WEIGHT", "POLISH_STEPS",
            "SAMPLED_DESIGN_RATES", "SampledDesign", "sampled_fast_gain", "ROSENBROCK_GAMMA",

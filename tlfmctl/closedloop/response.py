@@ -6,7 +6,31 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
-__all__ = ["LoopResponse"]
+from ..controllers import signal_labels
+
+__all__ = ["LoopResponse", "sampled_run_labels"]
+
+
+def sampled_run_labels(n_flex, law_labels, *, measured=False, current=False,
+                       disturbance=True):
+    """The output labels of a sampled-data run, in its row order: the plant's joints,
+    rates, reference, modal coordinates and rates, tips and gauge angles, the law's own
+    outputs `law_labels`, the torques, and (each when the run has it) the sensors'
+    readings, the drives' currents and the disturbance. One order for `simulate`'s
+    sampled runs and for the members of `tlfmctl.engine.sampled_batch_response`.
+
+    Examples
+    --------
+    >>> sampled_run_labels(4, ["s[0]", "s[1]"], disturbance=False)[-4:]
+    ['s[0]', 's[1]', 'tau[0]', 'tau[1]']
+    """
+    return (signal_labels("theta", 2) + signal_labels("dtheta", 2)
+            + signal_labels("theta_d", 2) + signal_labels("eta", n_flex)
+            + signal_labels("deta", n_flex) + signal_labels("tip", 2)
+            + signal_labels("defl", 2) + list(law_labels) + signal_labels("tau", 2)
+            + (signal_labels("theta_m", 2) + signal_labels("defl_m", 2) if measured else [])
+            + (signal_labels("current", 2) if current else [])
+            + (signal_labels("d", 2) if disturbance else []))
 
 
 class LoopResponse(ct.TimeResponseData):

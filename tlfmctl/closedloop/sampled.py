@@ -10,7 +10,7 @@ from ..sensors import gauge_matrix
 from ..stepping import ArmBatch, held_batch_stepper, held_stepper, sample_grid, sample_substeps
 from .digital import DigitalController
 from .divergence import DivergenceWatch, SimulationDiverged, out_of_range
-from .response import LoopResponse
+from .response import LoopResponse, sampled_run_labels
 from .wiring import disturbance_block, same_model
 
 
@@ -94,18 +94,6 @@ def _controller_start(ctrl, u0):
     if estimator is not None:
         xc[:estimator.nstates] = estimator.initial_state(u0[:4])
     return xc
-
-
-def _run_labels(m_p, law_labels, measured, current):
-    """The output labels of a sampled run, in `sampled_response`'s row order (the
-    disturbance's two last)."""
-    return (signal_labels("theta", 2) + signal_labels("dtheta", 2)
-            + signal_labels("theta_d", 2) + signal_labels("eta", m_p)
-            + signal_labels("deta", m_p) + signal_labels("tip", 2) + signal_labels("defl", 2)
-            + law_labels + signal_labels("tau", 2)
-            + (signal_labels("theta_m", 2) + signal_labels("defl_m", 2) if measured else [])
-            + (signal_labels("current", 2) if current else [])
-            + signal_labels("d", 2))
 
 
 def sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, disturbance,
@@ -213,11 +201,12 @@ def sampled_response(ctrl, design, plant, *, T, output_dt, x0, trajectory, distu
                 tj = t + j * h
                 keep(tj, x, out, tau, current, values, ref if j == 0 else reference(tj))
                 x = step(tj, x, record)
-    labels = _run_labels(m_p, [ctrl.output_labels[i] for i in extra], measured,
-                         current is not None)
+    labels = sampled_run_labels(m_p, [ctrl.output_labels[i] for i in extra],
+                                measured=measured, current=current is not None,
+                                disturbance=dist is not None)
     outputs = np.array(rows).T
-    if dist is None:
-        outputs, labels = outputs[:-2], labels[:-2]
+    if dist is None:                 # the rows carry a zero disturbance: left out
+        outputs = outputs[:-2]
     return LoopResponse(np.array(times), outputs, np.array(states).T, output_labels=labels,
                         state_labels=list(plant.state_names) + signal_labels("dtheta", 2)
                         + signal_labels("deta", m_p), sysname=name, issiso=False,
