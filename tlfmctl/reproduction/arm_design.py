@@ -55,13 +55,8 @@ def _write_prediction_figure(outputs, runs, ts, feedback, delay):
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = _prediction_figure(runs, ts, feedback, delay)
-    path = outputs.path(f"{DESIGN_FIGURE}.png")
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    outputs.wrote(path)
+    outputs.write_figure(DESIGN_FIGURE, _prediction_figure(runs, ts, feedback, delay),
+                         dpi=90)
 
 
 def _run_quanser_lqr(params, ts, scene, runs, result, say):

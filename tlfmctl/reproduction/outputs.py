@@ -121,6 +121,17 @@ class Outputs:
         record it; return its path."""
         return self.write_text(name, json.dumps(data, indent=indent, default=float))
 
+    def write_figure(self, stem, figure, **options):
+        """Save the matplotlib `figure` as ``<stem>.png`` in the folder (`options` to
+        ``savefig``), record it and close the figure; return its path."""
+        import matplotlib.pyplot as plt
+
+        path = self.path(f"{stem}.png")
+        figure.savefig(path, **options)
+        self.wrote(path)
+        plt.close(figure)
+        return path
+
     def write_report(self, name, render, markdown):
         """Write ``render(image_prefix)`` to `name` in the folder and, if given, to
         `markdown` with image links relative to it; return the folder's copy."""

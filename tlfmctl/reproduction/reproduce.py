@@ -331,13 +331,8 @@ def _rig_sensors_section(metrics, say):
 
 def _write_figures(outputs, runs, studies, digital_runs, sensor_runs):
     """Figures 2-19 of what ran into the output folder; returns how many."""
-    import matplotlib.pyplot as plt
-
     def save(stem, cplt, **options):
-        path = outputs.path(f"{stem}.png")
-        cplt.figure.savefig(path, **options)
-        outputs.wrote(path)
-        plt.close(cplt.figure)
+        outputs.write_figure(stem, cplt.figure, **options)
 
     comparison = ("rigid_only", runs["rigid_only"]) if "rigid_only" in runs else None
     for stem, draw in FIGURES.items():

@@ -170,8 +170,6 @@ def _write_figures(outputs, runs, sims, by_feedback):
     """`RIG_FIGURES` on the first run (its replays on the identified and hand-calibrated
     arms, on the datasheet arm, and the identified arm under both loops), then one
     figure per further run (the identified arm, and the refit when there is one)."""
-    import matplotlib.pyplot as plt
-
     from ..plots import rig_plot
 
     first = sims[0]
@@ -183,10 +181,7 @@ def _write_figures(outputs, runs, sims, by_feedback):
     plots += [rig_plot(run, {label: own[label] for label in ("identified", "refit")
                              if label in own}) for run, own in zip(runs[1:], sims[1:])]
     for stem, cplt in zip(_figure_stems(runs), plots):
-        path = outputs.path(f"{stem}.png")
-        cplt.figure.savefig(path, dpi=90)
-        outputs.wrote(path)
-        plt.close(cplt.figure)
+        outputs.write_figure(stem, cplt.figure, dpi=90)
 
 
 def _report_runs(run):
