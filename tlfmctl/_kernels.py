@@ -135,12 +135,12 @@ def state_derivative(n0, nt, ht, k, d, c, x, tau0, tau1):
     tables of one member (`tables` without the member axis). What the continuous runs
     integrate for the plant (`tlfmctl.closedloop.FusedClosedLoop`); the plant block of
     `tlfmctl.controllers.plant_system` computes the same with numpy."""
-    n = x.shape[0] // 2
-    mass, g, forms = _scratch(n)
-    out = np.empty(2 * n)
-    for i in range(n):
-        out[i] = x[n + i]
-    _qdd((n0, nt, ht, k, d, c), x[:n], x[n:], tau0, tau1, out[n:], mass, g, forms)
+    mass, g, forms = _scratch(x.shape[0] // 2)
+    out = np.empty(x.shape[0])
+    tau = np.empty(2)
+    tau[0] = tau0
+    tau[1] = tau1
+    _rhs((n0, nt, ht, k, d, c), x, tau, 0.0, out, mass, g, forms)   # no disturbance
     return out
 
 
