@@ -119,9 +119,10 @@ def hinf_state_feedback(A, Bw, Bu, Cz, Dzu=None, *, Dzw=None, dt=None, solver="c
     qv = picos.SymmetricVariable("Q", n)
     y = picos.RealVariable("Y", (m, n))
     gamma = picos.RealVariable("gamma")
+    acq, ccq = a * qv - bu * y, cz * qv - dzu * y      # A_c Q and C_c Q, built once
 
     def brl(g):
-        return _bounded_real_lemma(a, bw, bu, cz, dzu, dzw, qv, y, g, dt)
+        return _bounded_real_lemma(acq, ccq, qv, bw, dzw, g, dt)
 
     lemma = brl(gamma)
     problem.set_objective("min", gamma)
@@ -176,12 +177,11 @@ def _checked_hinf_plant(A, Bw, Bu, Cz, Dzu, Dzw):
     return a, bw, bu, cz, dzu, dzw
 
 
-def _bounded_real_lemma(a, bw, bu, cz, dzu, dzw, qv, y, g, dt):
-    """The lemma's matrix at gamma `g` for the PICOS variables Q = `qv`, Y = `y`
-    (negative definite when the bound holds), continuous or, with `dt`, discrete."""
-    n, q_out, p_in = a.shape[0], cz.shape[0], bw.shape[1]
-    acq = a * qv - bu * y
-    ccq = cz * qv - dzu * y
+def _bounded_real_lemma(acq, ccq, qv, bw, dzw, g, dt):
+    """The lemma's matrix at gamma `g` from the PICOS expressions A_c Q = `acq` and
+    C_c Q = `ccq` and the variable Q = `qv` (negative definite when the bound holds),
+    continuous or, with `dt`, discrete."""
+    (n, p_in), q_out = bw.shape, dzw.shape[0]
     bwc, dzwc = picos.Constant(bw), picos.Constant(dzw)
     if dt is None:
         return ((acq + acq.T & bwc & ccq.T)
