@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from tlfmctl.params import GAUGE_NOISE_RMS, TLFMParams
+from tlfmctl.params import GAUGE_NOISE_RMS, IDENTIFIED_PARAMS, TLFMParams
 from tlfmctl.rig import (COLUMNS, FIT_COLUMNS, QUANSER_GAUGE_FILTER, LoggedReference, RigRun,
                          apply_parameters, design_params, fit, gauge_noise_rms,
                          identified_params, load_run, quanser_lqr, raw_gauge, replay,
@@ -623,6 +623,38 @@ def test_sensor_study_compares_the_laws_with_quansers_on_the_same_sensors():
     comp = study.row("square_waves", "composite, output feedback")
     assert f"{1e3 * comp['tip_rms_m'][0]:.3g} / {1e3 * comp['tip_rms_m'][1]:.3g}" in text
     assert "## With the rig's sensors" in text
+
+
+@pytest.mark.slow
+def test_the_anchor_step_runs_at_the_anchors_current_limit_beside_the_measured_numbers():
+    """The anchors' step (joint 1 +20 deg, its drive at 0.9 A): joint 1's current stays
+    within 0.9 A and reaches it (the step saturates the drive), joint 2's within its own
+    limit; the row's step metrics are those of its response; the report's table puts the
+    measured rows and the model's side by side."""
+    from tlfmctl.reproduction.report import _rig_sensors_section
+    from tlfmctl.rig import ANCHOR_STEP, ANCHOR_STEP_MEASURED
+    from tlfmctl.studies import step_metrics
+
+    study = sensor_study(controllers=("rigid_only",), scenarios=("anchor_step",),
+                         attribution=False)
+    assert [r["label"] for r in study.rows] == ["Quanser's LQR", "rigid_only, output feedback"]
+    limits = (ANCHOR_STEP["current_limit_A"], IDENTIFIED_PARAMS.current_limit[1])
+    for row in study.rows:
+        assert row["error"] is None
+        response = study.responses[("anchor_step", row["label"])]
+        current = np.abs(np.asarray(response.outputs["current[0]"]))
+        assert current.max() <= limits[0] * (1 + 1e-12)
+        assert current.max() >= 0.999 * limits[0]
+        assert np.abs(np.asarray(response.outputs["current[1]"])).max() <= limits[1] * (1 + 1e-12)
+        theta = np.asarray(response.outputs["theta_d[0]"])
+        assert theta[-1] == pytest.approx(math.radians(ANCHOR_STEP["step_deg"]))
+        assert row["step"] == step_metrics(response, IDENTIFIED_PARAMS, at=ANCHOR_STEP["at_s"])
+        assert 0 < row["step"]["rise_time_s"] < ANCHOR_STEP["after_s"]
+    text = "\n".join(_rig_sensors_section({"setup": study.setup, "rows": study.rows}, ""))
+    for name, m in ANCHOR_STEP_MEASURED.items():
+        assert f"| measured on a real rig: {name} | {m['rise_time_s']:g} |" in text
+    lqr = study.row("anchor_step", "Quanser's LQR")["step"]
+    assert f"| model: Quanser's LQR | {lqr['rise_time_s']:.3g} |" in text
 
 
 def test_the_rig_report_gives_every_start_s_optimum_and_what_the_near_ones_leave_open():

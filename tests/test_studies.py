@@ -1,13 +1,14 @@
 """Sweeps and Monte-Carlo studies give the same numbers serially, on a process pool and on
 a dask.distributed cluster."""
 
+import math
 from concurrent.futures import ProcessPoolExecutor
 
 import matplotlib
 import numpy as np
 import pytest
 
-from tlfmctl import TLFM
+from tlfmctl import TLFM, TLFMParams
 from tlfmctl.analysis import controllability, state_feedback_margins
 from tlfmctl.closedloop import design_gains
 from tlfmctl.lmi import lqr_gain, robust_state_feedback, state_feedback
@@ -308,3 +309,55 @@ def test_tradeoff_arguments_are_checked(kwargs, words):
 
     with pytest.raises(ValueError, match=words):
         fast_design_tradeoff(TLFM(), **{"designs": {"x": np.zeros((2, 8))}, **kwargs})
+
+
+def _step_response(t, theta, ref, tips=(0.0, 0.0)):
+    import control as ct
+    zero = np.zeros_like(t)
+    return ct.TimeResponseData(
+        t, np.array([theta, zero, ref, zero, zero + tips[0], zero + tips[1]]),
+        output_labels=["theta[0]", "theta[1]", "theta_d[0]", "theta_d[1]", "tip[0]", "tip[1]"],
+        issiso=False)
+
+
+def test_step_metrics_of_a_second_order_step_are_its_textbook_values():
+    """A step of 0.3 rad at 0.5 s answered as a damped second-order system (zeta 0.5,
+    omega 8 rad/s) with a constant offset of 1e-3 rad: overshoot exp(-pi zeta /
+    sqrt(1 - zeta^2)) = 16.3 %, the rise time of the closed form (10 to 90 %, found
+    here by root-finding), the steady error the offset, the tips' angles u / l."""
+    from scipy.optimize import brentq
+
+    from tlfmctl.studies import step_metrics
+
+    zeta, wn, size, at, offset = 0.5, 8.0, 0.3, 0.5, 1e-3
+    wd = wn * math.sqrt(1 - zeta**2)
+
+    def unit(s):
+        return 1 - np.exp(-zeta * wn * s) * (np.cos(wd * s)
+                                             + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * s))
+
+    t = np.arange(0.0, 6.0, 1e-4)
+    after = t >= at
+    theta = np.where(after, size * unit(np.maximum(t - at, 0.0)) + offset * after, 0.0)
+    ref = np.where(after, size, 0.0)
+    p = TLFMParams()
+    m = step_metrics(_step_response(t, theta, ref, (0.004, -0.002)), p, at=at)
+    rise = brentq(lambda s: unit(s) - 0.9, 0.0, 0.4) - brentq(lambda s: unit(s) - 0.1, 0.0, 0.2)
+    overshoot = 100 * (math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2)) + offset / size)
+    assert m["rise_time_s"] == pytest.approx(rise, abs=2e-4)
+    assert m["overshoot_pct"] == pytest.approx(overshoot, rel=1e-3)
+    assert m["steady_error_deg"] == pytest.approx(math.degrees(offset), rel=1e-6)
+    assert m["max_tip_deflection_deg"] == pytest.approx(
+        [math.degrees(0.004 / p.link_length[0]), math.degrees(0.002 / p.link_length[1])])
+
+
+@pytest.mark.parametrize("at, ref_step, words", [
+    (0.0, 0.3, "at must lie in the run"), (5.8, 0.3, "at must lie in the run"),
+    (0.5, 0.0, "does not step at 0.5 s")])
+def test_step_metrics_says_what_is_wrong_with_the_step(at, ref_step, words):
+    from tlfmctl.studies import step_metrics
+
+    t = np.arange(0.0, 6.0, 0.01)
+    ref = np.where(t >= 0.5, ref_step, 0.0)
+    with pytest.raises(ValueError, match=words):
+        step_metrics(_step_response(t, ref, ref), TLFMParams(), at=at)

@@ -31,11 +31,11 @@ import numpy as np
 
 from .model import TLFM
 from .modes import mode_projection
-from .params import check_instance
+from .params import check_instance, check_real
 from .perturbation import epsilon, slow_terms
 
-__all__ = ["paper_reference", "ConstantReference", "plant_system", "reference_system",
-           "disturbance_system", "DISTURBANCE_AMPLITUDE",
+__all__ = ["paper_reference", "ConstantReference", "StepReference", "plant_system",
+           "reference_system", "disturbance_system", "DISTURBANCE_AMPLITUDE",
            "smc_system", "reaching_law_system", "computed_torque_system", "fast_controller_system",
            "saturation_system", "modal_map", "modal_sensor_system", "roll_off_system",
            "plant_labels",
@@ -198,6 +198,32 @@ class ConstantReference:
 
     def __call__(self, t):
         return self.theta, self._zero, self._zero
+
+
+class StepReference:
+    """A step of the joint references: `start` (rad) before time `at` (s), `start` +
+    `step` from then on, rates and accelerations zero (the step is the reference a rig
+    lab gives its controller, as in the measured step responses of `tlfmctl.rig`).
+
+    Examples
+    --------
+    >>> ref = StepReference([math.radians(20.0), 0.0], at=0.5)
+    >>> ref(0.4)[0], ref(0.5)[0].round(4)
+    (array([0., 0.]), array([0.3491, 0.    ]))
+    """
+
+    def __init__(self, step, at=0.0, start=(0.0, 0.0)):
+        self.step = np.asarray(step, dtype=float).reshape(2)
+        self.start = np.asarray(start, dtype=float).reshape(2)
+        if not (np.isfinite(self.step).all() and np.isfinite(self.start).all()):
+            raise ValueError(f"step and start must be finite (rad), got step={step!r}, "
+                             f"start={start!r}")
+        self.at = check_real("at", at)
+        self._zero = np.zeros(2)
+
+    def __call__(self, t):
+        return (self.start + self.step if t >= self.at else self.start), self._zero, \
+            self._zero
 
 
 def reference_system(trajectory=paper_reference, name="reference"):

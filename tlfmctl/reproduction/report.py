@@ -7,7 +7,8 @@ import math
 import numpy as np
 
 from ..plots import FIGURES, estimate_plot, sensor_plot
-from ..studies import PAPER_TIP_CLAIMS
+from ..rig import ANCHOR_STEP, ANCHOR_STEP_MEASURED
+from ..studies import PAPER_TIP_CLAIMS, STEADY_WINDOW
 from .outputs import (DIGITAL_FIGURES, MISMATCH_FIGURE, MONTE_CARLO_FIGURE, PAPER_CLAIMS,
                       SPILLOVER_FIGURE)
 
@@ -259,10 +260,45 @@ def _rig_sensors_section(rs, image_prefix):
             f"{err[0]:.3g} / {err[1]:.3g} rad after 2 s ("
             + ("within 0.01 rad: met" if max(err) <= 0.01 else "target 0.01 rad: missed")
             + ").")
+    lines += _anchor_step_lines(rows)
     lines += ["", f"![fig17_rig_sensors_square_waves]({image_prefix}"
               "fig17_rig_sensors_square_waves.png)", "",
               f"![fig18_rig_sensors_paper]({image_prefix}fig18_rig_sensors_paper.png)", "",
               f"![fig19_estimates]({image_prefix}fig19_estimates.png)", ""]
+    return lines
+
+
+def _anchor_step_lines(rows):
+    """The anchor step's table: the runs of the sensor study beside the responses
+    measured on a real rig (`rig.ANCHOR_STEP_MEASURED`)."""
+    runs = [r for r in rows if r["scenario"] == "anchor_step"]
+    if not runs:
+        return []
+    step = ANCHOR_STEP
+    lines = ["", f"The measured anchors' step (`rig.ANCHOR_STEP`): joint 1's reference "
+             f"+{step['step_deg']:g} deg from rest, its drive limited to "
+             f"{step['current_limit_A']:g} A, {step['after_s']:g} s after the step; rise "
+             "10 to 90 % and overshoot by `control.step_info`, the largest tip deflection "
+             "as the angle at the hub (what the gauges read), the steady error the mean "
+             f"over the last {STEADY_WINDOW:g} s (`studies.step_metrics`). The measured rows "
+             "are two controllers of the anchors' own project on a real rig, not the laws "
+             "here: they give the size of what a rig does under this step, they are not a "
+             "replay.", "",
+             "| run | rise (s) | overshoot (%) | largest tip deflection (deg), link 1 / 2 | "
+             "steady error (deg) |", "|---|---|---|---|---|"]
+    for name, m in ANCHOR_STEP_MEASURED.items():
+        lines.append(f"| measured on a real rig: {name} | {m['rise_time_s']:g} | "
+                     f"{m['overshoot_pct']:g} | {m['max_tip_deflection_deg']:g} / - | "
+                     f"{m['steady_error_deg']:g} |")
+    for r in runs:
+        if r["error"]:
+            lines.append(f"| model: {r['label']} | stopped: {r['error']} | | | |")
+            continue
+        m = r["step"]
+        tip = m["max_tip_deflection_deg"]
+        lines.append(f"| model: {r['label']} | {m['rise_time_s']:.3g} | "
+                     f"{m['overshoot_pct']:.3g} | {tip[0]:.3g} / {tip[1]:.3g} | "
+                     f"{m['steady_error_deg']:.2g} |")
     return lines
 
 

@@ -29,7 +29,8 @@ from .quanser import (QUANSER_BIAS_WINDOW, QUANSER_GAINS, QUANSER_GAUGE_FILTER,
                       QUANSER_RATE_FILTER, QUANSER_SAMPLE_TIME, quanser_lqr)
 from .replays import replay, replay_batch
 from .runs import COLUMNS, FIT_COLUMNS, RigRun, SHIPPED_RUNS, UNITS, load_run
-from .sensing import (LoggedReference, QUIET_AFTER, SENSOR_SCENARIOS, SETTLE_BAND,
+from .sensing import (ANCHOR_STEP, ANCHOR_STEP_MEASURED, LoggedReference, QUIET_AFTER,
+                      SENSOR_SCENARIOS, SETTLE_BAND,
                            SETTLE_WITHIN, SensorStudy, design_params, gauge_noise_rms,
                            raw_gauge, sensor_run_metrics, sensor_study)
 from .trust import (NEAR_BEST, START_FACTOR, CrossValidation, MultiStartFit,
@@ -44,6 +45,6 @@ __all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GA
            "design_params", "SENSOR_SCENARIOS", "SensorStudy", "sensor_study",
            "sensor_run_metrics", "SETTLE_BAND", "SETTLE_WITHIN", "default_start",
            "NEAR_BEST", "START_FACTOR", "MultiStartFit", "fit_multistart", "CrossValidation",
-           "cross_validation", "run_feedbacks"]
+           "cross_validation", "run_feedbacks", "ANCHOR_STEP", "ANCHOR_STEP_MEASURED"]
 
 own_public_classes(globals())

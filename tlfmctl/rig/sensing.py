@@ -11,12 +11,12 @@ import time
 import numpy as np
 
 from ..closedloop import SimulationDiverged, design_gains, digital_controller, simulate
-from ..controllers import paper_reference
+from ..controllers import StepReference, paper_reference
 from ..estimation import design_estimator
 from ..model import TLFM
 from ..params import IDENTIFIED_PARAMS, TLFMParams, check_instance, check_real
 from ..sensors import Sensors
-from ..studies import reference_moves, step_settling
+from ..studies import reference_moves, step_metrics, step_settling
 from .quanser import QUANSER_GAUGE_FILTER, QUANSER_SAMPLE_TIME, quanser_lqr
 from .runs import RigRun, load_run
 
@@ -148,10 +148,29 @@ def design_params(params=None):
     return params.replace(joint_coulomb=(0.0, 0.0), torque_limit=limit)
 
 
-SENSOR_SCENARIOS = ("square_waves", "paper")
+SENSOR_SCENARIOS = ("square_waves", "paper", "anchor_step")
 """The scenarios of `sensor_study`: the shipped run's logged 0.1 Hz square waves (25 and
-10 deg through the rig's rate limiters, 19.4 s, from rest, no disturbance) and the
-paper's (10 s, eqs. (42)-(43), theta1(0) = 0.05 rad, its disturbance)."""
+10 deg through the rig's rate limiters, 19.4 s, from rest, no disturbance), the
+paper's (10 s, eqs. (42)-(43), theta1(0) = 0.05 rad, its disturbance) and the measured
+anchors' step (`ANCHOR_STEP`)."""
+
+
+ANCHOR_STEP = {"step_deg": 20.0, "at_s": 0.5, "after_s": 5.0, "current_limit_A": 0.9}
+"""The step of the measured anchors (`ANCHOR_STEP_MEASURED`): joint 1's reference +20 deg
+at 0.5 s from rest (joint 2 held at 0), 5 s after it, joint 1's drive limited to 0.9 A;
+no disturbance."""
+
+
+ANCHOR_STEP_MEASURED = {
+    "LQG": {"rise_time_s": 0.76, "overshoot_pct": 3.5, "max_tip_deflection_deg": 1.64,
+            "steady_error_deg": 0.04},
+    "mixed-sensitivity H-infinity": {"rise_time_s": 0.93, "overshoot_pct": 16.8,
+                                     "max_tip_deflection_deg": 1.91,
+                                     "steady_error_deg": 0.52}}
+"""Step responses measured on a real Quanser 2DSFL (github.com/basta/quanser-2-dof-serial-
+flexible-link, stage 1: `ANCHOR_STEP`), two designs of that project's own (an LQG and a
+mixed-sensitivity H-infinity controller) that this toolbox does not have: anchors for the
+size of what a real rig does under such a step, not a replay of those controllers."""
 
 
 SETTLE_BAND = math.radians(0.5)
@@ -168,7 +187,8 @@ class SensorStudy:
     ``controller``, ``error`` (None, or why it stopped), ``settling`` (square waves:
     `tlfmctl.studies.step_settling`), ``max_settling_s``, ``tip_rms_m``,
     ``error_after_2s_rad``, ``current_at_limit``, ``tip_estimate_error_rms_m`` (output
-    feedback), ``seconds``), the responses by (scenario, label), and the set-up."""
+    feedback), ``seconds``; on the anchor step ``step``: `tlfmctl.studies.step_metrics`),
+    the responses by (scenario, label), and the set-up."""
 
     rows: list
     responses: dict
@@ -246,6 +266,18 @@ def sensor_run_metrics(response, plant, square=True):
     return out
 
 
+def _scene(scenario, reference, duration):
+    """`simulate`'s scenario options of a `SENSOR_SCENARIOS` scenario."""
+    if scenario == "square_waves":
+        return dict(T=duration, trajectory=reference, disturbance=False, theta0=(0.0, 0.0))
+    if scenario == "anchor_step":
+        step = StepReference([math.radians(ANCHOR_STEP["step_deg"]), 0.0],
+                             at=ANCHOR_STEP["at_s"])
+        return dict(T=ANCHOR_STEP["at_s"] + ANCHOR_STEP["after_s"], trajectory=step,
+                    disturbance=False, theta0=(0.0, 0.0))
+    return dict(T=10.0, trajectory=paper_reference)
+
+
 def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite", "rigid_only"),
                  scenarios=SENSOR_SCENARIOS, attribution=True, progress=None):
     """Quanser's LQR and the output-feedback laws on the identified arm, with the rig's
@@ -261,7 +293,10 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
     (``saturate="current"``). With `attribution`, the composite is also run without its
     filter's disturbance estimate, with full state, with exact sensors, on the plant
     without Coulomb friction (and Quanser's there too) and on a 3-mode plant, to say what
-    limits it.
+    limits it. On the anchor step (`ANCHOR_STEP`) joint 1's drive is limited to the
+    anchors' current (the laws keep the designs made for the drives' own limits), and each
+    row carries the step's rise, overshoot, largest tip deflection and steady error, to
+    stand beside `ANCHOR_STEP_MEASURED`.
 
     Parameters
     ----------
@@ -310,15 +345,17 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
     cases = []
     for scenario in scenarios:
         square = scenario == "square_waves"
-        scene = (dict(T=duration, trajectory=reference, disturbance=False, theta0=(0.0, 0.0))
-                 if square else dict(T=10.0, trajectory=paper_reference))
-        cases.append((scenario, "Quanser's LQR", "quanser_lqr", plant, sensors, scene))
+        scene = _scene(scenario, reference, duration)
+        runs_on = plant if scenario != "anchor_step" else TLFM(params.replace(
+            current_limit=(ANCHOR_STEP["current_limit_A"], params.current_limit[1])))
+        cases.append((scenario, "Quanser's LQR", "quanser_lqr", runs_on, sensors, scene))
         for c in controllers:
-            cases.append((scenario, f"{c}, output feedback", c, plant, sensors, scene))
+            cases.append((scenario, f"{c}, output feedback", c, runs_on, sensors, scene))
         if attribution and "composite" in controllers:
             cases.append((scenario, "composite, output feedback, no disturbance estimate",
-                          plain, plant, sensors, scene))
-            cases.append((scenario, "composite, full state", "composite", plant, None, scene))
+                          plain, runs_on, sensors, scene))
+            cases.append((scenario, "composite, full state", "composite", runs_on, None,
+                          scene))
             if square:
                 cases += [
                     (scenario, "composite, exact sensors", "composite", plant,
@@ -344,6 +381,8 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
                                     gains=gains[controller], sample_time=ts,
                                     saturate="current", sensors=reads, **scene)
             row.update(sensor_run_metrics(response, arm, scenario == "square_waves"))
+            if scenario == "anchor_step":
+                row["step"] = step_metrics(response, arm.params, at=ANCHOR_STEP["at_s"])
             responses[(scenario, label)] = response
         except SimulationDiverged as error:
             row["error"] = str(error)

@@ -19,8 +19,8 @@ import numpy as np  # noqa: F401 (the examples of the names below run here)
 
 from .._faces import own_public_classes
 from ..model import TLFM  # noqa: F401 (as numpy, for the examples)
-from .metrics import (METRIC_FIELDS, PAPER_TIP_CLAIMS, metric_fields, reference_moves,
-                      run_metrics, step_settling)
+from .metrics import (METRIC_FIELDS, PAPER_TIP_CLAIMS, STEADY_WINDOW, metric_fields,
+                      reference_moves, run_metrics, step_metrics, step_settling)
 from .sweeps import (CONTROLLER_MODELS, SweepResult, closed_loop_sweep, sweep_plot,
                      workspace_sweep)
 from .robustness import (MONTE_CARLO_RANGES, MonteCarloResult, monte_carlo, monte_carlo_plant,
@@ -39,6 +39,7 @@ __all__ = ["SweepResult", "workspace_sweep", "CONTROLLER_MODELS", "closed_loop_s
            "fast_design_tradeoff", "tradeoff_plot", "SPILLOVER_SENSING", "SPILLOVER_ROLL_OFF",
            "SpilloverResult", "spillover_study", "spillover_plot", "MISMATCH_CASES",
            "MismatchResult", "model_mismatch", "mismatch_plot", "SampleTimeResult",
-           "max_stable_sample_time", "step_settling", "reference_moves"]
+           "max_stable_sample_time", "step_settling", "reference_moves", "step_metrics",
+           "STEADY_WINDOW"]
 
 own_public_classes(globals())

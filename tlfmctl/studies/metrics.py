@@ -175,3 +175,78 @@ def step_settling(response, tolerance=math.radians(0.5)):
             times.append(round(float(t[settled] - t[s0]), 6))
         out.append((round(float(t[s0]), 6), times))
     return out
+
+
+STEADY_WINDOW = 0.5
+"""`step_metrics`' steady error is the mean error over the run's last this-many seconds."""
+
+
+def step_metrics(response, params, joint=0, at=0.0):
+    """What a lab measures of a joint's step response: its rise time (10 to 90 %) and
+    overshoot (%) from `control.step_info` on theta_joint - theta_joint(at) against the
+    reference's step, the largest tip deflection of each link as the angle it makes at the
+    hub (u_i(l_i) / l_i, deg: what the rig's strain gauges read), and the steady error
+    (deg: the mean of theta_joint - theta_d over the last `STEADY_WINDOW` s).
+
+    Parameters
+    ----------
+    response : control.TimeResponseData
+        A run with ``theta``, ``theta_d`` and ``tip`` outputs whose reference of `joint`
+        steps at `at` and holds.
+    params : TLFMParams
+        The plant's parameters (its link lengths).
+    joint : {0, 1}
+    at : float
+        The step's time (s).
+
+    Returns
+    -------
+    dict
+        ``rise_time_s``, ``overshoot_pct``, ``max_tip_deflection_deg`` (per link),
+        ``steady_error_deg``.
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> t = np.linspace(0.0, 5.0, 501)
+    >>> theta = np.where(t >= 0.01, 0.2 * (1 - np.exp(-2 * (t - 0.01))), 0.0)
+    >>> ref = np.where(t >= 0.01, 0.2, 0.0)
+    >>> r = ct.TimeResponseData(t, np.array([theta, 0 * t, ref, 0 * t, 0 * t, 0 * t]),
+    ...     output_labels=["theta[0]", "theta[1]", "theta_d[0]", "theta_d[1]", "tip[0]",
+    ...                    "tip[1]"], issiso=False)
+    >>> m = step_metrics(r, TLFMParams(), at=0.01)
+    >>> round(m["rise_time_s"], 2), m["overshoot_pct"]      # ln 9 / 2 = 1.10
+    (1.1, 0.0)
+    """
+    import control as ct
+
+    check_instance("params", params, TLFMParams)
+    if joint not in (0, 1):
+        raise ValueError(f"joint must be 0 or 1, got {joint!r}")
+    at = check_real("at", at)
+    labels = list(response.output_labels)
+    missing = [s for s in (f"theta[{joint}]", f"theta_d[{joint}]", "tip[0]", "tip[1]")
+               if s not in labels]
+    if missing:
+        raise ValueError(f"response lacks the outputs {missing}")
+    t = np.asarray(response.time)
+
+    def sig(name):
+        return np.asarray(response.outputs[labels.index(name)])
+
+    k0 = int(np.searchsorted(t, at))
+    if not 0 < k0 < len(t) - 2 or t[-1] - at <= STEADY_WINDOW:
+        raise ValueError(f"at must lie in the run ({t[0]:g} to {t[-1]:g} s) with more "
+                         f"than {STEADY_WINDOW} s after it and a sample before, got {at!r}")
+    theta, ref = sig(f"theta[{joint}]"), sig(f"theta_d[{joint}]")
+    before, size = theta[k0 - 1], float(ref[-1] - ref[k0 - 1])
+    if size == 0.0:
+        raise ValueError(f"the reference of joint {joint} does not step at {at:g} s")
+    info = ct.step_info(theta[k0:] - before, t[k0:] - at, final_output=size)
+    last = t >= t[-1] - STEADY_WINDOW
+    lengths = params.link_length
+    return {"rise_time_s": float(info["RiseTime"]),
+            "overshoot_pct": float(info["Overshoot"]),
+            "max_tip_deflection_deg": [float(np.degrees(np.abs(sig(f"tip[{i}]")).max()
+                                                        / lengths[i])) for i in range(2)],
+            "steady_error_deg": float(np.degrees(np.mean(theta[last] - ref[last])))}
