@@ -78,7 +78,16 @@ print("lambda =", surface.gain.round(4).tolist())
 gains = closedloop.design_gains(arm)
 k_result = gains.results["k"]
 print(k_result)
-print("||k|| =", np.linalg.norm(gains.k, 2).round(3))
+print("||k|| of the LMI gain =", np.linalg.norm(k_result.gain, 2).round(3))
+print(gains.results["k_loop"].message)
+print("||k|| refined on the whole loop =", np.linalg.norm(gains.k, 2).round(3))
+"""),
+    md("""
+The LMI-SFC gives the fast gain the design starts from; `design_gains` then refines it on
+the whole loop linearised at rest (`closedloop.continuous_fast_gain`), because the LMI's
+minimum-gain bound is an infimum it does not attain: the LMI gain moves with the solver's
+path, the refined one does not (docs/model.md, issue 19). The runs below use the refined
+gain.
 """),
     md("## The composite simulation, with rigid-only for comparison"),
     code("""
@@ -123,18 +132,28 @@ is the balanced one, alpha = 1 / max |S - 1/2|.
     code("""
 arm = TLFM()
 gains = closedloop.design_gains(arm)
+lmi_k = gains.results["k"].gain      # the LMI-SFC's gain, designed on the fast subsystem
 fast = perturbation.fast_subsystem(arm, 0.0, damping=True)   # on the fast time scale
-res = analysis.state_feedback_margins(fast, gains.k, time_unit="fast time unit")
+res = analysis.state_feedback_margins(fast, lmi_k, time_unit="fast time unit")
 print("gain margins:", res.gain_margin, "phase margins (deg):", res.phase_margin)
 print("disk margins:", res.disk_margin, "-> gain intervals", res.disk_gain_margin.round(3).tolist())
 res.plot();
 """),
     md("""
+These are the margins of the LMI-SFC's gain on the fast subsystem (15), the model it was
+designed on. The design runs that gain refined on the whole loop (`gains.k`,
+`closedloop.continuous_fast_gain`), and on (15) alone the refined gain is unstable:
+"""),
+    code("""
+refined = analysis.closed_loop_poles(fast.A, fast.B, gains.k)
+print("refined gain on the fast subsystem: largest real part", round(float(refined.poles.real.max()), 3))
+"""),
+    md("""
 ## The composite loop, linearised
 
-The fast-subsystem margins assume the slow loop stays out of the way. The composite loop
-broken at the plant input, linearised at the reference's end point, says what the whole
-loop tolerates.
+The fast-subsystem margins assume the slow loop stays out of the way; the refined gain
+shows it does not. The composite loop broken at the plant input, linearised at the
+reference's end point, says what the whole loop tolerates.
 """),
     code("""
 final = (np.pi / 4, np.pi / 6)
@@ -170,7 +189,7 @@ fast subsystem (15) alone, what happens when the payload changes?
 """),
     code("""
 payloads = [0.05, 0.157, 0.3, 0.5]
-sweep = studies.workspace_sweep(arm, gains.k, payload_mass=payloads)
+sweep = studies.workspace_sweep(arm, lmi_k, payload_mass=payloads)
 for p, mass in enumerate(payloads):
     print(f"payload {mass:5.3f} kg: fast subsystem stable at every theta2: {bool(np.all(sweep.max_real[p] < 0))}, "
           f"largest real part {sweep.max_real[p].max():8.3f}")
@@ -238,7 +257,7 @@ from tlfmctl.controllers import modal_map
 plant3 = TLFM(n_modes=3)
 for points in (None, (0.5, 1.0), (0.25, 0.5)):
     print(f"sensing {str(points):12s} leak of link 1's mode 3:", modal_map(arm, plant3, points)[:2, 2].round(2))
-spill = studies.spillover_study(arm, {"default": gains.k}, plant_modes=(2, 3),
+spill = studies.spillover_study(arm, {"LMI gain": lmi_k, "default": gains.k}, plant_modes=(2, 3),
                                 sensor_points=(None, (0.5, 1.0), (0.25, 0.5)),
                                 theta2=np.radians([-90, 0, 90]), T=2.5)
 for row in spill.rows():
@@ -248,11 +267,12 @@ for row in spill.rows():
 spill.plot();
 """),
     md("""
-With the deflection sensed at quarter- and mid-span the loop is stable *at rest* but the
-run diverges within milliseconds: at the scenario's first instant, with the sliding-mode
-law away from its operating point at rest, the loop through the leaked third-mode rate is
-unstable. Sensing at mid-span and tip (or the whole field) fixes it; docs/model.md
-("Spillover") and the reproduction report show what a roll-off does and does not do.
+With the LMI gain and the deflection sensed at quarter- and mid-span the loop is stable
+*at rest* but the run diverges within milliseconds: at the scenario's first instant, with
+the sliding-mode law away from its operating point at rest, the loop through the leaked
+third-mode rate is unstable. Sensing at mid-span and tip (or the whole field) fixes it;
+docs/model.md ("Spillover") and the reproduction report show what a roll-off does and does
+not do. The default's refined gain, half the LMI gain's size, holds with every sensing.
 """),
 ]
 
@@ -269,22 +289,26 @@ arm = TLFM()
 names = ["composite", "pole_placement", "lqr", "rigid_only"]
 gains = {n: closedloop.design_gains(arm, n) for n in names}
 a, b = perturbation.fast_matrices(arm, 0.0, damping=True)
+# on the fast subsystem, the composite's LMI gain (the runs use it refined on the whole loop)
+fast_k = {n: gains[n].results["k"].gain if n == "composite" else gains[n].k for n in names[:3]}
 for n in names[:3]:
-    p = analysis.closed_loop_poles(a, b, gains[n].k)
-    print(f"{n:<15} ||k|| = {np.linalg.norm(gains[n].k, 2):8.3f}  least damping {p.min_damping:.4f}  "
+    p = analysis.closed_loop_poles(a, b, fast_k[n])
+    print(f"{n:<15} ||k|| = {np.linalg.norm(fast_k[n], 2):8.3f}  least damping {p.min_damping:.4f}  "
           f"slowest Re {p.poles.real.max():.3f}")
+print(f"composite, refined: ||k|| = {np.linalg.norm(gains['composite'].k, 2):.3f}, on the fast "
+      f"subsystem slowest Re {analysis.closed_loop_poles(a, b, gains['composite'].k).poles.real.max():.3f}")
 """),
     code("""
 fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
 for ax, n in zip(axes, names[:3]):
-    analysis.closed_loop_poles(a, b, gains[n].k).plot(ax=ax)
+    analysis.closed_loop_poles(a, b, fast_k[n]).plot(ax=ax)
     ax.set_title(f"{n}: " + ax.get_title(), fontsize=9)
 fig.tight_layout()
 """),
     md("## Fast-loop margins"),
     code("""
 for n in names[:3]:
-    m = analysis.state_feedback_margins((a, b), gains[n].k)
+    m = analysis.state_feedback_margins((a, b), fast_k[n])
     print(f"{n:<15} GM {np.round(m.gain_margin, 3)}  PM {np.round(m.phase_margin, 1)}  disk {np.round(m.disk_margin, 3)}")
 """),
     md("""

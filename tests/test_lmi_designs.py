@@ -10,7 +10,7 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 import tlfmctl
-from tlfmctl import TLFM, TLFMParams, closedloop, lmi, registry
+from tlfmctl import TLFM, TLFMParams, closedloop, lmi
 from tlfmctl.lmi import (Disk, HalfPlane, LMIInfeasibleError, LMISolverError,
                          hinf_state_feedback, robust_state_feedback, sliding_surface,
                          state_feedback)
@@ -144,9 +144,11 @@ def test_three_mode_arm_gets_a_gain_designed_on_two_and_zero_on_the_third():
     eta_third = [2, 5]
     assert np.all(gains.k[:, eta_third] == 0) and np.all(gains.k[:, [6 + i for i in
                                                                       eta_third]] == 0)
-    # the gain is the two-mode arm's, and the whole linearised loop is stable
+    # the LMI gain is the two-mode arm's (the refinement then moves it on the three-mode
+    # loop, the third modes' entries held at zero), and the whole linearised loop is stable
     two = closedloop.design_gains(TLFM(n_modes=2))
-    np.testing.assert_allclose(gains.k[:, [0, 1, 3, 4, 6, 7, 9, 10]], two.k, rtol=1e-9)
+    np.testing.assert_allclose(gains.results["k"].gain, two.results["k"].gain, rtol=1e-9)
+    assert gains.results["k_loop"].cost < gains.results["k_loop"].start_cost
     lin = closedloop.linearize_loop(arm, gains)
     assert np.all(lin.poles().real < 0)
 
@@ -328,14 +330,40 @@ def test_hinf_on_the_arms_fast_subsystem_is_verified_and_tight():
     assert np.all(np.linalg.eigvals(a - b @ res.gain).real < 0)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 19: the min-gain bound is an infimum the LMI does not attain (P grows without "
-    "bound along the second flexible mode, reached at 5.3e-3): the solver's stopping point "
-    "picks the gain; docs/model.md, 'Why the min-gain design moves with the machine'"))
 def test_the_default_fast_design_is_unique():
     """The default design's fast gain, with the payload mass changed by one part in 1e12,
-    agrees to 1e-4 relative (issue 19's acceptance)."""
+    agrees to 1e-4 relative (issue 19's acceptance; measured 1.1e-7), although the LMI
+    gains it starts from differ (the min-gain bound is an infimum the LMI does not
+    attain: docs/model.md, 'Why the min-gain design moves with the machine')."""
     base = TLFMParams()
-    gains = [registry.lmi_gains(TLFM(dataclasses.replace(
+    gains = [closedloop.design_gains(TLFM(dataclasses.replace(
         base, payload_mass=base.payload_mass * (1 + e)))).k for e in (0.0, 1e-12)]
     assert np.linalg.norm(gains[1] - gains[0]) <= 1e-4 * np.linalg.norm(gains[0])
+
+
+@pytest.mark.slow
+def test_the_continuous_refinement_ends_at_one_gain_whatever_its_start():
+    """`continuous_fast_gain` from k = 0 ends where the default design (from the LMI
+    gain) ended, to 1e-6 relative; the refined gain lowers the whole-loop cost below the
+    LMI gain's and rigid-only's and keeps every design loop stable; the cost's gradient
+    is that of central differences (steps of 1e-3: the loop is stiff, a pole near
+    -1.5e5 1/s from the sliding law's boundary layer, and its cost carries round-off of
+    about 1e-10 relative)."""
+    from tlfmctl.closedloop.tuning import _checked_scales, _continuous_loops, _loop_cost
+
+    arm = TLFM()
+    g = closedloop.design_gains(arm)
+    d = g.results["k_loop"]
+    assert d.cost < min(d.start_cost, d.slow_cost) and d.abscissa < 0
+    other = closedloop.continuous_fast_gain(arm, dataclasses.replace(
+        g, k=np.zeros_like(g.k)))
+    assert np.linalg.norm(other.gain - g.k) <= 1e-6 * np.linalg.norm(g.k)
+    parts = _continuous_loops(arm, g, _checked_scales(None))[:2]
+    r = np.diag(1.0 / np.asarray(arm.params.torque_limit) ** 2)
+    _, grad = _loop_cost(g.k, parts, r, False)
+    for i, j in ((0, 0), (1, 3), (0, 6)):
+        h = np.zeros_like(g.k)
+        h[i, j] = 1e-3
+        diff = (_loop_cost(g.k + h, parts, r, False)[0]
+                - _loop_cost(g.k - h, parts, r, False)[0]) / 2e-3
+        assert diff == pytest.approx(grad[i, j], rel=1e-4, abs=1e-6 * np.abs(grad).max())

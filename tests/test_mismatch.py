@@ -1,6 +1,8 @@
 """The controller's model apart from the plant: which arm is integrated, what the
 controller is fed, spillover, and the studies that vary only the plant."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.integrate import quad
@@ -20,6 +22,13 @@ HEAVY = TLFMParams(payload_mass=0.45, flexural_rigidity=(2.3, 0.52), modal_dampi
 @pytest.fixture(scope="module")
 def gains():
     return design_gains(ARM)
+
+
+@pytest.fixture(scope="module")
+def lmi_gains(gains):
+    """The default design with its LMI fast gain (before the refinement on the whole loop:
+    ||k|| about 6, against the refined 3)."""
+    return dataclasses.replace(gains, k=gains.results["k"].gain)
 
 
 @pytest.fixture(scope="module")
@@ -216,31 +225,44 @@ def test_roll_off_converges_to_the_unfiltered_loop(gains):
     assert gaps[2] < 0.05 * max(np.abs(plain.outputs["tip[0]"]).max(), 1e-9)
 
 
-def test_a_low_roll_off_destabilises_through_its_phase_lag(gains):
-    """Point sensing at quarter- and mid-span on a three-mode plant: stable at rest
-    without a roll-off, unstable with a 100 Hz one (lag at the leaked 146-154 Hz modes)."""
+def test_a_low_roll_off_destabilises_through_its_phase_lag(gains, lmi_gains):
+    """Point sensing at quarter- and mid-span on a three-mode plant, the LMI gain: stable at
+    rest without a roll-off, unstable with a 100 Hz one (lag at the leaked 146-154 Hz
+    modes). The default's refined gain holds with both."""
     plant = TLFM(n_modes=3)
     opts = dict(plant=plant, sensor_points=(0.25, 0.5))
-    assert linearize_loop(ARM, gains, **opts).poles().real.max() < 0
-    assert linearize_loop(ARM, gains, roll_off=100.0, **opts).poles().real.max() > 0
+    assert linearize_loop(ARM, lmi_gains, **opts).poles().real.max() < 0
+    assert linearize_loop(ARM, lmi_gains, roll_off=100.0, **opts).poles().real.max() > 0
+    for roll_off in (None, 100.0):
+        assert linearize_loop(ARM, gains, roll_off=roll_off, **opts).poles().real.max() < 0
 
 
-def test_spillover_through_point_sensing_and_none_through_the_whole_field(gains):
-    res = spillover_study(designs={"default": gains.k}, plant_modes=(3,),
-                          sensor_points=(None, (0.25, 0.5)), theta2=[0.0, 1.0], T=2.1)
-    whole, points = (res.rows()[i] for i in range(2))
-    assert whole["stable"] and whole["max_real"] < 0
-    nominal = run_metrics(simulate(T=2.1, gains=gains))["max_abs_tip_deflection_after_2s_m"]
-    np.testing.assert_allclose(whole["tip_after_2s_m"], nominal, rtol=1e-3)
-    # stable at rest, yet the run diverges: the instability is away from rest
-    assert points["max_real"] < 0 and not points["stable"]
-    assert "diverged" in points["error"] and points["start_max_real"] > 1e3
-    # the third modes' closed-loop poles: one per link, near their clamped frequencies
-    hz = {(row[0], row[1]): row[4] for row in whole["higher_modes"]}
-    assert set(hz) == {(1, 3), (2, 3)}
-    for link, mode in hz:
-        clamped = TLFM(n_modes=3).modes[link - 1].omega[2] / (2 * np.pi)
-        assert hz[(link, mode)] == pytest.approx(clamped, rel=0.02)
+def test_spillover_through_point_sensing_and_none_through_the_whole_field(gains, lmi_gains):
+    """On three-mode plants: the whole field projected on the design's modes leaves the run
+    as on the design model; sensing at quarter- and mid-span destabilises the LMI gain at
+    the run's start (stable at rest), not the default's refined one."""
+    res = spillover_study(designs={"LMI gain": lmi_gains.k, "default": gains.k},
+                          plant_modes=(3,), sensor_points=(None, (0.25, 0.5)),
+                          theta2=[0.0, 1.0], T=2.1)
+    rows = {(r["design"], str(r["sensing"])): r for r in res.rows()}
+    assert len(rows) == 4
+    for design, g in (("LMI gain", lmi_gains), ("default", gains)):
+        whole = next(r for (d, _), r in rows.items() if d == design and "whole" in _)
+        assert whole["stable"] and whole["max_real"] < 0
+        nominal = run_metrics(simulate(T=2.1, gains=g))["max_abs_tip_deflection_after_2s_m"]
+        np.testing.assert_allclose(whole["tip_after_2s_m"], nominal, rtol=1e-3)
+        # the third modes' closed-loop poles: one per link, near their clamped frequencies
+        hz = {(row[0], row[1]): row[4] for row in whole["higher_modes"]}
+        assert set(hz) == {(1, 3), (2, 3)}
+        for link, mode in hz:
+            clamped = TLFM(n_modes=3).modes[link - 1].omega[2] / (2 * np.pi)
+            assert hz[(link, mode)] == pytest.approx(clamped, rel=0.02)
+    points = {d: r for (d, sensing), r in rows.items() if "whole" not in sensing}
+    # stable at rest, yet the LMI gain's run diverges: the instability is away from rest
+    assert points["LMI gain"]["max_real"] < 0 and not points["LMI gain"]["stable"]
+    assert "diverged" in points["LMI gain"]["error"]
+    assert points["LMI gain"]["start_max_real"] > 1e3
+    assert points["default"]["stable"] and points["default"]["error"] is None
     assert res.plot().axes.shape == (1, 2)
 
 

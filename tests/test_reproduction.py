@@ -232,17 +232,18 @@ def test_spillover_section_says_what_the_study_found():
 
     arm = TLFM()
     sensing = (None, (0.25, 0.5))
-    res = spillover_study(arm, {"default": design_gains(arm).k}, plant_modes=(2, 3),
+    lmi_gain = design_gains(arm).results["k"].gain     # the refined default holds here
+    res = spillover_study(arm, {"min-gain decay 0.2": lmi_gain}, plant_modes=(2, 3),
                           sensor_points=sensing, theta2=[0.0], T=2.1)
     entry = {"theta2_deg": [0.0], "cases": res.rows(), "modal_maps_3_modes": {
         label: modal_map(arm, TLFM(n_modes=3), p).tolist()
         for label, p in zip(res.sensing, sensing)}}
     text = "\n".join(_spillover_section(entry, ""))
-    assert "**The default design is destabilised by spillover** when the deflections are " \
+    assert "**min-gain decay 0.2 is destabilised by spillover** when the deflections are " \
            "sensed at points 0.25, 0.5 on plants with 3 modes per link: linearised at " \
            "rest the loop is stable" in text
     assert "**What fixes it: sensing.** With the deflections sensed whole field" in text
-    assert "| default | points 0.25, 0.5 | " in text and "**diverges** at t = " in text
+    assert "| min-gain decay 0.2 | points 0.25, 0.5 | " in text and "**diverges** at t = " in text
     # a loop unstable at rest is not called stable at rest: the section said
     # "linearised at rest the loop is stable (max Re 1.25 1/s)" of such a case (met
     # with a fast gain of norm 16.6 through points 0.25, 0.5 on the 3-mode plant)

@@ -154,13 +154,14 @@ def test_bad_study_arguments(call, words):
 
 def test_default_sweep_judges_the_design_on_the_plant_it_was_designed_on():
     """The README's example printed stable_everywhere=False: the design keeps the modal
-    damping, the sweep dropped it."""
-    gains = design_gains(ARM)
-    sweep = workspace_sweep(ARM, gains.k, margins=False)
+    damping, the sweep dropped it. The fast subsystem is the plant the LMI gain was
+    designed on (the default's refined gain is judged on the whole loop)."""
+    gains = design_gains(ARM).results["k"]
+    sweep = workspace_sweep(ARM, gains.gain, margins=False)
     assert sweep.stable_everywhere
     assert np.degrees(sweep.theta2[[0, -1]]).tolist() == [-90.0, 90.0]
     short = TLFM(ARM.params.replace(joint_limit=(np.pi / 2, np.pi / 4)))
-    assert np.degrees(workspace_sweep(short, gains.k, margins=False).theta2[-1]) == \
+    assert np.degrees(workspace_sweep(short, gains.gain, margins=False).theta2[-1]) == \
         pytest.approx(45.0)
 
 

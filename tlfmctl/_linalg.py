@@ -25,7 +25,8 @@ try:                                        # numpy's own gufuncs behind numpy.l
 except ImportError:                         # pragma: no cover - another numpy layout
     _gufuncs = None
 
-__all__ = ["solve", "lu_factor", "lu_solve", "eigvals", "discrete_lyapunov"]
+__all__ = ["solve", "lu_factor", "lu_solve", "eigvals", "continuous_lyapunov",
+           "discrete_lyapunov"]
 
 _GEES, _GETRF, _GETRS = get_lapack_funcs(("gees", "getrf", "getrs"), (np.zeros((1, 1)),))
 _TRSYL, = get_lapack_funcs(("trsyl",), (np.zeros((1, 1)), np.zeros((1, 1))))
@@ -117,6 +118,12 @@ def _continuous_lyapunov(a, q):
                       "coefficients.", RuntimeWarning, stacklevel=3)
     y *= scale
     return u.dot(y).dot(u.conj().T)
+
+
+def continuous_lyapunov(a, q):
+    """X of A X + X A^H = Q for float64 a, q (n, n): what
+    `scipy.linalg.solve_continuous_lyapunov(a, q)` returns (Bartels-Stewart)."""
+    return _continuous_lyapunov(a, q)
 
 
 def discrete_lyapunov(a, q):

@@ -295,7 +295,8 @@ class ControllerSpec:
         In a digital design, refine the fast gain on the whole sampled loop
         (`tlfmctl.closedloop.sampled_fast_gain`, from `design` 's gain) after choosing the
         reaching rate for the slow law alone; otherwise the reaching rate is chosen with
-        `design` 's gain in the loop.
+        `design` 's gain in the loop. In a continuous design, refine it on the whole
+        continuous loop (`tlfmctl.closedloop.continuous_fast_gain`).
     reaching_law : bool
         In a digital design the slow law is Gao's discrete reaching law
         (`digital_reaching_law` into ``Gains.reaching``; the slow block must read it,
@@ -498,7 +499,8 @@ def lmi_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RHO,
       same grid), pole placement at the continuous targets mapped by z = exp(s T), LQR by
       `control.dlqr`. computed_torque keeps its gains. (The composite's fast gain is
       then refined on the whole sampled loop by `tlfmctl.closedloop.design_gains`, which
-      needs the loop: ``ControllerSpec.sampled_design``.)
+      needs the loop: ``ControllerSpec.sampled_design``; without ``sample_time`` it is
+      refined on the whole continuous loop, `tlfmctl.closedloop.continuous_fast_gain`.)
     - An arm with more than `FAST_DESIGN_MODES` modes per link has its fast gain designed
       on the first `FAST_DESIGN_MODES` of each link and zero on the others
       (``Gains.design_modes``), checked on the whole arm's fast subsystem.

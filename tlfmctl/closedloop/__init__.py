@@ -20,7 +20,8 @@ The rooms, each importing only those before it: `divergence` (the watch over a r
 `response` (what a run returns, `LoopResponse`), `wiring` (the loop by signal names and fused), `continuous` (the continuous engine),
 `digital` (a digital controller from designed gains, `create_digital_controller`),
 `sampled` (the sampled-data engine of one run), `linear` (the loop linearised, gains
-given), `tuning` (design that needs the loop: `design_gains`, `sampled_fast_gain`) and
+given), `tuning` (design that needs the loop: `design_gains`, `sampled_fast_gain`,
+`continuous_fast_gain`) and
 `api` (the front door: `simulate`, and the views that design their gains when none are
 given). This face re-exports their names, so every ``tlfmctl.closedloop.<name>`` of 0.2
 keeps working.
@@ -43,8 +44,9 @@ from .divergence import DIVERGENCE_LIMITS, SimulationDiverged
 from .response import LoopResponse, sampled_run_labels
 from .linear import (linearize, linearize_loop, loop_at_plant_input, sampled_closed_loop,
                      sampled_loop_parts, sampled_open_loop)
-from .tuning import (POLISH_STEPS, REACHING_SCAN, SAMPLED_DESIGN_RATES,
-                     SAMPLED_DESIGN_SCALES, SAMPLED_GAIN_WEIGHT, SampledDesign, design_gains,
+from .tuning import (AFFINE_TOLERANCE, CONTINUOUS_KICK_TIME, POLISH_STEPS, REACHING_SCAN,
+                     SAMPLED_DESIGN_RATES, SAMPLED_DESIGN_SCALES, SAMPLED_GAIN_WEIGHT,
+                     ContinuousDesign, SampledDesign, continuous_fast_gain, design_gains,
                      sampled_fast_gain)
 from .wiring import (FAST_BLOCK, PAPER_INITIAL_ANGLE, ROLL_OFF_BLOCK, SENSOR_BLOCK,
                      SLOW_BLOCK, FusedClosedLoop, closed_loop, design_arm, initial_angles,
@@ -64,6 +66,8 @@ __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "R
            "SAMPLED_DESIGN_RATES", "SampledDesign", "sampled_fast_gain", "ROSENBROCK_GAMMA",
            "ROSENBROCK_STEP",
            "sample_substeps", "held_stepper", "linearize", "create_digital_controller",
-           "DigitalController", "sampled_closed_loop", "sampled_open_loop"]
+           "DigitalController", "sampled_closed_loop", "sampled_open_loop",
+           "ContinuousDesign", "continuous_fast_gain", "CONTINUOUS_KICK_TIME",
+           "AFFINE_TOLERANCE"]
 
 own_public_classes(globals())

@@ -1,6 +1,7 @@
 """Design that needs the loop: the whole design `design_gains` (the registry's LMIs, then
 for a digital design the reaching rate scanned on the sampled loop and the fast gain
-refined on it, `sampled_fast_gain`), memoised per arm."""
+refined on it, `sampled_fast_gain`; for a continuous one the fast gain refined on the
+continuous loop, `continuous_fast_gain`), memoised per arm."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import threading
 import numpy as np
 
 from .. import registry
-from .._linalg import discrete_lyapunov, eigvals
+from .._linalg import continuous_lyapunov, discrete_lyapunov, eigvals
 from ..lmi import LMISolverError
 from ..model import TLFM
 from ..params import check_bool, check_real
@@ -153,6 +154,13 @@ def design_gains(arm, controller="composite", **options):
     whole sampled loop from the LMI gain (`sampled_fast_gain`; the LMI gain stays in
     ``gains.results["k"]``, the refinement in ``gains.results["k_sampled"]``).
 
+    Without ``sample_time`` the composite's fast gain is refined in the same way on the
+    whole continuous loop (`continuous_fast_gain`, from the LMI gain; the LMI gain stays
+    in ``gains.results["k"]``, the refinement in ``gains.results["k_loop"]``): the LMI's
+    minimum-gain bound is an infimum it does not attain, so the LMI gain moves with the
+    solver's path (23 % for a change of the payload by 1e-12), the refined one does not
+    (1.1e-7; issue 19). About 7 s on the datasheet arm (the LMI alone: 0.3 s).
+
     ``delay=True`` designs for up to one sample of computation delay: the reaching rate
     and the composite's refined fast gain are chosen on the sampled loop both without
     and with one sample of delay (``simulate(..., delay=True)``), so both are stable at
@@ -252,6 +260,9 @@ def _design_gains(arm, controller="composite", **options):
             gains.results["disk_margin"] = float(disk)
     elif gains.reaching is not None:
         gains = _digital_reaching(arm, gains, gains.controller, delays)
+    elif gains.k is not None and controller_spec(gains.controller).sampled_design:
+        design = continuous_fast_gain(arm, gains)
+        gains.k, gains.results["k_loop"] = design.gain, design
     if delay:
         gains.results["delay"] = True
     if gains.design_modes is None or gains.sample_time is not None:
@@ -457,6 +468,21 @@ def _checked_scales(scales):
     return checked
 
 
+def _loop_weights(arm, scales, b, kick):
+    """(Q, W) of a loop's quadratic cost with the scales of `SAMPLED_DESIGN_SCALES`: Q
+    on the tips and the joint errors (the loop's state starts with the arm's q), W from a
+    starting error at each joint and, in turn, a kick of size `kick` through each column
+    of b (the torque as the plant takes it)."""
+    nz, n = b.shape[0], arm.n_dof
+    c = np.zeros((4, nz))
+    c[:2, :n] = arm.tip_matrix / scales["tip"]
+    c[2, 0] = c[3, 1] = 1.0 / scales["error"]
+    start = np.zeros((nz, 2))
+    start[0, 0] = start[1, 1] = scales["initial_error"]
+    w = (b @ b.conj().T).real * kick**2 + start @ start.T
+    return c.T @ c, w
+
+
 def _design_loops(arm, gains, scales, delays, perturbed):
     """The loops `sampled_fast_gain` designs on, each (a0, bk, x, Q, W) of its quadratic
     cost: every angle of the mirrored grid at every rate of `SAMPLED_DESIGN_RATES` and
@@ -464,7 +490,6 @@ def _design_loops(arm, gains, scales, delays, perturbed):
     torque multiplied by each of `perturbed`. Returns (all of them, the unperturbed
     ones)."""
     ts, controller = gains.sample_time, gains.controller or "composite"
-    n, tip = arm.n_dof, arm.tip_matrix
     q, eps, _ = gains.reaching
     where = set(_perturbed_loops_at(arm, q))
     parts, nominal = [], []
@@ -474,14 +499,7 @@ def _design_loops(arm, gains, scales, delays, perturbed):
         robust = perturbed if (theta2, rate * q) in where else ()
         for j, (a0, b, bk, x) in enumerate(_gain_parts(arm, model, (np.pi / 4, theta2),
                                                        controller, ts, late, robust)):
-            nz = a0.shape[0]
-            c = np.zeros((4, nz))
-            c[:2, :n] = tip / scales["tip"]
-            c[2, 0] = c[3, 1] = 1.0 / scales["error"]
-            start = np.zeros((nz, 2))
-            start[0, 0] = start[1, 1] = scales["initial_error"]
-            w = (b @ b.conj().T).real * scales["kick"]**2 + start @ start.T
-            parts.append((a0, bk, x, c.T @ c, w))
+            parts.append((a0, bk, x, *_loop_weights(arm, scales, b, scales["kick"])))
             if j == 0:
                 nominal.append(parts[-1])
     return parts, nominal
@@ -566,8 +584,6 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
     >>> d.start, bool(d.cost < d.start_cost), bool(d.radius < 1)
     ('lmi', True, True)
     """
-    from scipy.optimize import minimize
-
     if gains.sample_time is None or gains.k is None:
         raise ValueError("gains must be a digital design with a fast gain (sample_time "
                          f"and k set), got sample_time={gains.sample_time!r}, k "
@@ -583,33 +599,210 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
         return max(float(np.abs(eigvals(a0 - b @ k @ x)).max())
                    for a0, b, x, _, _ in nominal)
 
-    def cost(k, models=parts):
-        total, grad = 0.0, np.zeros_like(k)
-        for a0, b, x, q, w in models:
-            a = a0 - b @ k @ x
-            if not np.isfinite(a).all() or np.abs(eigvals(a)).max() >= 1:
-                return math.inf, grad
-            p, gram = _quadratic_terms(a, q + x.T @ k.T @ r @ k @ x, w)
+    k, value, start_cost, slow_cost, where, res, steps, largest = _refine_gain(
+        parts, nominal, gains.k, free, r, True, lambda: _no_start(gains, disk_margin, parts))
+    return SampledDesign(gain=k, cost=value, start_cost=start_cost, slow_cost=slow_cost,
+                         start=where, radius=radius(k), iterations=int(res.nit),
+                         message=f"{res.message}; {steps} Newton steps, largest gradient "
+                                 f"entry {largest:.3g}", newton_steps=steps)
+
+
+CONTINUOUS_KICK_TIME = 0.002
+"""`continuous_fast_gain`'s kick: the torque of ``SAMPLED_DESIGN_SCALES["kick"]`` held
+this long (s), an impulse (the digital design's one-sample kick at the rig's 2 ms)."""
+
+
+AFFINE_TOLERANCE = 1e-6
+"""How far (relative to the loop's largest entry) the continuous loop linearised at the
+LMI gain may lie from its affine model A(k) = a0 - b k x before `continuous_fast_gain`
+says the loop is not affine in the fast gain."""
+
+
+@dataclasses.dataclass
+class ContinuousDesign:
+    """The fast gain of a continuous composite design, refined on the whole loop
+    (`continuous_fast_gain`).
+
+    Attributes
+    ----------
+    gain : ndarray, shape (2, 2 m)
+        The fast gain k (tau_f = -k x_f, x_f as in eq. 37).
+    cost, start_cost, slow_cost : float
+        The cost, its tie-break (`SAMPLED_GAIN_WEIGHT`) included, at the refined gain,
+        at the gain it started from (the LMI gain, or zero when the LMI gain leaves a
+        loop unstable) and with no fast loop (k = 0, rigid-only).
+    start : str
+        "lmi" or "zero".
+    abscissa : float
+        The largest real part of the refined loop's poles over the design grid (1/s).
+    iterations : int
+    message : str
+        The optimiser's (L-BFGS-B), and the Newton steps after it.
+    newton_steps : int
+    """
+
+    gain: np.ndarray
+    cost: float
+    start_cost: float
+    slow_cost: float
+    start: str
+    abscissa: float
+    iterations: int
+    message: str
+    newton_steps: int = 0
+
+
+def _affine_in_gain(matrix, k):
+    """(a0, b, x) with matrix(k) = a0 - b k x, from unit perturbations of the entries of
+    k (each enters rank one: b[:, i] x[j]); checked at k itself (`AFFINE_TOLERANCE`)."""
+    zero = np.zeros_like(k)
+    a0 = matrix(zero)
+
+    def step(i, j):
+        unit = zero.copy()
+        unit[i, j] = 1.0
+        return a0 - matrix(unit)
+
+    steps = [step(0, j) for j in range(k.shape[1])]
+    j0 = int(np.argmax([np.abs(d).max() for d in steps]))
+    r0, c0 = np.unravel_index(np.argmax(np.abs(steps[j0])), steps[j0].shape)
+    x = np.array([d[r0] for d in steps])
+    b = np.stack([steps[j0][:, c0], step(1, j0)[:, c0]], axis=1) / x[j0, c0]
+    off = float(np.abs(matrix(k) - (a0 - b @ k @ x)).max())
+    if off > AFFINE_TOLERANCE * max(float(np.abs(a0).max()), 1.0):
+        raise LMISolverError(
+            f"the loop is not affine in the fast gain: linearised at the LMI gain it lies "
+            f"{off:.3g} from a0 - b k x (largest entry {np.abs(a0).max():.3g}); "
+            "continuous_fast_gain needs a law linear in k")
+    return a0, b, x
+
+
+def _continuous_loops(arm, gains, scales):
+    """The loops `continuous_fast_gain` designs on: the whole continuous loop linearised
+    at rest (`linearize_loop`) at (pi/4, theta2) for every theta2 of the mirrored grid,
+    each (a0, b, x, Q, W) of its quadratic cost."""
+    controller = gains.controller or "composite"
+    parts = []
+    for theta2 in _mirrored_grid(arm):
+        def matrix(k, theta2=theta2):
+            return linearize_loop(arm, dataclasses.replace(gains, k=k), (np.pi / 4, theta2),
+                                  controller=controller).A
+        a0, b, x = _affine_in_gain(matrix, gains.k)
+        parts.append((a0, b, x, *_loop_weights(arm, scales, b, scales["kick"]
+                                               * CONTINUOUS_KICK_TIME)))
+    return parts
+
+
+@one_blas_thread
+def continuous_fast_gain(arm, gains, scales=None):
+    """The fast gain of a continuous composite design refined on the whole loop.
+
+    `sampled_fast_gain` in continuous time: k of tau_f = -k x_f minimising the sum over
+    the mirrored design grid of trace(P W), A' P + P A + Q + X' k' R k X = 0, where A(k) =
+    A_0 - B k X is the whole continuous loop linearised at rest at (pi/4, theta2)
+    (`linearize_loop`, affine in k: `_affine_in_gain` checks it), with the weights of
+    `SAMPLED_DESIGN_SCALES` (the kick an impulse: `CONTINUOUS_KICK_TIME`), R on the fast
+    torque by the torque limits, and the tie-break `SAMPLED_GAIN_WEIGHT` that makes the
+    minimum strict; L-BFGS-B from the LMI gain with the exact gradient, then Newton
+    steps (`POLISH_STEPS`). The LMI's minimum-gain bound is an infimum it does not attain
+    (docs/model.md, "Why the min-gain design moves with the machine"), so the LMI gain
+    itself moves with the solver's path; this minimum does not: the gain is the same to
+    about 1e-7 relative whatever the start or a last-bit change of the arm (issue 19).
+    The refined gain is judged on the whole loop; the fast subsystem (15) alone is no
+    longer what holds it (docs/model.md).
+
+    Parameters
+    ----------
+    arm : TLFM
+        The design model.
+    gains : Gains
+        A continuous design with the starting fast gain ``k`` set.
+    scales : dict, optional
+        Entries replacing those of `SAMPLED_DESIGN_SCALES`.
+
+    Returns
+    -------
+    ContinuousDesign
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> d = design_gains(TLFM()).results["k_loop"]
+    >>> d.start, bool(d.cost < d.start_cost), bool(d.abscissa < 0)
+    ('lmi', True, True)
+    """
+    if gains.sample_time is not None or gains.k is None:
+        raise ValueError("gains must be a continuous design with a fast gain (no "
+                         f"sample_time, k set), got sample_time={gains.sample_time!r}, k "
+                         f"{'None' if gains.k is None else 'set'}")
+    scales = _checked_scales(scales)
+    limits = np.asarray(arm.params.torque_limit, dtype=float)
+    parts = _continuous_loops(arm, gains, scales)
+
+    def no_start():
+        return LMISolverError(
+            "no start for the continuous fast gain: neither the LMI gain nor k = 0 keeps "
+            "the whole loop stable at every angle of the design grid")
+
+    k, value, start_cost, slow_cost, where, res, steps, largest = _refine_gain(
+        parts, parts, gains.k, _free_entries(arm, gains), np.diag(1.0 / limits**2), False,
+        no_start)
+    return ContinuousDesign(
+        gain=k, cost=value, start_cost=start_cost, slow_cost=slow_cost, start=where,
+        abscissa=max(float(eigvals(a0 - b @ k @ x).real.max()) for a0, b, x, _, _ in parts),
+        iterations=int(res.nit), newton_steps=steps,
+        message=f"{res.message}; {steps} Newton steps, largest gradient entry {largest:.3g}")
+
+
+def _loop_cost(k, models, r, discrete):
+    """The quadratic cost sum of trace(P W) over the loops `models` (each (a0, b, x, Q,
+    W), A(k) = a0 - b k x) at the static gain k, and its gradient: A' P A - P + Q +
+    X' k' R k X = 0 and A G A' - G + W = 0 (`discrete`), or A' P + P A + Q + X' k' R k X
+    = 0 and A G + G A' + W = 0; inf where a loop is not stable."""
+    total, grad = 0.0, np.zeros_like(k)
+    for a0, b, x, q, w in models:
+        a = a0 - b @ k @ x
+        if not np.isfinite(a).all() or (np.abs(eigvals(a)).max() >= 1 if discrete
+                                         else eigvals(a).real.max() >= 0):
+            return math.inf, grad
+        weighted = q + x.T @ k.T @ r @ k @ x
+        if discrete:
+            p, gram = _quadratic_terms(a, weighted, w)
             total += float(np.trace(p @ w).real)
             grad += (2 * r @ k @ x @ gram @ x.T - 2 * b.conj().T @ p @ a @ gram @ x.T).real
-        return total, grad
+        else:
+            p, gram = continuous_lyapunov(a.T, -weighted), continuous_lyapunov(a, -w)
+            total += float(np.trace(p @ w))
+            grad += 2 * r @ k @ x @ gram @ x.T - 2 * b.T @ p @ gram @ x.T
+    return total, grad
 
-    zero = np.zeros_like(gains.k)
-    slow_cost = cost(zero)[0]
-    # the tie-break's scale: the cost without a fast loop (of the unperturbed loops when
-    # the slow law alone does not hold a disk margin's perturbed ones)
+
+def _refine_gain(parts, nominal, begin, free, r, discrete, no_start):
+    """The static gain minimising `_loop_cost` over the loops `parts` plus the tie-break
+    `SAMPLED_GAIN_WEIGHT` J_0 ||k||_F^2 (J_0 the cost with k = 0, of the loops `nominal`
+    when the slow law alone does not hold all of `parts`), by L-BFGS-B from `begin` (or
+    from k = 0 where `begin` leaves a loop unstable; neither: ``raise no_start()``) and
+    `_newton_polish`, moving the entries `free` only. Returns (k, cost, start cost, cost
+    at k = 0, "lmi" or "zero", the L-BFGS-B result, Newton steps, largest gradient
+    entry); the start itself when the end does not lower the cost."""
+    from scipy.optimize import minimize
+
+    def quadratic(k, models=parts):
+        return _loop_cost(k, models, r, discrete)
+
+    zero = np.zeros_like(begin)
+    slow_cost = quadratic(zero)[0]
     weight = SAMPLED_GAIN_WEIGHT * (slow_cost if math.isfinite(slow_cost) else
-                                    cost(zero, nominal)[0])
-    quadratic = cost
+                                    quadratic(zero, nominal)[0])
 
     def cost(k):   # with the tie-break that makes the minimum strict
         value, grad = quadratic(k)
         return value + weight * float(np.sum(k * k)), grad + 2 * weight * k
 
-    begin, where = (gains.k, "lmi") if math.isfinite(cost(gains.k)[0]) else (zero, "zero")
+    begin, where = (begin, "lmi") if math.isfinite(cost(begin)[0]) else (zero, "zero")
     start_cost = cost(begin)[0]
     if not math.isfinite(start_cost):
-        raise _no_start(gains, disk_margin, parts)
+        raise no_start()
     barrier = 1e3 * start_cost
 
     def objective(v):
@@ -626,10 +819,7 @@ def sampled_fast_gain(arm, gains, scales=None, delays=(False,), disk_margin=None
     value = cost(k)[0]
     if not value <= start_cost:
         k, value = begin.copy(), start_cost
-    return SampledDesign(gain=k, cost=value, start_cost=start_cost, slow_cost=slow_cost,
-                         start=where, radius=radius(k), iterations=int(res.nit),
-                         message=f"{res.message}; {steps} Newton steps, largest gradient "
-                                 f"entry {largest:.3g}", newton_steps=steps)
+    return k, value, start_cost, slow_cost, where, res, steps, largest
 
 
 def _newton_polish(objective, v, steps=POLISH_STEPS):

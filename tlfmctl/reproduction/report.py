@@ -359,6 +359,38 @@ def _baselines_paragraph(metrics):
     return " ".join(words)
 
 
+def _fast_gain_paragraph(fd, pk):
+    """The bullet on the composite's fast gain: the LMI's, its refinement on the whole
+    loop, and what each does to the fast subsystem (15) alone."""
+    cost = fd.get("loop_cost")
+    text = ("- **The fast gain.** The paper's (38) is a feasibility problem and its printed "
+            "k is wherever its solver stopped. Ours starts from the least gain bound the "
+            "LMI certifies, proven by one Lyapunov matrix to give decay "
+            f"{fd['decay_fast_time_scale']} on the fast subsystem at {_grid_words(fd)} "
+            "(designed with the modal damping kept in (15): without it the third flexible "
+            "mode, which the joint torques barely reach, forces a large gain)")
+    if cost is None:
+        text += f", ||k|| = {fd['gain_norm']:.3g}."
+    else:
+        real = fd["fast_subsystem_max_real"]
+        text += (
+            f", ||k|| = {fd['lmi_gain_norm']:.3g}. That bound is an infimum the LMI does not "
+            "attain, so that gain is wherever the solver's path ends (docs/model.md, issue "
+            "19). The gain run here is that one refined on the whole continuous loop "
+            "linearised at rest over the same grid and its mirror "
+            f"(`closedloop.continuous_fast_gain`): ||k|| = {fd['gain_norm']:.3g}, the same "
+            "on every machine; its quadratic cost (tips, joint errors, torque) is "
+            f"{cost['refined']:.4g} against {cost['lmi']:.4g} with the LMI gain and "
+            f"{cost['rigid_only']:.4g} with no fast loop. On the fast subsystem (15) alone "
+            f"the refined gain is {'stable' if real['refined'] < 0 else 'unstable'} "
+            f"(largest real part over the grid {real['refined']:.3g} on the fast time "
+            f"scale, the LMI gain's {real['lmi']:.3g}): the whole loop, not the boundary-"
+            "layer model, is what it is judged on, as for the digital design.")
+    return (text + " The paper's printed k applied to our fast subsystem is "
+            f"{'stable' if pk['stable'] else 'unstable'} (largest real part "
+            f"{pk['max_real_pole']:.3g}); its state ordering and scaling are not stated.")
+
+
 def _grid_words(fast_design):
     """'theta2 = 0, 10, ..., 90 deg (which covers +-90 deg, ...)' from the design's grid."""
     grid = fast_design.get("theta2_grid_deg")
@@ -614,13 +646,13 @@ def _spillover_section(sp, image_prefix):
                  f"{', '.join(str(m) for m in sorted({m for _, m in bad}))} modes per link")
         if worst["max_real"] >= 0:
             lines.append(
-                f"- **The default design is destabilised by spillover** when the "
+                f"- **{default} is destabilised by spillover** when the "
                 f"deflections {where}: its loop linearised at rest is already unstable "
                 f"(max Re {worst['max_real']:.3g} 1/s): the leaked higher modes close a "
                 "loop from the joint torques back to tau_f that the design never saw.")
         else:
             lines.append(
-                f"- **The default design is destabilised by spillover** when the "
+                f"- **{default} is destabilised by spillover** when the "
                 f"deflections {where}: linearised at rest the loop is stable (max Re "
                 f"{worst['max_real']:.3g} 1/s), but its run diverges. At the scenario's "
                 "first instant (theta1 = 0.05 rad, the reference moving) the loop's "
@@ -632,7 +664,7 @@ def _spillover_section(sp, image_prefix):
         fixes = [s_ for s_ in sensing if all(at[(default, s_, m)]["stable"] for m in modes)]
         if fixes:
             lines.append(f"- **What fixes it: sensing.** With the deflections sensed "
-                         f"{' or '.join(fixes)}, the default design is stable on every "
+                         f"{' or '.join(fixes)}, {default} is stable on every "
                          "plant and its tip vibration is that of the nominal run: the "
                          "third mode's leak is small there.")
         rolled = [d for d in designs if "roll-off" in d]
@@ -648,7 +680,7 @@ def _spillover_section(sp, image_prefix):
                 "roll-off attenuates the leaked modes (146-420 Hz) by only about f / f_c, "
                 "and a lower corner adds phase lag at them (docs/model.md, \"Spillover\").")
     else:
-        lines.append("- **The default design is not destabilised** by spillover in any "
+        lines.append(f"- **{default} is not destabilised** by spillover in any "
                      "case above.")
     aggressive = [d for d in designs[1:] if "roll-off" not in d and any(
         not at[(d, s_, m)]["stable"] for s_ in sensing for m in modes)]
@@ -822,16 +854,7 @@ def _differences_lines(metrics):
         "include one too. Spikes of either size exceed what the rig's drives give "
         f"({pair_text(comp['torque_limit_Nm'])} N m); `simulate(saturate=True)` clips at those "
         "limits.",
-        f"- **The fast gain.** The paper's (38) is a feasibility problem and its printed k "
-        f"is wherever its solver stopped. Ours has the least gain bound the LMI certifies "
-        f"(||k|| = {fd['gain_norm']:.3g}; not the least gain with that decay, see the "
-        "trade-off below) and is proven by one Lyapunov matrix to give decay "
-        f"{fd['decay_fast_time_scale']} on the fast subsystem at {_grid_words(fd)}, designed "
-        "with the modal "
-        "damping kept in (15): without it the third flexible mode, which the joint torques "
-        "barely reach, forces a large gain. The paper's printed k applied to our fast "
-        f"subsystem is {'stable' if pk['stable'] else 'unstable'} (largest real part "
-        f"{pk['max_real_pole']:.3g}); its state ordering and scaling are not stated.",
+        _fast_gain_paragraph(fd, pk),
         _baselines_paragraph(metrics),
         f"- **epsilon** = {metrics['epsilon']:.4g} assumes modes normalised to the link mass "
         "(1/epsilon is the smallest modal stiffness, w^2 m); the paper does not say.",

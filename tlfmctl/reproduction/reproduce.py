@@ -220,6 +220,10 @@ def _headline_metrics(arm, params, runs, gains, say):
     a_f, b_f = fast_matrices(arm, 0.0, damping=FAST_DAMPING)
     poles = np.linalg.eigvals(a_f - b_f @ gains.k)
     poles = poles[np.argsort(np.abs(poles))]
+    refined, lmi_k = gains.results["k_loop"], gains.results["k"].gain
+    fast_real = {name: max(float(np.linalg.eigvals(a - b @ k).real.max()) for a, b in (
+        fast_matrices(arm, t, damping=FAST_DAMPING) for t in fast_design_grid(arm)))
+        for name, k in (("lmi", lmi_k), ("refined", gains.k))}
     a_u, b_u = fast_matrices(arm, 0.0)
     paper_k_poles = np.linalg.eigvals(a_u - b_u @ PAPER_K)
     eps = epsilon(arm)
@@ -233,11 +237,16 @@ def _headline_metrics(arm, params, runs, gains, say):
                                               float(p.imag / np.sqrt(eps))] for p in poles],
         "fast_design": {
             "lmi": "robust_state_feedback over theta2 grid, decay, objective min_gain",
+            "refinement": "closedloop.continuous_fast_gain from the LMI gain",
             "theta2_grid_deg": np.degrees(fast_design_grid(arm)).round(6).tolist(),
             "decay_fast_time_scale": FAST_DECAY, "modal_damping_kept": FAST_DAMPING,
             "status": gains.results["k"].status,
             "lmi_margin": gains.results["k"].margin,
             "gain_norm": float(np.linalg.norm(gains.k, 2)),
+            "lmi_gain_norm": float(np.linalg.norm(lmi_k, 2)),
+            "loop_cost": {"lmi": refined.start_cost, "refined": refined.cost,
+                          "rigid_only": refined.slow_cost},
+            "fast_subsystem_max_real": fast_real,
         },
         "sliding_surface": {"alpha": PAPER_ALPHA, "objective": "min_trace",
                             "status": gains.results["lambda"].status},

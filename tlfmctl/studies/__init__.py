@@ -27,9 +27,9 @@ from .robustness import (MONTE_CARLO_RANGES, MonteCarloResult, monte_carlo, mont
                           monte_carlo_plot)
 from .tradeoff import (TradeoffResult, fast_design_family, fast_design_tradeoff,
                        initial_fast_state, tradeoff_plot)
-from .unknown_plant import (MISMATCH_CASES, MismatchResult, SPILLOVER_ROLL_OFF,
-                            SPILLOVER_SENSING, SpilloverResult, mismatch_plot, model_mismatch,
-                            spillover_plot, spillover_study)
+from .unknown_plant import (MISMATCH_CASES, MismatchResult, SPILLOVER_DEFAULT,
+                            SPILLOVER_ROLL_OFF, SPILLOVER_SENSING, SpilloverResult,
+                            mismatch_plot, model_mismatch, spillover_plot, spillover_study)
 from .sampling import SampleTimeResult, max_stable_sample_time
 
 __all__ = ["SweepResult", "workspace_sweep", "CONTROLLER_MODELS", "closed_loop_sweep",
@@ -37,6 +37,7 @@ __all__ = ["SweepResult", "workspace_sweep", "CONTROLLER_MODELS", "closed_loop_s
            "monte_carlo_plant", "MonteCarloResult", "monte_carlo", "monte_carlo_plot",
            "PAPER_TIP_CLAIMS", "initial_fast_state", "fast_design_family", "TradeoffResult",
            "fast_design_tradeoff", "tradeoff_plot", "SPILLOVER_SENSING", "SPILLOVER_ROLL_OFF",
+           "SPILLOVER_DEFAULT",
            "SpilloverResult", "spillover_study", "spillover_plot", "MISMATCH_CASES",
            "MismatchResult", "model_mismatch", "mismatch_plot", "SampleTimeResult",
            "max_stable_sample_time", "step_settling", "reference_moves", "step_metrics",

@@ -29,8 +29,12 @@ where the third mode of link 1 leaks into the first two's coordinates with gains
 "Spillover")."""
 
 
+SPILLOVER_DEFAULT = "default (LMI gain refined on the loop)"
+"""The name of `spillover_study`'s first default design: ``design_gains(arm).k``."""
+
+
 SPILLOVER_ROLL_OFF = 200.0
-"""Corner (Hz) of the roll-off tried on the default design in `spillover_study`: above
+"""Corner (Hz) of the roll-off tried on the LMI gain in `spillover_study`: above
 the design model's modes (the second clamped modes are at 22.9 and 61.2 Hz) and just
 above the third (146 and 154 Hz). Lower corners destabilise the loop through their phase
 lag at the leaked third mode (measured: 100 and 50 Hz do)."""
@@ -180,9 +184,11 @@ def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
         The design model; default the rig with two modes per link.
     designs : dict of str to array_like or (array_like, float), optional
         Name to fast gain, or to (gain, roll-off corner in Hz). Default: the default
-        design ("min-gain decay 0.2"), the same with a `SPILLOVER_ROLL_OFF` roll-off, an
-        aggressive one ("min-gain decay 2"), an H-infinity tip design ("H-infinity tip
-        r 1") and "no fast loop", from `fast_design_family`.
+        design's (`SPILLOVER_DEFAULT`: the LMI gain refined on the whole loop), and from
+        `fast_design_family` the LMI gain it starts from ("min-gain decay 0.2"), the same
+        with a `SPILLOVER_ROLL_OFF` roll-off, an aggressive one ("min-gain decay 2"), an
+        H-infinity tip design ("H-infinity tip r 1") and "no fast loop". The first is
+        the one the reproduction's words are about.
     plant_modes : sequence of int
         Modes per link of the plants, each at least the design model's.
     sensor_points : sequence of (None or sequence of float)
@@ -228,12 +234,13 @@ def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
         family = fast_design_family(arm, decays=(0.2, 2.0), bounded_decays=(),
                                     hinf_weights=(1.0,))
         designs = {name: k for name, k in family.items() if not isinstance(k, Exception)}
-        default = "min-gain decay 0.2"
-        if default in designs:
-            designs = {default: designs[default],
-                       f"{default} + roll-off {SPILLOVER_ROLL_OFF:g} Hz":
-                       (designs[default], SPILLOVER_ROLL_OFF),
-                       **{n: k for n, k in designs.items() if n != default}}
+        lmi = "min-gain decay 0.2"
+        if lmi in designs:
+            designs = {lmi: designs[lmi],
+                       f"{lmi} + roll-off {SPILLOVER_ROLL_OFF:g} Hz":
+                       (designs[lmi], SPILLOVER_ROLL_OFF),
+                       **{n: k for n, k in designs.items() if n != lmi}}
+        designs = {SPILLOVER_DEFAULT: design_gains(arm).k, **designs}
     gains_of, roll_offs = {}, {}
     for name, k in designs.items():
         roll_offs[name] = None
