@@ -261,7 +261,7 @@ spill = studies.spillover_study(arm, {"LMI gain": lmi_k, "default": gains.k}, pl
                                 sensor_points=(None, (0.5, 1.0), (0.25, 0.5)),
                                 theta2=np.radians([-90, 0, 90]), T=2.5)
 for row in spill.rows():
-    print(f"{row['sensing']:16s} {row['plant_modes']} modes: max Re at rest {row['max_real']:7.3f}, "
+    print(f"{row['design']:8s} {row['sensing']:16s} {row['plant_modes']} modes: max Re at rest {row['max_real']:7.3f}, "
           f"at the start {row['start_max_real']:10.3g}, stable {row['stable']}, "
           f"tip after 2 s {np.round(np.array(row['tip_after_2s_m']) * 1e3, 4)} mm")
 spill.plot();
