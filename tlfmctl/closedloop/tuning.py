@@ -706,8 +706,9 @@ def continuous_fast_gain(arm, gains, scales=None):
     minimum strict; L-BFGS-B from the LMI gain with the exact gradient, then Newton
     steps (`POLISH_STEPS`). The LMI's minimum-gain bound is an infimum it does not attain
     (docs/model.md, "Why the min-gain design moves with the machine"), so the LMI gain
-    itself moves with the solver's path; this minimum does not: the gain is the same to
-    about 1e-7 relative whatever the start or a last-bit change of the arm (issue 19).
+    itself moves with the solver's path; this minimum does not: on the datasheet arm a
+    change of the payload by 1e-12 moves the gain by 1.1e-7 relative (the LMI gains it
+    starts from differ by 23 %), and from k = 0 it ends within 1e-6 of it (issue 19).
     The refined gain is judged on the whole loop; the fast subsystem (15) alone is no
     longer what holds it (docs/model.md).
 

@@ -169,6 +169,11 @@ MONTE_CARLO_SEED = 0
 """Seed of the report's Monte-Carlo draws."""
 
 
+DELAY_SAMPLES = 10
+"""The most samples of input delay the digital section's delay margins try
+(`tlfmctl.analysis.delay_margin`)."""
+
+
 DIGITAL_SAMPLE_TIME = 0.002
 """The rig's sample time (s): 500 Hz, zero-order hold (../shared/rig-data README)."""
 

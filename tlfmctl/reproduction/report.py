@@ -9,8 +9,8 @@ import numpy as np
 from ..plots import FIGURES, estimate_plot, sensor_plot
 from ..rig import ANCHOR_STEP, ANCHOR_STEP_MEASURED
 from ..studies import PAPER_TIP_CLAIMS, STEADY_WINDOW
-from .outputs import (DIGITAL_FIGURES, MISMATCH_FIGURE, MONTE_CARLO_FIGURE, PAPER_CLAIMS,
-                      SPILLOVER_FIGURE)
+from .outputs import (DELAY_SAMPLES, DIGITAL_FIGURES, MISMATCH_FIGURE, MONTE_CARLO_FIGURE,
+                      PAPER_CLAIMS, SPILLOVER_FIGURE)
 
 
 def _digital_section(dg, image_prefix):
@@ -31,11 +31,15 @@ def _digital_section(dg, image_prefix):
         "sampled loop linearised at the final configuration; disk margin: balanced disk "
         "margin of that loop broken at each joint's torque, the other closed "
         "(`analysis.loop_margins(closedloop.sampled_loop_at_plant_input(...))`, 0 when "
-        "unstable); largest stable T: `studies.max_stable_sample_time` of that design.",
+        "unstable); delay margin: the most whole samples of input delay, the same on both "
+        "torques, that leave that loop stable (`analysis.delay_margin`, up to "
+        f"{DELAY_SAMPLES}); largest stable T: `studies.max_stable_sample_time` of that "
+        "design.",
         "",
-        "| design | largest abs(z) | disk margin | largest stable T (ms) | q (1/s) | fast "
-        "gain norm | error after 2 s (rad) | tip RMS (mm) | tip after 2 s (mm) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| design | largest abs(z) | disk margin | delay margin (samples) | largest stable T "
+        "(ms) | q (1/s) | fast gain norm | error after 2 s (rad) | tip RMS (mm) | tip after "
+        "2 s (mm) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, r in rows.items():
         m = r["metrics"]
@@ -45,7 +49,7 @@ def _digital_section(dg, image_prefix):
         rate = "-" if r["reaching"] is None else f"{r['reaching'][0]:.3g}"
         lines.append(
             f"| {label} | {r['spectral_radius']:.4g} | {pair_text(r['disk_margin'])} | "
-            f"{stable} | {rate} | "
+            f"{_delay_text(r.get('delay_margin_samples'))} | {stable} | {rate} | "
             f"{r['fast_gain_norm']:.3g} | {cell_text(m, 'max_abs_error_after_2s_rad')} | "
             f"{cell_text(m, 'rms_tip_deflection_m', 1e3)} | "
             f"{cell_text(m, 'max_abs_tip_deflection_after_2s_m', 1e3)} |")
@@ -266,6 +270,14 @@ def _rig_sensors_section(rs, image_prefix):
               f"![fig18_rig_sensors_paper]({image_prefix}fig18_rig_sensors_paper.png)", "",
               f"![fig19_estimates]({image_prefix}fig19_estimates.png)", ""]
     return lines
+
+
+def _delay_text(samples):
+    """A delay margin in whole samples as the digital table gives it."""
+    if samples is None:
+        return "-"
+    return "unstable" if samples < 0 else (f"{samples}" if samples < DELAY_SAMPLES
+                                           else f"at least {samples}")
 
 
 def _anchor_step_lines(rows):

@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from .. import __version__
-from ..analysis import loop_margins
+from ..analysis import delay_margin, loop_margins
 from ..closedloop import (SimulationDiverged, design_gains, linearize_loop,
                          linearize_sampled_loop, sampled_loop_at_plant_input, simulate)
 from ..controllers import modal_map
@@ -23,9 +23,9 @@ from ..studies import (METRIC_FIELDS, MISMATCH_CASES, MONTE_CARLO_RANGES, SPILLO
                        SPILLOVER_SENSING, fast_design_tradeoff, initial_fast_state,
                        max_stable_sample_time, model_mismatch, monte_carlo, run_metrics,
                        spillover_study)
-from .outputs import (DIGITAL_FIGURES, DIGITAL_SAMPLE_TIME, INTEGRATION_CHECK, MISMATCH_FIGURE,
-                      MONTE_CARLO_FIGURE, MONTE_CARLO_SEED, Outputs, PAPER_CLAIMS, PAPER_K,
-                      SPILLOVER_FIGURE, TRADEOFF_FIGURE)
+from .outputs import (DELAY_SAMPLES, DIGITAL_FIGURES, DIGITAL_SAMPLE_TIME, INTEGRATION_CHECK,
+                      MISMATCH_FIGURE, MONTE_CARLO_FIGURE, MONTE_CARLO_SEED, Outputs,
+                      PAPER_CLAIMS, PAPER_K, SPILLOVER_FIGURE, TRADEOFF_FIGURE)
 from .report import report_markdown, sensor_figures, time_within
 
 
@@ -379,12 +379,14 @@ def _digital_study(arm, params, controllers):
     for label, controller, gains in cases:
         loop = linearize_sampled_loop(arm, gains, controller=controller, sample_time=ts)
         radius = float(np.abs(loop.poles()).max())
-        margins = loop_margins(sampled_loop_at_plant_input(
-            arm, gains, controller=controller, sample_time=ts))
+        broken = sampled_loop_at_plant_input(arm, gains, controller=controller,
+                                             sample_time=ts)
+        margins, late = loop_margins(broken), delay_margin(broken, DELAY_SAMPLES)
         if label in ("paper's design, sampled", "digital composite"):
             loops[label] = loop
         row = {"label": label, "controller": controller, "spectral_radius": radius,
                "disk_margin": margins.disk_margin.tolist(),
+               "delay_margin_samples": late.samples,
                "reaching": None if gains.reaching is None else list(gains.reaching),
                "fast_gain_norm": 0.0 if gains.k is None else float(np.linalg.norm(gains.k, 2)),
                "max_stable_sample_time_s": None, "shortest_sample_time_s": None}

@@ -1,10 +1,12 @@
 """Metrics of a closed-loop run: tracking, settling, tip vibration and torque
-(`run_metrics`), and the steps of a logged reference (`reference_moves`, `step_settling`)."""
+(`run_metrics`), the steps of a logged reference (`reference_moves`, `step_settling`) and
+a step response as a lab measures it (`step_metrics`)."""
 
 from __future__ import annotations
 
 import math
 
+import control as ct
 import numpy as np
 
 from ..params import TLFMParams, check_instance, check_positive, check_real
@@ -218,8 +220,6 @@ def step_metrics(response, params, joint=0, at=0.0):
     >>> round(m["rise_time_s"], 2), m["overshoot_pct"]      # ln 9 / 2 = 1.10
     (1.1, 0.0)
     """
-    import control as ct
-
     check_instance("params", params, TLFMParams)
     if joint not in (0, 1):
         raise ValueError(f"joint must be 0 or 1, got {joint!r}")
