@@ -54,14 +54,13 @@ HEADLINE_TOLERANCES = {
     "rigid_only": {"settling_time_s": 0.005, "max_abs_error_after_2s_rad": 0.01,
                    "max_abs_tip_deflection_after_2s_m": 0.01, "rms_tip_deflection_m": 0.01,
                    "rms_torque_Nm": 0.01},
-    # the composite's fast gain is the min-gain LMI-SFC, whose bound is an infimum the
-    # LMI does not attain (docs/model.md, issue 19): the solver's stopping point moves
-    # its norm by up to 23 % between machines (6.01, 6.36, 6.43 measured) and the tips
-    # after 2 s by 3 % (0.0747 / 0.0731 against 0.0726 / 0.0705 mm); until a unique
-    # criterion lands these are the spread measured, with room
-    "composite": {"settling_time_s": 0.02, "max_abs_error_after_2s_rad": 0.25,
-                  "max_abs_tip_deflection_after_2s_m": 0.10, "rms_tip_deflection_m": 0.05,
-                  "rms_torque_Nm": 0.05, "fast_gain_norm": 0.30},
+    # the composite's fast gain is the LMI-SFC refined on the whole loop, unique to 1e-7
+    # (issue 19; the LMI gain alone moved by up to 23 % between machines, and these were
+    # 0.02 s, 25, 10, 5, 5 and 30 % for it): its norm to the issue's 1e-4, the runs
+    # within twice rigid-only's room for Radau's path
+    "composite": {"settling_time_s": 0.01, "max_abs_error_after_2s_rad": 0.02,
+                  "max_abs_tip_deflection_after_2s_m": 0.02, "rms_tip_deflection_m": 0.02,
+                  "rms_torque_Nm": 0.02, "fast_gain_norm": 1e-4},
 }
 """Relative tolerances of a fresh run's headline metrics against the committed
 docs/reproduction/metrics.json (settling time: absolute, in s)."""
