@@ -102,8 +102,9 @@ def _schur(a):
     return result[0], result[-3]
 
 
-def _continuous_lyapunov(a, q):
-    """`scipy.linalg.solve_continuous_lyapunov(a, q)`: Bartels-Stewart."""
+def continuous_lyapunov(a, q):
+    """X of A X + X A^H = Q for float64 (or complex128) a, q (n, n): what
+    `scipy.linalg.solve_continuous_lyapunov(a, q)` returns (Bartels-Stewart)."""
     r, u = _schur(a)
     f = u.conj().T.dot(q.dot(u))
     if np.iscomplexobj(r) or np.iscomplexobj(f):
@@ -120,12 +121,6 @@ def _continuous_lyapunov(a, q):
     return u.dot(y).dot(u.conj().T)
 
 
-def continuous_lyapunov(a, q):
-    """X of A X + X A^H = Q for float64 a, q (n, n): what
-    `scipy.linalg.solve_continuous_lyapunov(a, q)` returns (Bartels-Stewart)."""
-    return _continuous_lyapunov(a, q)
-
-
 def discrete_lyapunov(a, q):
     """X of A X A^H - X + Q = 0 for float64 (or complex128) a, q (n, n): what
     `scipy.linalg.solve_discrete_lyapunov(a, q)` returns, by its own method for the size
@@ -140,4 +135,4 @@ def discrete_lyapunov(a, q):
     a_h_inv = _inv(a_h + eye)
     b = np.dot(a_h - eye, a_h_inv)
     c = 2 * np.dot(np.dot(_inv(a + eye), q), a_h_inv)
-    return _continuous_lyapunov(b.conj().transpose(), -c)
+    return continuous_lyapunov(b.conj().transpose(), -c)

@@ -219,11 +219,11 @@ class StepReference:
             raise ValueError(f"step and start must be finite (rad), got step={step!r}, "
                              f"start={start!r}")
         self.at = check_real("at", at)
+        self._after = self.start + self.step
         self._zero = np.zeros(2)
 
     def __call__(self, t):
-        return (self.start + self.step if t >= self.at else self.start), self._zero, \
-            self._zero
+        return (self._after if t >= self.at else self.start), self._zero, self._zero
 
 
 def reference_system(trajectory=paper_reference, name="reference"):

@@ -372,22 +372,9 @@ def _gain_parts(arm, gains, theta, controller, ts, delay, multipliers=()):
                                             delay=delay)
         return sampled, jac
 
-    zero = np.zeros_like(gains.k)
-    sampled, jac0 = parts(zero)
+    sampled, jac0 = parts(np.zeros_like(gains.k))
     n2, nz = sampled.nstates, jac0.shape[1]
-    steps = []
-    for j in range(zero.shape[1]):
-        unit = zero.copy()
-        unit[0, j] = 1.0
-        steps.append(jac0 - parts(unit)[1])        # c[:, 0] x[j] (rank one)
-    j0 = int(np.argmax([np.abs(d).max() for d in steps]))
-    r0, c0 = np.unravel_index(np.argmax(np.abs(steps[j0])), steps[j0].shape)
-    x = np.array([d[r0] for d in steps])
-    c = np.zeros((jac0.shape[0], 2))
-    c[:, 0] = steps[j0][:, c0] / x[j0, c0]
-    unit = zero.copy()
-    unit[1, j0] = 1.0
-    c[:, 1] = (jac0 - parts(unit)[1])[:, c0] / x[j0, c0]
+    c, x = _rank_one_parts(jac0, lambda k: parts(k)[1], gains.k.shape)
     c = np.round(c, 6)                               # entries are 0 or 1
     out = []
     for f in (None, *multipliers):
@@ -652,22 +639,31 @@ class ContinuousDesign:
     newton_steps: int = 0
 
 
-def _affine_in_gain(matrix, k):
-    """(a0, b, x) with matrix(k) = a0 - b k x, from unit perturbations of the entries of
-    k (each enters rank one: b[:, i] x[j]); checked at k itself (`AFFINE_TOLERANCE`)."""
-    zero = np.zeros_like(k)
-    a0 = matrix(zero)
+def _rank_one_parts(a0, matrix, shape):
+    """(b, x) with matrix(k) = a0 - b k x for a gain k of `shape` (2, m), a0 = matrix(0),
+    from unit perturbations of k's entries: each enters rank one, a0 - matrix(E_ij) =
+    b[:, i] x[j], so the first row's m of them give x (scaled on the largest entry) and
+    b[:, 0], one of the second row b[:, 1]."""
+    zero = np.zeros(shape)
 
     def step(i, j):
         unit = zero.copy()
         unit[i, j] = 1.0
         return a0 - matrix(unit)
 
-    steps = [step(0, j) for j in range(k.shape[1])]
+    steps = [step(0, j) for j in range(shape[1])]
     j0 = int(np.argmax([np.abs(d).max() for d in steps]))
     r0, c0 = np.unravel_index(np.argmax(np.abs(steps[j0])), steps[j0].shape)
     x = np.array([d[r0] for d in steps])
     b = np.stack([steps[j0][:, c0], step(1, j0)[:, c0]], axis=1) / x[j0, c0]
+    return b, x
+
+
+def _affine_in_gain(matrix, k):
+    """(a0, b, x) with matrix(k) = a0 - b k x (`_rank_one_parts`), checked at k itself
+    (`AFFINE_TOLERANCE`)."""
+    a0 = matrix(np.zeros_like(k))
+    b, x = _rank_one_parts(a0, matrix, k.shape)
     off = float(np.abs(matrix(k) - (a0 - b @ k @ x)).max())
     if off > AFFINE_TOLERANCE * max(float(np.abs(a0).max()), 1.0):
         raise LMISolverError(
