@@ -77,3 +77,38 @@ def test_the_unchecked_single_call_and_the_checked_one_agree_bit_for_bit():
     for i in range(4):
         assert np.array_equal(arm.accelerations(q[i], qd[i], tau[i], check=False),
                               arm.accelerations(q[i], qd[i], tau[i]))
+
+
+@pytest.mark.parametrize("discrete", [True, False])
+@pytest.mark.parametrize("complex_", [False, True])
+def test_lyapunov_pairs_solve_both_equations_of_each_loop(discrete, complex_):
+    """One Schur form a loop serves the value matrix and the Gramian: each solves its own
+    equation and is the one-at-a-time solvers' answer to round-off."""
+    rng = np.random.default_rng(7 + discrete + 2 * complex_)
+    n, count = 14, 4
+    a = np.stack([_stable(rng, n, 0.97) for _ in range(count)])
+    if complex_:
+        a = a * np.exp(0.4j)
+    if not discrete:
+        a = a - 1.5 * np.eye(n)          # Hurwitz: the spectrum inside |s + 1.5| < 0.97
+    w = rng.normal(size=(count, n, n))
+    q = w @ w.swapaxes(1, 2)
+    v = rng.normal(size=(count, n, n))
+    gram_w = v @ v.swapaxes(1, 2)
+    p, g = _linalg.lyapunov_pairs(a, q, gram_w, discrete)
+    for i in range(count):
+        ah = a[i].conj().T
+        if discrete:
+            res_p = ah @ p[i] @ a[i] - p[i] + q[i]
+            res_g = a[i] @ g[i] @ ah - g[i] + gram_w[i]
+            one_p, one_g = (sl.solve_discrete_lyapunov(ah, q[i]),
+                            sl.solve_discrete_lyapunov(a[i], gram_w[i]))
+        else:
+            res_p = ah @ p[i] + p[i] @ a[i] + q[i]
+            res_g = a[i] @ g[i] + g[i] @ ah + gram_w[i]
+            one_p, one_g = (sl.solve_continuous_lyapunov(ah, -q[i]),
+                            sl.solve_continuous_lyapunov(a[i], -gram_w[i]))
+        for x, res, one in ((p[i], res_p, one_p), (g[i], res_g, one_g)):
+            assert np.abs(res).max() <= 1e-10 * np.abs(x).max()
+            assert np.abs(x - one).max() <= 1e-10 * np.abs(x).max()
+            assert np.abs(x - x.conj().T).max() <= 1e-10 * np.abs(x).max()

@@ -9,7 +9,9 @@ bilinear method, its ``gees`` Schur form and ``trsyl``; scipy's ``getrf`` and ``
 for `lu_factor` and `lu_solve`), so their results are the same
 bit for bit (tests/test_linalg.py holds them to it); they only skip the checks. They take
 finite float64 arrays and do not check that: the callers do (the engine's divergence
-watch, the refinement's stability test).
+watch, the refinement's stability test). One is not scipy's: `lyapunov_pairs` solves a
+loop's two Lyapunov equations from one Schur form, for a stack of loops at once (the
+sampled-loop refinement's cost), equal to the one-at-a-time solutions to round-off.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ except ImportError:                         # pragma: no cover - another numpy l
     _gufuncs = None
 
 __all__ = ["solve", "lu_factor", "lu_solve", "eigvals", "continuous_lyapunov",
-           "discrete_lyapunov"]
+           "discrete_lyapunov", "lyapunov_pairs"]
 
 _GEES, _GETRF, _GETRS = get_lapack_funcs(("gees", "getrf", "getrs"), (np.zeros((1, 1)),))
 _TRSYL, = get_lapack_funcs(("trsyl",), (np.zeros((1, 1)), np.zeros((1, 1))))
@@ -136,3 +138,54 @@ def discrete_lyapunov(a, q):
     b = np.dot(a_h - eye, a_h_inv)
     c = 2 * np.dot(np.dot(_inv(a + eye), q), a_h_inv)
     return continuous_lyapunov(b.conj().transpose(), -c)
+
+
+def _trsyl(r, f, trana, tranb):
+    """Y of op(R) Y + Y op(R) = F for a (quasi-)triangular R (LAPACK ?trsyl), scaled."""
+    if np.iscomplexobj(r) or np.iscomplexobj(f):
+        y, scale, info = _ZTRSYL(r, r, f.astype(complex), trana=trana, tranb=tranb)
+    else:
+        y, scale, info = _TRSYL(r, r, f, trana=trana.replace("C", "T"),
+                                tranb=tranb.replace("C", "T"))
+    if info < 0:                            # pragma: no cover - a bug of ours
+        raise ValueError(f"?TRSYL exited with illegal value in argument {-info}")
+    if info == 1:
+        warnings.warn('Input "a" has an eigenvalue pair whose sum is very close to or '
+                      "exactly zero. The solution is obtained via perturbing the "
+                      "coefficients.", RuntimeWarning, stacklevel=3)
+    return y * scale
+
+
+def lyapunov_pairs(a, q, w, discrete):
+    """Both Lyapunov solutions of each loop of a stack, from one Schur form a loop.
+
+    For a (L, n, n) and Hermitian q, w (L, n, n): P and G of A^H P A - P + Q = 0 and
+    A G A^H - G + W = 0 (`discrete`), or of A^H P + P A + Q = 0 and A G + G A^H + W = 0,
+    a quadratic cost's value matrix and Gramian. P's equation is G's with A^H for A, so
+    one Schur form S = U R U^H serves both (Bartels-Stewart, LAPACK ?trsyl on R and on
+    R^H): S = A in continuous time, S = (A + I)^-1 (A - I) in discrete time (the bilinear
+    transformation `discrete_lyapunov` uses, with the same right-hand sides). Everything
+    but the Schur forms and the triangular solves runs on the whole stack at once. The
+    solutions are those of `discrete_lyapunov` / `continuous_lyapunov` to round-off, not
+    bit for bit (tests/test_linalg.py). Returns (P, G), each (L, n, n)."""
+    if discrete:
+        eye = np.eye(a.shape[-1])
+        inv = _inv(a + eye)
+        inv_h = inv.conj().swapaxes(-1, -2)
+        s = inv @ (a - eye)
+        minus_q, minus_w = -2 * (inv_h @ q @ inv), -2 * (inv @ w @ inv_h)
+    else:
+        s, minus_q, minus_w = a, -q, -w
+    complex_ = np.iscomplexobj(s) or np.iscomplexobj(minus_q) or np.iscomplexobj(minus_w)
+    r = np.empty(s.shape, dtype=complex if complex_ else float)
+    u = np.empty_like(r)
+    for i in range(s.shape[0]):
+        r_i, u[i] = _schur(s[i].astype(r.dtype, copy=False))
+        r[i] = r_i
+    u_h = u.conj().swapaxes(-1, -2)
+    f_p, f_g = u_h @ minus_q @ u, u_h @ minus_w @ u
+    p, g = np.empty_like(r), np.empty_like(r)
+    for i in range(s.shape[0]):
+        p[i] = _trsyl(r[i], f_p[i], "C", "N")
+        g[i] = _trsyl(r[i], f_g[i], "N", "C")
+    return u @ p @ u_h, u @ g @ u_h

@@ -151,6 +151,36 @@ def sampled_loop_parts(arm, gains, theta, *, controller, sample_time, delay=Fals
     Jacobians of its torque and update with respect to [plant state, controller state]
     (central differences at the rest point, the reference held there)."""
     theta = check_array("theta", theta, (2,))
+    ctrl, jac = sampled_controller_jacobian(
+        arm, gains, theta, controller=controller, sample_time=sample_time, delay=delay,
+        rate_filter=rate_filter, plant=plant, sensor_points=sensor_points, phi=phi,
+        feedback=feedback, estimator=estimator, resample=resample, remodel=remodel)
+    plant = plant_arm(arm, plant)
+    labels = list(plant_system(plant).state_labels) + [f"{ctrl.name}_{s}"
+                                                       for s in ctrl.state_labels]
+    return sampled_plant(plant, theta, ctrl.dt), ctrl, jac, labels
+
+
+def sampled_plant(plant, theta, sample_time):
+    """The plant linearised at rest at theta and discretised with a zero-order hold of
+    `sample_time` on its torques: (A_d, B_d) on its states q, q' (`sampled_loop_parts`'
+    first part, which does not depend on the controller)."""
+    x0 = np.zeros(2 * plant.n_dof)
+    x0[:2] = theta
+    lin = plant_system(plant).linearize(x0, np.zeros(4))
+    return ct.sample_system(ct.ss(lin.A, lin.B[:, :2], np.eye(2 * plant.n_dof), 0),
+                            sample_time, "zoh")
+
+
+def sampled_controller_jacobian(arm, gains, theta, *, controller, sample_time, delay=False,
+                                rate_filter=None, plant=None, sensor_points=None, phi=1.0,
+                                feedback="state", estimator=None, resample=False,
+                                remodel=False):
+    """The digital controller of `sampled_loop_parts` and the Jacobian of its torque and
+    update with respect to [plant state, controller state] at rest at theta: (ctrl, jac),
+    without the plant's discretisation (`sampled_plant`), for a caller that varies the
+    gains on one plant."""
+    theta = check_array("theta", theta, (2,))
     plant = plant_arm(arm, plant)
     if not isinstance(gains, Gains):
         raise ValueError(f"gains must be a tlfmctl.registry.Gains, got {type(gains).__name__}")
@@ -164,8 +194,6 @@ def sampled_loop_parts(arm, gains, theta, *, controller, sample_time, delay=Fals
     x0 = np.zeros(2 * n)
     x0[:2] = theta
     gauge = gauge_matrix(plant)
-    lin = plant_system(plant).linearize(x0, np.zeros(4))
-    sampled = ct.sample_system(ct.ss(lin.A, lin.B[:, :2], np.eye(2 * n), 0), ctrl.dt, "zoh")
     sensed = sensor_points is not None or not same_model(arm, plant)
     tmap = modal_map(arm, plant, sensor_points) if sensed else np.eye(n - 2)
     ref = np.concatenate([theta, np.zeros(4)])
@@ -190,9 +218,7 @@ def sampled_loop_parts(arm, gains, theta, *, controller, sample_time, delay=Fals
         e = np.zeros_like(z0)
         e[i] = h
         jac[:, i] = (step(z0 + e) - step(z0 - e)) / (2 * h)
-    labels = list(plant_system(plant).state_labels) + [f"{ctrl.name}_{s}"
-                                                       for s in ctrl.state_labels]
-    return sampled, ctrl, jac, labels
+    return ctrl, jac
 
 
 def sampled_open_loop(arm, gains, theta=(np.pi / 4, np.pi / 6), **options):

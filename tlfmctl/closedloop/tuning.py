@@ -13,13 +13,14 @@ import threading
 import numpy as np
 
 from .. import registry
-from .._linalg import continuous_lyapunov, discrete_lyapunov, eigvals
+from .._linalg import eigvals, lyapunov_pairs
 from ..lmi import LMISolverError
 from ..model import TLFM
 from ..params import check_bool, check_real
 from ..registry import controller_spec, fast_design_grid
 from ..workers import one_blas_thread
-from .linear import linearize_loop, sampled_closed_loop, sampled_loop_parts
+from .linear import (linearize_loop, sampled_closed_loop, sampled_controller_jacobian,
+                     sampled_loop_parts, sampled_plant)
 
 
 REACHING_SCAN = 18
@@ -366,15 +367,15 @@ def _gain_parts(arm, gains, theta, controller, ts, delay, multipliers=()):
     Returns (a0, b, bk, x), then one (a0, b, bk, x) for each of `multipliers`: the same
     loop with the torque reaching the plant multiplied by F (a (2, 2) diagonal, complex
     for a phase), the perturbations a disk margin stands for."""
-    def parts(k):
-        sampled, _, jac, _ = sampled_loop_parts(arm, dataclasses.replace(gains, k=k), theta,
-                                            controller=controller, sample_time=ts,
-                                            delay=delay)
-        return sampled, jac
+    def jacobian(k):
+        return sampled_controller_jacobian(arm, dataclasses.replace(gains, k=k), theta,
+                                           controller=controller, sample_time=ts,
+                                           delay=delay)[1]
 
-    sampled, jac0 = parts(np.zeros_like(gains.k))
+    sampled = sampled_plant(arm, theta, ts)          # the same whatever the gain
+    jac0 = jacobian(np.zeros_like(gains.k))
     n2, nz = sampled.nstates, jac0.shape[1]
-    c, x = _rank_one_parts(jac0, lambda k: parts(k)[1], gains.k.shape)
+    c, x = _rank_one_parts(jac0, jacobian, gains.k.shape)
     c = np.round(c, 6)                               # entries are 0 or 1
     out = []
     for f in (None, *multipliers):
@@ -433,12 +434,6 @@ def disk_multipliers(alpha):
             m[joint, joint] = (1 + d * alpha / 2) / (1 - d * alpha / 2)
             out.append(m)
     return out
-
-
-def _quadratic_terms(a, q, w):
-    """(P, G) of a sampled loop's quadratic cost, A' P A - P + Q = 0 and
-    A G A' - G + W = 0 (conjugate transposes for a complex loop)."""
-    return discrete_lyapunov(a.conj().T, q), discrete_lyapunov(a, w)
 
 
 def _checked_scales(scales):
@@ -751,26 +746,39 @@ def continuous_fast_gain(arm, gains, scales=None):
         message=f"{res.message}; {steps} Newton steps, largest gradient entry {largest:.3g}")
 
 
+def _loop_stacks(models):
+    """The loops `models` (each (a0, b, x, Q, W)) stacked, one stack of each shape and
+    kind (real or complex): what `_loop_cost` evaluates a stack at a time."""
+    groups = {}
+    for model in models:
+        key = tuple((np.shape(m), np.iscomplexobj(m)) for m in model)
+        groups.setdefault(key, []).append(model)
+    return [tuple(np.stack(column) for column in zip(*group)) for group in groups.values()]
+
+
 def _loop_cost(k, models, r, discrete):
     """The quadratic cost sum of trace(P W) over the loops `models` (each (a0, b, x, Q,
-    W), A(k) = a0 - b k x) at the static gain k, and its gradient: A' P A - P + Q +
-    X' k' R k X = 0 and A G A' - G + W = 0 (`discrete`), or A' P + P A + Q + X' k' R k X
-    = 0 and A G + G A' + W = 0; inf where a loop is not stable."""
+    W), A(k) = a0 - b k x; or `_loop_stacks` of them) at the static gain k, and its
+    gradient: A' P A - P + Q + X' k' R k X = 0 and A G A' - G + W = 0 (`discrete`), or
+    A' P + P A + Q + X' k' R k X = 0 and A G + G A' + W = 0 (`lyapunov_pairs`, one Schur
+    form a loop); inf where a loop is not stable."""
+    if models and np.ndim(models[0][0]) == 2:
+        models = _loop_stacks(models)
     total, grad = 0.0, np.zeros_like(k)
+    weight = k.T @ r @ k
     for a0, b, x, q, w in models:
         a = a0 - b @ k @ x
-        if not np.isfinite(a).all() or (np.abs(eigvals(a)).max() >= 1 if discrete
-                                         else eigvals(a).real.max() >= 0):
+        if not np.isfinite(a).all():
             return math.inf, grad
-        weighted = q + x.T @ k.T @ r @ k @ x
-        if discrete:
-            p, gram = _quadratic_terms(a, weighted, w)
-            total += float(np.trace(p @ w).real)
-            grad += (2 * r @ k @ x @ gram @ x.T - 2 * b.conj().T @ p @ a @ gram @ x.T).real
-        else:
-            p, gram = continuous_lyapunov(a.T, -weighted), continuous_lyapunov(a, -w)
-            total += float(np.trace(p @ w))
-            grad += 2 * r @ k @ x @ gram @ x.T - 2 * b.T @ p @ gram @ x.T
+        spectrum = eigvals(a)
+        if (np.abs(spectrum).max() >= 1) if discrete else (spectrum.real.max() >= 0):
+            return math.inf, grad
+        x_t = x.swapaxes(-1, -2)
+        p, gram = lyapunov_pairs(a, q + x_t @ weight @ x, w, discrete)
+        total += float(np.einsum("lij,lji->", p, w).real)
+        ahead = p @ a if discrete else p             # A' P A - P: P A; A' P + P A: P
+        grad += (2 * r @ k @ (x @ gram @ x_t).sum(axis=0)
+                 - 2 * (b.conj().swapaxes(-1, -2) @ ahead @ gram @ x_t).sum(axis=0)).real
     return total, grad
 
 
@@ -783,6 +791,8 @@ def _refine_gain(parts, nominal, begin, free, r, discrete, no_start):
     at k = 0, "lmi" or "zero", the L-BFGS-B result, Newton steps, largest gradient
     entry); the start itself when the end does not lower the cost."""
     from scipy.optimize import minimize
+
+    parts, nominal = _loop_stacks(parts), _loop_stacks(nominal)
 
     def quadratic(k, models=parts):
         return _loop_cost(k, models, r, discrete)
