@@ -184,12 +184,18 @@ def bench_simulation():
             state["fused"] = solve_ivp(fused, (0.0, 10.0), x0, method="Radau", rtol=2e-4,
                                        atol=atol, jac=fused.jacobian, t_eval=timepts)
 
-    def fused_with_outputs():
+    def fused_with_outputs():   # the signals of every time at once, as simulate has them
         with threadpool_limits(limits=1, user_api="blas"):
             sol = solve_ivp(fused, (0.0, 10.0), x0, method="Radau", rtol=2e-4, atol=atol,
                             jac=fused.jacobian, t_eval=timepts)
-            state["signals"] = np.array([fused.signals(t, x)
-                                         for t, x in zip(sol.t, sol.y.T)]).T
+            state["signals"] = fused.signals_at(sol.t, sol.y)
+
+    def fused_with_pointwise_outputs():   # one pass a time, as simulate had them to 0.2
+        with threadpool_limits(limits=1, user_api="blas"):
+            sol = solve_ivp(fused, (0.0, 10.0), x0, method="Radau", rtol=2e-4, atol=atol,
+                            jac=fused.jacobian, t_eval=timepts)
+            state["pointwise"] = np.array([fused.signals(t, x)
+                                           for t, x in zip(sol.t, sol.y.T)]).T
 
     plant3 = TLFM(n_modes=3)
     digital_gains = design_gains(arm, sample_time=0.002)
@@ -212,12 +218,14 @@ def bench_simulation():
 
     times = interleaved({"io": io_path, "ordered": ordered_path, "fused": fused_path,
                          "fused+outputs": fused_with_outputs,
+                         "fused+pointwise": fused_with_pointwise_outputs,
                          "plant3": unknown_plant, "digital": digital,
                          "output": output_feedback}, number=1, repeat=5)
     plain = median_time(lambda: simulate(gains=gains, ordered=False), number=1, repeat=3)
     agree_states = np.abs(state["io"].states - state["fused"].y).max()
     joints = np.abs(state["io"].outputs[:2] - state["ordered"].outputs[:2]).max()
     agree_outputs = np.abs(state["io"].outputs - state["signals"]).max()
+    agree_pointwise = np.abs(state["signals"] - state["pointwise"]).max()
     print("paper scenario, composite, 10 s at 1 kHz output (Radau, rtol 2e-4, fused Jacobian)")
     print(f"  simulate: input_output_response on the fused loop {times['io']:6.2f} s   "
           f"(target < 2 s)")
@@ -225,12 +233,16 @@ def bench_simulation():
           f"simulate / this {times['io'] / times['ordered']:.2f})")
     print(f"  input_output_response (python-control's own interconnect) {plain:6.2f} s")
     print(f"  solve_ivp on the fused right-hand side      {times['fused']:6.2f} s")
-    print(f"  ... plus the same output signals at 10,001 points {times['fused+outputs']:6.2f} s")
+    print(f"  ... plus the same output signals at 10,001 points, all at once "
+          f"{times['fused+outputs']:6.2f} s")
+    print(f"  ... or one point a time (FusedClosedLoop.signals) "
+          f"{times['fused+pointwise']:6.2f} s")
     print(f"  ratio io / fused integration                {times['io'] / times['fused']:6.2f}")
     print(f"  ratio io / fused with outputs               "
           f"{times['io'] / times['fused+outputs']:6.2f}   (target <= 1.5)")
-    print(f"  agreement: states {agree_states:.1e}, outputs {agree_outputs:.1e}; simulate "
-          f"and the OrderedInterconnect's joints {joints:.1e} rad")
+    print(f"  agreement: states {agree_states:.1e}, outputs {agree_outputs:.1e} (all at "
+          f"once and point by point {agree_pointwise:.1e}); simulate and the "
+          f"OrderedInterconnect's joints {joints:.1e} rad")
     print(f"  the same controller on a 3-mode plant       {times['plant3']:6.2f} s   "
           f"(ratio to the default run {times['plant3'] / times['io']:.2f})")
     print(f"  the digital composite at 500 Hz (5,000 samples, {state['digital'].substeps} RK4 "

@@ -206,6 +206,25 @@ def test_simulate_integrates_the_fused_loop_as_the_interconnection_would(gains):
                 assert np.abs(ours.outputs[name] - theirs.outputs[name]).max() < bound, name
 
 
+def test_a_runs_signals_are_its_states_passed_through_the_loop_point_by_point(gains):
+    """simulate computes a run's signals for all its times at once (the laws' batched
+    kernel, FusedClosedLoop.signals_at): each is the loop's pass at that (t, x), the
+    signals the integrator's right-hand side saw, to round-off, whatever the law, the
+    plant, the sensing, the saturation and the roll-off."""
+    cases = [("composite", dict(saturate=True, plant=TLFM(n_modes=3))),
+             ("rigid_only", dict(roll_off=40.0)),
+             ("computed_torque", dict(sensor_points=(0.5, 1.0), disturbance=False)),
+             ("lqr", dict())]
+    for controller, options in cases:
+        run = simulate(controller, T=0.4, gains=gains[controller], **options)
+        fused = FusedClosedLoop(ARM, gains[controller], controller=controller, **options)
+        by_point = np.stack([fused.signals(t, run.states[:, i])
+                             for i, t in enumerate(run.time)], axis=1)
+        assert by_point.shape == run.outputs.shape
+        scale = np.maximum(np.abs(by_point).max(axis=1, keepdims=True), 1e-300)
+        assert (np.abs(run.outputs - by_point) <= 1e-12 * scale).all(), controller
+
+
 def test_a_nan_from_a_block_mid_run_names_the_block_and_the_time():
     """0.1 reported 'algebraic loop detected' for a disturbance that turned NaN."""
     def out(t, x, u, params):

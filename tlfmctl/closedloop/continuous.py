@@ -31,12 +31,12 @@ def continuous_response(design, plant, gains, name, *, T, output_dt, theta0, dis
     options = dict(controller=name, disturbance=disturbance, saturate=saturate,
                    trajectory=trajectory, phi=phi, plant=plant, sensor_points=sensor_points,
                    roll_off=roll_off)
-    system = closed_loop(design, gains, ordered=ordered, name=name, **options)
+    loop = system = closed_loop(design, gains, ordered=ordered, name=name, **options)
     fused = FusedClosedLoop(design, gains, **options)
     if ordered:
-        # the same blocks in one pass (bit for bit the interconnection's signals, a test
-        # holds it), in fewer calls
-        system = fused.system(system)
+        # the same blocks in one pass (the interconnection's right-hand side to
+        # round-off, its signals too: tests hold them), in fewer calls
+        system = fused.system(loop)
     extra = system.nstates - 2 * plant.n_dof   # the roll-off's torques (N m), from 0
     x0 = np.zeros(system.nstates)
     x0[:2] = initial_angles(theta0)
@@ -65,6 +65,8 @@ def continuous_response(design, plant, gains, name, *, T, output_dt, theta0, dis
             response = ct.input_output_response(system, [0.0, timepts[-1]], 0, x0,
                                                 evaluation_times=timepts,
                                                 solve_ivp_kwargs=kwargs)
+            if ordered:
+                response = fused.response(loop, response)
     except NonFiniteSignal as error:
         raise SimulationDiverged(f"simulation of {name!r} diverged: {error}",
                                  error.time, error.block) from error

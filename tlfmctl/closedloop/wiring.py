@@ -12,6 +12,7 @@ from ..controllers import (disturbance_system, fast_controller_system, modal_sen
                            paper_reference, plant_system, reference_system, roll_off_system,
                            saturation_system, signal_labels)
 from ..interconnect import NonFiniteSignal, OrderedInterconnect
+from ..laws import DigitalLawBatch, has_kernel
 from ..model import TLFM
 from ..params import TLFMParams, check_array, check_bool, check_instance
 from ..registry import Gains, controller_spec
@@ -317,6 +318,10 @@ class FusedClosedLoop:
         self._saturate = "saturation" in self.blocks
         self._sensor = self.blocks.get(SENSOR_BLOCK)
         self._empty = np.zeros(0)
+        # the laws as the batched kernel, for `signals_at` (None: a law of one's own)
+        spec = controller_spec(controller)
+        self._law = (DigitalLawBatch(arm, gains, controller, 1.0, phi=phi, rate_filter=False)
+                     if has_kernel(spec) and gains.sample_time is None else None)
 
     def _pass(self, t, x):
         """Every block's output once, in signal-flow order; returns the plant input too."""
@@ -351,18 +356,29 @@ class FusedClosedLoop:
         return np.concatenate([dx, self._roll_off.updfcn(t, x[n2:], self._tau_f_cmd, None)])
 
     def system(self, loop):
-        """This loop as a `control.NonlinearIOSystem` with the signals, states and name
-        of `loop` (its `closed_loop`): what `simulate` integrates, python-control's
-        `input_output_response` calling one pass per evaluation. A NaN or infinity is
-        named by block (`NonFiniteSignal`) as `loop`'s own evaluation names it.
+        """This loop as a `control.NonlinearIOSystem` with the states and name of `loop`
+        (its `closed_loop`): what `simulate` integrates, python-control's
+        `input_output_response` calling one pass per evaluation. Its outputs are the
+        states where the laws have the batched kernel (`response` then gives the run its
+        signals, all times at once), else `loop`'s signals, one pass a time. A NaN or
+        infinity is named by block (`NonFiniteSignal`) as `loop`'s own evaluation names
+        it.
 
         Examples
         --------
+        >>> import control as ct
         >>> from tlfmctl import TLFM, design_gains
         >>> arm, gains = TLFM(), design_gains(TLFM())
-        >>> sys = FusedClosedLoop(arm, gains).system(closed_loop(arm, gains))
-        >>> sys.nstates, sys.noutputs, sys.output_labels[-2:]
-        (12, 26, ['d[0]', 'd[1]'])
+        >>> loop, fused = closed_loop(arm, gains), FusedClosedLoop(arm, gains)
+        >>> sys = fused.system(loop)
+        >>> sys.nstates, sys.noutputs
+        (12, 12)
+        >>> x0 = np.zeros(12); x0[0] = 0.05
+        >>> run = ct.input_output_response(sys, [0.0, 0.01], 0, x0,
+        ...                                evaluation_times=[0.0, 0.005, 0.01])
+        >>> res = fused.response(loop, run)
+        >>> res.outputs.shape, res.output_labels[-2:]
+        ((26, 3), ['d[0]', 'd[1]'])
         """
         empty = np.zeros(0)
 
@@ -373,10 +389,35 @@ class FusedClosedLoop:
                                       f"{t:.6g} s", "arm", float(t))
             return values
 
-        return ct.nlsys(lambda t, x, u, p: screened(self(t, x), t, x),
-                        lambda t, x, u, p: screened(self.signals(t, x), t, x),
+        rhs = lambda t, x, u, p: screened(self(t, x), t, x)   # noqa: E731
+        if self._law is not None:   # outputs the states; `response` adds the signals
+            return ct.nlsys(rhs, None, inputs=0, states=loop.state_labels, name=loop.name)
+        return ct.nlsys(rhs, lambda t, x, u, p: screened(self.signals(t, x), t, x),
                         inputs=0, outputs=loop.output_labels, states=loop.state_labels,
                         name=loop.name)
+
+    def response(self, loop, run):
+        """The response of `loop` from `run`, python-control's `input_output_response` of
+        `system(loop)`: with the laws' batched kernel, the system's outputs are its states
+        and the signals are computed here for every time at once (`signals_at`), a NaN or
+        infinity named by block as `system`'s screen names it; without it, `run` itself.
+        Computing 10,001 outputs point by point was half the passes of a 10 s run."""
+        if self._law is None:
+            return run
+        y = self.signals_at(run.t, run.x)
+        bad = ~np.isfinite(y).all(axis=0)
+        if bad.any():
+            i = int(np.argmax(bad))
+            t = float(run.t[i])
+            loop._out(t, run.x[:, i], np.zeros(0))   # names the block (NonFiniteSignal)
+            raise NonFiniteSignal(f"the loop's signals are not finite at t = {t:.6g} s",
+                                  "arm", t)
+        return ct.TimeResponseData(
+            run.t, y, run.x, run.u, params=run.params, issiso=False,
+            output_labels=loop.output_labels, input_labels=loop.input_labels,
+            state_labels=loop.state_labels, sysname=loop.name, title=run.title,
+            transpose=run.transpose, return_x=run.return_x, squeeze=run.squeeze,
+            success=run.success, message=run.message)
 
     def signals(self, t, x):
         """The outputs of `closed_loop` at (t, x), in the same order, from one pass.
@@ -394,6 +435,50 @@ class FusedClosedLoop:
         parts = [y[0:2], y[n:n + 2], ref[:2], y[2:n], y[n + 2:2 * n], y[2 * n:], slow[2:],
                  slow[:2], tau_f, tau]
         return np.concatenate(parts if d is None else parts + [d])
+
+    def signals_at(self, times, states):
+        """`signals` at many points at once: times (N,) and states (nstates, N) give the
+        outputs (noutputs, N), or None when a law of the loop is one's own (no batched
+        kernel: `signals` point by point then). The slow and fast laws are the batched
+        kernel `tlfmctl.laws.DigitalLawBatch` on the loop's own rates (no filter), the
+        other blocks their own functions on arrays, the reference its block point by
+        point: `signals` to round-off (1e-11 relative: the kernel and the IO blocks are
+        written apart, tests/test_digital.py), at a fraction of the cost. The right-hand
+        side the integrator follows is `__call__` either way.
+
+        Examples
+        --------
+        >>> from tlfmctl import TLFM, design_gains
+        >>> arm = TLFM()
+        >>> fused = FusedClosedLoop(arm, design_gains(arm))
+        >>> x = np.zeros((12, 3)); x[0] = [0.1, 0.2, 0.3]
+        >>> y = fused.signals_at(np.zeros(3), x)
+        >>> y.shape, bool(np.allclose(y[:, 2], fused.signals(0.0, x[:, 2]), rtol=1e-11))
+        ((26, 3), True)
+        """
+        if self._law is None:
+            return None
+        b, n, empty = self.blocks, self.n, self._empty
+        y = b["arm"].outfcn(0.0, states[:2 * n], empty, None)      # C x, every column
+        reference = b["reference"].outfcn
+        ref = np.array([reference(t, empty, empty, None) for t in times]).T
+        joint = np.concatenate([y[0:2], y[n:n + 2]])
+        modal = np.concatenate([y[2:n], y[n + 2:2 * n]])
+        if self._sensor is not None:
+            modal = self._sensor.outfcn(0.0, empty, modal, None)
+        _, law = self._law.law(None, y[0:2].T, y[n:n + 2].T, modal.T,
+                               (ref[0:2].T, ref[2:4].T, ref[4:6].T))
+        tau_s, tau_f, s = law[:, 2:4].T, law[:, 4:6].T, law[:, 6:8].T
+        if self._roll_off is not None:
+            tau_f = states[2 * n:]
+        tau = tau_s + tau_f
+        if self._saturate:
+            tau = b["saturation"].outfcn(0.0, empty, tau.T, None).T
+        parts = [y[0:2], y[n:n + 2], ref[:2], y[2:n], y[n + 2:2 * n], y[2 * n:], s, tau_s,
+                 tau_f, tau]
+        if "disturbance" in b:
+            parts.append(b["disturbance"].outfcn(0.0, empty, joint, None))
+        return np.concatenate(parts)
 
     def jacobian(self, t, x):
         """d(x')/dx by central differences (step sqrt(machine eps) x scale).
