@@ -78,3 +78,13 @@ def test_one_design_by_one_name():
     assert all(controller_spec(c).reaching_law
                for c in ("composite", "rigid_only", "pole_placement", "lqr"))
     assert lmi_gains(ARM, "computed_torque", sample_time=0.002).reaching is None
+
+
+def test_replace_must_be_a_flag_not_a_truthy_word():
+    """register_controller(replace="no") replaced the controller: "no" is truthy."""
+    from tlfmctl.registry import CONTROLLERS, controller_spec, register_controller
+
+    before = CONTROLLERS["rigid_only"]
+    with pytest.raises(ValueError, match="replace must be True or False, got 'no'"):
+        register_controller(controller_spec("rigid_only"), replace="no")
+    assert CONTROLLERS["rigid_only"] is before

@@ -278,6 +278,9 @@ def test_load_run_checks_what_a_hand_made_file_gets_wrong(tmp_path):
         load_run(_write(tmp_path, "rad_defl.csv", COLUMNS, rows))
     with pytest.raises(ValueError, match="path must be a CSV or .mat file or one of"):
         load_run(tmp_path / "nothing.csv")
+    for wrong in (None, 3, [good, None]):    # named, not os.fspath's TypeError
+        with pytest.raises(ValueError, match=r"path must be .* got (None|3) \((NoneType|int)\)"):
+            load_run(wrong)
 
 
 def test_a_users_csv_comes_in_through_a_column_map_and_units(tmp_path):

@@ -25,7 +25,7 @@ from . import lmi
 from .controllers import (computed_torque_system, fast_controller_system, reaching_law_system,
                           smc_system)
 from .model import TLFM
-from .params import check_instance, check_positive, check_real
+from .params import check_bool, check_instance, check_positive, check_real
 from .perturbation import epsilon, fast_matrices
 
 __all__ = ["PAPER_ALPHA", "PAPER_RHO", "FAST_DECAY", "FAST_DAMPING", "FAST_DESIGN_MODES",
@@ -426,7 +426,7 @@ def register_controller(spec, *, replace=False):
         raise ValueError(f"spec must be a ControllerSpec, got {type(spec).__name__}")
     if not isinstance(spec.name, str) or not spec.name.isidentifier():
         raise ValueError(f"spec.name must be an identifier, got {spec.name!r}")
-    if spec.name in CONTROLLERS and not replace:
+    if spec.name in CONTROLLERS and not check_bool("replace", replace):
         raise ValueError(f"controller {spec.name!r} is already registered; pass "
                          "replace=True to replace it")
     CONTROLLERS[spec.name] = spec

@@ -7,6 +7,7 @@ import csv
 import dataclasses
 import io
 import math
+import os
 import warnings
 from pathlib import Path
 
@@ -227,6 +228,11 @@ def load_run(path, columns=None, units=None, *, name=None):
         stem, files = path, [_DATA / SHIPPED_RUNS[path]]
     else:
         many = isinstance(path, (list, tuple))
+        for p in (path if many else [path]):
+            if not isinstance(p, (str, os.PathLike)):
+                raise ValueError(f"path must be a CSV or .mat file (str or path-like), "
+                                 f"several .mat files, or one of {list(SHIPPED_RUNS)}; got "
+                                 f"{p!r} ({type(p).__name__})")
         files = [Path(p) for p in (path if many else [path])]
         if not files:
             raise ValueError("path must name at least one file")
