@@ -223,6 +223,19 @@ def test_a_runs_signals_are_its_states_passed_through_the_loop_point_by_point(ga
         assert by_point.shape == run.outputs.shape
         scale = np.maximum(np.abs(by_point).max(axis=1, keepdims=True), 1e-300)
         assert (np.abs(run.outputs - by_point) <= 1e-12 * scale).all(), controller
+    # a law of one's own has no kernel: its run's signals are the blocks' own, point by
+    # point, and the same as the law it copies
+    from tlfmctl.registry import CONTROLLERS, ControllerSpec, controller_spec, register_controller
+    own = controller_spec("rigid_only")
+    register_controller(ControllerSpec("own_law", "a law of one's own", own.design,
+                                       lambda *a: own.slow_block(*a), None), replace=True)
+    try:
+        mine = simulate("own_law", T=0.4, gains=gains["rigid_only"])
+        assert FusedClosedLoop(ARM, gains["rigid_only"], controller="own_law")._law is None
+    finally:
+        del CONTROLLERS["own_law"]
+    theirs = simulate("rigid_only", T=0.4, gains=gains["rigid_only"])
+    np.testing.assert_allclose(mine.outputs, theirs.outputs, rtol=1e-12, atol=1e-15)
 
 
 def test_a_nan_from_a_block_mid_run_names_the_block_and_the_time():

@@ -104,22 +104,27 @@ def _schur(a):
     return result[0], result[-3]
 
 
-def continuous_lyapunov(a, q):
-    """X of A X + X A^H = Q for float64 (or complex128) a, q (n, n): what
-    `scipy.linalg.solve_continuous_lyapunov(a, q)` returns (Bartels-Stewart)."""
-    r, u = _schur(a)
-    f = u.conj().T.dot(q.dot(u))
+def _trsyl(r, f, trana, tranb):
+    """Y of op(R) Y + Y op(R) = F for a (quasi-)triangular R (LAPACK ?trsyl), scaled."""
     if np.iscomplexobj(r) or np.iscomplexobj(f):
-        y, scale, info = _ZTRSYL(r, r, f.astype(complex), tranb="C")
+        y, scale, info = _ZTRSYL(r, r, f.astype(complex), trana=trana, tranb=tranb)
     else:
-        y, scale, info = _TRSYL(r, r, f, tranb="T")
+        y, scale, info = _TRSYL(r, r, f, trana=trana.replace("C", "T"),
+                                tranb=tranb.replace("C", "T"))
     if info < 0:                            # pragma: no cover - a bug of ours
         raise ValueError(f"?TRSYL exited with illegal value in argument {-info}")
     if info == 1:
         warnings.warn('Input "a" has an eigenvalue pair whose sum is very close to or '
                       "exactly zero. The solution is obtained via perturbing the "
                       "coefficients.", RuntimeWarning, stacklevel=3)
-    y *= scale
+    return y * scale
+
+
+def continuous_lyapunov(a, q):
+    """X of A X + X A^H = Q for float64 (or complex128) a, q (n, n): what
+    `scipy.linalg.solve_continuous_lyapunov(a, q)` returns (Bartels-Stewart)."""
+    r, u = _schur(a)
+    y = _trsyl(r, u.conj().T.dot(q.dot(u)), "N", "C")
     return u.dot(y).dot(u.conj().T)
 
 
@@ -138,22 +143,6 @@ def discrete_lyapunov(a, q):
     b = np.dot(a_h - eye, a_h_inv)
     c = 2 * np.dot(np.dot(_inv(a + eye), q), a_h_inv)
     return continuous_lyapunov(b.conj().transpose(), -c)
-
-
-def _trsyl(r, f, trana, tranb):
-    """Y of op(R) Y + Y op(R) = F for a (quasi-)triangular R (LAPACK ?trsyl), scaled."""
-    if np.iscomplexobj(r) or np.iscomplexobj(f):
-        y, scale, info = _ZTRSYL(r, r, f.astype(complex), trana=trana, tranb=tranb)
-    else:
-        y, scale, info = _TRSYL(r, r, f, trana=trana.replace("C", "T"),
-                                tranb=tranb.replace("C", "T"))
-    if info < 0:                            # pragma: no cover - a bug of ours
-        raise ValueError(f"?TRSYL exited with illegal value in argument {-info}")
-    if info == 1:
-        warnings.warn('Input "a" has an eigenvalue pair whose sum is very close to or '
-                      "exactly zero. The solution is obtained via perturbing the "
-                      "coefficients.", RuntimeWarning, stacklevel=3)
-    return y * scale
 
 
 def lyapunov_pairs(a, q, w, discrete):

@@ -318,10 +318,16 @@ class FusedClosedLoop:
         self._saturate = "saturation" in self.blocks
         self._sensor = self.blocks.get(SENSOR_BLOCK)
         self._empty = np.zeros(0)
-        # the laws as the batched kernel, for `signals_at` (None: a law of one's own)
-        spec = controller_spec(controller)
-        self._law = (DigitalLawBatch(arm, gains, controller, 1.0, phi=phi, rate_filter=False)
-                     if has_kernel(spec) and gains.sample_time is None else None)
+        # the laws as the batched kernel, for `signals_at` (None: a law of one's own, or
+        # gains the kernel does not take, which the blocks then judge point by point);
+        # its sample time is not used without a rate filter
+        self._law = None
+        if has_kernel(controller_spec(controller)) and gains.sample_time is None:
+            try:
+                self._law = DigitalLawBatch(arm, gains, controller, 1.0, phi=phi,
+                                            rate_filter=False)
+            except ValueError:
+                pass
 
     def _pass(self, t, x):
         """Every block's output once, in signal-flow order; returns the plant input too."""
