@@ -171,9 +171,15 @@ def test_reproduce_writes_metrics_figures_and_report(tmp_path):
     for label, r in dg.items():
         assert f"| {label} | {r['spectral_radius']:.4g} |" in report
     assert {"fig13_digital_joint_tracking.png", "fig16_sampled_poles.png"} <= set(figures)
-    # a second run into the same folder replaces only its own files
-    reproduce(str(out), controllers=("composite",), progress=None, **QUICK)
-    assert set(json.loads((out / "metrics.json").read_text())["runs"]) == {"composite"}
+    # a second run into the same folder may replace every file it wrote (its manifest
+    # holds their checksums: the check a second reproduce makes before any work), and
+    # not one the user changed since
+    from tlfmctl.reproduction.outputs import Outputs
+
+    Outputs(str(out), str(md), force=False)
+    (out / "report.md").write_text(report + "my own notes")
+    with pytest.raises(FileExistsError, match="report.md, which it did not write"):
+        Outputs(str(out), str(md), force=False)
 
 
 def test_reproduce_never_overwrites_a_users_file(tmp_path):
