@@ -160,6 +160,16 @@ def _rhs(arm, x, tau, amp, out, mass, g, forms):
 def rk4_steps(n0, nt, ht, k, d, c, x, tau, h, amp, steps, skip):
     """`steps` classical RK4 steps of h for every member not in `skip`: x (B, 2 n) is
     advanced in place."""
+    _held_steps(n0, nt, ht, k, d, c, np.empty((0, 0, 0)), np.empty((0, 0), dtype=np.int64),
+                x, tau, h, amp, steps, skip, False)
+
+
+@numba.njit(cache=True)
+def _held_steps(n0, nt, ht, k, d, c, lu, piv, x, tau, h, amp, steps, skip, ros2):
+    """`steps` steps of h under the held torque for every member not in `skip`, x (B, 2 n)
+    advanced in place: ROS2 on the factorised matrices `lu`, `piv` of `ros2_factor`
+    (`ros2`; k1 = M^-1 f(x), k2 = M^-1 (f(x + h k1) - 2 k1), x + h (1.5 k1 + 0.5 k2)),
+    else classical RK4."""
     b, size = x.shape
     n = size // 2
     mass, g, forms = _scratch(n)
@@ -175,6 +185,17 @@ def rk4_steps(n0, nt, ht, k, d, c, x, tau, h, amp, steps, skip):
         xi = x[i]
         for _ in range(steps):
             _rhs(arm, xi, tau[i], amp, k1, mass, g, forms)
+            if ros2:
+                _lu_solve(lu[i], piv[i], k1)
+                for j in range(size):
+                    y[j] = xi[j] + h * k1[j]
+                _rhs(arm, y, tau[i], amp, k2, mass, g, forms)
+                for j in range(size):
+                    k2[j] -= 2 * k1[j]
+                _lu_solve(lu[i], piv[i], k2)
+                for j in range(size):
+                    xi[j] = xi[j] + h * (1.5 * k1[j] + 0.5 * k2[j])
+                continue
             for j in range(size):
                 y[j] = xi[j] + h / 2 * k1[j]
             _rhs(arm, y, tau[i], amp, k2, mass, g, forms)
@@ -261,25 +282,4 @@ def _lu_solve(a, piv, v):
 def ros2_steps(n0, nt, ht, k, d, c, lu, piv, x, tau, h, amp, steps, skip):
     """`steps` ROS2 steps of h on the factorised matrices of `ros2_factor`: k1 = M^-1
     f(x), k2 = M^-1 (f(x + h k1) - 2 k1), x + h (1.5 k1 + 0.5 k2); x advanced in place."""
-    b, size = x.shape
-    n = size // 2
-    mass, g, forms = _scratch(n)
-    k1 = np.empty(size)
-    k2 = np.empty(size)
-    y = np.empty(size)
-    for i in range(b):
-        arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i])
-        if skip[i]:
-            continue
-        xi = x[i]
-        for _ in range(steps):
-            _rhs(arm, xi, tau[i], amp, k1, mass, g, forms)
-            _lu_solve(lu[i], piv[i], k1)
-            for j in range(size):
-                y[j] = xi[j] + h * k1[j]
-            _rhs(arm, y, tau[i], amp, k2, mass, g, forms)
-            for j in range(size):
-                k2[j] -= 2 * k1[j]
-            _lu_solve(lu[i], piv[i], k2)
-            for j in range(size):
-                xi[j] = xi[j] + h * (1.5 * k1[j] + 0.5 * k2[j])
+    _held_steps(n0, nt, ht, k, d, c, lu, piv, x, tau, h, amp, steps, skip, True)
