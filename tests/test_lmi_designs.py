@@ -349,7 +349,8 @@ def test_the_continuous_refinement_ends_at_one_gain_whatever_its_start():
     is that of central differences (steps of 1e-3: the loop is stiff, a pole near
     -1.5e5 1/s from the sliding law's boundary layer, and its cost carries round-off of
     about 1e-10 relative)."""
-    from tlfmctl.closedloop.tuning import _checked_scales, _continuous_loops, _loop_cost
+    from tlfmctl.closedloop.tuning import (_checked_scales, _continuous_loops, _loop_cost,
+                                          _loop_stacks)
 
     arm = TLFM()
     g = closedloop.design_gains(arm)
@@ -358,7 +359,7 @@ def test_the_continuous_refinement_ends_at_one_gain_whatever_its_start():
     other = closedloop.continuous_fast_gain(arm, dataclasses.replace(
         g, k=np.zeros_like(g.k)))
     assert np.linalg.norm(other.gain - g.k) <= 1e-6 * np.linalg.norm(g.k)
-    parts = _continuous_loops(arm, g, _checked_scales(None))[:2]
+    parts = _loop_stacks(_continuous_loops(arm, g, _checked_scales(None))[:2])
     r = np.diag(1.0 / np.asarray(arm.params.torque_limit) ** 2)
     _, grad = _loop_cost(g.k, parts, r, False)
     for i, j in ((0, 0), (1, 3), (0, 6)):

@@ -1,17 +1,16 @@
 """The LAPACK calls of the inner loops, without the per-call checks around them.
 
-`numpy.linalg.solve`, `numpy.linalg.eigvals` and `scipy.linalg.solve_discrete_lyapunov`
-spend most of their time on a small matrix checking and converting their arguments, and
-the engine and the sampled-loop refinement call them hundreds of thousands of times on
-float64 arrays they built themselves. The functions here make the same LAPACK calls, in
-the same order and with the same arguments, as those do (numpy's own gufuncs; scipy's
-bilinear method, its ``gees`` Schur form and ``trsyl``; scipy's ``getrf`` and ``getrs``
-for `lu_factor` and `lu_solve`), so their results are the same
-bit for bit (tests/test_linalg.py holds them to it); they only skip the checks. They take
-finite float64 arrays and do not check that: the callers do (the engine's divergence
-watch, the refinement's stability test). One is not scipy's: `lyapunov_pairs` solves a
-loop's two Lyapunov equations from one Schur form, for a stack of loops at once (the
-sampled-loop refinement's cost), equal to the one-at-a-time solutions to round-off.
+`numpy.linalg.solve`, `numpy.linalg.eigvals` and scipy's `lu_factor` / `lu_solve` spend
+most of their time on a small matrix checking and converting their arguments, and the
+engine and the steppers call them hundreds of thousands of times on float64 arrays they
+built themselves. The functions here make the same LAPACK calls, in the same order and
+with the same arguments, as those do (numpy's own gufuncs; scipy's ``getrf`` and
+``getrs``), so their results are the same bit for bit (tests/test_linalg.py holds them
+to it); they only skip the checks. They take finite float64 arrays and do not check
+that: the callers do (the engine's divergence watch, the refinement's stability test).
+One is not a library's: `lyapunov_pairs`, the sampled-loop refinement's Lyapunov
+equations, a loop's two from one Schur form (scipy's ``gees`` and ``trsyl``) for a stack
+of loops at once, equal to scipy's one-at-a-time solutions to round-off.
 """
 
 from __future__ import annotations
@@ -27,8 +26,7 @@ try:                                        # numpy's own gufuncs behind numpy.l
 except ImportError:                         # pragma: no cover - another numpy layout
     _gufuncs = None
 
-__all__ = ["solve", "lu_factor", "lu_solve", "eigvals", "continuous_lyapunov",
-           "discrete_lyapunov", "lyapunov_pairs"]
+__all__ = ["solve", "lu_factor", "lu_solve", "eigvals", "lyapunov_pairs"]
 
 _GEES, _GETRF, _GETRS = get_lapack_funcs(("gees", "getrf", "getrs"), (np.zeros((1, 1)),))
 _TRSYL, = get_lapack_funcs(("trsyl",), (np.zeros((1, 1)), np.zeros((1, 1))))
@@ -120,31 +118,6 @@ def _trsyl(r, f, trana, tranb):
     return y * scale
 
 
-def continuous_lyapunov(a, q):
-    """X of A X + X A^H = Q for float64 (or complex128) a, q (n, n): what
-    `scipy.linalg.solve_continuous_lyapunov(a, q)` returns (Bartels-Stewart)."""
-    r, u = _schur(a)
-    y = _trsyl(r, u.conj().T.dot(q.dot(u)), "N", "C")
-    return u.dot(y).dot(u.conj().T)
-
-
-def discrete_lyapunov(a, q):
-    """X of A X A^H - X + Q = 0 for float64 (or complex128) a, q (n, n): what
-    `scipy.linalg.solve_discrete_lyapunov(a, q)` returns, by its own method for the size
-    (the bilinear transformation to a continuous equation from n = 10, the direct
-    Kronecker solve below, which is left to scipy)."""
-    n = a.shape[0]
-    if n < 10:
-        from scipy.linalg import solve_discrete_lyapunov
-        return solve_discrete_lyapunov(a, q)
-    eye = np.eye(n)
-    a_h = a.conj().transpose()
-    a_h_inv = _inv(a_h + eye)
-    b = np.dot(a_h - eye, a_h_inv)
-    c = 2 * np.dot(np.dot(_inv(a + eye), q), a_h_inv)
-    return continuous_lyapunov(b.conj().transpose(), -c)
-
-
 def lyapunov_pairs(a, q, w, discrete):
     """Both Lyapunov solutions of each loop of a stack, from one Schur form a loop.
 
@@ -153,10 +126,10 @@ def lyapunov_pairs(a, q, w, discrete):
     a quadratic cost's value matrix and Gramian. P's equation is G's with A^H for A, so
     one Schur form S = U R U^H serves both (Bartels-Stewart, LAPACK ?trsyl on R and on
     R^H): S = A in continuous time, S = (A + I)^-1 (A - I) in discrete time (the bilinear
-    transformation `discrete_lyapunov` uses, with the same right-hand sides). Everything
-    but the Schur forms and the triangular solves runs on the whole stack at once. The
-    solutions are those of `discrete_lyapunov` / `continuous_lyapunov` to round-off, not
-    bit for bit (tests/test_linalg.py). Returns (P, G), each (L, n, n)."""
+    transformation `scipy.linalg.solve_discrete_lyapunov` uses from n = 10, with the same
+    right-hand sides). Everything but the Schur forms and the triangular solves runs on
+    the whole stack at once. The solutions are scipy's one-at-a-time ones to round-off,
+    not bit for bit (tests/test_linalg.py). Returns (P, G), each (L, n, n)."""
     if discrete:
         eye = np.eye(a.shape[-1])
         inv = _inv(a + eye)
@@ -169,8 +142,7 @@ def lyapunov_pairs(a, q, w, discrete):
     r = np.empty(s.shape, dtype=complex if complex_ else float)
     u = np.empty_like(r)
     for i in range(s.shape[0]):
-        r_i, u[i] = _schur(s[i].astype(r.dtype, copy=False))
-        r[i] = r_i
+        r[i], u[i] = _schur(s[i].astype(r.dtype, copy=False))
     u_h = u.conj().swapaxes(-1, -2)
     f_p, f_g = u_h @ minus_q @ u, u_h @ minus_w @ u
     p, g = np.empty_like(r), np.empty_like(r)

@@ -758,12 +758,10 @@ def _loop_stacks(models):
 
 def _loop_cost(k, models, r, discrete):
     """The quadratic cost sum of trace(P W) over the loops `models` (each (a0, b, x, Q,
-    W), A(k) = a0 - b k x; or `_loop_stacks` of them) at the static gain k, and its
+    W), A(k) = a0 - b k x, stacked by `_loop_stacks`) at the static gain k, and its
     gradient: A' P A - P + Q + X' k' R k X = 0 and A G A' - G + W = 0 (`discrete`), or
     A' P + P A + Q + X' k' R k X = 0 and A G + G A' + W = 0 (`lyapunov_pairs`, one Schur
     form a loop); inf where a loop is not stable."""
-    if models and np.ndim(models[0][0]) == 2:
-        models = _loop_stacks(models)
     total, grad = 0.0, np.zeros_like(k)
     weight = k.T @ r @ k
     for a0, b, x, q, w in models:

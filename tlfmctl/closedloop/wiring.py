@@ -437,9 +437,13 @@ class FusedClosedLoop:
         (26,)
         """
         y, ref, slow, tau_f, tau, d = self._pass(t, x)
+        return self._in_order(y, ref, slow[2:], slow[:2], tau_f, tau, d)
+
+    def _in_order(self, y, ref, s, tau_s, tau_f, tau, d):
+        """`closed_loop`'s outputs from the blocks' (one point, or a column each)."""
         n = self.n
-        parts = [y[0:2], y[n:n + 2], ref[:2], y[2:n], y[n + 2:2 * n], y[2 * n:], slow[2:],
-                 slow[:2], tau_f, tau]
+        parts = [y[0:2], y[n:n + 2], ref[:2], y[2:n], y[n + 2:2 * n], y[2 * n:], s, tau_s,
+                 tau_f, tau]
         return np.concatenate(parts if d is None else parts + [d])
 
     def signals_at(self, times, states):
@@ -480,11 +484,9 @@ class FusedClosedLoop:
         tau = tau_s + tau_f
         if self._saturate:
             tau = b["saturation"].outfcn(0.0, empty, tau.T, None).T
-        parts = [y[0:2], y[n:n + 2], ref[:2], y[2:n], y[n + 2:2 * n], y[2 * n:], s, tau_s,
-                 tau_f, tau]
-        if "disturbance" in b:
-            parts.append(b["disturbance"].outfcn(0.0, empty, joint, None))
-        return np.concatenate(parts)
+        d = (b["disturbance"].outfcn(0.0, empty, joint, None) if "disturbance" in b
+             else None)
+        return self._in_order(y, ref, s, tau_s, tau_f, tau, d)
 
     def jacobian(self, t, x):
         """d(x')/dx by central differences (step sqrt(machine eps) x scale).

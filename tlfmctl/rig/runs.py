@@ -227,13 +227,13 @@ def load_run(path, columns=None, units=None, *, name=None):
     if isinstance(path, str) and path in SHIPPED_RUNS:
         stem, files = path, [_DATA / SHIPPED_RUNS[path]]
     else:
-        many = isinstance(path, (list, tuple))
-        for p in (path if many else [path]):
+        given = list(path) if isinstance(path, (list, tuple)) else [path]
+        for p in given:
             if not isinstance(p, (str, os.PathLike)):
                 raise ValueError(f"path must be a CSV or .mat file (str or path-like), "
                                  f"several .mat files, or one of {list(SHIPPED_RUNS)}; got "
                                  f"{p!r} ({type(p).__name__})")
-        files = [Path(p) for p in (path if many else [path])]
+        files = [Path(p) for p in given]
         if not files:
             raise ValueError("path must name at least one file")
         for file in files:
