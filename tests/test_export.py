@@ -38,10 +38,10 @@ def _compile(tmp_path, arm, controller, gains, **options):
     return state, step
 
 
-def _recorded_inputs(arm, controller, gains, delay):
-    """The controller's inputs at every sample of a 10 s digital run of the paper's
-    scenario (the plant's states at the samples, the reference)."""
-    run = simulate(controller, T=10.0, arm=arm, gains=gains, sample_time=TS, output_dt=TS,
+def _recorded_inputs(arm, controller, gains, delay, T=10.0):
+    """The controller's inputs at every sample of a T s (10 s) digital run of the
+    paper's scenario (the plant's states at the samples, the reference)."""
+    run = simulate(controller, T=T, arm=arm, gains=gains, sample_time=TS, output_dt=TS,
                    delay=delay)
     n = arm.n_dof
     x = run.states

@@ -4,6 +4,7 @@ How fast is measured in benchmarks/, not here: the per-cell timeout is a hang gu
 120 s it failed notebook 07 on a machine of the project's kind where its digital design
 cell takes 157 s alone (61 s where it was written); the notebooks' speed is issue 21's."""
 
+import re
 from pathlib import Path
 
 import pytest
@@ -51,4 +52,6 @@ def test_notebook_executes(path):
     if path.name == "04_coursework.ipynb":
         assert text.count("not answered yet") == 5   # runs unfilled, no errors
     if path.name == "06_rig_validation.ipynb":   # the synthetic fit found its arm again
-        assert "{'rigidity_scale_1': 0.60" in text and "'torque_scale_1': 0.80" in text
+        found = {k: float(v) for k, v in re.findall(r"'(\w+_scale_1)': ([0-9.]+)", text)}
+        assert found == pytest.approx({"rigidity_scale_1": 0.6, "torque_scale_1": 0.8},
+                                      rel=0.01), found

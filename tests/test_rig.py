@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from tlfmctl.params import GAUGE_NOISE_RMS, IDENTIFIED_PARAMS, TLFMParams
-from tlfmctl.rig import (COLUMNS, FIT_COLUMNS, QUANSER_GAUGE_FILTER, LoggedReference, RigRun,
+from tlfmctl.rig import (COLUMNS, DEFAULT_FIT, FIT_COLUMNS, FIT_PARAMETERS, QUANSER_GAUGE_FILTER,
+                         LoggedReference, RigRun,
                          apply_parameters, design_params, fit, gauge_noise_rms,
                          identified_params, load_run, quanser_lqr, raw_gauge, replay,
                          sensor_study)
@@ -93,6 +94,30 @@ def test_replay_returns_the_run_s_columns_and_converges_in_its_step():
     assert abs(sim["theta1_deg"][-1] - short["theta1_ref_deg"][-1]) < 1.0
 
 
+
+def test_a_replay_with_sticking_joints_converges_and_is_continuous_in_the_parameters(
+        monkeypatch):
+    """Joint 2 sticks and slips under stage 1's reaction (0 to 3 s). Its ROS2 steps
+    converge: 0.25 ms steps within 0.01 deg and 0.01 A of 0.025 ms ones (measured 0.002
+    deg, 0.003 A). And a 1e-6 change of a parameter moves the replay by little: with
+    the sample's first matrix for all its steps (before 2026-12-21) it moved joint 2's
+    current command by 1.4 of its spread and link 1's deflection by 0.96."""
+    import tlfmctl.stepping as stepping
+    from tlfmctl.stepping import ROSENBROCK_STEP
+
+    short = RUN.window(0.0, 3.0)
+    arm = identified_params()
+    sim = replay(short, arm)
+    nudged = replay(short, arm.replace(drive_efficiency=(arm.drive_efficiency[0],
+                                                         arm.drive_efficiency[1] * (1 + 1e-6))))
+    moved = {c: np.abs(nudged[c] - sim[c]).max() / np.std(sim[c])
+             for c in ("theta2_deg", "defl1_deg", "current2_cmd_A")}
+    assert max(moved.values()) < 0.05, moved       # measured 0.011 (an encoder count)
+    monkeypatch.setattr(stepping, "ROSENBROCK_STEP", ROSENBROCK_STEP / 10)
+    fine = replay(short, arm)
+    assert np.abs(fine["theta2_deg"] - sim["theta2_deg"]).max() < 0.01
+    assert np.abs(fine["current2_cmd_A"] - sim["current2_cmd_A"]).max() < 0.01
+
 def test_the_datasheet_arm_is_unstable_under_quanser_s_loop_and_the_identified_one_is_not():
     """The rig-data README's finding, reproduced: without joint friction the fast
     joint-velocity loops are undamped and the currents go into a limit cycle."""
@@ -118,12 +143,10 @@ STAGE_1 = ("theta1_deg", "defl1_deg", "current1_cmd_A")
 def test_fit_recovers_parameters_of_a_synthetic_run():
     """A run replayed on a known arm, fitted from a start 30 % off: the fit finds link 1's
     stiffness and drive 1's torque scale (an independent check of the whole chain) from
-    stage 1's columns. Joint 2 without Coulomb friction here: it sits still while stage 1
-    moves, and where a sticking joint 2 slips changes discontinuously with the parameters
-    (`FIT_STEP`), which on the identified arm leaves the torque scale 9 % off."""
+    stage 1's columns, with joint 2 sticking and slipping under stage 1's reaction (until
+    the stepper's fix of 2026-12-21 that left the torque scale 9 % off, `FIT_STEP`)."""
     short = RUN.window(0.0, 2.0)
-    base = identified_params().replace(joint_coulomb=(identified_params().joint_coulomb[0],
-                                                      0.0))
+    base = identified_params()
     truth = {"rigidity_scale_1": 0.6, "torque_scale_1": 0.8}
     synthetic = replay(short, apply_parameters(base, truth))
     res = fit(synthetic, base, parameters=list(truth), columns=STAGE_1,
@@ -143,8 +166,7 @@ def test_runs_of_both_of_quansers_loops_are_fitted_at_once():
     from tlfmctl.rig import run_feedbacks
 
     short = RUN.window(0.0, 2.0)
-    base = identified_params().replace(joint_coulomb=(identified_params().joint_coulomb[0],
-                                                      0.0))
+    base = identified_params()
     truth = {"rigidity_scale_1": 0.6, "torque_scale_1": 0.8}
     arm = apply_parameters(base, truth)
     runs = [replay(short, arm, feedback="full"), replay(short, arm, feedback="partial")]
@@ -173,8 +195,7 @@ def test_multistart_fits_find_the_synthetic_truth_and_say_how_far_apart_they_end
     from tlfmctl.rig import fit_multistart
 
     short = RUN.window(0.0, 2.0)
-    base = identified_params().replace(joint_coulomb=(identified_params().joint_coulomb[0],
-                                                      0.0))
+    base = identified_params()
     truth = {"rigidity_scale_1": 0.6, "torque_scale_1": 0.8}
     synthetic = replay(short, apply_parameters(base, truth))
     found = fit_multistart(synthetic, base, starts=2, seed=4, parameters=list(truth),
@@ -206,8 +227,7 @@ def test_cross_validation_scores_what_the_fit_did_not_see():
     from tlfmctl.rig import cross_validation
 
     short = RUN.window(0.0, 3.0)
-    base = identified_params().replace(joint_coulomb=(identified_params().joint_coulomb[0],
-                                                      0.0))
+    base = identified_params()
     truth = {"rigidity_scale_1": 0.6, "torque_scale_1": 0.8}
     arm = apply_parameters(base, truth)
     synthetic = replay(short, arm)
@@ -310,30 +330,39 @@ def test_a_users_csv_comes_in_through_a_column_map_and_units(tmp_path):
         load_run(latin)
 
 
-def test_quarc_mat_logs_of_a_model_run_under_other_names_come_back(tmp_path):
-    """The model's own replay written as QUARC logs: two To File matrices (time first,
-    radians) in one file, a To Workspace structure with time (mA) in another."""
+def _quarc_logs(folder, sim):
+    """A run as QUARC logs under other names: two To File matrices (time first, radians)
+    in angles.mat, a To Workspace structure with time (mA) in drives.mat; the files, the
+    column map and the units that read them back."""
     from scipy.io import savemat
 
-    sim = replay(RUN.window(0.0, 0.6), identified_params())
     t = sim.t
-    rad = [math.radians(1.0)]
-    joints = np.vstack([t] + [sim[c] * rad[0] for c in ("theta1_ref_deg", "theta1_deg",
-                                                        "theta2_ref_deg", "theta2_deg")])
-    gauges = np.vstack([t, sim["defl1_deg"] * rad[0], sim["defl2_deg"] * rad[0]])
+    rad = math.radians(1.0)
+    joints = np.vstack([t] + [sim[c] * rad for c in ("theta1_ref_deg", "theta1_deg",
+                                                     "theta2_ref_deg", "theta2_deg")])
+    gauges = np.vstack([t, sim["defl1_deg"] * rad, sim["defl2_deg"] * rad])
     currents = np.column_stack([sim[c] * 1e3 for c in ("current1_cmd_A", "current1_A",
                                                       "current2_cmd_A", "current2_A")])
-    savemat(tmp_path / "angles.mat", {"joints": joints, "gauges": gauges})
-    savemat(tmp_path / "drives.mat", {"amps": {"time": t[:, None],
-                                               "signals": {"values": currents}}})
+    savemat(folder / "angles.mat", {"joints": joints, "gauges": gauges})
+    savemat(folder / "drives.mat", {"amps": {"time": t[:, None],
+                                             "signals": {"values": currents}}})
     columns = {"theta1_ref_deg": "joints[0]", "theta1_deg": "joints[1]",
                "theta2_ref_deg": "joints[2]", "theta2_deg": "joints[3]",
                "defl1_deg": "gauges[0]", "defl2_deg": "gauges[1]",
                "current1_cmd_A": "amps[0]", "current1_A": "amps[1]",
                "current2_cmd_A": "amps[2]", "current2_A": "amps[3]"}
     units = {c: "rad" if c.endswith("_deg") else "mA" for c in columns}
-    run = load_run([tmp_path / "angles.mat", tmp_path / "drives.mat"], columns=columns,
-                   units=units)
+    return [folder / "angles.mat", folder / "drives.mat"], columns, units, joints, gauges
+
+
+def test_quarc_mat_logs_of_a_model_run_under_other_names_come_back(tmp_path):
+    """The model's own replay written as QUARC logs: two To File matrices (time first,
+    radians) in one file, a To Workspace structure with time (mA) in another."""
+    from scipy.io import savemat
+
+    sim = replay(RUN.window(0.0, 0.6), identified_params())
+    files, columns, units, joints, gauges = _quarc_logs(tmp_path, sim)
+    run = load_run(files, columns=columns, units=units)
     for c in COLUMNS:
         np.testing.assert_allclose(run[c], sim[c], rtol=1e-12, atol=1e-12)
     assert run.checksum != RUN.checksum
@@ -347,6 +376,66 @@ def test_quarc_mat_logs_of_a_model_run_under_other_names_come_back(tmp_path):
     with pytest.raises(ValueError, match="not logged at the same times"):
         load_run([tmp_path / "short.mat", tmp_path / "drives.mat"], columns=columns,
                  units=units)
+
+
+@pytest.mark.slow
+def test_a_model_run_in_quarc_logs_fits_back_saves_designs_and_exports_c(tmp_path):
+    """Issue 23's path for a user's own rig, on a run the model wrote itself: 3.5 s of
+    the shipped run's references (stage 1's first move, stage 2's from 2.5 s) on the
+    identified arm (Coulomb friction on both joints, joint 2 sticking under stage 1's
+    moves), logged as QUARC files under other names. It loads through a column map;
+    `fit`, from its default start (the hand calibration, the gauges at 1: up to 30 % off
+    the truth), finds each of the eleven parameters within 2 % (measured within 0.8 %);
+    the fitted arm saves and reloads exactly; the digital composite designed on it,
+    exported as C and compiled, steps as the Python controller to 1e-9."""
+    import ctypes
+
+    from test_export import CC, _compile, _recorded_inputs
+
+    from tlfmctl import TLFM
+    from tlfmctl.closedloop import design_gains, digital_controller
+    from tlfmctl.rig import fit_provenance
+
+    truth = identified_params()
+    files, columns, units, _, _ = _quarc_logs(tmp_path, replay(RUN.window(0.0, 3.5), truth))
+    run = load_run(files, columns=columns, units=units)
+    base = TLFMParams()
+    found = fit(run, base)
+    exact = {n: _fit_value(truth, base, n) for n in DEFAULT_FIT}
+    for name, value in exact.items():
+        assert found.values[name] == pytest.approx(value, rel=0.02), (name, found.values)
+    assert max(abs(found.start[n] / exact[n] - 1) for n in exact) > 0.2   # a start well off
+    path = found.params.to_file(tmp_path / "arm.json",
+                                provenance=fit_provenance(found, [run], "the test"))
+    again = TLFMParams.from_file(path)
+    assert again == found.params
+    if CC is None:
+        pytest.skip("no C compiler on this machine (the fit, save and reload passed)")
+    arm = TLFM(design_params(again))
+    gains = design_gains(arm, "composite", sample_time=0.002)
+    times, readings, refs = _recorded_inputs(arm, "composite", gains, False, T=2.0)
+    ctrl = digital_controller(arm, "composite", 0.002, gains)
+    state, step = _compile(tmp_path, arm, "composite", gains)
+    xc, command, worst, scale = np.zeros(ctrl.nstates), (ctypes.c_double * 8)(), 0.0, 0.0
+    for t, r, ref in zip(times, readings, refs):
+        u = np.concatenate([r, ref])
+        out = np.asarray(ctrl.output(t, xc, u))
+        xc = ctrl.dynamics(t, xc, u) if ctrl.nstates else xc
+        step(ctypes.byref(state), (ctypes.c_double * len(r))(*r),
+             (ctypes.c_double * 6)(*ref), command)
+        worst = max(worst, float(np.max(np.abs(np.array(command[:]) - out))))
+        scale = max(scale, float(np.abs(out).max()))
+    assert scale > 0.1 and worst <= 1e-9 * scale, (worst, scale)
+
+
+def _fit_value(params, base, name):
+    """Parameter `name` of `FIT_PARAMETERS` as `fit` reports it for the arm `params`: the
+    field itself, or a scale of `base` 's."""
+    field, index, kind, _ = FIT_PARAMETERS[name]
+    value, start = getattr(params, field), getattr(base, field)
+    if index is not None:
+        value, start = value[index], start[index]
+    return float(value / start if kind == "scale" else value)
 
 
 def test_to_csv_round_trips_and_never_overwrites_unasked(tmp_path):

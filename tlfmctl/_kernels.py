@@ -23,10 +23,12 @@ import numpy as np
 
 from .model import COULOMB_SMOOTHING
 
-__all__ = ["tables", "accelerations", "state_derivative", "rk4_steps", "ros2_factor",
+__all__ = ["tables", "accelerations", "state_derivative", "rk4_steps", "ros2_matrix",
            "ros2_steps"]
 
 _V_S = COULOMB_SMOOTHING
+ROS2_GAMMA = 1 + 1 / math.sqrt(2)
+"""gamma of ROS2, `tlfmctl.stepping.ROSENBROCK_GAMMA` (which is this one)."""
 
 
 def tables(arms):
@@ -161,14 +163,15 @@ def rk4_steps(n0, nt, ht, k, d, c, x, tau, h, amp, steps, skip):
     """`steps` classical RK4 steps of h for every member not in `skip`: x (B, 2 n) is
     advanced in place."""
     _held_steps(n0, nt, ht, k, d, c, np.empty((0, 0, 0)), np.empty((0, 0), dtype=np.int64),
-                x, tau, h, amp, steps, skip, False)
+                np.empty((0, 0, 0)), np.empty((0, 0)), x, tau, h, amp, steps, skip, False)
 
 
 @numba.njit(cache=True)
-def _held_steps(n0, nt, ht, k, d, c, lu, piv, x, tau, h, amp, steps, skip, ros2):
+def _held_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, x, tau, h, amp, steps, skip, ros2):
     """`steps` steps of h under the held torque for every member not in `skip`, x (B, 2 n)
-    advanced in place: ROS2 on the factorised matrices `lu`, `piv` of `ros2_factor`
-    (`ros2`; k1 = M^-1 f(x), k2 = M^-1 (f(x + h k1) - 2 k1), x + h (1.5 k1 + 0.5 k2)),
+    advanced in place: ROS2 on the sample's matrices `lu`, `piv`, `z`, `slope` of
+    `ros2_matrix` (`ros2`; W = I - gamma h J with the friction columns of J at each step's
+    own state, k1 = W^-1 f(x), k2 = W^-1 (f(x + h k1) - 2 k1), x + h (1.5 k1 + 0.5 k2)),
     else classical RK4."""
     b, size = x.shape
     n = size // 2
@@ -178,6 +181,8 @@ def _held_steps(n0, nt, ht, k, d, c, lu, piv, x, tau, h, amp, steps, skip, ros2)
     k3 = np.empty(size)
     k4 = np.empty(size)
     y = np.empty(size)
+    change = np.empty(2)
+    gh = ROS2_GAMMA * h
     for i in range(b):
         arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i])
         if skip[i]:
@@ -186,13 +191,15 @@ def _held_steps(n0, nt, ht, k, d, c, lu, piv, x, tau, h, amp, steps, skip, ros2)
         for _ in range(steps):
             _rhs(arm, xi, tau[i], amp, k1, mass, g, forms)
             if ros2:
-                _lu_solve(lu[i], piv[i], k1)
+                for j in range(2):
+                    change[j] = gh * (_friction_slope(c[i][j], xi[n + j]) - slope[i, j])
+                _w_solve(lu[i], piv[i], z[i], change, k1)
                 for j in range(size):
                     y[j] = xi[j] + h * k1[j]
                 _rhs(arm, y, tau[i], amp, k2, mass, g, forms)
                 for j in range(size):
                     k2[j] -= 2 * k1[j]
-                _lu_solve(lu[i], piv[i], k2)
+                _w_solve(lu[i], piv[i], z[i], change, k2)
                 for j in range(size):
                     xi[j] = xi[j] + h * (1.5 * k1[j] + 0.5 * k2[j])
                 continue
@@ -210,25 +217,45 @@ def _held_steps(n0, nt, ht, k, d, c, lu, piv, x, tau, h, amp, steps, skip, ros2)
 
 
 @numba.njit(cache=True)
-def ros2_factor(n0, nt, ht, k, d, c, x, tau, h, gamma):
-    """ROS2's matrix I - gamma h J of every member, J the Jacobian of the held arm at x
-    (central differences of step 1e-7 max(1, |x_j|), the disturbance left out, as
-    `held_stepper`), LU-factorised with partial pivoting: (lu (B, 2n, 2n), piv (B, 2n))."""
+def _friction_slope(c, v):
+    """d/dv of the smoothed Coulomb friction c tanh(v / v_s): c sech^2(v / v_s) / v_s."""
+    t = math.tanh(v / _V_S)
+    return c * (1.0 - t * t) / _V_S
+
+
+@numba.njit(cache=True)
+def ros2_matrix(n0, nt, ht, k, d, c, x, tau, h):
+    """What ROS2's steps in a sample are built from, for every member at the sample's
+    first state x: (lu (B, 2n, 2n), piv (B, 2n), z (B, 2n, 2), slope (B, 2)). lu, piv
+    factorise A = I - gamma h J (LU with partial pivoting, as LAPACK's getrf), J the
+    Jacobian of the held arm (central differences of step 1e-7 max(1, |x_j|), the
+    disturbance left out, as `held_stepper`); slope holds the joints' friction slopes
+    (`_friction_slope`) and z = A^-1 u_j, u_j the friction's column direction (zero on
+    q', M^-1's column j on q'': q'' is linear in the torques, so it is dq''/dtau_j). A
+    step's own matrix W = A + gamma h (s_j(x) - slope_j) u_j e_(n+j)^T, its friction
+    columns at its own state, is then solved through A's factors (`_w_solve`): a joint
+    that begins to stick within the sample is stiff there (F / v_s on joint 2's inertia,
+    about 3e6 1/s), and with A alone the steps were a chaotic map
+    (`tlfmctl.stepping.ROSENBROCK_STEP`)."""
     b, size = x.shape
     n = size // 2
     mass, g, forms = _scratch(n)
     plus = np.empty(n)
     minus = np.empty(n)
     y = np.empty(size)
+    gh = ROS2_GAMMA * h
     lu = np.zeros((b, size, size))
     piv = np.zeros((b, size), dtype=np.int64)
+    z = np.zeros((b, size, 2))
+    slope = np.zeros((b, 2))
+    column = np.empty(size)
     for i in range(b):
         arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i])
         a = lu[i]
         for j in range(size):
             a[j, j] = 1.0
         for j in range(n):
-            a[j, n + j] = -gamma * h
+            a[j, n + j] = -gh
         xi = x[i]
         for col in range(size):
             e = 1e-7 * max(1.0, abs(xi[col]))
@@ -239,24 +266,71 @@ def ros2_factor(n0, nt, ht, k, d, c, x, tau, h, gamma):
             y[col] = xi[col] - e
             _qdd(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], minus, mass, g, forms)
             for j in range(n):
-                a[n + j, col] -= (gamma * h) * ((plus[j] - minus[j]) / (2 * e))
-        for col in range(size):   # LU with partial pivoting, as LAPACK's getrf
-            p = col
-            big = abs(a[col, col])
-            for r in range(col + 1, size):
-                if abs(a[r, col]) > big:
-                    big = abs(a[r, col])
-                    p = r
-            piv[i, col] = p
-            if p != col:
-                for j in range(size):
-                    a[col, j], a[p, j] = a[p, j], a[col, j]
-            for r in range(col + 1, size):
-                a[r, col] /= a[col, col]
-                f = a[r, col]
-                for j in range(col + 1, size):
-                    a[r, j] -= f * a[col, j]
-    return lu, piv
+                a[n + j, col] -= gh * ((plus[j] - minus[j]) / (2 * e))
+        _lu_factor(a, piv[i])
+        for col in range(2):
+            e0 = 1.0 if col == 0 else 0.0
+            e1 = 1.0 - e0
+            t0, t1 = tau[i, 0], tau[i, 1]
+            _qdd(arm, xi[:n], xi[n:], t0 + e0, t1 + e1, plus, mass, g, forms)
+            _qdd(arm, xi[:n], xi[n:], t0 - e0, t1 - e1, minus, mass, g, forms)
+            for j in range(n):
+                column[j] = 0.0
+                column[n + j] = (plus[j] - minus[j]) / 2
+            _lu_solve(a, piv[i], column)
+            for j in range(size):
+                z[i, j, col] = column[j]
+            slope[i, col] = _friction_slope(c[i][col], xi[n + col])
+    return lu, piv, z, slope
+
+
+@numba.njit(cache=True)
+def _w_solve(lu, piv, z, change, v):
+    """v <- W^-1 v for W = A + sum_j change_j u_j e_(n+j)^T (`ros2_matrix`), through A's
+    factors and z = A^-1 [u_0 u_1] (Sherman-Morrison-Woodbury: a 2 x 2 system on the two
+    joint-rate components)."""
+    _lu_solve(lu, piv, v)
+    if change[0] == 0.0 and change[1] == 0.0:
+        return
+    n = v.shape[0] // 2
+    m00 = 1.0 + z[n, 0] * change[0]
+    m01 = z[n, 1] * change[1]
+    m10 = z[n + 1, 0] * change[0]
+    m11 = 1.0 + z[n + 1, 1] * change[1]
+    det = m00 * m11 - m01 * m10
+    w0 = change[0] * (m11 * v[n] - m01 * v[n + 1]) / det
+    w1 = change[1] * (m00 * v[n + 1] - m10 * v[n]) / det
+    for j in range(v.shape[0]):
+        v[j] -= z[j, 0] * w0 + z[j, 1] * w1
+
+
+@numba.njit(cache=True)
+def _friction_slope(c, v):
+    """d/dv of the smoothed Coulomb friction c tanh(v / v_s): c sech^2(v / v_s) / v_s."""
+    t = math.tanh(v / _V_S)
+    return c * (1.0 - t * t) / _V_S
+
+
+@numba.njit(cache=True)
+def _lu_factor(a, piv):
+    """a = P L U in place, partial pivoting, as LAPACK's getrf (piv its row swaps)."""
+    size = a.shape[0]
+    for col in range(size):
+        p = col
+        big = abs(a[col, col])
+        for r in range(col + 1, size):
+            if abs(a[r, col]) > big:
+                big = abs(a[r, col])
+                p = r
+        piv[col] = p
+        if p != col:
+            for j in range(size):
+                a[col, j], a[p, j] = a[p, j], a[col, j]
+        for r in range(col + 1, size):
+            a[r, col] /= a[col, col]
+            f = a[r, col]
+            for j in range(col + 1, size):
+                a[r, j] -= f * a[col, j]
 
 
 @numba.njit(cache=True)
@@ -279,7 +353,8 @@ def _lu_solve(a, piv, v):
 
 
 @numba.njit(cache=True)
-def ros2_steps(n0, nt, ht, k, d, c, lu, piv, x, tau, h, amp, steps, skip):
-    """`steps` ROS2 steps of h on the factorised matrices of `ros2_factor`: k1 = M^-1
-    f(x), k2 = M^-1 (f(x + h k1) - 2 k1), x + h (1.5 k1 + 0.5 k2); x advanced in place."""
-    _held_steps(n0, nt, ht, k, d, c, lu, piv, x, tau, h, amp, steps, skip, True)
+def ros2_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, x, tau, h, amp, steps, skip):
+    """`steps` ROS2 steps of h on the sample's matrices of `ros2_matrix`, each step's W
+    with the friction columns at its own state (`_w_solve`): k1 = W^-1 f(x), k2 = W^-1
+    (f(x + h k1) - 2 k1), x + h (1.5 k1 + 0.5 k2); x advanced in place."""
+    _held_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, x, tau, h, amp, steps, skip, True)

@@ -28,16 +28,25 @@ RK4's amplitude error on that mode is then about (omega_max h)^6 / 144 = 1e-4 pe
 
 ROSENBROCK_STEP = 2.5e-4
 """Largest ROS2 step (s) on an arm with stiff (Coulomb) joint friction: a joint sticks and
-slips within v_s = `model.COULOMB_SMOOTHING`, where one Jacobian per sample is least
-accurate. Replaying the shipped rig run (docs/rig.md) with the hand-calibrated arm, steps
-of 0.5 and 0.25 ms leave joint 2 within 0.66 and 0.27 deg of 0.125 ms steps (its current
-command within 0.26 and 0.14 A; NRMSE fits within 3.8 and 0.5 points)."""
+slips within v_s = `model.COULOMB_SMOOTHING`. Replaying the shipped rig run (docs/rig.md),
+steps of 0.25 ms leave joint 2 within 0.002 deg of 0.025 ms steps and its current command
+within 0.003 A, on the identified and on the hand-calibrated arm (0.5 ms steps: 0.005 and
+0.15 deg; 1 ms: 0.40 and 0.46 deg). Each step's matrix carries the friction's stiffness at
+its own state (`ROSENBROCK_GAMMA`). Until 2026-12-21 the sample's first matrix served all
+its steps: where a joint began to stick within the sample the steps were nearly explicit
+on a 3e6 1/s mode, and the replay became a chaotic map of the parameters (a 1e-6 change of
+one moved joint 2's current command by 1.4 of its spread and link 1's deflection by 0.96;
+now 0.011 and 0.002), which `fit` took for friction's roughness and the reports' friction
+runs for round-off (1 to 40 % moves)."""
 
 
-ROSENBROCK_GAMMA = 1 + 1 / math.sqrt(2)
+ROSENBROCK_GAMMA = _kernels.ROS2_GAMMA
 """gamma of the two-stage Rosenbrock method ROS2 (Verwer, Spee, Blom and Hundsdorfer
-1999, SIAM J. Sci. Comput. 20(4)): L-stable, second order for any Jacobian
-approximation, so one Jacobian per sample serves all its steps."""
+1999, SIAM J. Sci. Comput. 20(4)), 1 + 1 / sqrt(2): L-stable, and second order for any
+Jacobian approximation, so the sample's first Jacobian serves its steps for accuracy. Not
+for stability: a joint that starts to stick within the sample is stiff there and not in
+that Jacobian, so each step moves the Jacobian's friction columns (M^-1 times the
+friction's slope, `_kernels.ros2_matrix`) to its own state."""
 
 
 def run_times(T, output_dt):
@@ -153,16 +162,20 @@ def held_stepper(plant, h, rhs):
     (`ROSENBROCK_GAMMA`) with the Jacobian of the arm's own dynamics under the held
     torque (central differences at the sample's first state, all in one batched call of
     `TLFM.accelerations`; a disturbance in ``rhs`` is left out of it, which costs ROS2 no
-    order) and one LU factorisation per sample.
+    order), its friction columns moved to each step's own state and factorised there.
     """
     if not is_stiff(friction_rate(plant), h):
         return rk4_hold(h, rhs)
 
-    g = ROSENBROCK_GAMMA
+    gh = ROSENBROCK_GAMMA * h
     n = plant.n_dof
     eye = np.eye(2 * n)
     jac = np.zeros((2 * n, 2 * n))
     jac[:n, n:] = np.eye(n)
+    coulomb = np.asarray(plant.params.joint_coulomb, dtype=float)
+
+    def slopes(x):
+        return coulomb * (1 - np.tanh(x[n:n + 2] / COULOMB_SMOOTHING) ** 2) / COULOMB_SMOOTHING
 
     def hold(t, x, tau):
         e = 1e-7 * np.maximum(1.0, np.abs(x))
@@ -170,11 +183,19 @@ def held_stepper(plant, h, rhs):
         qdd = plant.accelerations(points[:, :n], points[:, n:],
                                   np.broadcast_to(tau, (2 * x.size, 2)).copy(), check=False)
         jac[n:] = ((qdd[:x.size] - qdd[x.size:]) / (2 * e[:, None])).T
-        lu = lu_factor(eye - g * h * jac)
+        a = eye - gh * jac
+        pushes = np.concatenate([tau + np.eye(2), tau - np.eye(2)])
+        qdd = plant.accelerations(np.tile(x[:n], (4, 1)), np.tile(x[n:], (4, 1)), pushes,
+                                  check=False)
+        inv = ((qdd[:2] - qdd[2:]) / 2).T            # M^-1's joint columns: dq''/dtau
+        slope = slopes(x)
 
         def step(tj, x, count=1):
             for j in range(count):
                 s = tj + j * h
+                w = a.copy()   # the friction columns at this step's state (ROSENBROCK_GAMMA)
+                w[n:, n:n + 2] += gh * inv * (slopes(x) - slope)
+                lu = lu_factor(w)
                 k1 = lu_solve(lu, rhs(s, x, tau))
                 k2 = lu_solve(lu, rhs(s + h, x + h * k1, tau) - 2 * k1)
                 x = x + h * (1.5 * k1 + 0.5 * k2)
@@ -251,10 +272,10 @@ def held_batch_stepper(plants, h, disturbance=0.0):
     returns ``step(t, x, count=1, skip=None) -> x(t + count h)``, the members in `skip`
     (a boolean mask) left where they are. RK4, or ROS2 when the joints' friction is
     stiff at h (one rule for the whole batch: group members by it, as `sampled_runs` and
-    `tlfmctl.rig.replay_batch` do), with one Jacobian and LU factorisation per member and
-    sample, as the single stepper. `disturbance` is the amplitude of the paper's
-    disturbance (`tlfmctl.controllers.disturbance_system`) added to the held torque, 0
-    for none."""
+    `tlfmctl.rig.replay_batch` do), with one Jacobian per member and sample whose friction
+    columns each step moves to its own state, as the single stepper. `disturbance` is
+    the amplitude of the paper's disturbance (`tlfmctl.controllers.disturbance_system`)
+    added to the held torque, 0 for none."""
     tables = plants._tables
     amp = float(disturbance)
     none = np.zeros(plants.size, dtype=bool)
@@ -275,12 +296,11 @@ def held_batch_stepper(plants, h, disturbance=0.0):
 
     def hold(t, x, tau):
         tau = np.ascontiguousarray(tau, dtype=float)
-        lu, piv = _kernels.ros2_factor(*tables, np.ascontiguousarray(x, dtype=float), tau, h,
-                                       ROSENBROCK_GAMMA)
+        parts = _kernels.ros2_matrix(*tables, np.ascontiguousarray(x, dtype=float), tau, h)
 
         def step(tj, x, count=1, skip=None):
             x = np.array(x, dtype=float)
-            _kernels.ros2_steps(*tables, lu, piv, x, tau, h, amp, count, mask(skip))
+            _kernels.ros2_steps(*tables, *parts, x, tau, h, amp, count, mask(skip))
             return x
         return step
     return hold

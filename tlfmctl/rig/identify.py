@@ -43,11 +43,13 @@ scales and gauge gains."""
 
 
 FIT_STEP = 0.05
-"""Relative step of `fit` 's forward differences. Joint 2 sticks and slips under the
-reaction of stage 1's moves, and where it sticks changes discontinuously with the
-parameters: on the shipped run a 1 % change of one parameter moves joint 2's and its
-current's misfits by up to 50 %, so a 1 % difference quotient measures that noise, not the
-slope. 5 % steps average over it."""
+"""Relative step of `fit` 's central differences. The encoders' counts make the replay a
+step function of the parameters at the finest scale (a 1e-6 change of one parameter moves
+joint 2's current command by up to 1 % of its spread, where a count flips), so 2 % central
+steps measure that and stop a synthetic fit's torque scale 2 4 % off its truth; 5 % steps
+land each of the eleven parameters within 0.6 % of it (the forward 5 % steps of before
+landed within 3 %: their O(step) error). Until 2026-12-21 a 1e-6 change moved the
+misfits by a whole spread: the stepper's chaos, not the arm's (`ROSENBROCK_STEP`)."""
 
 
 HAND_CALIBRATION = {"rigidity_scale_1": 0.5, "rigidity_scale_2": 0.8, "modal_damping": 0.05,
@@ -191,14 +193,9 @@ def _batch_residuals(runs, base, names, vs, n_modes, feedbacks, columns=FIT_COLU
     return [None if r is None else np.concatenate(r) for r in out]
 
 
-def _columns(args):
-    """The residuals of a chunk of the Jacobian's columns, one batch."""
-    runs, base, names, v, js, steps, n_modes, feedbacks, columns = args
-    vs = []
-    for j, step in zip(js, steps):
-        w = np.array(v, dtype=float)
-        w[j] += step
-        vs.append(w)
+def _points(args):
+    """The residuals at a chunk of parameter vectors, one batch."""
+    runs, base, names, vs, n_modes, feedbacks, columns = args
     return _batch_residuals(runs, base, names, vs, n_modes, feedbacks, columns)
 
 
@@ -208,17 +205,33 @@ def _diverged(runs):
     return 10.0 / math.sqrt(len(runs[0].t))
 
 
-def _difference_jacobian(mapper, runs, base, names, v, f0, steps, n_modes, feedbacks,
-                         columns, chunks=1):
-    """Forward differences of `_residuals` at v with `steps`, a column per parameter:
-    the columns in `chunks` batches (`replay_batch`), run by ``mapper`` (`map`, or an
+def _difference_jacobian(mapper, runs, base, names, v, steps, n_modes, feedbacks, columns,
+                         chunks=1):
+    """Central differences of `_residuals` at v, a column per parameter: parameter j at
+    v_j +- steps_j within its bounds (`FIT_PARAMETERS`; one-sided at a bound), the 2 len(v)
+    points in `chunks` batches (`replay_batch`) run by ``mapper`` (`map`, or an
     executor's, one chunk per worker)."""
-    order = np.array_split(np.arange(len(v)), max(1, min(int(chunks), len(v))))
-    tasks = [(runs, base, names, v, list(js), [steps[j] for j in js], n_modes, feedbacks,
-              columns) for js in order if len(js)]
-    cols = [c for part in mapper(_columns, tasks) for c in part]
-    return np.stack([(np.full_like(f0, _diverged(runs)) if c is None else c) - f0
-                     for c in cols], axis=1) / steps
+    lower = np.array([FIT_PARAMETERS[n][3][0] for n in names])
+    upper = np.array([FIT_PARAMETERS[n][3][1] for n in names])
+    v = np.asarray(v, dtype=float)
+    # (a bound clips one side; a value outside its bounds, as `sensitivity` may
+    # take, keeps the other side a step away)
+    plus = np.minimum(v + steps, np.maximum(upper, v))
+    minus = np.maximum(v - steps, np.minimum(lower, v))
+    points = []
+    for j in range(len(v)):
+        for end in (plus, minus):
+            w = v.copy()
+            w[j] = end[j]
+            points.append(w)
+    order = np.array_split(np.arange(len(points)), max(1, min(int(chunks), len(points))))
+    tasks = [(runs, base, names, [points[i] for i in part], n_modes, feedbacks, columns)
+             for part in order if len(part)]
+    size = sum(len(r.t) for r in runs) * len(columns)
+    f = [np.full(size, _diverged(runs)) if c is None else c
+         for part in mapper(_points, tasks) for c in part]
+    return np.stack([(f[2 * j] - f[2 * j + 1]) / (plus[j] - minus[j])
+                     for j in range(len(v))], axis=1)
 
 
 def check_runs(runs):
@@ -237,9 +250,9 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
     run's references) and compares `FIT_COLUMNS`, each normalised by its spread (so the
     cost is the NRMSE's square, summed); `scipy.optimize.least_squares` (trust-region
     reflective, within the bounds of `FIT_PARAMETERS`) moves the parameters, with a
-    forward-difference Jacobian of relative step `diff_step` (friction makes the cost
-    rough at small steps: `FIT_STEP`), its columns replayed as one batch
-    (`replay_batch`), or as `jobs` batches on as many processes.
+    central-difference Jacobian of relative step `diff_step` (the encoders' counts make
+    the cost rough at small steps: `FIT_STEP`), its 2 x len(parameters) points replayed
+    as one batch (`replay_batch`), or as `jobs` batches on as many processes.
 
     Parameters
     ----------
@@ -311,12 +324,9 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
         executor = process_pool(int(jobs))
 
     def jacobian(v):
-        f0 = residuals(v)
         steps = diff_step * np.maximum(np.abs(v), 1e-2)
-        steps = np.where(v + steps > upper, -steps, steps)
         return _difference_jacobian(executor.map if executor else map, runs, base, names,
-                                    v, f0, steps, n_modes, feedbacks, columns,
-                                    chunks=int(jobs))
+                                    v, steps, n_modes, feedbacks, columns, chunks=int(jobs))
 
     try:
         res = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper),
@@ -368,7 +378,7 @@ def _spread(jac, fun, names):
 def sensitivity(runs, params=None, *, parameters=tuple(FIT_PARAMETERS), n_modes=2,
                 feedback="full", jobs=1, diff_step=FIT_STEP):
     """The fit's local picture at `params` without fitting: the residual Jacobian of
-    `fit` (forward differences, relative step `diff_step`, on `jobs` processes) for
+    `fit` (central differences, relative step `diff_step`, on `jobs` processes) for
     `parameters` taken as values of `params` (a scale is 1 there), and from it each
     parameter's one-sigma spread, their correlations and the pairs the data cannot
     separate. Default every parameter of `FIT_PARAMETERS`, the hub inertias included;
@@ -390,7 +400,7 @@ def sensitivity(runs, params=None, *, parameters=tuple(FIT_PARAMETERS), n_modes=
     if f0 is None:
         raise SimulationDiverged("the replay diverges at the parameters given", 0.0, "state")
     steps = diff_step * np.maximum(np.abs(v), 1e-2)
-    options = (runs, base, names, v, f0, steps, n_modes, feedbacks, FIT_COLUMNS)
+    options = (runs, base, names, v, steps, n_modes, feedbacks, FIT_COLUMNS)
     if jobs > 1:
         from ..workers import process_pool
         with process_pool(int(jobs)) as pool:
