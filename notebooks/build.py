@@ -727,14 +727,14 @@ for c in ("defl1_deg", "defl2_deg"):
 
 `rig.fit(runs, params, parameters=...)` is simulation-error least squares over replays.
 Here it recovers two parameters of a synthetic run (the model itself, with a known link-1
-stiffness and drive-1 torque scale, joint 2 without Coulomb friction so that it does not
-stick and slip) from a start 30 % off, on stage 1's columns; on your own rig, load your runs
-with `rig.load_run(path)` and start from `rig.identified_params()`. Where a joint sticks
-and slips the cost is rough, which is why `fit` differentiates with 5 % steps
-(`rig.FIT_STEP`, docs/rig.md).
+stiffness and drive-1 torque scale, joint 2 sticking and slipping under stage 1's moves)
+from a start 30 % off, on stage 1's columns; on your own rig, load your runs with
+`rig.load_run(path)` (CSV or QUARC `.mat` logs, docs/rig.md) and start from
+`rig.identified_params()`. The encoders' counts make the cost rough at the finest scale,
+which is why `fit` differentiates centrally with 5 % steps (`rig.FIT_STEP`, docs/rig.md).
 """),
     code("""
-base = p.replace(joint_coulomb=(p.joint_coulomb[0], 0.0))
+base = p
 truth = {"rigidity_scale_1": 0.6, "torque_scale_1": 0.8}
 synthetic = rig.replay(run.window(0.0, 2.0), rig.apply_parameters(base, truth))
 res = rig.fit(synthetic, base, parameters=list(truth), columns=("theta1_deg", "defl1_deg", "current1_cmd_A"),

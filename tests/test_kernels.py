@@ -71,3 +71,27 @@ def test_a_member_steps_the_same_bit_for_bit_in_any_batch():
         assert np.array_equal(alone(0.0, x[i:i + 1], 4)[0], together[i])
         if not skip[i]:
             assert np.array_equal(skipped[i], together[i])
+
+
+def test_a_joint_that_sticks_within_a_sample_is_stepped_as_by_finer_steps():
+    """Joint 2 slipping at -0.3 rad/s under a torque below its Coulomb friction sticks
+    within the sample. ROS2's 8 steps of `ROSENBROCK_STEP` end its rate within 1e-4 rad/s
+    of 160 steps of a twentieth (measured 1.4e-6; the sample's first matrix for every
+    step, before 2026-12-21, 0.015, and a matrix per step without finer steps 0.009),
+    and the compiled and the numpy steppers agree."""
+    arm = TLFM(TLFMParams(joint_coulomb=(0.3, 0.2)))
+    n = arm.n_dof
+    x = np.zeros(2 * n)
+    x[:2], x[n:n + 2] = (0.3, -0.2), (0.4, -0.3)
+    tau = np.array([0.1, -0.05])
+    h = ROSENBROCK_STEP
+
+    def steps(h, count):
+        return held_batch_stepper(ArmBatch([arm]), h, 0.0)(0.0, x[None], tau[None])(
+            0.0, x[None], count)[0]
+
+    coarse, fine = steps(h, 8), steps(h / 20, 160)
+    assert abs(fine[n + 1]) < 1e-3 < abs(x[n + 1])           # it stuck
+    assert np.abs(coarse - fine)[n:].max() < 1e-4
+    ref = held_stepper(arm, h, _numpy_rhs(arm, 0.0))(0.0, x, tau)(0.0, x, 8)
+    np.testing.assert_allclose(coarse, ref, rtol=1e-8, atol=1e-11)

@@ -30,6 +30,15 @@ _V_S = COULOMB_SMOOTHING
 ROS2_GAMMA = 1 + 1 / math.sqrt(2)
 """gamma of ROS2, `tlfmctl.stepping.ROSENBROCK_GAMMA` (which is this one)."""
 
+ROS2_RATE_TOLERANCE = COULOMB_SMOOTHING
+"""Largest difference (rad/s) between a ROS2 step's joint rates and its embedded
+first-order solution's before the step is taken again in finer steps (`_held_steps`):
+v_s, the width of the friction's sign, which a step must resolve where a joint sticks or
+slips (`tlfmctl.stepping.ROSENBROCK_STEP`)."""
+
+ROS2_MOST_SPLITS = 64
+"""Most finer steps one ROS2 step is taken again in."""
+
 
 def tables(arms):
     """The model tables of B arms of one mode count, stacked on a leading member axis:
@@ -162,17 +171,21 @@ def _rhs(arm, x, tau, amp, out, mass, g, forms):
 def rk4_steps(n0, nt, ht, k, d, c, x, tau, h, amp, steps, skip):
     """`steps` classical RK4 steps of h for every member not in `skip`: x (B, 2 n) is
     advanced in place."""
-    _held_steps(n0, nt, ht, k, d, c, np.empty((0, 0, 0)), np.empty((0, 0), dtype=np.int64),
-                np.empty((0, 0, 0)), np.empty((0, 0)), x, tau, h, amp, steps, skip, False)
+    none = np.empty((0, 0, 0))
+    _held_steps(n0, nt, ht, k, d, c, none, np.empty((0, 0), dtype=np.int64), none,
+                np.empty((0, 0)), none, none, x, tau, h, amp, steps, skip, False)
 
 
 @numba.njit(cache=True)
-def _held_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, x, tau, h, amp, steps, skip, ros2):
+def _held_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, jac, inv, x, tau, h, amp, steps, skip,
+                ros2):
     """`steps` steps of h under the held torque for every member not in `skip`, x (B, 2 n)
-    advanced in place: ROS2 on the sample's matrices `lu`, `piv`, `z`, `slope` of
-    `ros2_matrix` (`ros2`; W = I - gamma h J with the friction columns of J at each step's
-    own state, k1 = W^-1 f(x), k2 = W^-1 (f(x + h k1) - 2 k1), x + h (1.5 k1 + 0.5 k2)),
-    else classical RK4."""
+    advanced in place: ROS2 on the sample's matrices of `ros2_matrix` (`ros2`; W = I -
+    gamma h J with the friction columns of J at each step's own state, k1 = W^-1 f(x),
+    k2 = W^-1 (f(x + h k1) - 2 k1), x + h (1.5 k1 + 0.5 k2)), else classical RK4. A ROS2
+    step whose joint rates differ from its embedded first-order solution's (h (k1 + k2)
+    / 2) by more than `ROS2_RATE_TOLERANCE` is taken again as m steps of h / m
+    (`_fine_steps`, m from that difference)."""
     b, size = x.shape
     n = size // 2
     mass, g, forms = _scratch(n)
@@ -182,6 +195,9 @@ def _held_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, x, tau, h, amp, steps, s
     k4 = np.empty(size)
     y = np.empty(size)
     change = np.empty(2)
+    start = np.empty(size)
+    w = np.empty((size, size))
+    pv = np.empty(size, dtype=np.int64)
     gh = ROS2_GAMMA * h
     for i in range(b):
         arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i])
@@ -191,6 +207,8 @@ def _held_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, x, tau, h, amp, steps, s
         for _ in range(steps):
             _rhs(arm, xi, tau[i], amp, k1, mass, g, forms)
             if ros2:
+                for j in range(size):
+                    start[j] = xi[j]
                 for j in range(2):
                     change[j] = gh * (_friction_slope(c[i][j], xi[n + j]) - slope[i, j])
                 _w_solve(lu[i], piv[i], z[i], change, k1)
@@ -202,6 +220,13 @@ def _held_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, x, tau, h, amp, steps, s
                 _w_solve(lu[i], piv[i], z[i], change, k2)
                 for j in range(size):
                     xi[j] = xi[j] + h * (1.5 * k1[j] + 0.5 * k2[j])
+                miss = max(abs(k1[n] + k2[n]), abs(k1[n + 1] + k2[n + 1])) * h / 2
+                if miss > ROS2_RATE_TOLERANCE:
+                    m = min(ROS2_MOST_SPLITS, math.ceil(math.sqrt(miss / ROS2_RATE_TOLERANCE)))
+                    for j in range(size):
+                        xi[j] = start[j]
+                    _fine_steps(arm, xi, tau[i], amp, jac[i], inv[i], slope[i], c[i], h / m,
+                                m, k1, k2, y, w, pv, mass, g, forms)
                 continue
             for j in range(size):
                 y[j] = xi[j] + h / 2 * k1[j]
@@ -226,17 +251,18 @@ def _friction_slope(c, v):
 @numba.njit(cache=True)
 def ros2_matrix(n0, nt, ht, k, d, c, x, tau, h):
     """What ROS2's steps in a sample are built from, for every member at the sample's
-    first state x: (lu (B, 2n, 2n), piv (B, 2n), z (B, 2n, 2), slope (B, 2)). lu, piv
-    factorise A = I - gamma h J (LU with partial pivoting, as LAPACK's getrf), J the
-    Jacobian of the held arm (central differences of step 1e-7 max(1, |x_j|), the
-    disturbance left out, as `held_stepper`); slope holds the joints' friction slopes
-    (`_friction_slope`) and z = A^-1 u_j, u_j the friction's column direction (zero on
-    q', M^-1's column j on q'': q'' is linear in the torques, so it is dq''/dtau_j). A
-    step's own matrix W = A + gamma h (s_j(x) - slope_j) u_j e_(n+j)^T, its friction
-    columns at its own state, is then solved through A's factors (`_w_solve`): a joint
-    that begins to stick within the sample is stiff there (F / v_s on joint 2's inertia,
-    about 3e6 1/s), and with A alone the steps were a chaotic map
-    (`tlfmctl.stepping.ROSENBROCK_STEP`)."""
+    first state x: (lu (B, 2n, 2n), piv (B, 2n), z (B, 2n, 2), slope (B, 2), jac (B, n,
+    2n), inv (B, n, 2)). jac holds the q'' rows of J, the Jacobian of the held arm
+    (central differences of step 1e-7 max(1, |x_j|), the disturbance left out, as
+    `held_stepper`); lu, piv factorise A = I - gamma h J (LU with partial pivoting, as
+    LAPACK's getrf); inv holds M^-1's joint columns (dq''/dtau: q'' is linear in the
+    torques); slope the joints' friction slopes (`_friction_slope`); z = A^-1 u_j, u_j
+    zero on q' and inv's column j on q''. A step's own matrix W = A + gamma h (s_j(x) -
+    slope_j) u_j e_(n+j)^T, its friction columns at its own state, is solved through A's
+    factors (`_w_solve`): a joint that begins to stick within the sample is stiff there
+    (F / v_s on joint 2's inertia, about 3e6 1/s), and with A alone the steps were a
+    chaotic map (`tlfmctl.stepping.ROSENBROCK_STEP`). jac and inv build the matrices of
+    the finer steps (`_fine_steps`)."""
     b, size = x.shape
     n = size // 2
     mass, g, forms = _scratch(n)
@@ -248,6 +274,8 @@ def ros2_matrix(n0, nt, ht, k, d, c, x, tau, h):
     piv = np.zeros((b, size), dtype=np.int64)
     z = np.zeros((b, size, 2))
     slope = np.zeros((b, 2))
+    jac = np.zeros((b, n, size))
+    inv = np.zeros((b, n, 2))
     column = np.empty(size)
     for i in range(b):
         arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i])
@@ -266,7 +294,8 @@ def ros2_matrix(n0, nt, ht, k, d, c, x, tau, h):
             y[col] = xi[col] - e
             _qdd(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], minus, mass, g, forms)
             for j in range(n):
-                a[n + j, col] -= gh * ((plus[j] - minus[j]) / (2 * e))
+                jac[i, j, col] = (plus[j] - minus[j]) / (2 * e)
+                a[n + j, col] -= gh * jac[i, j, col]
         _lu_factor(a, piv[i])
         for col in range(2):
             e0 = 1.0 if col == 0 else 0.0
@@ -275,13 +304,49 @@ def ros2_matrix(n0, nt, ht, k, d, c, x, tau, h):
             _qdd(arm, xi[:n], xi[n:], t0 + e0, t1 + e1, plus, mass, g, forms)
             _qdd(arm, xi[:n], xi[n:], t0 - e0, t1 - e1, minus, mass, g, forms)
             for j in range(n):
+                inv[i, j, col] = (plus[j] - minus[j]) / 2
                 column[j] = 0.0
-                column[n + j] = (plus[j] - minus[j]) / 2
+                column[n + j] = inv[i, j, col]
             _lu_solve(a, piv[i], column)
             for j in range(size):
                 z[i, j, col] = column[j]
             slope[i, col] = _friction_slope(c[i][col], xi[n + col])
-    return lu, piv, z, slope
+    return lu, piv, z, slope, jac, inv
+
+
+@numba.njit(cache=True)
+def _fine_steps(arm, x, tau, amp, jac, inv, slope, c, h, m, k1, k2, y, w, piv, mass, g,
+                forms):
+    """m ROS2 steps of h from x (advanced in place), each on its own W = I - gamma h J,
+    J the sample's Jacobian (`jac`: its q'' rows) with the friction columns at the
+    step's state, factorised there."""
+    size = x.shape[0]
+    n = size // 2
+    gh = ROS2_GAMMA * h
+    for _ in range(m):
+        for r in range(size):
+            for col in range(size):
+                w[r, col] = 0.0
+            w[r, r] = 1.0
+        for r in range(n):
+            w[r, n + r] = -gh
+            for col in range(size):
+                w[n + r, col] -= gh * jac[r, col]
+        for j in range(2):
+            drop = _friction_slope(c[j], x[n + j]) - slope[j]
+            for r in range(n):
+                w[n + r, n + j] += gh * inv[r, j] * drop
+        _lu_factor(w, piv)
+        _rhs(arm, x, tau, amp, k1, mass, g, forms)
+        _lu_solve(w, piv, k1)
+        for j in range(size):
+            y[j] = x[j] + h * k1[j]
+        _rhs(arm, y, tau, amp, k2, mass, g, forms)
+        for j in range(size):
+            k2[j] -= 2 * k1[j]
+        _lu_solve(w, piv, k2)
+        for j in range(size):
+            x[j] = x[j] + h * (1.5 * k1[j] + 0.5 * k2[j])
 
 
 @numba.njit(cache=True)
@@ -353,8 +418,10 @@ def _lu_solve(a, piv, v):
 
 
 @numba.njit(cache=True)
-def ros2_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, x, tau, h, amp, steps, skip):
+def ros2_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, jac, inv, x, tau, h, amp, steps,
+               skip):
     """`steps` ROS2 steps of h on the sample's matrices of `ros2_matrix`, each step's W
     with the friction columns at its own state (`_w_solve`): k1 = W^-1 f(x), k2 = W^-1
     (f(x + h k1) - 2 k1), x + h (1.5 k1 + 0.5 k2); x advanced in place."""
-    _held_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, x, tau, h, amp, steps, skip, True)
+    _held_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, jac, inv, x, tau, h, amp, steps,
+                skip, True)

@@ -547,21 +547,26 @@ m_h2 = 1 kg, M_p = 0.1 kg, J_h = 0.1 kg m^2, J_p = 0.0005 kg m^2."""
 
 
 IDENTIFIED_PARAMS = TLFMParams().replace(
-    flexural_rigidity=(1.208510613736007, 0.3005499016864184),
-    modal_damping=0.04431959572201047,
-    joint_damping=(0.8080445263386555, 0.21490758972256158),
-    joint_coulomb=(0.360494534199061, 0.23364863374881034),
-    drive_efficiency=(0.32628340231295766, 0.5634586183579908),
-    gauge_gain=(0.7815477611405258, 1.2923004538492249))
+    flexural_rigidity=(1.1731006243409843, 0.28432849159889606),
+    modal_damping=0.02043937591230589,
+    joint_damping=(1.098228566941813, 0.18791413270172053),
+    joint_coulomb=(0.39153652073419604, 0.35941177438831434),
+    drive_efficiency=(0.39419357600617677, 0.7402413882902423),
+    gauge_gain=(0.7711120192647444, 1.2372075723370357))
 """The Quanser 2DSFL as identified on its shipped run (`tlfmctl.rig.identified_params`,
-docs/rig.md): the datasheet arm with the links at 0.449 and 0.651 of beam-theory EI, modal
-damping 0.044, joint friction (viscous 0.81 and 0.21 N m s/rad, Coulomb 0.36 and
-0.23 N m), the drives at 0.435 and 0.751 of the datasheet's 0.75 Kt Kg, and the gauges
-reading 0.782 and 1.292 times Quanser's calibration. Provenance: `IDENTIFIED_PARAMS_COMMAND`."""
+docs/rig.md): the datasheet arm with the links at 0.436 and 0.616 of beam-theory EI, modal
+damping 0.020, joint friction (viscous 1.10 and 0.19 N m s/rad, Coulomb 0.39 and
+0.36 N m), the drives at 0.526 and 0.987 of the datasheet's 0.75 Kt Kg, and the gauges
+reading 0.771 and 1.237 times Quanser's calibration (joint 2's damping, friction and
+drive trade off along a valley of the cost: docs/rig.md). Refitted on 2026-12-21 after the stiff
+stepper's fix (`tlfmctl.stepping.ROSENBROCK_STEP`); the arm fitted before it, through a
+replay that was a chaotic map of the parameters, had EI 0.449 / 0.651, damping 0.044,
+viscous 0.81 / 0.21, Coulomb 0.36 / 0.23, drives 0.435 / 0.751, gauges 0.782 / 1.292.
+Provenance: `IDENTIFIED_PARAMS_COMMAND`."""
 
 IDENTIFIED_PARAMS_COMMAND = ("tlfmctl.rig.fit(tlfmctl.rig.load_run('quanser_2dsfl_fsf'), jobs=2) "
-                             "(what `tlfmctl rig --fit` runs): 18 evaluations from "
-                             "rig.HAND_CALIBRATION, 547 s on 2 cores, "
+                             "(what `tlfmctl rig --fit` runs): 24 evaluations from "
+                             "rig.HAND_CALIBRATION, 278 s on 2 cores, "
                              "'`xtol` termination condition is satisfied.'")
 """How `IDENTIFIED_PARAMS` was made; the values are that fit's, to full precision."""
 

@@ -28,25 +28,28 @@ RK4's amplitude error on that mode is then about (omega_max h)^6 / 144 = 1e-4 pe
 
 ROSENBROCK_STEP = 2.5e-4
 """Largest ROS2 step (s) on an arm with stiff (Coulomb) joint friction: a joint sticks and
-slips within v_s = `model.COULOMB_SMOOTHING`. Replaying the shipped rig run (docs/rig.md),
-steps of 0.25 ms leave joint 2 within 0.002 deg of 0.025 ms steps and its current command
-within 0.003 A, on the identified and on the hand-calibrated arm (0.5 ms steps: 0.005 and
-0.15 deg; 1 ms: 0.40 and 0.46 deg). Each step's matrix carries the friction's stiffness at
-its own state (`ROSENBROCK_GAMMA`). Until 2026-12-21 the sample's first matrix served all
-its steps: where a joint began to stick within the sample the steps were nearly explicit
-on a 3e6 1/s mode, and the replay became a chaotic map of the parameters (a 1e-6 change of
-one moved joint 2's current command by 1.4 of its spread and link 1's deflection by 0.96;
-now 0.011 and 0.002), which `fit` took for friction's roughness and the reports' friction
-runs for round-off (1 to 40 % moves)."""
+slips within v_s = `model.COULOMB_SMOOTHING`. Each step's matrix carries the friction's
+stiffness at its own state (`ROSENBROCK_GAMMA`), and a step that does not resolve the
+joint rates to v_s is taken again in finer steps (`_kernels.ROS2_RATE_TOLERANCE`).
+Replaying the shipped rig run (docs/rig.md) on the identified and the hand-calibrated arm,
+0.25 ms steps leave joint 2 within 0.004 deg of 0.025 ms steps (1 ms: 0.004); the digital
+composite on the rig's sensors on that run's references, within 0.024 deg (1 ms: 0.08).
+Until 2026-12-21 the sample's first matrix served all its steps and no step was taken
+again: where a joint began to stick within the sample the steps were nearly explicit on
+a 3e6 1/s mode. The replay was then a chaotic map of the parameters (a 1e-6 change of one
+moved joint 2's current command by 1.4 of its spread; now 0.011, an encoder count), which
+`fit` took for friction's roughness, and the composite's sensor run sat 1.2 deg off the
+converged one, moving by 2.8 of its torque's spread for a 1e-10 change of its gain (now
+0.066), which the reports took for round-off (1 to 40 % moves)."""
 
 
 ROSENBROCK_GAMMA = _kernels.ROS2_GAMMA
 """gamma of the two-stage Rosenbrock method ROS2 (Verwer, Spee, Blom and Hundsdorfer
 1999, SIAM J. Sci. Comput. 20(4)), 1 + 1 / sqrt(2): L-stable, and second order for any
-Jacobian approximation, so the sample's first Jacobian serves its steps for accuracy. Not
-for stability: a joint that starts to stick within the sample is stiff there and not in
-that Jacobian, so each step moves the Jacobian's friction columns (M^-1 times the
-friction's slope, `_kernels.ros2_matrix`) to its own state."""
+Jacobian approximation, so the sample's first Jacobian serves its steps for their order.
+Not for their stability: a joint that starts to stick within the sample is stiff there
+and not in that Jacobian, so each step moves the Jacobian's friction columns (M^-1 times
+the friction's slope, `_kernels.ros2_matrix`) to its own state."""
 
 
 def run_times(T, output_dt):
@@ -162,43 +165,55 @@ def held_stepper(plant, h, rhs):
     (`ROSENBROCK_GAMMA`) with the Jacobian of the arm's own dynamics under the held
     torque (central differences at the sample's first state, all in one batched call of
     `TLFM.accelerations`; a disturbance in ``rhs`` is left out of it, which costs ROS2 no
-    order), its friction columns moved to each step's own state and factorised there.
+    order), its friction columns moved to each step's own state and factorised there; a
+    step whose joint rates miss its embedded first-order solution's by more than
+    `_kernels.ROS2_RATE_TOLERANCE` is taken again in finer steps.
     """
     if not is_stiff(friction_rate(plant), h):
         return rk4_hold(h, rhs)
 
-    gh = ROSENBROCK_GAMMA * h
     n = plant.n_dof
     eye = np.eye(2 * n)
-    jac = np.zeros((2 * n, 2 * n))
-    jac[:n, n:] = np.eye(n)
     coulomb = np.asarray(plant.params.joint_coulomb, dtype=float)
+    tolerance = _kernels.ROS2_RATE_TOLERANCE
 
     def slopes(x):
         return coulomb * (1 - np.tanh(x[n:n + 2] / COULOMB_SMOOTHING) ** 2) / COULOMB_SMOOTHING
 
     def hold(t, x, tau):
+        jac = np.zeros((2 * n, 2 * n))
+        jac[:n, n:] = np.eye(n)
         e = 1e-7 * np.maximum(1.0, np.abs(x))
         points = np.concatenate([x + np.diag(e), x - np.diag(e)])
         qdd = plant.accelerations(points[:, :n], points[:, n:],
                                   np.broadcast_to(tau, (2 * x.size, 2)).copy(), check=False)
         jac[n:] = ((qdd[:x.size] - qdd[x.size:]) / (2 * e[:, None])).T
-        a = eye - gh * jac
         pushes = np.concatenate([tau + np.eye(2), tau - np.eye(2)])
         qdd = plant.accelerations(np.tile(x[:n], (4, 1)), np.tile(x[n:], (4, 1)), pushes,
                                   check=False)
         inv = ((qdd[:2] - qdd[2:]) / 2).T            # M^-1's joint columns: dq''/dtau
         slope = slopes(x)
 
+        def ros2(s, x, hh):
+            """One ROS2 step of hh, W's friction columns at x (ROSENBROCK_GAMMA); the
+            step's joint-rate difference from its embedded first-order solution."""
+            here = jac.copy()
+            here[n:, n:n + 2] -= inv * (slopes(x) - slope)
+            lu = lu_factor(eye - ROSENBROCK_GAMMA * hh * here)
+            k1 = lu_solve(lu, rhs(s, x, tau))
+            k2 = lu_solve(lu, rhs(s + hh, x + hh * k1, tau) - 2 * k1)
+            return x + hh * (1.5 * k1 + 0.5 * k2), hh / 2 * np.abs(k1 + k2)[n:n + 2].max()
+
         def step(tj, x, count=1):
             for j in range(count):
                 s = tj + j * h
-                w = a.copy()   # the friction columns at this step's state (ROSENBROCK_GAMMA)
-                w[n:, n:n + 2] += gh * inv * (slopes(x) - slope)
-                lu = lu_factor(w)
-                k1 = lu_solve(lu, rhs(s, x, tau))
-                k2 = lu_solve(lu, rhs(s + h, x + h * k1, tau) - 2 * k1)
-                x = x + h * (1.5 * k1 + 0.5 * k2)
+                after, miss = ros2(s, x, h)
+                if miss > tolerance:       # again in m finer steps (`_kernels._held_steps`)
+                    m = min(_kernels.ROS2_MOST_SPLITS, math.ceil(math.sqrt(miss / tolerance)))
+                    for i in range(m):
+                        x = ros2(s + i * h / m, x, h / m)[0]
+                else:
+                    x = after
             return x
         return step
     return hold

@@ -380,12 +380,13 @@ def rig_markdown(result, image_prefix=""):
     if result["consequences"] is None:
         lines += ["The designs on the identified arm were left out (`--no-designs`).", ""]
         return "\n".join(lines)
-    lines += _consequences_lines(result["consequences"])
+    lines += _consequences_lines(result["consequences"], result["identified"]["modal_damping"])
     return "\n".join(lines)
 
 
-def _consequences_lines(consequences):
-    """The report's section on what the identified arm changes for the designs."""
+def _consequences_lines(consequences, damping):
+    """The report's section on what the identified arm changes for the designs (`damping`:
+    that arm's modal damping)."""
     lines = []
     lines += ["## What the identified arm changes for the designs", "",
               "The paper's scenario on the identified arm as the plant (the controller "
@@ -410,7 +411,8 @@ def _consequences_lines(consequences):
         lines.append(
             "- **The paper's fast law does nothing on the identified arm:** its minimum-gain "
             f"LMI returns ||k|| = {paper['fast_gain_norm']:.1g}: the identified arm's fast "
-            "subsystem (modal damping 0.044, softer links) already meets the LMI's decay, so "
+            f"subsystem (modal damping {damping:.2g}, softer links) already meets the LMI's "
+            "decay, so "
             "the composite is rigid-only there. A design that only works on the datasheet "
             "arm's light damping.")
     if coulomb and coulomb["error"]:

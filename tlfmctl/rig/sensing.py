@@ -140,7 +140,7 @@ def design_params(params=None):
     --------
     >>> p = design_params()
     >>> p.joint_coulomb, [round(v, 3) for v in p.torque_limit]
-    ((0.0, 0.0), [3.65, 0.791])
+    ((0.0, 0.0), [4.409, 1.039])
     """
     params = IDENTIFIED_PARAMS if params is None else params
     check_instance("params", params, TLFMParams)
