@@ -167,9 +167,9 @@ def _rig_sensors_verdicts(by, within):
             f"- **At rest the composite's joint 2 chatters**: its rate RMS away from the "
             f"moves is {comp['rate_rms_still_rad_s'][1]:.2g} rad/s against Quanser's "
             f"{quan['rate_rms_still_rad_s'][1]:.2g} (a stick-slip cycle inside the 0.5 deg "
-            "band): the sensors' noise through the filter's "
-            "disturbance estimate, whose cancelling torque meets the joint's Coulomb "
-            "friction (docs/model.md, \"Output feedback\").",
+            "band, where the filter's disturbance estimate cancels a torque that meets the "
+            "joint's Coulomb friction; docs/model.md, \"Output feedback\")"
+            + _rest_rates(by) + ".",
             f"- **Quanser's LQR** settles joint 1 / 2 within {quan['max_settling_s'][0]:.3g} / "
             f"{quan['max_settling_s'][1]:.3g} s (an interval's whole length when a joint "
             "never settles: its Coulomb friction holds joint 2 off by more than the band, as "
@@ -874,6 +874,21 @@ def _differences_lines(metrics):
         "",
     ]
     return lines
+
+
+def _rest_rates(by):
+    """What joint 2's rate RMS at rest is in the square-wave runs that change one thing:
+    exact sensors, no disturbance estimate, no Coulomb friction in the plant."""
+    parts = []
+    for label, key in (("with exact sensors", "composite, exact sensors"),
+                       ("without the disturbance estimate",
+                        "composite, output feedback, no disturbance estimate"),
+                       ("on a plant without Coulomb friction",
+                        "composite, plant without Coulomb friction")):
+        row = by.get(("square_waves", key))
+        if row and not row.get("error") and row.get("rate_rms_still_rad_s"):
+            parts.append(f"{row['rate_rms_still_rad_s'][1]:.2g} {label}")
+    return ": " + ", ".join(parts) if parts else ""
 
 
 def report_markdown(metrics, image_prefix=""):
