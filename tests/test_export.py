@@ -60,22 +60,27 @@ def test_the_c_controller_steps_as_the_python_one(tmp_path, controller, delay):
         assert simulate(controller, T=0.5, arm=arm, gains=gains, sample_time=TS, delay=True)
     times, readings, refs = _recorded_inputs(arm, controller, gains, delay)
     ctrl = digital_controller(arm, controller, TS, gains, delay=delay)
-    state, step = _compile(tmp_path, arm, controller, gains, delay=delay)
+    worst, scale = _step_both(ctrl, *_compile(tmp_path, arm, controller, gains, delay=delay),
+                              times, readings, refs)
+    assert scale > 0.1                    # a run that moves the joints
+    assert worst <= 1e-9 * scale, (worst, scale)   # measured: about 1e-15 of the scale
+
+
+def _step_both(ctrl, state, step, times, readings, refs):
+    """The Python controller and the compiled one stepped on the same inputs: (largest
+    difference of their commands, largest command)."""
     xc = np.zeros(ctrl.nstates)
     command = (ctypes.c_double * 8)()
-    worst = 0.0
-    python = []
+    worst, scale = 0.0, 0.0
     for t, r, ref in zip(times, readings, refs):
         u = np.concatenate([r, ref])
         out = np.asarray(ctrl.output(t, xc, u))
         xc = ctrl.dynamics(t, xc, u) if ctrl.nstates else xc
         step(ctypes.byref(state), (ctypes.c_double * len(r))(*r),
              (ctypes.c_double * 6)(*ref), command)
-        python.append(out)
         worst = max(worst, float(np.max(np.abs(np.array(command[:]) - out))))
-    scale = np.abs(np.array(python)).max()
-    assert scale > 0.1                    # a run that moves the joints
-    assert worst <= 1e-9 * scale, (worst, scale)   # measured: about 1e-15 of the scale
+        scale = max(scale, float(np.abs(out).max()))
+    return worst, scale
 
 
 @needs_cc

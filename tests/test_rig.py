@@ -388,9 +388,7 @@ def test_a_model_run_in_quarc_logs_fits_back_saves_designs_and_exports_c(tmp_pat
     the truth), finds each of the eleven parameters within 2 % (measured within 0.8 %);
     the fitted arm saves and reloads exactly; the digital composite designed on it,
     exported as C and compiled, steps as the Python controller to 1e-9."""
-    import ctypes
-
-    from test_export import CC, _compile, _recorded_inputs
+    from test_export import CC, _compile, _recorded_inputs, _step_both
 
     from tlfmctl import TLFM
     from tlfmctl.closedloop import design_gains, digital_controller
@@ -415,16 +413,8 @@ def test_a_model_run_in_quarc_logs_fits_back_saves_designs_and_exports_c(tmp_pat
     gains = design_gains(arm, "composite", sample_time=0.002)
     times, readings, refs = _recorded_inputs(arm, "composite", gains, False, T=2.0)
     ctrl = digital_controller(arm, "composite", 0.002, gains)
-    state, step = _compile(tmp_path, arm, "composite", gains)
-    xc, command, worst, scale = np.zeros(ctrl.nstates), (ctypes.c_double * 8)(), 0.0, 0.0
-    for t, r, ref in zip(times, readings, refs):
-        u = np.concatenate([r, ref])
-        out = np.asarray(ctrl.output(t, xc, u))
-        xc = ctrl.dynamics(t, xc, u) if ctrl.nstates else xc
-        step(ctypes.byref(state), (ctypes.c_double * len(r))(*r),
-             (ctypes.c_double * 6)(*ref), command)
-        worst = max(worst, float(np.max(np.abs(np.array(command[:]) - out))))
-        scale = max(scale, float(np.abs(out).max()))
+    worst, scale = _step_both(ctrl, *_compile(tmp_path, arm, "composite", gains), times,
+                              readings, refs)
     assert scale > 0.1 and worst <= 1e-9 * scale, (worst, scale)
 
 
