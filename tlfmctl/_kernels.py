@@ -370,13 +370,6 @@ def _w_solve(lu, piv, z, change, v):
 
 
 @numba.njit(cache=True)
-def _friction_slope(c, v):
-    """d/dv of the smoothed Coulomb friction c tanh(v / v_s): c sech^2(v / v_s) / v_s."""
-    t = math.tanh(v / _V_S)
-    return c * (1.0 - t * t) / _V_S
-
-
-@numba.njit(cache=True)
 def _lu_factor(a, piv):
     """a = P L U in place, partial pivoting, as LAPACK's getrf (piv its row swaps)."""
     size = a.shape[0]

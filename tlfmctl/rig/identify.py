@@ -205,14 +205,18 @@ def _diverged(runs):
     return 10.0 / math.sqrt(len(runs[0].t))
 
 
+def _bounds(names):
+    """(lower, upper): the bounds of `FIT_PARAMETERS` for `names`, as arrays."""
+    return tuple(np.array([FIT_PARAMETERS[n][3][k] for n in names]) for k in (0, 1))
+
+
 def _difference_jacobian(mapper, runs, base, names, v, steps, n_modes, feedbacks, columns,
                          chunks=1):
     """Central differences of `_residuals` at v, a column per parameter: parameter j at
     v_j +- steps_j within its bounds (`FIT_PARAMETERS`; one-sided at a bound), the 2 len(v)
     points in `chunks` batches (`replay_batch`) run by ``mapper`` (`map`, or an
     executor's, one chunk per worker)."""
-    lower = np.array([FIT_PARAMETERS[n][3][0] for n in names])
-    upper = np.array([FIT_PARAMETERS[n][3][1] for n in names])
+    lower, upper = _bounds(names)
     v = np.asarray(v, dtype=float)
     # (a bound clips one side; a value outside its bounds, as `sensitivity` may
     # take, keeps the other side a step away)
@@ -301,8 +305,7 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
         raise ValueError(f"diff_step must be a relative step in (0, 1), got {diff_step!r}")
     max_nfev, jobs = check_count("max_nfev", max_nfev), check_count("jobs", jobs)
     begin = {**default_start(names, base), **start}
-    lower = np.array([FIT_PARAMETERS[n][3][0] for n in names])
-    upper = np.array([FIT_PARAMETERS[n][3][1] for n in names])
+    lower, upper = _bounds(names)
     x0 = np.clip([begin[n] for n in names], lower, upper)
     clock = time.perf_counter()
     state = {}
