@@ -36,6 +36,19 @@ def test_clamped_free_limit():
     assert clamped_mass_roots(6) == pytest.approx(expected, abs=1e-6)
 
 
+@pytest.mark.parametrize("count", range(1, MAX_MODES + 1))
+def test_the_first_roots_are_the_first_roots_whatever_the_count(count):
+    """Asked for fewer roots, the same first ones: one mode of an unloaded link is
+    1.8751 (the search's bound once stopped at pi / 2 + 0.1 = 1.671, and `TLFM` with one
+    mode and no payload could not be built); light loads too, and the arm builds."""
+    from tlfmctl import TLFM, TLFMParams
+
+    for mu, iota in ((0.0, 0.0), (0.0, 0.01), (0.05, 0.0)):
+        every = clamped_mass_roots(MAX_MODES, mu, iota)
+        assert clamped_mass_roots(count, mu, iota) == pytest.approx(every[:count], rel=1e-14)
+    assert TLFM(TLFMParams(payload_mass=0.0), count).n_modes == (count, count)
+
+
 def test_heavy_rotary_tip_tends_to_clamped_sliding():
     # A huge tip inertia J turns slowly on the beam's end stiffness EI / l for a pure
     # moment (b^4 = 1 / iota); above it the tip cannot rotate, so the other roots are

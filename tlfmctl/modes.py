@@ -9,6 +9,7 @@ stiffness). It knows nothing of joints or control; `tlfmctl.model` assembles the
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -185,12 +186,22 @@ def clamped_mass_roots(n_modes, mass_ratio=0.0, inertia_ratio=0.0):
     for name, value in (("mass_ratio", mass_ratio), ("inertia_ratio", inertia_ratio)):
         if not np.isfinite(value) or value < 0:
             raise ValueError(f"{name} must be finite and non-negative, got {value!r}")
+    return np.array(_roots(n_modes, float(mass_ratio), float(inertia_ratio)))
+
+
+@functools.lru_cache(maxsize=256)
+def _roots(n_modes, mass_ratio, inertia_ratio):
+    """`clamped_mass_roots` of checked arguments, as a tuple, remembered: the roots
+    depend on the tip loads' ratios alone, which a fit or a sweep of stiffness, damping
+    or friction leaves as they are (building an arm was 36 ms, 30 % of a short fit)."""
     # Every root of the clamped-mass equation lies below the matching clamped-free one,
-    # (j - 1/2) pi + 0.1 bounds those.
-    upper = (n_modes - 0.5) * np.pi + 0.1
+    # and (j - 1/2) pi + 0.35 bounds those (1.8751 is 0.30 above pi / 2, the others
+    # within 0.02 of (j - 1/2) pi; the bound's 0.1 of before left out the first root of
+    # an unloaded link, so `TLFM` with one mode and no payload could not be built).
+    upper = (n_modes - 0.5) * np.pi + 0.35
     grid = np.concatenate([np.geomspace(1e-6, 0.5, 400, endpoint=False),
                            np.arange(0.5, upper, 0.005)])
-    values = np.array([_frequency_function(b, mass_ratio, inertia_ratio) for b in grid])
+    values = _frequency_function(grid, mass_ratio, inertia_ratio)   # (signs only)
     sign_change = np.nonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0)[0]
     roots = [brentq(_frequency_function, grid[i], grid[i + 1],
                     args=(mass_ratio, inertia_ratio), xtol=1e-14, rtol=1e-15)
@@ -199,7 +210,16 @@ def clamped_mass_roots(n_modes, mass_ratio=0.0, inertia_ratio=0.0):
         raise RuntimeError(
             f"found {len(roots)} roots of the frequency equation below b = {upper:.3f}, "
             f"expected {n_modes} (mass_ratio={mass_ratio!r}, inertia_ratio={inertia_ratio!r})")
-    return np.array(roots[:n_modes])
+    return tuple(roots[:n_modes])
+
+
+@functools.lru_cache(maxsize=1)
+def _gauss_legendre():
+    """Gauss-Legendre nodes and weights on [-1, 1] of `_QUADRATURE_POINTS`, read-only,
+    computed once (3 ms a call, two thirds of building an arm once its roots are known)."""
+    x, w = np.polynomial.legendre.leggauss(_QUADRATURE_POINTS)
+    x.flags.writeable = w.flags.writeable = False
+    return x, w
 
 
 def _check_n_modes(n_modes):
@@ -258,7 +278,7 @@ def clamped_mass_modes(length, density, rigidity, tip_mass, tip_inertia, n_modes
         c = np.array([-row[1], row[0]])
         coefficients[j] = c / np.linalg.norm(c)
 
-    x, w = np.polynomial.legendre.leggauss(_QUADRATURE_POINTS)
+    x, w = _gauss_legendre()
     x = 0.5 * length * (x + 1.0)
     w = 0.5 * length * w
     phi = _shapes(beta, coefficients, x, 0)
@@ -321,7 +341,7 @@ def mode_projection(target, source):
     for name, value in (("target", target), ("source", source)):
         if not isinstance(value, LinkModes):
             raise ValueError(f"{name} must be a LinkModes, got {type(value).__name__}")
-    xi, w = np.polynomial.legendre.leggauss(_QUADRATURE_POINTS)
+    xi, w = _gauss_legendre()
     xi = 0.5 * (xi + 1.0)
     w = 0.5 * target.length * w
     phi_t = target.shape(xi * target.length)
