@@ -687,7 +687,7 @@ def test_sensor_study_compares_the_laws_with_quansers_on_the_same_sensors():
     its metrics; Quanser's LQR and the composite read the same sensors (the same
     readings: the same seed, the same plant at t = 0); the report's section states
     each number of the table."""
-    from tlfmctl.reproduction.report import _rig_sensors_section
+    from tlfmctl.reproduction.rig_sections import rig_sensors_section
 
     study = sensor_study(run=RUN.window(0.0, 5.0), controllers=("composite",),
                          scenarios=("square_waves",), attribution=False)
@@ -701,7 +701,7 @@ def test_sensor_study_compares_the_laws_with_quansers_on_the_same_sensors():
     c = study.responses[("square_waves", "composite, output feedback")]
     assert np.array_equal(np.asarray(q.outputs["defl_m[0]"])[0],
                           np.asarray(c.outputs["defl_m[0]"])[0])
-    text = "\n".join(_rig_sensors_section({"setup": study.setup, "rows": study.rows}, ""))
+    text = "\n".join(rig_sensors_section({"setup": study.setup, "rows": study.rows}, ""))
     comp = study.row("square_waves", "composite, output feedback")
     assert f"{1e3 * comp['tip_rms_m'][0]:.3g} / {1e3 * comp['tip_rms_m'][1]:.3g}" in text
     assert "## With the rig's sensors" in text
@@ -713,7 +713,7 @@ def test_the_anchor_step_runs_at_the_anchors_current_limit_beside_the_measured_n
     within 0.9 A and reaches it (the step saturates the drive), joint 2's within its own
     limit; the row's step metrics are those of its response; the report's table puts the
     measured rows and the model's side by side."""
-    from tlfmctl.reproduction.report import _rig_sensors_section
+    from tlfmctl.reproduction.rig_sections import rig_sensors_section
     from tlfmctl.rig import ANCHOR_STEP, ANCHOR_STEP_MEASURED
     from tlfmctl.studies import step_metrics
 
@@ -732,7 +732,7 @@ def test_the_anchor_step_runs_at_the_anchors_current_limit_beside_the_measured_n
         assert theta[-1] == pytest.approx(math.radians(ANCHOR_STEP["step_deg"]))
         assert row["step"] == step_metrics(response, IDENTIFIED_PARAMS, at=ANCHOR_STEP["at_s"])
         assert 0 < row["step"]["rise_time_s"] < ANCHOR_STEP["after_s"]
-    text = "\n".join(_rig_sensors_section({"setup": study.setup, "rows": study.rows}, ""))
+    text = "\n".join(rig_sensors_section({"setup": study.setup, "rows": study.rows}, ""))
     for name, m in ANCHOR_STEP_MEASURED.items():
         assert f"| measured on a real rig: {name} | {m['rise_time_s']:g} |" in text
     lqr = study.row("anchor_step", "Quanser's LQR")["step"]

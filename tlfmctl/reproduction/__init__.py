@@ -11,8 +11,9 @@ replace a file that it did not write or that has changed since, unless ``force=T
 checks this, and that it can write there, before any simulation.
 
 The rooms, each importing only those before it: `outputs` (the output folder and its
-manifest, the figures' names, the paper's numbers), `report` (the report's sections),
-`reproduce` (the driver), `rig_validation` (``tlfmctl rig``) and `arm_design`
+manifest, the figures' names, the paper's numbers), `text` (numbers as the reports write
+them), `rig_sections` (the report's sections on the digital loop and the rig's sensors),
+`report` (the paper's sections and the report), `reproduce` (the driver), `rig_validation` (``tlfmctl rig``) and `arm_design`
 (``tlfmctl design``). This face re-exports their names, so every
 ``tlfmctl.reproduction.<name>`` of 0.2 keeps working.
 """
@@ -24,8 +25,9 @@ from ..model import TLFM  # noqa: F401 (as numpy, for the examples)
 from .arm_design import (DESIGN_AT, DESIGN_CONTROLLERS, DESIGN_FIGURE, design_markdown,
                             design_report)
 from .outputs import INTEGRATION_CHECK, MANIFEST, PAPER_CLAIMS, PAPER_K, PARAMS_FILE
-from .report import SENSOR_FIGURES, report_markdown
+from .report import report_markdown
 from .reproduce import reproduce
+from .rig_sections import SENSOR_FIGURES
 from .rig_validation import RIG_FIGURES, RIG_FLOORS, rig_markdown, rig_report
 
 __all__ = ["PAPER_CLAIMS", "PAPER_K", "MANIFEST", "INTEGRATION_CHECK", "reproduce",

@@ -18,7 +18,7 @@ from ..model import TLFM
 from ..params import TLFMParams, check_bool, check_instance, check_positive, check_real
 from ..registry import controller_spec
 from .outputs import DIGITAL_SAMPLE_TIME, Outputs
-from .report import pair_text
+from .text import pair_text
 
 
 DESIGN_CONTROLLERS = ("composite", "rigid_only", "pole_placement", "lqr")

@@ -26,7 +26,8 @@ from ..studies import (METRIC_FIELDS, MISMATCH_CASES, MONTE_CARLO_RANGES, SPILLO
 from .outputs import (DELAY_SAMPLES, DIGITAL_FIGURES, DIGITAL_SAMPLE_TIME, INTEGRATION_CHECK,
                       MISMATCH_FIGURE, MONTE_CARLO_FIGURE, MONTE_CARLO_SEED, Outputs,
                       PAPER_CLAIMS, PAPER_K, SPILLOVER_FIGURE, TRADEOFF_FIGURE)
-from .report import report_markdown, sensor_figures, time_within
+from .report import report_markdown, time_within
+from .rig_sections import sensor_figures
 
 
 def _checked_sections(tradeoff, mismatch, spillover, digital, rig_sensors,

@@ -12,7 +12,7 @@ from ..model import TLFM
 from ..params import TLFMParams, check_bool, check_count
 from ..studies import run_metrics
 from .outputs import DIGITAL_SAMPLE_TIME, Outputs, PARAMS_FILE
-from .report import cell_text, pair_text
+from .text import cell_text, pair_text
 
 
 RIG_FIGURES = ("fig_rig_identified", "fig_rig_datasheet", "fig_rig_partial")

@@ -1,0 +1,12 @@
+"""Numbers as the reports write them: pairs of values and table cells."""
+
+from __future__ import annotations
+
+
+def pair_text(values, scale=1.0, fmt="{:.3g}"):
+    return ", ".join(fmt.format(v * scale) for v in values)
+
+
+def cell_text(metrics, name, scale=1.0):
+    """A run's pair of one metric for a table cell, or "diverged"."""
+    return pair_text(metrics[name], scale) if metrics else "diverged"
