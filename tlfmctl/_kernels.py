@@ -232,15 +232,8 @@ def _held_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, jac, inv, x, tau, h, amp
                     start[j] = xi[j]
                 for j in range(2):
                     change[j] = gh * (_friction_slope(c[i][j], xi[n + j]) - slope[i, j])
-                _w_solve(lu[i], piv[i], z[i], change, k1)
-                for j in range(size):
-                    y[j] = xi[j] + h * k1[j]
-                _rhs(arm, y, tau[i], amp, k2, mass, g, forms)
-                for j in range(size):
-                    k2[j] -= 2 * k1[j]
-                _w_solve(lu[i], piv[i], z[i], change, k2)
-                for j in range(size):
-                    xi[j] = xi[j] + h * (1.5 * k1[j] + 0.5 * k2[j])
+                _ros2_stages(arm, xi, tau[i], amp, h, lu[i], piv[i], z[i], change, k1, k2, y,
+                             mass, g, forms)
                 miss = max(abs(k1[n] + k2[n]), abs(k1[n + 1] + k2[n + 1])) * h / 2
                 if miss > ROS2_RATE_TOLERANCE:
                     m = min(ROS2_MOST_SPLITS, math.ceil(math.sqrt(miss / ROS2_RATE_TOLERANCE)))
@@ -351,6 +344,7 @@ def _fine_steps(arm, x, tau, amp, jac, inv, slope, c, h, m, k1, k2, y, w, piv, m
     size = x.shape[0]
     n = size // 2
     gh = ROS2_GAMMA * h
+    none, unchanged = np.zeros((size, 2)), np.zeros(2)
     for _ in range(m):
         for r in range(size):
             for col in range(size):
@@ -366,15 +360,25 @@ def _fine_steps(arm, x, tau, amp, jac, inv, slope, c, h, m, k1, k2, y, w, piv, m
                 w[n + r, n + j] += gh * inv[r, j] * drop
         _lu_factor(w, piv)
         _rhs(arm, x, tau, amp, k1, mass, g, forms)
-        _lu_solve(w, piv, k1)
-        for j in range(size):
-            y[j] = x[j] + h * k1[j]
-        _rhs(arm, y, tau, amp, k2, mass, g, forms)
-        for j in range(size):
-            k2[j] -= 2 * k1[j]
-        _lu_solve(w, piv, k2)
-        for j in range(size):
-            x[j] = x[j] + h * (1.5 * k1[j] + 0.5 * k2[j])
+        _ros2_stages(arm, x, tau, amp, h, w, piv, none, unchanged, k1, k2, y, mass, g, forms)
+
+
+@numba.njit(cache=True)
+def _ros2_stages(arm, x, tau, amp, h, lu, piv, z, change, k1, k2, y, mass, g, forms):
+    """A ROS2 step of h from x (advanced in place), k1 holding f(x): k1 = W^-1 f(x), k2 =
+    W^-1 (f(x + h k1) - 2 k1), x + h (1.5 k1 + 0.5 k2), W^-1 through LU factors and the
+    friction columns' correction (`_w_solve`; `change` zero: W is the factorised matrix
+    itself). k1 and k2 are left for the caller's check of the joint rates."""
+    size = x.shape[0]
+    _w_solve(lu, piv, z, change, k1)
+    for j in range(size):
+        y[j] = x[j] + h * k1[j]
+    _rhs(arm, y, tau, amp, k2, mass, g, forms)
+    for j in range(size):
+        k2[j] -= 2 * k1[j]
+    _w_solve(lu, piv, z, change, k2)
+    for j in range(size):
+        x[j] = x[j] + h * (1.5 * k1[j] + 0.5 * k2[j])
 
 
 @numba.njit(cache=True)
