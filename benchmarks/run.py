@@ -1,6 +1,7 @@
 """Benchmarks of tlfmctl's hot paths: run with ``python benchmarks/run.py``
 (``--quick`` makes the Monte-Carlo study 4 serial draws instead of 16, serially and on
-two workers).
+two workers; ``--dask`` adds 4,000 digital draws on a Dask LocalCluster against a process
+pool, about 12 minutes more).
 
 Shared, noisy machines: each figure is a median over repeats, and every speed target is a
 ratio against a reference measured side by side in the same run.
@@ -351,6 +352,41 @@ def bench_digital_monte_carlo(draws=1000, workers=2):
           f"stable {mc.stable_fraction:.3f})")
 
 
+def bench_dask_monte_carlo(draws=4000, workers=2):
+    """Issue 21's Dask figure: the digital Monte Carlo of `bench_digital_monte_carlo` on a
+    Dask LocalCluster in chunks, against the same draws on a process pool (which the
+    tests hold to the serial numbers: tests/test_studies.py): the same numbers exactly,
+    and the time of each."""
+    import numpy as np
+    from dask.distributed import Client, LocalCluster
+
+    from tlfmctl import TLFM
+    from tlfmctl.closedloop import design_gains
+    from tlfmctl.studies import monte_carlo
+    from tlfmctl.workers import process_pool
+
+    gains = design_gains(TLFM(), "composite", sample_time=0.002)
+    options = dict(seed=0, ranges={"modes_1": (2, 2), "modes_2": (2, 2)}, gains=gains,
+                   sample_time=0.002, chunk=-(-draws // (8 * workers)), progress=False)
+    start = time.perf_counter()
+    with process_pool(workers) as pool:
+        pooled = monte_carlo(draws, executor=pool, **options)
+    pool_time = time.perf_counter() - start
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        start = time.perf_counter()
+        remote = monte_carlo(draws, executor=client.get_executor(), **options)
+        dask_time = time.perf_counter() - start
+    same = (remote.draws == pooled.draws
+            and all(str(a) == str(b) for a, b in zip(remote.metrics, pooled.metrics))
+            and np.array_equal(remote.max_real, pooled.max_real, equal_nan=True))
+    print(f"Digital Monte Carlo on Dask: {draws} draws of the 10 s digital composite at 500 Hz "
+          f"in chunks of {options['chunk']}, {workers} workers")
+    print(f"  process pool                  {pool_time:8.1f} s   (stable "
+          f"{pooled.stable_fraction:.4f})")
+    print(f"  Dask LocalCluster             {dask_time:8.1f} s   (same numbers: {same})")
+
+
 def bench_monte_carlo(draws=16, pool=True):
     from concurrent.futures import ProcessPoolExecutor
 
@@ -390,6 +426,8 @@ def main():
     else:
         bench_monte_carlo()
         bench_digital_monte_carlo()
+    if "--dask" in sys.argv:   # 4,000 draws twice: about 12 minutes on 2 cores
+        bench_dask_monte_carlo()
     return 0
 
 
