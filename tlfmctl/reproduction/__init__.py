@@ -13,9 +13,9 @@ checks this, and that it can write there, before any simulation.
 The rooms, each importing only those before it: `outputs` (the output folder and its
 manifest, the figures' names, the paper's numbers), `text` (numbers as the reports write
 them), `rig_sections` (the report's sections on the digital loop and the rig's sensors),
-`report` (the paper's sections and the report), `reproduce` (the driver), `rig_validation` (``tlfmctl rig``) and `arm_design`
-(``tlfmctl design``). This face re-exports their names, so every
-``tlfmctl.reproduction.<name>`` of 0.2 keeps working.
+`report` (the paper's sections and the report), `reproduce` (the driver),
+`rig_validation` (``tlfmctl rig``) and `arm_design` (``tlfmctl design``). This face
+re-exports their names, so every ``tlfmctl.reproduction.<name>`` of 0.2 keeps working.
 """
 
 import numpy as np  # noqa: F401 (the examples of the names below run here)

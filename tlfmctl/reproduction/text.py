@@ -4,6 +4,11 @@ from __future__ import annotations
 
 
 def pair_text(values, scale=1.0, fmt="{:.3g}"):
+    """Values times `scale`, each as `fmt` writes it, joined by commas.
+
+    >>> pair_text([0.000512, 0.00558], 1e3)
+    '0.512, 5.58'
+    """
     return ", ".join(fmt.format(v * scale) for v in values)
 
 
