@@ -60,12 +60,12 @@ def _scratch(n):
 
 
 @numba.njit(cache=True)
-def _mass(arm, q, mass, g):
-    """The trig terms g of q and the Cholesky factor L of the mass matrix at q (M = L
-    L^T, the lower triangle of `mass`): the part of q'' that depends on q alone, and not
-    on q[0], so that `ros2_matrix` computes it once for all the Jacobian's columns that
-    leave it as it is."""
-    n0, nt = arm[0], arm[1]
+def _qdd(arm, q, qd, tau0, tau1, out, mass, g, forms):
+    """q'' of one member at (q, q'), joint torques (tau0, tau1), into `out`: the terms of
+    `TLFM.accelerations` (mass from the trig terms, bias from the Christoffel table,
+    stiffness, damping, smoothed Coulomb friction) and a Cholesky solve; `arm` is the
+    member's tables (`_member`), `mass`, `g` and `forms` scratch (`_scratch`)."""
+    n0, nt, ht, k, d, c = arm
     n = q.shape[0]
     m = n - 2
     cs = math.cos(q[1])
@@ -82,28 +82,6 @@ def _mass(arm, q, mass, g):
             for l in range(ng):
                 v += g[l] * nt[l, i * n + j]
             mass[i, j] = v
-    # Cholesky: mass = L L^T (lower triangle of `mass` overwritten by L)
-    for j in range(n):
-        v = mass[j, j]
-        for p in range(j):
-            v -= mass[j, p] * mass[j, p]
-        v = math.sqrt(v)
-        mass[j, j] = v
-        for i in range(j + 1, n):
-            w = mass[i, j]
-            for p in range(j):
-                w -= mass[i, p] * mass[j, p]
-            mass[i, j] = w / v
-
-
-@numba.njit(cache=True)
-def _forces(arm, q, qd, tau0, tau1, out, mass, g, forms):
-    """q'' at (q, q'), joint torques (tau0, tau1), into `out`, from g and L of `_mass` at
-    q: the bias from the Christoffel table, stiffness, damping, smoothed Coulomb friction,
-    and the two triangular solves."""
-    ht, k, d, c = arm[2], arm[3], arm[4], arm[5]
-    n = q.shape[0]
-    ng = 2 * n - 2
     width = ng * n
     for col in range(width):
         forms[col] = 0.0
@@ -122,6 +100,18 @@ def _forces(arm, q, qd, tau0, tau1, out, mass, g, forms):
         out[j] = -out[j] - k[j] * q[j] - d[j] * qd[j]
     out[0] += tau0 - c[0] * math.tanh(qd[0] / _V_S)
     out[1] += tau1 - c[1] * math.tanh(qd[1] / _V_S)
+    # Cholesky: mass = L L^T (lower triangle of `mass` overwritten by L)
+    for j in range(n):
+        v = mass[j, j]
+        for p in range(j):
+            v -= mass[j, p] * mass[j, p]
+        v = math.sqrt(v)
+        mass[j, j] = v
+        for i in range(j + 1, n):
+            w = mass[i, j]
+            for p in range(j):
+                w -= mass[i, p] * mass[j, p]
+            mass[i, j] = w / v
     for i in range(n):
         v = out[i]
         for p in range(i):
@@ -132,17 +122,6 @@ def _forces(arm, q, qd, tau0, tau1, out, mass, g, forms):
         for p in range(i + 1, n):
             v -= mass[p, i] * out[p]
         out[i] = v / mass[i, i]
-
-
-@numba.njit(cache=True)
-def _qdd(arm, q, qd, tau0, tau1, out, mass, g, forms):
-    """q'' of one member at (q, q'), joint torques (tau0, tau1), into `out`: the terms of
-    `TLFM.accelerations` (mass from the trig terms, bias from the Christoffel table,
-    stiffness, damping, smoothed Coulomb friction) and a Cholesky solve; `arm` is the
-    member's tables (n0, nt, ht, k, d, c of `tables` at its index), `mass`, `g` and
-    `forms` scratch (`_scratch`)."""
-    _mass(arm, q, mass, g)
-    _forces(arm, q, qd, tau0, tau1, out, mass, g, forms)
 
 
 @numba.njit(cache=True)
@@ -264,20 +243,19 @@ def _friction_slope(c, v):
 
 @numba.njit(cache=True)
 def ros2_matrix(n0, nt, ht, k, d, c, x, tau, h):
-    """What ROS2's steps in a sample are built from, for every member at the sample's first
-    state x: (lu (B, 2n, 2n), piv (B, 2n), z (B, 2n, 2), slope (B, 2), jac (B, n, 2n), inv
-    (B, n, 2)). jac holds the q'' rows of J, the Jacobian of the held arm (central
-    differences of step 1e-7 max(1, |x_j|), the disturbance left out, as `held_stepper`;
-    M(q) factorised once for the columns of q[0], the rates and the torques, which leave it
-    as it is: the same numbers, 20 % less time); lu, piv factorise A = I - gamma h J (LU
-    with partial pivoting, as LAPACK's getrf); inv holds M^-1's joint columns (dq''/dtau:
-    q'' is linear in the torques); slope the joints' friction slopes (`_friction_slope`); z
-    = A^-1 u_j, u_j zero on q' and inv's column j on q''. A step's own matrix W = A + gamma
-    h (s_j(x) - slope_j) u_j e_(n+j)^T, its friction columns at its own state, is solved
-    through A's factors (`_w_solve`): a joint that begins to stick within the sample is
-    stiff there (F / v_s on joint 2's inertia, about 3e6 1/s), and with A alone the steps
-    were a chaotic map (`tlfmctl.stepping.ROSENBROCK_STEP`). jac and inv build the matrices
-    of the finer steps (`_fine_steps`)."""
+    """What ROS2's steps in a sample are built from, for every member at the sample's
+    first state x: (lu (B, 2n, 2n), piv (B, 2n), z (B, 2n, 2), slope (B, 2), jac (B, n,
+    2n), inv (B, n, 2)). jac holds the q'' rows of J, the Jacobian of the held arm
+    (central differences of step 1e-7 max(1, |x_j|), the disturbance left out, as
+    `held_stepper`); lu, piv factorise A = I - gamma h J (LU with partial pivoting, as
+    LAPACK's getrf); inv holds M^-1's joint columns (dq''/dtau: q'' is linear in the
+    torques); slope the joints' friction slopes (`_friction_slope`); z = A^-1 u_j, u_j
+    zero on q' and inv's column j on q''. A step's own matrix W = A + gamma h (s_j(x) -
+    slope_j) u_j e_(n+j)^T, its friction columns at its own state, is solved through A's
+    factors (`_w_solve`): a joint that begins to stick within the sample is stiff there
+    (F / v_s on joint 2's inertia, about 3e6 1/s), and with A alone the steps were a
+    chaotic map (`tlfmctl.stepping.ROSENBROCK_STEP`). jac and inv build the matrices of
+    the finer steps (`_fine_steps`)."""
     b, size = x.shape
     n = size // 2
     mass, g, forms = _scratch(n)
@@ -292,7 +270,6 @@ def ros2_matrix(n0, nt, ht, k, d, c, x, tau, h):
     jac = np.zeros((b, n, size))
     inv = np.zeros((b, n, 2))
     column = np.empty(size)
-    base, trig = np.empty((n, n)), np.empty(2 * n - 2)
     for i in range(b):
         arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i])
         a = lu[i]
@@ -301,19 +278,14 @@ def ros2_matrix(n0, nt, ht, k, d, c, x, tau, h):
         for j in range(n):
             a[j, n + j] = -gh
         xi = x[i]
-        _mass(arm, xi[:n], base, trig)   # for the columns of q[0] and the rates: M(q)
         for col in range(size):
             e = 1e-7 * max(1.0, abs(xi[col]))
             for j in range(size):
                 y[j] = xi[j]
-            for side in range(2):
-                y[col] = xi[col] + e if side == 0 else xi[col] - e
-                out = plus if side == 0 else minus
-                if 0 < col < n:
-                    _qdd(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], out, mass, g, forms)
-                else:
-                    _forces(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], out, base, trig,
-                            forms)
+            y[col] = xi[col] + e
+            _qdd(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], plus, mass, g, forms)
+            y[col] = xi[col] - e
+            _qdd(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], minus, mass, g, forms)
             for j in range(n):
                 jac[i, j, col] = (plus[j] - minus[j]) / (2 * e)
                 a[n + j, col] -= gh * jac[i, j, col]
@@ -322,8 +294,8 @@ def ros2_matrix(n0, nt, ht, k, d, c, x, tau, h):
             e0 = 1.0 if col == 0 else 0.0
             e1 = 1.0 - e0
             t0, t1 = tau[i, 0], tau[i, 1]
-            _forces(arm, xi[:n], xi[n:], t0 + e0, t1 + e1, plus, base, trig, forms)
-            _forces(arm, xi[:n], xi[n:], t0 - e0, t1 - e1, minus, base, trig, forms)
+            _qdd(arm, xi[:n], xi[n:], t0 + e0, t1 + e1, plus, mass, g, forms)
+            _qdd(arm, xi[:n], xi[n:], t0 - e0, t1 - e1, minus, mass, g, forms)
             for j in range(n):
                 inv[i, j, col] = (plus[j] - minus[j]) / 2
                 column[j] = 0.0
