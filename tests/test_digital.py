@@ -432,6 +432,62 @@ def test_gains_run_on_the_design_model_they_were_designed_on():
     assert design_gains(heavy, "rigid_only").design_model == heavy.fingerprint
 
 
+def test_coulomb_friction_stays_out_of_every_rest_linearisation():
+    """The smoothed friction F tanh(theta' / v_s) linearises at rest to a viscous
+    F / v_s that locks the joints (a pole near -F / (v_s J), millions of 1/s); every
+    rest linearisation leaves it out (issue 22): the arm with it and its twin without
+    it have the same sampled plant and the same loop, and gains designed on one run on
+    the other."""
+    from tlfmctl.closedloop.linear import sampled_plant
+    from tlfmctl.controllers import plant_system
+
+    rough = TLFM(TLFMParams(joint_coulomb=(0.4, 0.3)))
+    twin = rough.without_coulomb()
+    assert twin.params.joint_coulomb == (0.0, 0.0) and twin.n_modes == rough.n_modes
+    assert twin.params.replace(joint_coulomb=(0.4, 0.3)) == rough.params
+    x0 = np.zeros(2 * rough.n_dof)
+    locked = np.abs(np.linalg.eigvals(plant_system(rough).linearize(x0, np.zeros(4)).A))
+    free = np.abs(np.linalg.eigvals(plant_system(twin).linearize(x0, np.zeros(4)).A))
+    assert locked.max() > 1e5 > 1e3 > free.max()       # what the design must not see
+    assert np.array_equal(sampled_plant(rough, (0.3, 0.5), TS).A,
+                          sampled_plant(twin, (0.3, 0.5), TS).A)
+    gains = design_gains(rough, "rigid_only", sample_time=TS)
+    assert gains.design_model == twin.fingerprint
+    for arm in (rough, twin):
+        loop = linearize_sampled_loop(arm, gains, controller="rigid_only", sample_time=TS)
+        assert np.array_equal(loop.A, linearize_sampled_loop(
+            twin, gains, controller="rigid_only", sample_time=TS).A)
+    continuous = design_gains(rough, "rigid_only")
+    assert np.array_equal(linearize_loop(rough, continuous, controller="rigid_only").A,
+                          linearize_loop(twin, continuous, controller="rigid_only").A)
+
+
+@pytest.mark.slow
+def test_a_design_on_the_identified_arm_as_it_is_does_what_the_design_without_friction_does():
+    """Issue 22's first thing a user tries: the digital composite designed directly on
+    TLFM(identified_params()), Coulomb friction in, run on that arm with the rig's
+    sensors and drives (output feedback, the paper's scenario): within 10 % of the
+    design made without the friction (`rig.design_params`, the sensor study's) in tip
+    RMS, and both joints within 0.01 rad after 2 s. Designed through the friction's
+    rest linearisation (before), it left 1.58 / 1.26 mm against 0.97 / 0.79 and joint 2
+    0.036 rad off."""
+    from tlfmctl.rig import design_params, identified_params
+    from tlfmctl.sensors import Sensors
+    from tlfmctl.studies import run_metrics
+
+    ident = identified_params()
+    plant = TLFM(ident)
+    tips = {}
+    for name, arm in (("as it is", plant), ("without friction", TLFM(design_params(ident)))):
+        gains = design_gains(arm, "composite", sample_time=TS)
+        run = simulate("composite", arm=arm, plant=plant, gains=gains, sample_time=TS,
+                       saturate="current", sensors=Sensors())
+        m = run_metrics(run, ident)
+        assert max(m["max_abs_error_after_2s_rad"]) < 0.01, name
+        tips[name] = np.array(m["rms_tip_deflection_m"])
+    assert np.all(np.abs(tips["as it is"] / tips["without friction"] - 1) < 0.1), tips
+
+
 def test_the_sampled_loop_refinement_runs_on_one_blas_thread(digital_composite_gains,
                                                              monkeypatch):
     """sampled_fast_gain, called on its own (not through design_gains), holds BLAS to one

@@ -148,6 +148,33 @@ class TLFM:
         text = repr((plain(dataclasses.astuple(self.params)), self.n_modes))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
+    def without_coulomb(self):
+        """The arm without its Coulomb friction (``joint_coulomb`` zero, the same modes):
+        the model every design and rest linearisation uses (issue 22). Linearised at rest,
+        the smoothed friction F tanh(theta' / v_s) has slope F / v_s, hundreds of N m
+        s/rad on the identified arm (a pole near -5e6 1/s): it locks the joints, so a
+        design or a margin computed through it sees an arm that does not move. The
+        friction stays in the plant a design runs on, a disturbance to the laws (the
+        output-feedback laws estimate it, `tlfmctl.estimation`). The arm itself when it has
+        no Coulomb friction; made once per arm.
+
+        Examples
+        --------
+        >>> arm = TLFM(TLFMParams(joint_coulomb=(0.4, 0.3)))
+        >>> arm.without_coulomb().params.joint_coulomb, arm.without_coulomb().n_modes
+        ((0.0, 0.0), (2, 2))
+        >>> plain = TLFM()
+        >>> plain.without_coulomb() is plain
+        True
+        """
+        if self._coulomb is None:
+            return self
+        twin = self.__dict__.get("_without_coulomb")
+        if twin is None:
+            twin = TLFM(self.params.replace(joint_coulomb=(0.0, 0.0)), self.n_modes)
+            self.__dict__["_without_coulomb"] = twin
+        return twin
+
     # -- construction -----------------------------------------------------------------
 
     def _embed(self, link, vector):

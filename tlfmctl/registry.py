@@ -136,8 +136,9 @@ class Gains:
         (q, eps, boundary) of the digital sliding-mode law (`digital_reaching_law`);
         with it the slow law is `reaching_law_system` instead of eq. (34).
     design_model : str or None
-        The `tlfmctl.TLFM.fingerprint` of the arm they were designed on (None when built
-        by hand); `check_model` refuses a digital run on another arm.
+        The `tlfmctl.TLFM.fingerprint` of the arm they were designed on, its Coulomb
+        friction left out (`tlfmctl.TLFM.without_coulomb`; None when built by hand);
+        `check_model` refuses a digital run on another arm.
     """
 
     lam: np.ndarray
@@ -161,7 +162,9 @@ class Gains:
         ValueError that says so, unless `remodel` (the controller's model changed on
         purpose). A plant the controller does not know goes in as ``plant=``, not as the
         arm. Continuous designs, and gains that carry no model (built by hand, or read
-        from a gains file that has none), run on any arm.
+        from a gains file that has none), run on any arm. An arm's Coulomb friction is
+        not part of its design model (`tlfmctl.TLFM.without_coulomb`): gains designed on
+        an arm run on it with or without that friction.
 
         Examples
         --------
@@ -173,7 +176,8 @@ class Gains:
         ValueError: gains were designed on another arm (design model ...
         """
         own = self.design_model
-        if own is None or self.sample_time is None or remodel or own == arm.fingerprint:
+        if (own is None or self.sample_time is None or remodel
+                or own in (arm.fingerprint, arm.without_coulomb().fingerprint)):
             return
         name = self.controller or "composite"
         raise ValueError(f"gains were designed on another arm (design model {own}, this "
@@ -539,7 +543,7 @@ def lmi_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RHO,
         raise ValueError(f"rho must be non-negative, got {rho!r}")
     surface = lmi.sliding_surface(alpha, solver=solver)
     gains = Gains(lam=surface.gain, rho=rho, results={"lambda": surface},
-                  controller=spec.name, design_model=arm.fingerprint)
+                  controller=spec.name, design_model=arm.without_coulomb().fingerprint)
     if sample_time is not None:
         if spec.reaching_law:
             gains.reaching = digital_reaching_law(sample_time)

@@ -17,6 +17,15 @@ from .wiring import (FAST_BLOCK, ROLL_OFF_BLOCK, SLOW_BLOCK, closed_loop,
                      controller_connections, loop_blocks, plant_arm, same_model, state_labels)
 
 
+def rest_models(arm, plant=None):
+    """The design model and the plant of a rest linearisation: `plant_arm`'s, each
+    without its Coulomb friction (`tlfmctl.TLFM.without_coulomb`: its smoothed slope
+    would lock the joints), the plant the design model itself when it was."""
+    plant = plant_arm(arm, plant)
+    design = arm.without_coulomb()
+    return design, design if plant is arm else plant.without_coulomb()
+
+
 def linearize_loop(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller="composite",
                    disturbance=False, plant=None, **options):
     """Linearise the full interconnected closed loop at rest at a configuration.
@@ -25,7 +34,9 @@ def linearize_loop(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller="comp
     (`ConstantReference`), at the state with those joint angles, no deflection and no
     motion: an equilibrium of the loop, whatever the configuration. The disturbance is
     left out by default: the paper's d depends on the state (d_i ~ 0.1 pi sin(pi theta_i)
-    theta_i' at rest), so including it changes the linearised loop.
+    theta_i' at rest), so including it changes the linearised loop. Coulomb friction is
+    left out of the design model and the plant (`rest_models`): linearised at rest it
+    would lock the joints.
 
     Parameters
     ----------
@@ -55,7 +66,7 @@ def linearize_loop(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller="comp
     True
     """
     theta = check_array("theta", theta, (2,))
-    plant = plant_arm(arm, plant)
+    arm, plant = rest_models(arm, plant)
     system = closed_loop(arm, gains, controller=controller, disturbance=disturbance,
                          trajectory=ConstantReference(theta), plant=plant, **options)
     x0 = np.zeros(system.nstates)
@@ -93,7 +104,7 @@ def loop_at_plant_input(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller=
     L in the negative-feedback convention of `tlfmctl.analysis.loop_margins`. Without
     the disturbance, as in `linearize_loop`. With `plant`, the controller designed on
     `arm` is broken at the input of that plant (see `closed_loop`, also for
-    `sensor_points` and `roll_off`).
+    `sensor_points` and `roll_off`). Coulomb friction left out, as in `linearize_loop`.
 
     Returns
     -------
@@ -109,7 +120,7 @@ def loop_at_plant_input(arm, gains, theta=(np.pi / 4, np.pi / 6), *, controller=
     (['tau_in[0]', 'tau_in[1]'], 12)
     """
     theta = check_array("theta", theta, (2,))
-    plant = plant_arm(arm, plant)
+    arm, plant = rest_models(arm, plant)
     blocks = loop_blocks(arm, gains, controller, False, False, ConstantReference(theta), phi,
                      plant, sensor_points, roll_off)
     fast = ROLL_OFF_BLOCK if ROLL_OFF_BLOCK in blocks else FAST_BLOCK
@@ -149,13 +160,14 @@ def sampled_loop_parts(arm, gains, theta, *, controller, sample_time, delay=Fals
     """The pieces of the sampled loop linearised at rest at theta: the plant's ZOH
     discretisation (A_d, B_d on its states q, q'), the digital controller, and the
     Jacobians of its torque and update with respect to [plant state, controller state]
-    (central differences at the rest point, the reference held there)."""
+    (central differences at the rest point, the reference held there). Coulomb friction
+    left out (`rest_models`)."""
     theta = check_array("theta", theta, (2,))
+    arm, plant = rest_models(arm, plant)
     ctrl, jac = sampled_controller_jacobian(
         arm, gains, theta, controller=controller, sample_time=sample_time, delay=delay,
         rate_filter=rate_filter, plant=plant, sensor_points=sensor_points, phi=phi,
         feedback=feedback, estimator=estimator, resample=resample, remodel=remodel)
-    plant = plant_arm(arm, plant)
     labels = list(plant_system(plant).state_labels) + [f"{ctrl.name}_{s}"
                                                        for s in ctrl.state_labels]
     return sampled_plant(plant, theta, ctrl.dt), ctrl, jac, labels
@@ -164,7 +176,8 @@ def sampled_loop_parts(arm, gains, theta, *, controller, sample_time, delay=Fals
 def sampled_plant(plant, theta, sample_time):
     """The plant linearised at rest at theta and discretised with a zero-order hold of
     `sample_time` on its torques: (A_d, B_d) on its states q, q' (`sampled_loop_parts`'
-    first part, which does not depend on the controller)."""
+    first part, which does not depend on the controller), its Coulomb friction left out."""
+    plant = plant.without_coulomb()
     x0 = np.zeros(2 * plant.n_dof)
     x0[:2] = theta
     lin = plant_system(plant).linearize(x0, np.zeros(4))
@@ -181,7 +194,7 @@ def sampled_controller_jacobian(arm, gains, theta, *, controller, sample_time, d
     without the plant's discretisation (`sampled_plant`), for a caller that varies the
     gains on one plant."""
     theta = check_array("theta", theta, (2,))
-    plant = plant_arm(arm, plant)
+    arm, plant = rest_models(arm, plant)
     if not isinstance(gains, Gains):
         raise ValueError(f"gains must be a tlfmctl.registry.Gains, got {type(gains).__name__}")
     output = feedback == "output"

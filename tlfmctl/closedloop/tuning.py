@@ -120,6 +120,7 @@ def _memo_key(arm, controller, options):
     under the same name is a new design."""
     if not isinstance(arm, TLFM):
         return None
+    arm = arm.without_coulomb()            # the model the design is made on
     try:
         key = (arm.params, arm.n_modes, controller_spec(controller),
                tuple(sorted(options.items())))
@@ -143,7 +144,9 @@ def design_gains(arm, controller="composite", **options):
     the whole loop holds: the closed loop linearised at rest (`linearize_loop`) at every
     elbow angle of `registry.fast_design_grid` (and its mirror image, theta2 -> -theta2)
     must have every pole in the open left half-plane, or `tlfmctl.lmi.LMISolverError`
-    says where it does not.
+    says where it does not. An arm's Coulomb friction is left out of the design
+    (`tlfmctl.TLFM.without_coulomb`: linearised at rest it locks the joints); the gains
+    run on the arm with it (docs/model.md, "Coulomb friction is not designed on").
 
     With ``sample_time`` T (a digital design), the sliding-mode law's reaching rate is
     then chosen from the sampled loop: the largest q of `REACHING_SCAN` for which
@@ -232,7 +235,10 @@ design_gains.cache_clear = _DESIGN_MEMO.clear
 
 @one_blas_thread
 def _design_gains(arm, controller="composite", **options):
-    """The design behind `design_gains`, made afresh."""
+    """The design behind `design_gains`, made afresh, on the arm without its Coulomb
+    friction (`tlfmctl.TLFM.without_coulomb`)."""
+    if isinstance(arm, TLFM):
+        arm = arm.without_coulomb()
     delay = check_bool("delay", options.pop("delay", False))
     if delay and options.get("sample_time") is None:
         raise ValueError("delay=True designs for one sample of computation delay and "

@@ -417,24 +417,24 @@ def _consequences_lines(consequences, damping):
             "arm's light damping.")
     if coulomb and coulomb["error"]:
         lines.append(
-            "- **Coulomb friction does not belong in the design model:** designed on the "
-            "identified arm with its Coulomb friction, the digital composite diverges. At "
-            "rest the smoothed friction linearises to F / v_s (hundreds of N m s/rad), so "
-            "every design made on the rest linearisation treats the joints as locked. "
-            "Designed without it (the friction left to the plant) the digital laws hold.")
+            "- **Designed on the identified arm with its Coulomb friction, the digital "
+            f"composite diverges:** {coulomb['error']}")
     smooth = rows.get("digital composite, designed on the identified arm without Coulomb "
                       "friction")
     if coulomb and not coulomb["error"] and smooth and not smooth["error"]:
-        worse, fine = coulomb["metrics"], smooth["metrics"]
+        rough, fine = coulomb["metrics"], smooth["metrics"]
+        same = rough == fine and coulomb.get("fast_gain_norm") == smooth.get("fast_gain_norm")
         lines.append(
-            "- **Coulomb friction does not belong in the design model:** designed on the "
-            "identified arm with its Coulomb friction, the digital composite leaves "
-            f"{pair_text(worse['rms_tip_deflection_m'], 1e3)} mm tip RMS and "
-            f"{pair_text(worse['max_abs_error_after_2s_rad'])} rad joint errors after 2 s, "
-            f"against {pair_text(fine['rms_tip_deflection_m'], 1e3)} mm and "
-            f"{pair_text(fine['max_abs_error_after_2s_rad'])} rad designed without it. At rest "
-            "the smoothed friction linearises to F / v_s (hundreds of N m s/rad), so every "
-            "design made on the rest linearisation treats the joints as locked.")
+            "- **Coulomb friction stays out of the design model:** at rest the smoothed "
+            "friction linearises to F / v_s (hundreds of N m s/rad), which locks the "
+            "joints, so `design_gains` leaves it out of every rest linearisation "
+            "(`TLFM.without_coulomb`). Designed on the identified arm with its Coulomb "
+            "friction, the digital composite leaves "
+            f"{pair_text(rough['rms_tip_deflection_m'], 1e3)} mm tip RMS and "
+            f"{pair_text(rough['max_abs_error_after_2s_rad'])} rad joint errors after 2 s, "
+            + ("the same run as designed without it: the same gains." if same else
+               f"against {pair_text(fine['rms_tip_deflection_m'], 1e3)} mm and "
+               f"{pair_text(fine['max_abs_error_after_2s_rad'])} rad designed without it."))
     lines.append("")
     return lines
 
