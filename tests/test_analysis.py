@@ -235,3 +235,106 @@ def test_delay_margin_says_unstable_and_refuses_bad_input():
         analysis.delay_margin(ct.ss([[1.0]], [[1.0]], [[0.5]], [[0.0]], 0.1), max_samples=-1)
     with pytest.raises(ValueError, match="loop must be a square StateSpace"):
         analysis.delay_margin(ct.ss([[1.0]], [[1.0, 1.0]], [[0.5]], [[0.0, 0.0]], 0.1))
+
+
+def _integrator_margin(k, dt, step=0.05):
+    """The first input delay (s) at which 1 / s under u = -k y, sampled at dt with its
+    command held and delayed by tau = d dt + delta, leaves the unit circle: the loop
+    x[k+1] = x[k] - k (dt - delta) x[k-d] - k delta x[k-d-1] has the characteristic
+    polynomial z^(d+2) - z^(d+1) + k (dt - delta) z + k delta (numpy's roots, an
+    independent computation), scanned in steps of `step` samples then bisected."""
+    def stable(tau):
+        d = int(np.floor(tau / dt + 1e-12))
+        delta = tau - d * dt
+        poly = np.zeros(d + 3)
+        poly[0], poly[1] = 1.0, -1.0
+        poly[-2], poly[-1] = k * (dt - delta), k * delta
+        return bool(np.all(np.abs(np.roots(poly)) < 1))
+
+    tau = 0.0
+    while stable(tau + step * dt):
+        tau += step * dt
+    lo, hi = tau, tau + step * dt
+    for _ in range(40):
+        lo, hi = ((lo + hi) / 2, hi) if stable((lo + hi) / 2) else (lo, (lo + hi) / 2)
+    return hi
+
+
+@pytest.mark.parametrize("k, dt", [(5.0, 0.01), (20.0, 0.01), (60.0, 0.01), (20.0, 0.004)])
+def test_sampled_delay_margin_of_an_integrator_is_where_its_polynomial_leaves_the_circle(
+        k, dt):
+    """Fractional delays exactly: the margin of a held, delayed command is the first
+    delay at which the closed-form polynomial's roots leave the unit circle, and its
+    whole samples are `delay_margin`'s on the ZOH loop."""
+    plant = ct.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]])
+    res = analysis.sampled_delay_margin(plant, ct.ss([[0.0]], [[0.0]], [[0.0]], [[-k]], dt),
+                                        max_delay=0.5, resolution=0.25)
+    assert res.seconds == pytest.approx(_integrator_margin(k, dt), abs=2e-4 * dt)
+    zoh = analysis.delay_margin(ct.ss([[1.0]], [[1.0]], [[k * dt]], [[0.0]], dt), 400)
+    assert res.samples == zoh.samples
+    assert res.radius[0] == pytest.approx(abs(1 - k * dt))        # undelayed: z = 1 - k dt
+
+
+def test_sampled_delay_margin_tends_to_the_continuous_one_less_half_a_sample():
+    """As the sample time shrinks the margin tends to the continuous pi / (2 k), less
+    about half a sample (the hold's delay)."""
+    k, plant = 20.0, ct.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]])
+    gaps = []
+    for dt in (4e-3, 2e-3, 1e-3):
+        res = analysis.sampled_delay_margin(
+            plant, ct.ss([[0.0]], [[0.0]], [[0.0]], [[-k]], dt), max_delay=0.1,
+            resolution=4.0)
+        gaps.append((np.pi / (2 * k) - res.seconds) / dt)
+    assert gaps == pytest.approx([0.5] * 3, abs=0.05)
+
+
+def test_sampled_delay_margin_of_the_arm_at_whole_samples_is_the_delayed_zoh_loop():
+    """On the arm's sampled loop (digital LQR at 2 ms): at whole samples of delay the
+    loop's largest abs(z) is that of the ZOH loop with the delay as shift registers
+    (`delay_margin`'s construction), its whole-sample margin is `delay_margin`'s, and
+    the largest abs(z) is continuous as the delay crosses a sample."""
+    from tlfmctl.analysis import _closed_loop, _delayed, _delayed_sampled_loop
+    from tlfmctl.closedloop import design_gains, sampled_delay_parts, sampled_loop_at_plant_input
+    from tlfmctl.studies import digital_delay_margin
+
+    ts, loop = 0.002, dict(controller="lqr", sample_time=0.002)
+    gains = design_gains(ARM, "lqr", sample_time=ts)
+    plant, law = sampled_delay_parts(ARM, gains, **loop)
+    parts = tuple(np.asarray(v, dtype=float) for v in (plant.A, plant.B, plant.C, law.A,
+                                                       law.B, law.C, law.D))
+    broken = sampled_loop_at_plant_input(ARM, gains, **loop)
+
+    def radius(tau):
+        return np.abs(np.linalg.eigvals(_delayed_sampled_loop(parts, ts, tau))).max()
+
+    for d in range(4):
+        closed = _closed_loop(broken if d == 0 else _delayed(broken, d))[0]
+        assert radius(d * ts) == pytest.approx(np.abs(closed.poles()).max(), abs=1e-9)
+        if d:
+            assert radius(d * ts - 1e-9 * ts) == pytest.approx(radius(d * ts), abs=1e-6)
+    res = digital_delay_margin(ARM, gains, **loop)
+    assert res.samples == analysis.delay_margin(broken).samples == 1
+    assert ts < res.seconds < 2 * ts and radius(res.seconds - res.tolerance) < 1 <= radius(
+        res.seconds)
+
+
+def test_sampled_delay_margin_refuses_bad_input():
+    plant = ct.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]])
+    law = ct.ss([[0.0]], [[0.0]], [[0.0]], [[-5.0]], 0.01)
+    for args, kwargs, words in (
+            ((ct.c2d(plant, 0.01), law), {}, "plant must be a continuous-time StateSpace"),
+            ((plant, ct.ss([[0.0]], [[0.0]], [[0.0]], [[-5.0]])), {},
+             "controller must be a discrete-time StateSpace"),
+            ((plant, ct.ss(np.zeros((1, 1)), np.zeros((1, 2)), np.zeros((1, 1)),
+                           np.zeros((1, 2)), 0.01)), {}, "controller must read the plant's 1"),
+            ((ct.ss([[0.0]], [[1.0]], [[1.0]], [[1.0]]), law), {}, "strictly proper"),
+            ((plant, law), {"max_delay": -1.0}, "max_delay must be positive"),
+            ((plant, law), {"resolution": np.nan}, "resolution must be positive")):
+        with pytest.raises(ValueError, match=words):
+            analysis.sampled_delay_margin(*args, **kwargs)
+    unstable = analysis.sampled_delay_margin(plant, ct.ss([[0.0]], [[0.0]], [[0.0]], [[5.0]],
+                                                          0.01))
+    assert unstable.seconds == 0.0 and unstable.samples == -1
+    calm = analysis.sampled_delay_margin(plant, ct.ss([[0.0]], [[0.0]], [[0.0]], [[-0.5]], 0.01),
+                                         max_delay=0.5, resolution=1.0)
+    assert calm.seconds == np.inf and calm.samples == 50

@@ -286,6 +286,14 @@ def test_design_command_writes_gains_margins_and_predicted_runs(tmp_path, capsys
                                            sample_time=0.004).poles()).max()
     row = result["designs"]["rigid_only"]
     assert radius == pytest.approx(row["spectral_radius"], rel=1e-12) and radius < 1
+    # its delay margin: whole samples as analysis.delay_margin counts them on the loop
+    # broken at the torques, and the part of a sample beyond them
+    from tlfmctl.analysis import delay_margin
+    from tlfmctl.closedloop import sampled_loop_at_plant_input
+    whole = delay_margin(sampled_loop_at_plant_input(
+        design, gains, DESIGN_AT, controller="rigid_only", sample_time=0.004)).samples
+    assert row["delay_margin_samples"] == whole >= 0
+    assert whole * 0.004 < row["delay_margin_s"] <= (whole + 1) * 0.004
     again = simulate("rigid_only", arm=design, plant=TLFM(identified_params()), gains=gains,
                      sample_time=0.004, T=2.0, output_dt=0.004,
                      trajectory=LoggedReference(load_run("quanser_2dsfl_fsf")),
@@ -296,6 +304,7 @@ def test_design_command_writes_gains_margins_and_predicted_runs(tmp_path, capsys
     assert set(result["runs"]) == {"rigid_only", "Quanser's LQR (rig's sensors)"}
     report = (out / "design_report.md").read_text()
     assert f"| rigid_only | {row['spectral_radius']:.4g} |" in report
+    assert f"| {1e3 * row['delay_margin_s']:.3g} ({whole}) |" in report
     assert "fig_design_square_waves.png" in report and (out / "fig_design_square_waves.png"
                                                         ).exists()
     # the design as C, the same text the file's gains give

@@ -43,7 +43,7 @@ from .digital import DigitalController, create_digital_controller
 from .divergence import DIVERGENCE_LIMITS, SimulationDiverged
 from .response import LoopResponse, sampled_run_labels
 from .linear import (linearize, linearize_loop, loop_at_plant_input, sampled_closed_loop,
-                     sampled_loop_parts, sampled_open_loop)
+                     sampled_delay_parts, sampled_loop_parts, sampled_open_loop)
 from .tuning import (AFFINE_TOLERANCE, CONTINUOUS_KICK_TIME, POLISH_STEPS, REACHING_SCAN,
                      SAMPLED_DESIGN_RATES, SAMPLED_DESIGN_SCALES, SAMPLED_GAIN_WEIGHT,
                      ContinuousDesign, SampledDesign, continuous_fast_gain, design_gains,
@@ -66,7 +66,7 @@ __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "R
            "SAMPLED_DESIGN_RATES", "SampledDesign", "sampled_fast_gain", "ROSENBROCK_GAMMA",
            "ROSENBROCK_STEP",
            "sample_substeps", "held_stepper", "linearize", "create_digital_controller",
-           "DigitalController", "sampled_closed_loop", "sampled_open_loop",
+           "DigitalController", "sampled_closed_loop", "sampled_open_loop", "sampled_delay_parts",
            "ContinuousDesign", "continuous_fast_gain", "CONTINUOUS_KICK_TIME",
            "AFFINE_TOLERANCE"]
 

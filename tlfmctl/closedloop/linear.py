@@ -173,16 +173,21 @@ def sampled_loop_parts(arm, gains, theta, *, controller, sample_time, delay=Fals
     return sampled_plant(plant, theta, ctrl.dt), ctrl, jac, labels
 
 
-def sampled_plant(plant, theta, sample_time):
-    """The plant linearised at rest at theta and discretised with a zero-order hold of
-    `sample_time` on its torques: (A_d, B_d) on its states q, q' (`sampled_loop_parts`'
-    first part, which does not depend on the controller), its Coulomb friction left out."""
+def rest_plant(plant, theta):
+    """The plant linearised at rest at theta, its Coulomb friction left out: a
+    continuous StateSpace from its torques to its states q, q'."""
     plant = plant.without_coulomb()
     x0 = np.zeros(2 * plant.n_dof)
     x0[:2] = theta
     lin = plant_system(plant).linearize(x0, np.zeros(4))
-    return ct.sample_system(ct.ss(lin.A, lin.B[:, :2], np.eye(2 * plant.n_dof), 0),
-                            sample_time, "zoh")
+    return ct.ss(lin.A, lin.B[:, :2], np.eye(2 * plant.n_dof), 0)
+
+
+def sampled_plant(plant, theta, sample_time):
+    """The plant linearised at rest at theta (`rest_plant`) and discretised with a
+    zero-order hold of `sample_time` on its torques: (A_d, B_d) on its states q, q'
+    (`sampled_loop_parts`' first part, which does not depend on the controller)."""
+    return ct.sample_system(rest_plant(plant, theta), sample_time, "zoh")
 
 
 def sampled_controller_jacobian(arm, gains, theta, *, controller, sample_time, delay=False,
@@ -232,6 +237,22 @@ def sampled_controller_jacobian(arm, gains, theta, *, controller, sample_time, d
         e[i] = h
         jac[:, i] = (step(z0 + e) - step(z0 - e)) / (2 * h)
     return ctrl, jac
+
+
+def sampled_delay_parts(arm, gains, theta=(np.pi / 4, np.pi / 6), **options):
+    """The two parts of `tlfmctl.analysis.sampled_delay_margin` for designed `gains` (the
+    options of `sampled_loop_parts`): the plant linearised at rest at theta, continuous
+    (`rest_plant`, torques to q, q'), and the digital controller linearised there as a
+    discrete StateSpace from q, q' to the torque it commands."""
+    theta = check_array("theta", theta, (2,))
+    arm, plant = rest_models(arm, options.pop("plant", None))
+    ctrl, jac = sampled_controller_jacobian(arm, gains, theta, plant=plant, **options)
+    n2 = 2 * plant.n_dof
+    labels = list(plant_system(plant).state_labels)
+    controller = ct.ss(jac[2:, n2:], jac[2:, :n2], jac[:2, n2:], jac[:2, :n2], ctrl.dt,
+                       inputs=labels, outputs=signal_labels("tau", 2),
+                       name=f"{ctrl.name}_linearised")
+    return rest_plant(plant, theta), controller
 
 
 def sampled_open_loop(arm, gains, theta=(np.pi / 4, np.pi / 6), **options):

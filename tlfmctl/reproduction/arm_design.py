@@ -17,6 +17,7 @@ from ..lmi import LMISolverError
 from ..model import TLFM
 from ..params import TLFMParams, check_bool, check_instance, check_positive, check_real
 from ..registry import controller_spec
+from ..studies import digital_delay_margin
 from .outputs import DIGITAL_SAMPLE_TIME, Outputs
 from .text import pair_text
 
@@ -31,6 +32,12 @@ DESIGN_FIGURE = "fig_design_square_waves"
 
 DESIGN_AT = (math.pi / 4, math.pi / 6)
 """Where `design_report` linearises the sampled loops (the paper's final configuration)."""
+
+
+DESIGN_DELAY_SAMPLES = 25
+"""The longest input delay (samples) `design_report`'s delay margins try (50 ms at 2 ms:
+the LQG of the measured anchors, `rig.ANCHOR_STEP_MEASURED`, lost stability on the real
+rig at about 50 ms of input delay; issue 22)."""
 
 
 def _checked_design_options(sample_time, feedback, delay, controllers):
@@ -211,7 +218,23 @@ def _design_row(design, g, controller, ts, feedback, start):
     if feedback != "output":
         row["spectral_radius_one_sample_late"] = float(np.abs(linearize_sampled_loop(
             design, g, DESIGN_AT, delay=True, **loop).poles()).max())
+    late = digital_delay_margin(design, g, DESIGN_AT, max_delay=DESIGN_DELAY_SAMPLES * ts,
+                                **loop)
+    row["delay_margin_s"], row["delay_margin_samples"] = late.seconds, late.samples
     return row
+
+
+def _delay_cell(row, ts):
+    """A design row's delay margin: ms and whole samples, "unstable", or at least the
+    scan's end."""
+    seconds = row.get("delay_margin_s")
+    if seconds is None:
+        return "-"
+    if row["delay_margin_samples"] < 0:
+        return "unstable"
+    if not math.isfinite(seconds):
+        return f"at least {1e3 * DESIGN_DELAY_SAMPLES * ts:.3g}"
+    return f"{1e3 * seconds:.3g} ({row['delay_margin_samples']})"
 
 
 def _prediction_figure(runs, ts, feedback, delay):
@@ -257,20 +280,25 @@ def design_markdown(result, image_prefix=""):
              "(`Gains.from_dict`). Margins: the sampled loop linearised at theta = "
              f"({result['linearised_at_rad'][0]:.3g}, {result['linearised_at_rad'][1]:.3g})"
              " rad, broken at each joint's torque, the other closed "
-             "(`analysis.loop_margins`); disk: balanced disk margin, 0 when unstable. "
+             "(`analysis.loop_margins`); disk: balanced disk margin, 0 when unstable; "
+             "delay: the smallest input delay on both torques that destabilises it, a part "
+             "of a sample included (`studies.digital_delay_margin`; whole samples in "
+             "brackets). "
              "Each design as C99 for the rig's real-time target: `tlfm_<design>.h` and "
              "`.c` (`export.controller_c_code`; docs/rig.md says how to call it).", "",
-             "| design | largest abs(z) | one sample late | disk margin | gain margin | "
-             "phase margin (deg) | q (1/s) | fast gain norm |", "|---|---|---|---|---|---|---|---|"]
+             "| design | largest abs(z) | one sample late | delay margin (ms) | disk margin | "
+             "gain margin | phase margin (deg) | q (1/s) | fast gain norm |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, d in result["designs"].items():
         if "error" in d:
-            lines.append(f"| {name} | no design: {d['error']} | | | | | | |")
+            lines.append(f"| {name} | no design: {d['error']} | | | | | | | |")
             continue
         late = d.get("spectral_radius_one_sample_late")
         q = "-" if d["reaching"] is None else f"{d['reaching'][0]:.3g}"
         lines.append(
             f"| {name} | {d['spectral_radius']:.4g} | "
-            f"{'-' if late is None else f'{late:.4g}'} | {pair_text(d['disk_margin'])} | "
+            f"{'-' if late is None else f'{late:.4g}'} | {_delay_cell(d, ts)} | "
+            f"{pair_text(d['disk_margin'])} | "
             f"{pair_text(d['gain_margin'])} | {pair_text(d['phase_margin_deg'], fmt='{:.1f}')} | "
             f"{q} | {d['fast_gain_norm']:.3g} |")
     lines += ["", "## Predicted on the square waves", "",

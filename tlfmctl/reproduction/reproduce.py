@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from .. import __version__
-from ..analysis import delay_margin, loop_margins
+from ..analysis import loop_margins
 from ..closedloop import (SimulationDiverged, design_gains, linearize_loop,
                          linearize_sampled_loop, sampled_loop_at_plant_input, simulate)
 from ..controllers import modal_map
@@ -20,9 +20,9 @@ from ..registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPE
                         fast_design_grid)
 from ..rig import sensor_study
 from ..studies import (METRIC_FIELDS, MISMATCH_CASES, MONTE_CARLO_RANGES, SPILLOVER_ROLL_OFF,
-                       SPILLOVER_SENSING, fast_design_tradeoff, initial_fast_state,
-                       max_stable_sample_time, model_mismatch, monte_carlo, run_metrics,
-                       spillover_study)
+                       SPILLOVER_SENSING, digital_delay_margin, fast_design_tradeoff,
+                       initial_fast_state, max_stable_sample_time, model_mismatch, monte_carlo,
+                       run_metrics, spillover_study)
 from .outputs import (DELAY_SAMPLES, DIGITAL_FIGURES, DIGITAL_SAMPLE_TIME, INTEGRATION_CHECK,
                       MISMATCH_FIGURE, MONTE_CARLO_FIGURE, MONTE_CARLO_SEED, Outputs,
                       PAPER_CLAIMS, PAPER_K, SPILLOVER_FIGURE, TRADEOFF_FIGURE)
@@ -382,12 +382,14 @@ def _digital_study(arm, params, controllers):
         radius = float(np.abs(loop.poles()).max())
         broken = sampled_loop_at_plant_input(arm, gains, controller=controller,
                                              sample_time=ts)
-        margins, late = loop_margins(broken), delay_margin(broken, DELAY_SAMPLES)
+        margins = loop_margins(broken)
+        late = digital_delay_margin(arm, gains, controller=controller, sample_time=ts,
+                                    max_delay=DELAY_SAMPLES * ts)
         if label in ("paper's design, sampled", "digital composite"):
             loops[label] = loop
         row = {"label": label, "controller": controller, "spectral_radius": radius,
                "disk_margin": margins.disk_margin.tolist(),
-               "delay_margin_samples": late.samples,
+               "delay_margin_samples": late.samples, "delay_margin_s": late.seconds,
                "reaching": None if gains.reaching is None else list(gains.reaching),
                "fast_gain_norm": 0.0 if gains.k is None else float(np.linalg.norm(gains.k, 2)),
                "max_stable_sample_time_s": None, "shortest_sample_time_s": None}

@@ -30,12 +30,13 @@ def digital_section(dg, image_prefix):
         "sampled loop linearised at the final configuration; disk margin: balanced disk "
         "margin of that loop broken at each joint's torque, the other closed "
         "(`analysis.loop_margins(closedloop.sampled_loop_at_plant_input(...))`, 0 when "
-        "unstable); delay margin: the most whole samples of input delay, the same on both "
-        "torques, that leave that loop stable (`analysis.delay_margin`, up to "
-        f"{DELAY_SAMPLES}); largest stable T: `studies.max_stable_sample_time` of that "
-        "design.",
+        "unstable); delay margin: the smallest input delay, the same on both torques, "
+        "that destabilises that loop, a part of a sample included (its held torque "
+        "delayed exactly between samples: `studies.digital_delay_margin`, up to "
+        f"{DELAY_SAMPLES} samples), with in brackets the whole samples it tolerates; "
+        "largest stable T: `studies.max_stable_sample_time` of that design.",
         "",
-        "| design | largest abs(z) | disk margin | delay margin (samples) | largest stable T "
+        "| design | largest abs(z) | disk margin | delay margin (ms) | largest stable T "
         "(ms) | q (1/s) | fast gain norm | error after 2 s (rad) | tip RMS (mm) | tip after "
         "2 s (mm) |",
         "|---|---|---|---|---|---|---|---|---|---|",
@@ -48,7 +49,8 @@ def digital_section(dg, image_prefix):
         rate = "-" if r["reaching"] is None else f"{r['reaching'][0]:.3g}"
         lines.append(
             f"| {label} | {r['spectral_radius']:.4g} | {pair_text(r['disk_margin'])} | "
-            f"{_delay_text(r.get('delay_margin_samples'))} | {stable} | {rate} | "
+            f"{_delay_text(r.get('delay_margin_s'), r.get('delay_margin_samples'), ts)} | "
+            f"{stable} | {rate} | "
             f"{r['fast_gain_norm']:.3g} | {cell_text(m, 'max_abs_error_after_2s_rad')} | "
             f"{cell_text(m, 'rms_tip_deflection_m', 1e3)} | "
             f"{cell_text(m, 'max_abs_tip_deflection_after_2s_m', 1e3)} |")
@@ -271,12 +273,18 @@ def rig_sensors_section(rs, image_prefix):
     return lines
 
 
-def _delay_text(samples):
-    """A delay margin in whole samples as the digital table gives it."""
+def _delay_text(seconds, samples, ts):
+    """A delay margin as the digital table gives it: ms, and whole samples in brackets
+    (a result of before issue 22, whole samples only: those)."""
     if samples is None:
         return "-"
-    return "unstable" if samples < 0 else (f"{samples}" if samples < DELAY_SAMPLES
-                                           else f"at least {samples}")
+    if samples < 0:
+        return "unstable"
+    if seconds is None:
+        return f"{samples} samples" if samples < DELAY_SAMPLES else f"at least {samples} samples"
+    if not math.isfinite(seconds):
+        return f"at least {1e3 * DELAY_SAMPLES * ts:.3g}"
+    return f"{1e3 * seconds:.3g} ({samples})"
 
 
 def _anchor_step_lines(rows):

@@ -30,7 +30,7 @@ from .tradeoff import (TradeoffResult, fast_design_family, fast_design_tradeoff,
 from .unknown_plant import (MISMATCH_CASES, MismatchResult, SPILLOVER_DEFAULT,
                             SPILLOVER_ROLL_OFF, SPILLOVER_SENSING, SpilloverResult,
                             mismatch_plot, model_mismatch, spillover_plot, spillover_study)
-from .sampling import SampleTimeResult, max_stable_sample_time
+from .sampling import SampleTimeResult, digital_delay_margin, max_stable_sample_time
 
 __all__ = ["SweepResult", "workspace_sweep", "CONTROLLER_MODELS", "closed_loop_sweep",
            "sweep_plot", "metric_fields", "METRIC_FIELDS", "run_metrics", "MONTE_CARLO_RANGES",
@@ -40,7 +40,7 @@ __all__ = ["SweepResult", "workspace_sweep", "CONTROLLER_MODELS", "closed_loop_s
            "SPILLOVER_DEFAULT",
            "SpilloverResult", "spillover_study", "spillover_plot", "MISMATCH_CASES",
            "MismatchResult", "model_mismatch", "mismatch_plot", "SampleTimeResult",
-           "max_stable_sample_time", "step_settling", "reference_moves", "step_metrics",
-           "STEADY_WINDOW"]
+           "max_stable_sample_time", "digital_delay_margin", "step_settling",
+           "reference_moves", "step_metrics", "STEADY_WINDOW"]
 
 own_public_classes(globals())

@@ -1,4 +1,5 @@
-"""How slowly a design can be sampled (`max_stable_sample_time`)."""
+"""How slowly a design can be sampled (`max_stable_sample_time`) and how late its
+command may come (`digital_delay_margin`)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..closedloop import design_gains, linearize_sampled_loop
+from ..analysis import sampled_delay_margin
+from ..closedloop import design_gains, linearize_sampled_loop, sampled_delay_parts
 from ..model import TLFM
 from ..params import check_instance, check_real
 from .sweeps import workspace_grid
@@ -109,3 +111,42 @@ def max_stable_sample_time(arm=None, gains=None, *, controller="composite", thet
         else:
             unstable = mid
     return SampleTimeResult(float(stable), True, scan)
+
+
+def digital_delay_margin(arm, gains=None, theta=(np.pi / 4, np.pi / 6), *,
+                         controller="composite", sample_time=0.002, max_delay=None,
+                         resolution=0.05, **options):
+    """The largest input delay a digital controller's loop tolerates at rest at theta,
+    a part of a sample included (`tlfmctl.analysis.sampled_delay_margin` on
+    `tlfmctl.closedloop.sampled_delay_parts`): the plant's rest linearisation with its
+    held torque delayed, exactly between samples, under the controller's linearisation,
+    the same delay on both joints. The digital design for the sample time when `gains`
+    is None; any controller of `tlfmctl.closedloop.CONTROLLERS`, in state or output
+    feedback (``feedback="output"``, `estimator`), with its own computation delay
+    (``delay=True``) if asked: one function for every design (issue 22).
+
+    Parameters
+    ----------
+    max_delay, resolution
+        Of `tlfmctl.analysis.sampled_delay_margin` (default 50 samples, 0.05 sample).
+    **options
+        ``delay``, ``rate_filter``, ``plant``, ``sensor_points``, ``phi``,
+        ``feedback``, ``estimator``, ``resample``, ``remodel`` of
+        `tlfmctl.closedloop.linearize_sampled_loop`.
+
+    Returns
+    -------
+    tlfmctl.analysis.SampledDelayMargin
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> res = digital_delay_margin(TLFM(), controller="rigid_only", sample_time=0.002)
+    >>> res.samples, round(1e3 * res.seconds, 2)   # ms: less than one sample
+    (0, 1.29)
+    """
+    if gains is None:
+        gains = design_gains(arm, controller, sample_time=sample_time)
+    plant, law = sampled_delay_parts(arm, gains, theta, controller=controller,
+                                     sample_time=sample_time, **options)
+    return sampled_delay_margin(plant, law, max_delay=max_delay, resolution=resolution)
