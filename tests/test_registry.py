@@ -88,3 +88,23 @@ def test_replace_must_be_a_flag_not_a_truthy_word():
     with pytest.raises(ValueError, match="replace must be True or False, got 'no'"):
         register_controller(controller_spec("rigid_only"), replace="no")
     assert CONTROLLERS["rigid_only"] is before
+
+
+@pytest.mark.parametrize("ts", [None, 0.002])
+def test_the_lmi_sfc_says_what_it_buys_over_the_plants_own_decay(ts):
+    """Issue 22: the composite's LMI result carries the fast subsystem's own slowest
+    decay over the design grid and the one its gain gives: the plant's, below the
+    target, comes from its modal damping alone (without it the fast poles are on the
+    imaginary axis, no decay at all); the gain's meets the LMI's certified target."""
+    from tlfmctl.perturbation import fast_matrices
+
+    gains = lmi_gains(ARM, "composite", sample_time=ts)
+    v = gains.results["k"].variables
+    target = registry.FAST_DECAY if ts is None else registry._real_decay(ARM)
+    assert 0 < v["open_loop_decay"] < target <= v["closed_loop_decay"] * (1 + 1e-6)
+    plants = [registry._fast_plant(ARM, t, ts) for t in fast_design_grid(ARM)]
+    assert v["open_loop_decay"] == registry.fast_decay(plants, sample_time=ts)
+    undamped = np.linalg.eigvals(fast_matrices(ARM, 0.0, damping=False)[0])
+    assert np.abs(undamped.real).max() < 1e-8 * np.abs(undamped).max()
+    if ts is None:   # undamped: no decay of its own, and the LMI gain still gives one
+        assert registry.fast_decay([fast_matrices(ARM, 0.0, damping=False)]) < 1e-8

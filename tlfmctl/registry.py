@@ -32,7 +32,7 @@ __all__ = ["PAPER_ALPHA", "PAPER_RHO", "FAST_DECAY", "FAST_DAMPING", "FAST_DESIG
            "FAST_DESIGN_POINTS", "REACHING_RATE", "REACHING_STEP", "REACHING_EPS",
            "digital_reaching_law", "fast_design_grid", "Gains", "ControllerSpec",
            "CONTROLLERS", "controller_spec", "register_controller", "lmi_gains",
-           "embed_fast_gain"]
+           "embed_fast_gain", "fast_decay"]
 
 PAPER_ALPHA = 1 / (2 * 11.8095)
 """alpha of eq. (27) for which the default objective gives the paper's lambda = 11.8095 I."""
@@ -344,12 +344,36 @@ def _real_decay(arm):
     return FAST_DECAY / np.sqrt(epsilon(arm))
 
 
+def fast_decay(plants, k=None, sample_time=None):
+    """The slowest decay rate of the fast subsystems `plants` ((A_f, B_f) pairs) under
+    tau_f = -k x_f, or alone (k None): min over the plants of -max Re(eig) (the fast
+    time scale), or with a sample time -log(max abs(z)) / T (1/s, real time). What the
+    LMI-SFC's decay target is measured against: the plant's own decay (its modal
+    damping) and the one the gain gives (issue 22; the composite's ``gains.results["k"]``
+    carries both, ``variables["open_loop_decay"]`` and ``["closed_loop_decay"]``).
+
+    Examples
+    --------
+    >>> a, b = np.array([[0.0, 1.0], [-4.0, -0.4]]), np.array([[0.0], [1.0]])
+    >>> round(fast_decay([(a, b)]), 3), round(fast_decay([(a, b)], np.array([[0.0, 2.0]])), 3)
+    (0.2, 1.2)
+    """
+    rates = []
+    for a, b in plants:
+        poles = np.linalg.eigvals(a if k is None else a - b @ k)
+        rates.append(-float(poles.real.max()) if sample_time is None else
+                     -float(np.log(np.abs(poles).max())) / sample_time)
+    return min(rates)
+
+
 def _composite_design(arm, gains, solver):
     ts = gains.sample_time
     plants = [_fast_plant(arm, t, ts) for t in fast_design_grid(arm)]
     decay = FAST_DECAY if ts is None else _real_decay(arm)
     res = lmi.robust_state_feedback(plants, dt=ts, decay=decay, objective="min_gain",
                                     solver=solver)
+    res.variables["open_loop_decay"] = fast_decay(plants, sample_time=ts)
+    res.variables["closed_loop_decay"] = fast_decay(plants, res.gain, ts)
     gains.k, gains.results["k"] = res.gain, res
     return gains
 
@@ -487,7 +511,14 @@ def lmi_gains(arm, controller="composite", *, alpha=PAPER_ALPHA, rho=PAPER_RHO,
       decay `FAST_DECAY` and minimum gain, on the fast subsystem with its modal damping
       (`FAST_DAMPING`): one gain proven to stabilise the fast subsystem over the
       workspace, with the least gain bound the LMI certifies (not the least gain that
-      reaches the decay: see `lmi.robust_state_feedback`).
+      reaches the decay: see `lmi.robust_state_feedback`). Its result says what the gain
+      buys over the plant: ``variables["open_loop_decay"]``, the fast subsystem's own
+      slowest decay over the grid (its modal damping), and ``["closed_loop_decay"]``,
+      the gain's (`fast_decay`); on the datasheet arm 0.147 -> 0.739 on the fast time
+      scale against the target 0.2, on the identified arm's model 0.137 -> 0.965. Where
+      the plant alone met the target (the arm fitted before 2026-12-21's stepper fix,
+      modal damping 0.044) the minimum-gain LMI returned ||k|| = 5e-10: the two decays
+      side by side say so.
     - pole_placement: `lmi.place_gain` at theta2 = 0 to the poles that keep the
       open-loop frequencies and reach the same decay; lqr: `lmi.lqr_gain` at theta2 = 0
       with identity weights.

@@ -84,8 +84,15 @@ def _fast_gain_paragraph(fd, pk):
             f"{cost['rigid_only']:.4g} with no fast loop. On the fast subsystem (15) alone "
             f"the refined gain is {'stable' if real['refined'] < 0 else 'unstable'} "
             f"(largest real part over the grid {real['refined']:.3g} on the fast time "
-            f"scale, the LMI gain's {real['lmi']:.3g}): the whole loop, not the boundary-"
-            "layer model, is what it is judged on, as for the digital design.")
+            f"scale, the LMI gain's {real['lmi']:.3g}"
+            + ("" if "open_loop" not in real else
+               f", the fast subsystem's own {real['open_loop']:.3g} through its modal "
+               "damping: " + ("the LMI gain is what moves it past the decay asked"
+                              if -real["open_loop"] < fd["decay_fast_time_scale"] else
+                              "it meets the decay asked by itself, so the minimum-gain "
+                              "LMI has little to do"))
+            + "): the whole loop, not the boundary-layer model, is what it is judged on, as "
+            "for the digital design.")
     return (text + " The paper's printed k applied to our fast subsystem is "
             f"{'stable' if pk['stable'] else 'unstable'} (largest real part "
             f"{pk['max_real_pole']:.3g}); its state ordering and scaling are not stated.")

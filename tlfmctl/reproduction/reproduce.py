@@ -225,6 +225,7 @@ def _headline_metrics(arm, params, runs, gains, say):
     fast_real = {name: max(float(np.linalg.eigvals(a - b @ k).real.max()) for a, b in (
         fast_matrices(arm, t, damping=FAST_DAMPING) for t in fast_design_grid(arm)))
         for name, k in (("lmi", lmi_k), ("refined", gains.k))}
+    fast_real["open_loop"] = -gains.results["k"].variables["open_loop_decay"]
     a_u, b_u = fast_matrices(arm, 0.0)
     paper_k_poles = np.linalg.eigvals(a_u - b_u @ PAPER_K)
     eps = epsilon(arm)
