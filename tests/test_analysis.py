@@ -293,7 +293,7 @@ def test_sampled_delay_margin_of_the_arm_at_whole_samples_is_the_delayed_zoh_loo
     loop's largest abs(z) is that of the ZOH loop with the delay as shift registers
     (`delay_margin`'s construction), its whole-sample margin is `delay_margin`'s, and
     the largest abs(z) is continuous as the delay crosses a sample."""
-    from tlfmctl.analysis import _closed_loop, _delayed, _delayed_sampled_loop
+    from tlfmctl.delays import _delayed, _delayed_sampled_loop, unit_feedback
     from tlfmctl.closedloop import design_gains, sampled_delay_parts, sampled_loop_at_plant_input
     from tlfmctl.studies import digital_delay_margin
 
@@ -308,7 +308,7 @@ def test_sampled_delay_margin_of_the_arm_at_whole_samples_is_the_delayed_zoh_loo
         return np.abs(np.linalg.eigvals(_delayed_sampled_loop(parts, ts, tau))).max()
 
     for d in range(4):
-        closed = _closed_loop(broken if d == 0 else _delayed(broken, d))[0]
+        closed = unit_feedback(broken if d == 0 else _delayed(broken, d))[0]
         assert radius(d * ts) == pytest.approx(np.abs(closed.poles()).max(), abs=1e-9)
         if d:
             assert radius(d * ts - 1e-9 * ts) == pytest.approx(radius(d * ts), abs=1e-6)

@@ -14,7 +14,7 @@ ROOT = Path(__file__).parent.parent
 MODULES = ["params", "modes", "model", "sensors", "perturbation", "lmi", "estimation",
            "controllers", "registry", "interconnect", "stepping", "laws", "closedloop", "engine",
            "export",
-           "analysis", "studies", "rig", "plots", "reproduction", "cli", "coursework"]
+           "delays", "analysis", "studies", "rig", "plots", "reproduction", "cli", "coursework"]
 
 
 @pytest.fixture(scope="module")
