@@ -171,7 +171,7 @@ MONTE_CARLO_SEED = 0
 
 DELAY_SAMPLES = 10
 """The most samples of input delay the digital section's delay margins try
-(`tlfmctl.analysis.delay_margin`)."""
+(`tlfmctl.studies.digital_delay_margin`)."""
 
 
 DIGITAL_SAMPLE_TIME = 0.002
