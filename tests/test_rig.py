@@ -128,6 +128,48 @@ def test_the_datasheet_arm_is_unstable_under_quanser_s_loop_and_the_identified_o
     assert fitted["current1_cmd_A"] > 50 and fitted["theta1_deg"] > 95
 
 
+def test_quanser_s_delay_margin_is_under_a_sample_as_its_runs_say():
+    """Quanser's LQR through the delay-margin function every design goes through: on the
+    datasheet arm unstable undelayed (as its replay, above), on the identified arm stable
+    with less than one sample to spare (1.73 ms). The nonlinear loop agrees: run on the
+    identified arm without its Coulomb friction from a 0.02 rad offset, joint 2's
+    oscillation dies on time and becomes a sustained cycle (its current at the limit)
+    with the command one sample late."""
+    import control as ct
+
+    from tlfmctl import TLFM
+    from tlfmctl.closedloop import simulate
+    from tlfmctl.controllers import ConstantReference
+    from tlfmctl.rig import quanser_delay_margin
+
+    assert quanser_delay_margin(TLFMParams()).samples == -1
+    res = quanser_delay_margin()
+    law = quanser_lqr(identified_params())
+    assert res.samples == 0 and 0 < res.seconds < law.dt == res.dt
+
+    def update(t, x, u, p):
+        return np.concatenate([law.updfcn(t, x[:-2], u, None),
+                               law.outfcn(t, x[:-2], u, None)[:2]])
+
+    def output(t, x, u, p):
+        y = np.array(law.outfcn(t, x[:-2], u, None), dtype=float)
+        y[:2] = x[-2:]                            # the command of the sample before
+        return y
+
+    late = ct.nlsys(update, output, dt=law.dt, inputs=law.input_labels,
+                    outputs=law.output_labels, states=law.nstates + 2, name="late")
+    smooth, theta = TLFM(identified_params()).without_coulomb(), (math.pi / 4, math.pi / 6)
+    spread = {}
+    for name, controller in (("on time", law), ("late", late)):
+        run = simulate(controller, arm=smooth, plant=smooth, T=4.0, disturbance=False,
+                       trajectory=ConstantReference(theta),
+                       theta0=(theta[0] + 0.02, theta[1] + 0.02))
+        t, rate = run.time, np.asarray(run.outputs["dtheta[1]"])
+        spread[name] = [np.std(rate[(t > 2) & (t < 3)]), np.std(rate[t > 3])]
+    assert spread["on time"][1] < 0.1 * spread["on time"][0] < 1e-4    # dying out
+    assert min(spread["late"]) > 1.0                                     # a cycle, rad/s
+
+
 @pytest.mark.slow
 def test_the_identified_arm_meets_the_floors_on_the_shipped_run():
     fits = replay(RUN, identified_params()).nrmse(RUN)

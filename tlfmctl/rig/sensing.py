@@ -8,16 +8,17 @@ import dataclasses
 import math
 import time
 
+import control as ct
 import numpy as np
 
 from ..closedloop import SimulationDiverged, design_gains, digital_controller, simulate
 from ..controllers import StepReference, paper_reference
 from ..estimation import design_estimator
 from ..model import TLFM
-from ..params import IDENTIFIED_PARAMS, TLFMParams, check_instance, check_real
+from ..params import IDENTIFIED_PARAMS, TLFMParams, check_array, check_instance, check_real
 from ..sensors import Sensors
 from ..studies import reference_moves, step_metrics, step_settling
-from .quanser import QUANSER_GAUGE_FILTER, QUANSER_SAMPLE_TIME, quanser_lqr
+from .quanser import QUANSER_BIAS_WINDOW, QUANSER_GAUGE_FILTER, QUANSER_SAMPLE_TIME, quanser_lqr
 from .runs import RigRun, load_run
 
 
@@ -390,3 +391,74 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
         rows.append(row)
         say(f"ran {label} on {scenario} in {row['seconds']:.1f} s")
     return SensorStudy(rows, responses, setup)
+
+
+def quanser_delay_margin(params=None, theta=(math.pi / 4, math.pi / 6), *, feedback="full",
+                         max_delay=None, resolution=0.05):
+    """The input delay Quanser's lab LQR (`quanser_lqr`) tolerates on an arm, by the
+    function every design's delay margin goes through (`tlfmctl.analysis.
+    sampled_delay_margin`; `tlfmctl.studies.digital_delay_margin` for the laws of
+    `CONTROLLERS`): the arm of `params` (default the identified one, two modes per link,
+    its Coulomb friction left out: `TLFM.without_coulomb`) linearised at rest at theta,
+    its drives' torque per ampere on the commanded currents, under Quanser's law
+    linearised there after its bias window (the bias sums are then constants, not
+    states), the encoders and gauges read exactly, no current at its limit.
+
+    Parameters
+    ----------
+    params : TLFMParams, optional
+    theta : array_like, shape (2,)
+    feedback : {"full", "partial"}
+        Quanser's switch (`quanser_lqr`).
+    max_delay, resolution
+        Of `tlfmctl.analysis.sampled_delay_margin`.
+
+    Returns
+    -------
+    tlfmctl.analysis.SampledDelayMargin
+
+    Examples
+    --------
+    On the identified arm it tolerates less than one sample (ms):
+
+    >>> res = quanser_delay_margin()
+    >>> res.samples, round(1e3 * res.seconds, 2)
+    (0, 1.73)
+
+    On the datasheet arm its loop is unstable undelayed (`replay` diverges there):
+
+    >>> quanser_delay_margin(TLFMParams()).samples
+    -1
+    """
+    from ..closedloop.linear import rest_plant
+    from ..delays import sampled_delay_margin
+    from ..sensors import gauge_matrix
+
+    params = IDENTIFIED_PARAMS if params is None else params
+    check_instance("params", params, TLFMParams)
+    theta = np.asarray(check_array("theta", theta, (2,)), dtype=float)
+    arm = TLFM(params).without_coulomb()
+    law = quanser_lqr(params, feedback=feedback)
+    n, ts = arm.n_dof, law.dt
+    gauge, per_amp = gauge_matrix(arm), np.asarray(params.torque_per_amp, dtype=float)
+    after = 10.0 * max(QUANSER_BIAS_WINDOW)        # past the bias window: sums held
+    xc0 = np.zeros(law.nstates)
+    xc0[:2] = theta                                 # the rate filter at rest on theta
+    dynamic = 8                                     # filters' states; then the 2 sums
+
+    def step(z):
+        x, xc = z[:2 * n], np.concatenate([z[2 * n:], xc0[dynamic:]])
+        u = np.concatenate([x[:2], gauge @ x[:n], theta])
+        current = law.outfcn(after, xc, u, None)[:2]
+        return np.concatenate([per_amp * current, law.updfcn(after, xc, u, None)[:dynamic]])
+
+    z0 = np.concatenate([np.zeros(2 * n), xc0[:dynamic]])
+    z0[:2] = theta
+    jac = np.empty((2 + dynamic, z0.size))
+    for i in range(z0.size):
+        e = np.zeros_like(z0)
+        e[i] = 1e-7
+        jac[:, i] = (step(z0 + e) - step(z0 - e)) / 2e-7
+    controller = ct.ss(jac[2:, 2 * n:], jac[2:, :2 * n], jac[:2, 2 * n:], jac[:2, :2 * n], ts)
+    return sampled_delay_margin(rest_plant(arm, theta), controller, max_delay=max_delay,
+                                resolution=resolution)
