@@ -11,12 +11,14 @@ import time
 import control as ct
 import numpy as np
 
-from ..closedloop import SimulationDiverged, design_gains, digital_controller, simulate
+from ..closedloop import (SimulationDiverged, design_gains, digital_controller, rest_plant,
+                          simulate)
 from ..controllers import StepReference, paper_reference
+from ..delays import sampled_delay_margin
 from ..estimation import design_estimator
 from ..model import TLFM
 from ..params import IDENTIFIED_PARAMS, TLFMParams, check_array, check_instance, check_real
-from ..sensors import Sensors
+from ..sensors import Sensors, gauge_matrix
 from ..studies import reference_moves, step_metrics, step_settling
 from .quanser import QUANSER_BIAS_WINDOW, QUANSER_GAUGE_FILTER, QUANSER_SAMPLE_TIME, quanser_lqr
 from .runs import RigRun, load_run
@@ -430,10 +432,6 @@ def quanser_delay_margin(params=None, theta=(math.pi / 4, math.pi / 6), *, feedb
     >>> quanser_delay_margin(TLFMParams()).samples
     -1
     """
-    from ..closedloop.linear import rest_plant
-    from ..delays import sampled_delay_margin
-    from ..sensors import gauge_matrix
-
     params = IDENTIFIED_PARAMS if params is None else params
     check_instance("params", params, TLFMParams)
     theta = np.asarray(check_array("theta", theta, (2,)), dtype=float)
