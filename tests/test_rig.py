@@ -747,6 +747,16 @@ def test_sensor_study_compares_the_laws_with_quansers_on_the_same_sensors():
     comp = study.row("square_waves", "composite, output feedback")
     assert f"{1e3 * comp['tip_rms_m'][0]:.3g} / {1e3 * comp['tip_rms_m'][1]:.3g}" in text
     assert "## With the rig's sensors" in text
+    # the delay margins, one function for every design: Quanser's, the law on the
+    # filter and LQG beside it; the section states them
+    from tlfmctl.rig import quanser_delay_margin
+    margins = study.setup["delay_margin"]
+    assert list(margins) == ["Quanser's LQR", "composite, output feedback",
+                             "LQG (lqr, output feedback)"]
+    assert margins["Quanser's LQR"]["seconds"] == quanser_delay_margin().seconds
+    for m in margins.values():
+        assert 0 < m["seconds"] < np.inf and m["samples"] >= 0
+        assert f"{1e3 * m['seconds']:.3g} ({m['samples']})" in text
 
 
 @pytest.mark.slow

@@ -265,12 +265,29 @@ def rig_sensors_section(rs, image_prefix):
             f"{err[0]:.3g} / {err[1]:.3g} rad after 2 s ("
             + ("within 0.01 rad: met" if max(err) <= 0.01 else "target 0.01 rad: missed")
             + ").")
+    lines += _delay_margin_lines(setup)
     lines += _anchor_step_lines(rows)
     lines += ["", f"![fig17_rig_sensors_square_waves]({image_prefix}"
               "fig17_rig_sensors_square_waves.png)", "",
               f"![fig18_rig_sensors_paper]({image_prefix}fig18_rig_sensors_paper.png)", "",
               f"![fig19_estimates]({image_prefix}fig19_estimates.png)", ""]
     return lines
+
+
+def _delay_margin_lines(setup):
+    """The sensor section's line on each design's delay margin (none for a study made
+    without them)."""
+    margins = setup.get("delay_margin")
+    if not margins:
+        return []
+    ts = setup["sample_time_s"]
+    parts = [f"{label} {_delay_text(m['seconds'], m['samples'], ts)}"
+             for label, m in margins.items()]
+    return [
+        "- **Delay margins** (ms, whole samples in brackets; the smallest input delay on "
+        "both torques that destabilises the loop linearised at rest at (pi/4, pi/6), a "
+        "part of a sample included, by one function: `rig.quanser_delay_margin`, "
+        "`studies.digital_delay_margin`): " + "; ".join(parts) + "."]
 
 
 def _delay_text(seconds, samples, ts):

@@ -19,7 +19,7 @@ from ..estimation import design_estimator
 from ..model import TLFM
 from ..params import IDENTIFIED_PARAMS, TLFMParams, check_array, check_instance, check_real
 from ..sensors import Sensors, gauge_matrix
-from ..studies import reference_moves, step_metrics, step_settling
+from ..studies import digital_delay_margin, reference_moves, step_metrics, step_settling
 from .quanser import QUANSER_BIAS_WINDOW, QUANSER_GAUGE_FILTER, QUANSER_SAMPLE_TIME, quanser_lqr
 from .runs import RigRun, load_run
 
@@ -281,8 +281,30 @@ def _scene(scenario, reference, duration):
     return dict(T=10.0, trajectory=paper_reference)
 
 
+def _delay_margins(params, design, gains, ts, sensors):
+    """`sensor_study`'s delay margins (s, and whole samples) at `DELAY_MARGIN_AT`:
+    Quanser's LQR (`quanser_delay_margin`), each law in output feedback on the filter the
+    runs use, and LQG (the digital LQR on that filter), by the same function."""
+    out = {"Quanser's LQR": quanser_delay_margin(params, DELAY_MARGIN_AT)}
+    estimator = design_estimator(design, ts, sensors=sensors)
+    laws = dict(gains)
+    laws.setdefault("lqr", design_gains(design, "lqr", sample_time=ts))
+    for c, g in laws.items():
+        label = "LQG (lqr, output feedback)" if c == "lqr" else f"{c}, output feedback"
+        out[label] = digital_delay_margin(design, g, DELAY_MARGIN_AT, controller=c,
+                                          sample_time=ts, feedback="output",
+                                          estimator=estimator)
+    return {label: {"seconds": r.seconds, "samples": r.samples} for label, r in out.items()}
+
+
+DELAY_MARGIN_AT = (math.pi / 4, math.pi / 6)
+"""Where `sensor_study` linearises the loops for its delay margins (the paper's final
+configuration, as the reproduction's digital table)."""
+
+
 def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite", "rigid_only"),
-                 scenarios=SENSOR_SCENARIOS, attribution=True, progress=None):
+                 scenarios=SENSOR_SCENARIOS, attribution=True, delay_margins=True,
+                 progress=None):
     """Quanser's LQR and the output-feedback laws on the identified arm, with the rig's
     sensors and drives, side by side (issue 12).
 
@@ -299,7 +321,9 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
     limits it. On the anchor step (`ANCHOR_STEP`) joint 1's drive is limited to the
     anchors' current (the laws keep the designs made for the drives' own limits), and each
     row carries the step's rise, overshoot, largest tip deflection and steady error, to
-    stand beside `ANCHOR_STEP_MEASURED`.
+    stand beside `ANCHOR_STEP_MEASURED`. With `delay_margins`, ``setup["delay_margin"]``
+    holds each design's delay margin by one function (`_delay_margins`): Quanser's LQR,
+    the laws in output feedback, and LQG (the digital LQR on the same filter).
 
     Parameters
     ----------
@@ -312,6 +336,7 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
     scenarios : sequence of str
         Of `SENSOR_SCENARIOS`.
     attribution : bool
+    delay_margins : bool
     progress : callable, optional
         Called with a line of text after each run.
 
@@ -340,6 +365,9 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
              "settle_band_rad": SETTLE_BAND, "settle_within_s": SETTLE_WITHIN,
              "fast_gain_norm": {c: 0.0 if g.k is None else float(np.linalg.norm(g.k, 2))
                                 for c, g in gains.items()}}
+    if delay_margins:
+        setup["delay_margin"] = _delay_margins(params, design, gains, ts, sensors)
+        say("computed the delay margins")
     plain = None
     if attribution and "composite" in controllers:
         plain = digital_controller(design, "composite", ts, gains["composite"],
