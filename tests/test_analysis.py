@@ -338,3 +338,14 @@ def test_sampled_delay_margin_refuses_bad_input():
     calm = analysis.sampled_delay_margin(plant, ct.ss([[0.0]], [[0.0]], [[0.0]], [[-0.5]], 0.01),
                                          max_delay=0.5, resolution=1.0)
     assert calm.seconds == np.inf and calm.samples == 50
+
+
+def test_a_sampled_delay_margin_plots_its_scan():
+    res = analysis.sampled_delay_margin(ct.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]]),
+                                        ct.ss([[0.0]], [[0.0]], [[0.0]], [[-20.0]], 0.01),
+                                        max_delay=0.2, resolution=1.0)
+    cplt = res.plot()
+    assert isinstance(cplt, ct.ControlPlot) and cplt.axes.shape == (1, 1)
+    line = cplt.lines[0, 0][0]
+    assert np.array_equal(line.get_xdata(), 1e3 * res.delays)
+    matplotlib.pyplot.close(cplt.figure)

@@ -806,3 +806,43 @@ def test_the_rig_report_gives_every_start_s_optimum_and_what_the_near_ones_leave
     lines = "\n".join(_refit_lines({"refit": {"starts": starts, "spread": spread}}))
     assert "Starts 0, 1 ended within 5 %" in lines and "spread most in a (0.45 to 0.74" in lines
     assert _refit_lines({"refit": {"starts": starts[:1], "spread": {}}}) == []
+
+
+@pytest.mark.slow
+def test_a_shaped_reference_trades_tracking_for_vibration_along_each_front():
+    """The reference shaped to 2 Hz (the run's first 5 s, two steps): for Quanser's LQR
+    and the composite alike, less tip vibration on both links and a larger tracking
+    error on both joints than the reference as logged, the error measured against the
+    logged square waves; a family's front read at its own points gives its rows back;
+    the shaped reference itself settles on the logged one's values between steps."""
+    from tlfmctl.rig import LoggedReference, ShapedReference, tracking_front
+
+    short = RUN.window(0.0, 5.0)
+    shaped = ShapedReference(LoggedReference(short), 2.0, 4.998)
+    raw = LoggedReference(short)
+    assert np.allclose(shaped(4.9)[0], raw(4.9)[0], atol=1e-4)   # 3 s after the step
+    assert abs(shaped(1.0)[0][0]) < abs(raw(1.0)[0][0])            # behind it on the way
+    front = tracking_front(run=short, bandwidths=(None, 2.0))
+    for family in ("Quanser's LQR", "composite"):
+        logged, slow = front.family(family)
+        assert logged["error"] is None and slow["error"] is None
+        assert logged["bandwidth_hz"] is None and slow["bandwidth_hz"] == 2.0
+        for i in range(2):
+            assert slow["tip_rms_m"][i] < logged["tip_rms_m"][i]
+            assert slow["error_rms_rad"][i] > logged["error_rms_rad"][i]
+            assert front.tip_at_error(family, i, slow["error_rms_rad"][i]) == \
+                pytest.approx(slow["tip_rms_m"][i])
+    # the report's section states every row and reads each front at the other's tracking
+    from tlfmctl.reproduction.rig_sections import tracking_front_section
+    text = "\n".join(tracking_front_section({"rows": front.rows, "setup": front.setup}, ""))
+    for r in front.rows:
+        err = r["error_rms_rad"]
+        assert f"{1e3 * err[0]:.3g} / {1e3 * err[1]:.3g}" in text
+    quanser = front.family("Quanser's LQR")[0]
+    at = front.tip_at_error("composite", 0, quanser["error_rms_rad"][0])
+    assert ("out of the front" if at is None else f"{1e3 * at:.3g}") in text
+    assert "## At equal tracking: the fronts" in text and "fig20_tracking_front.png" in text
+    with pytest.raises(KeyError, match="no family"):
+        front.family("lqg")
+    with pytest.raises(ValueError, match="bandwidths"):
+        tracking_front(run=short, bandwidths=(-1.0,))

@@ -206,7 +206,8 @@ class SampledDelayMargin:
             a.legend(loc="best")
         a.set_xlabel("input delay (ms)")
         a.set_ylabel("largest |z| of the closed loop")
-        return control_plot(fig, axes, "sampled-data delay margin")
+        a.set_title("sampled-data delay margin")
+        return control_plot(axes, fig)
 
 
 def _hold_integrals(a, b, times):

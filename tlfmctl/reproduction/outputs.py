@@ -161,6 +161,10 @@ SPILLOVER_FIGURE = "fig11_spillover"
 """Stem of the spillover figure (`tlfmctl.studies.spillover_plot`)."""
 
 
+FRONT_FIGURE = "fig20_tracking_front"
+"""Stem of the tracking fronts' figure (`tlfmctl.rig.TrackingFront.plot`)."""
+
+
 MONTE_CARLO_FIGURE = "fig12_monte_carlo"
 """Stem of the Monte-Carlo figure (`tlfmctl.studies.monte_carlo_plot`)."""
 

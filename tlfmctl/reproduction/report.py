@@ -7,7 +7,7 @@ import numpy as np
 from ..plots import FIGURES
 from ..studies import PAPER_TIP_CLAIMS
 from .outputs import MISMATCH_FIGURE, MONTE_CARLO_FIGURE, PAPER_CLAIMS, SPILLOVER_FIGURE
-from .rig_sections import digital_section, rig_sensors_section
+from .rig_sections import digital_section, rig_sensors_section, tracking_front_section
 from .text import cell_text, pair_text
 
 
@@ -599,6 +599,8 @@ def report_markdown(metrics, image_prefix=""):
         lines += digital_section(metrics["digital"], image_prefix)
     if "rig_sensors" in metrics:
         lines += rig_sensors_section(metrics["rig_sensors"], image_prefix)
+    if "tracking_front" in metrics:
+        lines += tracking_front_section(metrics["tracking_front"], image_prefix)
     lines += [
         "## Figures",
         "",

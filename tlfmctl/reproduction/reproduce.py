@@ -18,13 +18,14 @@ from ..perturbation import epsilon, fast_matrices
 from ..plots import FIGURES, sampled_pole_plot
 from ..registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER_RHO,
                         fast_design_grid)
-from ..rig import sensor_study
+from ..rig import sensor_study, tracking_front
 from ..studies import (METRIC_FIELDS, MISMATCH_CASES, MONTE_CARLO_RANGES, SPILLOVER_ROLL_OFF,
                        SPILLOVER_SENSING, digital_delay_margin, fast_design_tradeoff,
                        initial_fast_state, max_stable_sample_time, model_mismatch, monte_carlo,
                        run_metrics, spillover_study)
-from .outputs import (DELAY_SAMPLES, DIGITAL_FIGURES, DIGITAL_SAMPLE_TIME, INTEGRATION_CHECK,
-                      MISMATCH_FIGURE, MONTE_CARLO_FIGURE, MONTE_CARLO_SEED, Outputs,
+from .outputs import (DELAY_SAMPLES, DIGITAL_FIGURES, DIGITAL_SAMPLE_TIME, FRONT_FIGURE,
+                      INTEGRATION_CHECK, MISMATCH_FIGURE, MONTE_CARLO_FIGURE, MONTE_CARLO_SEED,
+                      Outputs,
                       PAPER_CLAIMS, PAPER_K, SPILLOVER_FIGURE, TRADEOFF_FIGURE)
 from .report import report_markdown, time_within
 from .rig_sections import sensor_figures
@@ -164,6 +165,7 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
             f"{time.perf_counter() - start:5.1f} s")
     if rig_sensors:
         sensor_runs = _rig_sensors_section(metrics, say)
+        studies[FRONT_FIGURE] = _front_section(metrics, say)
     if trade is not None:
         studies[TRADEOFF_FIGURE] = trade
     _write_outputs(outputs, metrics, (runs, studies, digital_runs, sensor_runs), out,
@@ -338,6 +340,17 @@ def _rig_sensors_section(metrics, say):
     say(f"ran {len(sensor_runs.rows)} runs with the rig's sensors in "
         f"{time.perf_counter() - start:5.1f} s")
     return sensor_runs
+
+
+def _front_section(metrics, say):
+    """The tracking fronts (`tlfmctl.rig.tracking_front`) into `metrics`; returns them."""
+    start = time.perf_counter()
+    front = tracking_front()
+    metrics["tracking_front"] = {"setup": front.setup, "rows": front.rows,
+                                 "wall_time_s": time.perf_counter() - start}
+    say(f"ran {len(front.rows)} runs of the tracking fronts in "
+        f"{time.perf_counter() - start:5.1f} s")
+    return front
 
 
 def _write_figures(outputs, runs, studies, digital_runs, sensor_runs):

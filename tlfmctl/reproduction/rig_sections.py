@@ -274,6 +274,69 @@ def rig_sensors_section(rs, image_prefix):
     return lines
 
 
+def tracking_front_section(tf, image_prefix):
+    """The report's section on the designs at equal tracking (`tlfmctl.rig.
+    tracking_front`): its table, what each family's front gives at the other's
+    tracking, and its figure."""
+    from ..rig import TrackingFront
+
+    front = TrackingFront(tf["rows"], tf["setup"])
+    lines = [
+        "## At equal tracking: the fronts",
+        "",
+        "The set-up of the section above (identified arm with its Coulomb friction, the "
+        "rig's sensors, the drives' current limits, 500 Hz; the composite on its Kalman "
+        "filter, Quanser's LQR on the same readings) on the shipped run's square waves, the "
+        "reference shaped by a critically damped second-order prefilter of falling "
+        "bandwidth (`rig.ShapedReference`; as logged first): each family trades tracking "
+        "for vibration along its own front (`rig.tracking_front()` reproduces it). "
+        "Tracking error and settling are against the square waves as logged.",
+        "",
+        "| family | prefilter (Hz) | tip RMS (mm), link 1 / 2 | tracking-error RMS (mrad), "
+        "joint 1 / 2 | longest settling (s), joint 1 / 2 |",
+        "|---|---|---|---|---|"]
+    for r in front.rows:
+        shaped = "as logged" if r["bandwidth_hz"] is None else f"{r['bandwidth_hz']:g}"
+        if r["error"]:
+            lines.append(f"| {r['family']} | {shaped} | stopped: {r['error']} | | |")
+            continue
+        err, settle = r["error_rms_rad"], r["max_settling_s"]
+        lines.append(f"| {r['family']} | {shaped} | {_mm(r['tip_rms_m'])} | "
+                     f"{1e3 * err[0]:.3g} / {1e3 * err[1]:.3g} | "
+                     f"{settle[0]:.3g} / {settle[1]:.3g} |")
+    lines.append("")
+    families = list(dict.fromkeys(r["family"] for r in front.rows))
+    quanser = "Quanser's LQR"
+    for other in (f for f in families if f != quanser):
+        own = [r for r in front.family(quanser) if r["bandwidth_hz"] is None and not r["error"]]
+        if not own:
+            continue
+        parts = []
+        for i in range(2):
+            e, tip = own[0]["error_rms_rad"][i], own[0]["tip_rms_m"][i]
+            at = front.tip_at_error(other, i, e)
+            parts.append(
+                f"link {i + 1} {1e3 * tip:.3g} mm against "
+                + ("out of the front" if at is None else
+                   f"{1e3 * at:.3g} ({'less' if at < tip else 'more'})"))
+        lines.append(
+            f"- **At Quanser's tracking** (its reference as logged), the {other}'s front "
+            "leaves: " + "; ".join(parts) + ".")
+        mine = [r for r in front.family(other) if r["bandwidth_hz"] is None and not r["error"]]
+        if mine:
+            reach = [front.tip_at_error(quanser, i, mine[0]["error_rms_rad"][i])
+                     for i in range(2)]
+            lines.append(
+                f"- **At the {other}'s tracking** (as logged: "
+                f"{1e3 * mine[0]['error_rms_rad'][0]:.3g} / "
+                f"{1e3 * mine[0]['error_rms_rad'][1]:.3g} mrad), Quanser's front "
+                + ("does not reach: no prefilter makes it track that closely"
+                   if None in reach else
+                   f"leaves {_mm(reach)} mm against {_mm(mine[0]['tip_rms_m'])}") + ".")
+    lines += ["", f"![fig20_tracking_front]({image_prefix}fig20_tracking_front.png)", ""]
+    return lines
+
+
 def _delay_margin_lines(setup):
     """The sensor section's line on each design's delay margin (none for a study made
     without them)."""

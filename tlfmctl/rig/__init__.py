@@ -13,8 +13,9 @@ is the set fitted to the shipped run. This module reads only its own package dat
 The rooms, each importing only those before it: `runs` (measured runs and their files),
 `quanser` (Quanser's lab controller), `replays` (a run replayed on the model), `identify`
 (`fit` and the identified arm), `sensing` (the rig's sensors, and output feedback on
-them against Quanser's LQR) and `trust` (fits from several starts, and scored on data
-they did not see). This face re-exports their names, so every
+them against Quanser's LQR), `trust` (fits from several starts, and scored on data
+they did not see) and `fronts` (the designs compared at equal tracking, the reference
+shaped). This face re-exports their names, so every
 ``tlfmctl.rig.<name>`` of 0.2 keeps working.
 """
 
@@ -36,6 +37,7 @@ from .sensing import (ANCHOR_STEP, ANCHOR_STEP_MEASURED, LoggedReference, QUIET_
                            sensor_study)
 from .trust import (NEAR_BEST, START_FACTOR, CrossValidation, MultiStartFit,
                     cross_validation, fit_multistart)
+from .fronts import FRONT_BANDWIDTHS, ShapedReference, TrackingFront, tracking_front
 
 __all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GAINS",
            "QUANSER_RATE_FILTER", "QUANSER_GAUGE_FILTER", "QUANSER_BIAS_WINDOW",
@@ -47,6 +49,7 @@ __all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GA
            "quanser_delay_margin",
            "sensor_run_metrics", "SETTLE_BAND", "SETTLE_WITHIN", "default_start",
            "NEAR_BEST", "START_FACTOR", "MultiStartFit", "fit_multistart", "CrossValidation",
-           "cross_validation", "run_feedbacks", "ANCHOR_STEP", "ANCHOR_STEP_MEASURED"]
+           "cross_validation", "run_feedbacks", "ANCHOR_STEP", "ANCHOR_STEP_MEASURED",
+           "FRONT_BANDWIDTHS", "ShapedReference", "TrackingFront", "tracking_front"]
 
 own_public_classes(globals())

@@ -488,3 +488,4 @@ def quanser_delay_margin(params=None, theta=(math.pi / 4, math.pi / 6), *, feedb
     controller = ct.ss(jac[2:, 2 * n:], jac[2:, :2 * n], jac[:2, 2 * n:], jac[:2, :2 * n], ts)
     return sampled_delay_margin(rest_plant(arm, theta), controller, max_delay=max_delay,
                                 resolution=resolution)
+
