@@ -840,7 +840,7 @@ def test_a_shaped_reference_trades_tracking_for_vibration_along_each_front():
         assert f"{1e3 * err[0]:.3g} / {1e3 * err[1]:.3g}" in text
     quanser = front.family("Quanser's LQR")[0]
     at = front.tip_at_error("composite", 0, quanser["error_rms_rad"][0])
-    assert ("out of the front" if at is None else f"{1e3 * at:.3g}") in text
+    assert ("out of its front" if at is None else f"{1e3 * at:.3g} mm against") in text
     assert "## At equal tracking: the fronts" in text and "fig20_tracking_front.png" in text
     with pytest.raises(KeyError, match="no family"):
         front.family("lqg")

@@ -354,7 +354,7 @@ def _front_section(metrics, say):
 
 
 def _write_figures(outputs, runs, studies, digital_runs, sensor_runs):
-    """Figures 2-19 of what ran into the output folder; returns how many."""
+    """Figures 2-20 of what ran into the output folder; returns how many."""
     def save(stem, cplt, **options):
         outputs.write_figure(stem, cplt.figure, **options)
 

@@ -316,9 +316,10 @@ def tracking_front_section(tf, image_prefix):
             e, tip = own[0]["error_rms_rad"][i], own[0]["tip_rms_m"][i]
             at = front.tip_at_error(other, i, e)
             parts.append(
-                f"link {i + 1} {1e3 * tip:.3g} mm against "
-                + ("out of the front" if at is None else
-                   f"{1e3 * at:.3g} ({'less' if at < tip else 'more'})"))
+                f"link {i + 1} " + ("nothing: that tracking is out of its front"
+                                    if at is None else
+                                    f"{1e3 * at:.3g} mm against Quanser's {1e3 * tip:.3g} "
+                                    f"({'less' if at < tip else 'more'})"))
         lines.append(
             f"- **At Quanser's tracking** (its reference as logged), the {other}'s front "
             "leaves: " + "; ".join(parts) + ".")

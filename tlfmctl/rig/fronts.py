@@ -140,7 +140,8 @@ class TrackingFront:
             axes[0, i].set_ylabel(f"link {i + 1} tip RMS (mm)")
             axes[0, i].grid(alpha=0.3)
         axes[0, 0].legend(fontsize=8)
-        fig.suptitle("tip vibration against tracking, the reference shaped", fontsize=10)
+        fig.suptitle("tip vibration against tracking, the reference shaped (filled: as "
+                     "logged)", fontsize=10)
         return control_plot(axes, fig)
 
 
