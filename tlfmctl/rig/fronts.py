@@ -15,18 +15,17 @@ import numpy as np
 from .._plotting import axes_grid, control_plot
 from ..closedloop import SimulationDiverged, design_gains, simulate
 from ..model import TLFM
-from ..params import IDENTIFIED_PARAMS, TLFMParams, check_instance, check_positive, check_real
-from ..sensors import Sensors
+from ..params import check_positive
 from ..studies import step_settling
 from .quanser import QUANSER_SAMPLE_TIME, quanser_lqr
-from .runs import load_run
-from .sensing import SETTLE_BAND, LoggedReference, design_params, sensor_run_metrics
+from .sensing import (SETTLE_BAND, LoggedReference, TabulatedReference, design_params,
+                      rig_inputs, sensor_run_metrics)
 
 FRONT_BANDWIDTHS = (None, 4.0, 2.0, 1.0, 0.5)
 """The prefilter bandwidths (Hz) `tracking_front` sweeps; None: the reference as logged."""
 
 
-class ShapedReference:
+class ShapedReference(TabulatedReference):
     """A reference through a critically damped second-order prefilter of `bandwidth`
     (Hz): theta_s'' = w^2 (theta_d - theta_s) - 2 w theta_s', w = 2 pi bandwidth, from
     rest at theta_d(0), computed once on a 1 ms grid over `duration` (s) with the input
@@ -61,17 +60,7 @@ class ShapedReference:
             _, _, x = lsim(system, raw[:, i] - raw[0, i], t)
             table[0, i], table[1, i] = x[:, 0] + raw[0, i], x[:, 1]
             table[2, i] = w**2 * (raw[:, i] - table[0, i]) - 2 * w * x[:, 1]
-        self.t, self._table = t, table
-
-    def __call__(self, t):
-        t = check_real("t", t)
-        k = min(max(t / self.GRID, 0.0), len(self.t) - 1.0)
-        i = min(int(k), len(self.t) - 2)
-        w = k - i
-        value = (1 - w) * self._table[:, :, i] + w * self._table[:, :, i + 1]
-        if t > self.duration:
-            value[1:] = 0.0
-        return value[0], value[1], value[2]
+        self.t, self._table, self._ts = t, table, self.GRID
 
 
 @dataclasses.dataclass
@@ -195,10 +184,7 @@ def tracking_front(params=None, *, run=None, bandwidths=FRONT_BANDWIDTHS,
     -------
     TrackingFront
     """
-    params = IDENTIFIED_PARAMS if params is None else params
-    check_instance("params", params, TLFMParams)
-    run = load_run("quanser_2dsfl_fsf") if run is None else run
-    sensors = Sensors() if sensors is None else sensors
+    params, run, sensors = rig_inputs(params, run, sensors)
     bandwidths = [None if b is None else check_positive("bandwidths[i]", b, "Hz")
                   for b in bandwidths]
     if not bandwidths:

@@ -98,7 +98,25 @@ def gauge_noise_rms(run):
     return np.median([s[2] for s in stretches], axis=0), stretches
 
 
-class LoggedReference:
+class TabulatedReference:
+    """A trajectory of `tlfmctl.closedloop.simulate` from a table: ``reference(t) ->
+    (theta_d, dtheta_d, ddtheta_d)`` interpolated linearly between the table's points
+    ``t`` (``_ts`` apart), the angle held and the rates zero after ``duration``. The
+    ground of `LoggedReference` and `tlfmctl.rig.ShapedReference`, which fill
+    ``t``, ``_ts``, ``duration`` and ``_table`` (shape (3, 2, len(t)))."""
+
+    def __call__(self, t):
+        t = check_real("t", t)
+        k = min(max(t / self._ts, 0.0), len(self.t) - 1.0)
+        i = min(int(k), len(self.t) - 2)
+        w = k - i
+        value = (1 - w) * self._table[:, :, i] + w * self._table[:, :, i + 1]
+        if t > self.duration:
+            value[1:] = 0.0
+        return value[0], value[1], value[2]
+
+
+class LoggedReference(TabulatedReference):
     """A run's logged references as a trajectory of `tlfmctl.closedloop.simulate`:
     ``reference(t) -> (theta_d, dtheta_d, ddtheta_d)`` (rad, rad/s, rad/s^2), the
     angles interpolated linearly between samples, the rates and accelerations central
@@ -123,15 +141,6 @@ class LoggedReference:
         self._table = np.stack([theta, rate, np.gradient(rate, ts, axis=1)])
         self._ts = ts
 
-    def __call__(self, t):
-        t = check_real("t", t)
-        k = min(max(t / self._ts, 0.0), len(self.t) - 1.0)
-        i = min(int(k), len(self.t) - 2)
-        w = k - i
-        value = (1 - w) * self._table[:, :, i] + w * self._table[:, :, i + 1]
-        if t > self.duration:
-            value[1:] = 0.0
-        return value[0], value[1], value[2]
 
 
 def design_params(params=None):
@@ -281,6 +290,21 @@ def _scene(scenario, reference, duration):
     return dict(T=10.0, trajectory=paper_reference)
 
 
+def rig_inputs(params, run, sensors):
+    """The arm, the run and the sensors of a study on the rig's terms (`sensor_study`,
+    `tlfmctl.rig.tracking_front`), checked: default the identified arm, the shipped run
+    and `Sensors()`."""
+    params = IDENTIFIED_PARAMS if params is None else params
+    check_instance("params", params, TLFMParams)
+    run = load_run("quanser_2dsfl_fsf") if run is None else run
+    if not isinstance(run, RigRun):
+        raise ValueError(f"run must be a RigRun, got {type(run).__name__}")
+    sensors = Sensors() if sensors is None else sensors
+    if not isinstance(sensors, Sensors):
+        raise ValueError(f"sensors must be a Sensors, got {type(sensors).__name__}")
+    return params, run, sensors
+
+
 def _delay_margins(params, design, gains, ts, sensors):
     """`sensor_study`'s delay margins (s, and whole samples) at `DELAY_MARGIN_AT`:
     Quanser's LQR (`quanser_delay_margin`), each law in output feedback on the filter the
@@ -344,9 +368,7 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
     -------
     SensorStudy
     """
-    params = IDENTIFIED_PARAMS if params is None else params
-    run = load_run("quanser_2dsfl_fsf") if run is None else run
-    sensors = Sensors() if sensors is None else sensors
+    params, run, sensors = rig_inputs(params, run, sensors)
     unknown = [s for s in scenarios if s not in SENSOR_SCENARIOS]
     if unknown:
         raise ValueError(f"scenarios must be of {SENSOR_SCENARIOS}, got {unknown}")
