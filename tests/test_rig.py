@@ -844,5 +844,5 @@ def test_a_shaped_reference_trades_tracking_for_vibration_along_each_front():
     assert "## At equal tracking: the fronts" in text and "fig20_tracking_front.png" in text
     with pytest.raises(KeyError, match="no family"):
         front.family("lqg")
-    with pytest.raises(ValueError, match="bandwidths"):
-        tracking_front(run=short, bandwidths=(-1.0,))
+    with pytest.raises(ValueError, match=r"bandwidths\[1\]"):
+        tracking_front(run=short, bandwidths=(None, -1.0))

@@ -185,8 +185,8 @@ def tracking_front(params=None, *, run=None, bandwidths=FRONT_BANDWIDTHS,
     TrackingFront
     """
     params, run, sensors = rig_inputs(params, run, sensors)
-    bandwidths = [None if b is None else check_positive("bandwidths[i]", b, "Hz")
-                  for b in bandwidths]
+    bandwidths = [None if b is None else check_positive(f"bandwidths[{i}]", b, "Hz")
+                  for i, b in enumerate(bandwidths)]
     if not bandwidths:
         raise ValueError("bandwidths must name at least one bandwidth (or None)")
     say = progress or (lambda text: None)
