@@ -2,6 +2,7 @@
 names every module, and the built wheel installs and runs outside the source tree."""
 
 import ast
+import importlib
 import os
 import re
 import subprocess
@@ -131,3 +132,38 @@ def test_the_wheel_installs_in_a_fresh_venv_and_runs(tmp_path):
                               "'quanser_2dsfl_fsf'); print(len(r.t), r.source)"],
                              cwd=tmp_path, check=True, capture_output=True, text=True).stdout
     assert shipped.startswith("9719 ") and str(env_dir) in shipped
+
+
+def _rehomed_methods():
+    """Methods with examples of the public classes a package's face re-homes
+    (`tlfmctl._faces.own_public_classes`): pytest's doctest finder skips them in the
+    room (the class's ``__module__`` is the face's) and in the face (the function's
+    globals are the room's), so they run here, in the face's namespace."""
+    import inspect
+
+    found = []
+    for pkg in ("lmi", "closedloop", "studies", "rig", "reproduction"):
+        face = importlib.import_module(f"tlfmctl.{pkg}")
+        for name in face.__all__:
+            cls = getattr(face, name)
+            if not (isinstance(cls, type) and cls.__module__ == face.__name__):
+                continue
+            for attr, value in vars(cls).items():
+                func = value.fget if isinstance(value, property) else getattr(
+                    value, "__func__", value)
+                if inspect.isfunction(func) and ">>>" in (func.__doc__ or ""):
+                    found.append((face, f"{name}.{attr}", func))
+    return found
+
+
+@pytest.mark.parametrize("face, name, func", _rehomed_methods(),
+                         ids=[n for _, n, _ in _rehomed_methods()])
+def test_the_examples_of_rehomed_classes_methods_run(face, name, func):
+    import doctest
+
+    namespace = dict(vars(face))
+    namespace.update(vars(importlib.import_module(func.__module__)))
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    for test in doctest.DocTestFinder(recurse=False).find(func, name, globs=namespace):
+        runner.run(test)
+    assert runner.failures == 0 and runner.tries > 0, f"{name}: {runner.failures} failed"
