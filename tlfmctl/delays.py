@@ -17,7 +17,11 @@ import scipy.linalg
 
 from ._plotting import axes_grid, control_plot
 
-__all__ = ["DelayMarginResult", "delay_margin", "SampledDelayMargin", "sampled_delay_margin"]
+__all__ = ["DelayMarginResult", "delay_margin", "SampledDelayMargin", "sampled_delay_margin",
+           "MAX_DELAY_SAMPLES"]
+
+MAX_DELAY_SAMPLES = 50
+"""The samples of input delay `sampled_delay_margin` scans by default."""
 
 
 def unit_feedback(loop):
@@ -284,7 +288,7 @@ def sampled_delay_margin(plant, controller, *, max_delay=None, resolution=0.05,
         Discrete (its dt the sample time): from the plant's outputs to the commands,
         u[k] = K(y[k]) in its own sign (a state feedback u = -K x has D = -K).
     max_delay : float, optional
-        The scan's end (s); default 50 samples.
+        The scan's end (s); default `MAX_DELAY_SAMPLES` samples.
     resolution : float
         The scan's step, in samples.
     tolerance : float, optional
@@ -320,7 +324,7 @@ def sampled_delay_margin(plant, controller, *, max_delay=None, resolution=0.05,
         raise ValueError("plant must be strictly proper (D = 0): a sample's reading "
                          "cannot depend on the command of that sample")
     dt = float(controller.dt)
-    max_delay = 50 * dt if max_delay is None else float(max_delay)
+    max_delay = MAX_DELAY_SAMPLES * dt if max_delay is None else float(max_delay)
     resolution, tolerance = float(resolution), (1e-4 * dt if tolerance is None
                                                 else float(tolerance))
     for name, value in (("max_delay", max_delay), ("resolution", resolution),
@@ -341,11 +345,9 @@ def sampled_delay_margin(plant, controller, *, max_delay=None, resolution=0.05,
             first = len(radii) - 1
             break
     delays, radii = delays[:len(radii)], np.array(radii)
-    whole = [r < 1.0 for tau, r in zip(delays, radii)
-             if abs(tau / dt - round(tau / dt)) < 1e-9]
-    if first is None:
+    if first is None:        # every delay scanned is stable, its whole samples too
         seconds = np.inf
-        samples = len(whole) - 1 if all(whole) else whole.index(False) - 1
+        samples = sum(abs(tau / dt - round(tau / dt)) < 1e-9 for tau in delays) - 1
     elif first == 0:
         seconds, samples = 0.0, -1
     else:

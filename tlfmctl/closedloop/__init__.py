@@ -42,9 +42,9 @@ from .api import (digital_controller, linearize_sampled_loop, sampled_loop_at_pl
 from .digital import DigitalController, create_digital_controller
 from .divergence import DIVERGENCE_LIMITS, SimulationDiverged
 from .response import LoopResponse, sampled_run_labels
-from .linear import (linearize, linearize_loop, loop_at_plant_input, rest_plant,
-                     sampled_closed_loop, sampled_delay_parts, sampled_loop_parts,
-                     sampled_open_loop)
+from .linear import (central_jacobian, law_state_space, linearize, linearize_loop,
+                     loop_at_plant_input, rest_plant, sampled_closed_loop,
+                     sampled_delay_parts, sampled_loop_parts, sampled_open_loop)
 from .tuning import (AFFINE_TOLERANCE, CONTINUOUS_KICK_TIME, POLISH_STEPS, REACHING_SCAN,
                      SAMPLED_DESIGN_RATES, SAMPLED_DESIGN_SCALES, SAMPLED_GAIN_WEIGHT,
                      ContinuousDesign, SampledDesign, continuous_fast_gain, design_gains,
@@ -68,7 +68,7 @@ __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "R
            "ROSENBROCK_STEP",
            "sample_substeps", "held_stepper", "linearize", "create_digital_controller",
            "DigitalController", "sampled_closed_loop", "sampled_open_loop", "sampled_delay_parts",
-           "rest_plant",
+           "rest_plant", "central_jacobian", "law_state_space",
            "ContinuousDesign", "continuous_fast_gain", "CONTINUOUS_KICK_TIME",
            "AFFINE_TOLERANCE"]
 

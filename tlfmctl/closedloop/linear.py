@@ -230,13 +230,29 @@ def sampled_controller_jacobian(arm, gains, theta, *, controller, sample_time, d
     if output:   # the estimator at rest with the arm: its prediction the arm's state
         xc0[:2] = theta
     z0 = np.concatenate([x0, xc0])
-    jac = np.empty((2 + nc, 2 * n + nc))
-    for i in range(2 * n + nc):
-        h = 1e-6 if (i in (0, 1, n, n + 1) or i >= 2 * n) else 1e-9
+    steps = [1e-6 if (i in (0, 1, n, n + 1) or i >= 2 * n) else 1e-9
+             for i in range(2 * n + nc)]
+    return ctrl, central_jacobian(step, z0, steps)
+
+
+def central_jacobian(step, z0, steps):
+    """The Jacobian of ``step`` (a vector function) at `z0` by central differences, the
+    step along coordinate i ``steps[i]``: the digital controllers' linearisation at rest
+    (`sampled_controller_jacobian`, `tlfmctl.rig.quanser_delay_margin`)."""
+    columns = []
+    for i, h in enumerate(steps):
         e = np.zeros_like(z0)
         e[i] = h
-        jac[:, i] = (step(z0 + e) - step(z0 - e)) / (2 * h)
-    return ctrl, jac
+        columns.append((step(z0 + e) - step(z0 - e)) / (2 * h))
+    return np.stack(columns, axis=1)
+
+
+def law_state_space(jac, n2, dt, **labels):
+    """A digital controller linearised at rest as a discrete StateSpace from the plant's
+    state (its first `n2` columns) to its torque: `jac` the Jacobian of [torque (2 rows),
+    controller update] with respect to [plant state, controller state]
+    (`sampled_controller_jacobian`'s); `labels` are StateSpace's (``inputs``, ...)."""
+    return ct.ss(jac[2:, n2:], jac[2:, :n2], jac[:2, n2:], jac[:2, :n2], dt, **labels)
 
 
 def sampled_delay_parts(arm, gains, theta=(np.pi / 4, np.pi / 6), **options):
@@ -247,11 +263,10 @@ def sampled_delay_parts(arm, gains, theta=(np.pi / 4, np.pi / 6), **options):
     theta = check_array("theta", theta, (2,))
     arm, plant = rest_models(arm, options.pop("plant", None))
     ctrl, jac = sampled_controller_jacobian(arm, gains, theta, plant=plant, **options)
-    n2 = 2 * plant.n_dof
-    labels = list(plant_system(plant).state_labels)
-    controller = ct.ss(jac[2:, n2:], jac[2:, :n2], jac[:2, n2:], jac[:2, :n2], ctrl.dt,
-                       inputs=labels, outputs=signal_labels("tau", 2),
-                       name=f"{ctrl.name}_linearised")
+    controller = law_state_space(jac, 2 * plant.n_dof, ctrl.dt,
+                                 inputs=list(plant_system(plant).state_labels),
+                                 outputs=signal_labels("tau", 2),
+                                 name=f"{ctrl.name}_linearised")
     return rest_plant(plant, theta), controller
 
 

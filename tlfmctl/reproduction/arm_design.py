@@ -19,7 +19,7 @@ from ..params import TLFMParams, check_bool, check_instance, check_positive, che
 from ..registry import controller_spec
 from ..studies import digital_delay_margin
 from .outputs import DIGITAL_SAMPLE_TIME, Outputs
-from .text import pair_text
+from .text import delay_text, pair_text
 
 
 DESIGN_CONTROLLERS = ("composite", "rigid_only", "pole_placement", "lqr")
@@ -224,19 +224,6 @@ def _design_row(design, g, controller, ts, feedback, start):
     return row
 
 
-def _delay_cell(row, ts):
-    """A design row's delay margin: ms and whole samples, "unstable", or at least the
-    scan's end."""
-    seconds = row.get("delay_margin_s")
-    if seconds is None:
-        return "-"
-    if row["delay_margin_samples"] < 0:
-        return "unstable"
-    if not math.isfinite(seconds):
-        return f"at least {1e3 * DESIGN_DELAY_SAMPLES * ts:.3g}"
-    return f"{1e3 * seconds:.3g} ({row['delay_margin_samples']})"
-
-
 def _prediction_figure(runs, ts, feedback, delay):
     """The predicted square-wave runs: joints against the reference, and the tips."""
     import matplotlib.pyplot as plt
@@ -294,10 +281,12 @@ def design_markdown(result, image_prefix=""):
             lines.append(f"| {name} | no design: {d['error']} | | | | | | | |")
             continue
         late = d.get("spectral_radius_one_sample_late")
+        delay = delay_text(d.get("delay_margin_s"), d.get("delay_margin_samples"), ts,
+                           DESIGN_DELAY_SAMPLES)
         q = "-" if d["reaching"] is None else f"{d['reaching'][0]:.3g}"
         lines.append(
             f"| {name} | {d['spectral_radius']:.4g} | "
-            f"{'-' if late is None else f'{late:.4g}'} | {_delay_cell(d, ts)} | "
+            f"{'-' if late is None else f'{late:.4g}'} | {delay} | "
             f"{pair_text(d['disk_margin'])} | "
             f"{pair_text(d['gain_margin'])} | {pair_text(d['phase_margin_deg'], fmt='{:.1f}')} | "
             f"{q} | {d['fast_gain_norm']:.3g} |")

@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import math
 
+from ..delays import MAX_DELAY_SAMPLES
 from ..plots import estimate_plot, sensor_plot
 from ..rig import ANCHOR_STEP, ANCHOR_STEP_MEASURED
 from ..studies import STEADY_WINDOW
 from .outputs import DELAY_SAMPLES, DIGITAL_FIGURES
-from .text import cell_text, pair_text
+from .text import cell_text, delay_text, pair_text
 
 
 def digital_section(dg, image_prefix):
@@ -47,9 +48,11 @@ def digital_section(dg, image_prefix):
         stable = (f"none (unstable at {_duration(r['shortest_sample_time_s'])})"
                   if stable is None else f"{1e3 * stable:.3g}")
         rate = "-" if r["reaching"] is None else f"{r['reaching'][0]:.3g}"
+        delay = delay_text(r.get("delay_margin_s"), r.get("delay_margin_samples"), ts,
+                           DELAY_SAMPLES)
         lines.append(
             f"| {label} | {r['spectral_radius']:.4g} | {pair_text(r['disk_margin'])} | "
-            f"{_delay_text(r.get('delay_margin_s'), r.get('delay_margin_samples'), ts)} | "
+            f"{delay} | "
             f"{stable} | {rate} | "
             f"{r['fast_gain_norm']:.3g} | {cell_text(m, 'max_abs_error_after_2s_rad')} | "
             f"{cell_text(m, 'rms_tip_deflection_m', 1e3)} | "
@@ -345,27 +348,13 @@ def _delay_margin_lines(setup):
     if not margins:
         return []
     ts = setup["sample_time_s"]
-    parts = [f"{label} {_delay_text(m['seconds'], m['samples'], ts)}"
+    parts = [f"{label} {delay_text(m['seconds'], m['samples'], ts, MAX_DELAY_SAMPLES)}"
              for label, m in margins.items()]
     return [
         "- **Delay margins** (ms, whole samples in brackets; the smallest input delay on "
         "both torques that destabilises the loop linearised at rest at (pi/4, pi/6), a "
         "part of a sample included, by one function: `rig.quanser_delay_margin`, "
         "`studies.digital_delay_margin`): " + "; ".join(parts) + "."]
-
-
-def _delay_text(seconds, samples, ts):
-    """A delay margin as the digital table gives it: ms, and whole samples in brackets
-    (a result of before issue 22, whole samples only: those)."""
-    if samples is None:
-        return "-"
-    if samples < 0:
-        return "unstable"
-    if seconds is None:
-        return f"{samples} samples" if samples < DELAY_SAMPLES else f"at least {samples} samples"
-    if not math.isfinite(seconds):
-        return f"at least {1e3 * DELAY_SAMPLES * ts:.3g}"
-    return f"{1e3 * seconds:.3g} ({samples})"
 
 
 def _anchor_step_lines(rows):

@@ -8,11 +8,10 @@ import dataclasses
 import math
 import time
 
-import control as ct
 import numpy as np
 
-from ..closedloop import (SimulationDiverged, design_gains, digital_controller, rest_plant,
-                          simulate)
+from ..closedloop import (SimulationDiverged, central_jacobian, design_gains, digital_controller,
+                          law_state_space, rest_plant, simulate)
 from ..controllers import StepReference, paper_reference
 from ..delays import sampled_delay_margin
 from ..estimation import design_estimator
@@ -492,7 +491,7 @@ def quanser_delay_margin(params=None, theta=(math.pi / 4, math.pi / 6), *, feedb
     after = 10.0 * max(QUANSER_BIAS_WINDOW)        # past the bias window: sums held
     xc0 = np.zeros(law.nstates)
     xc0[:2] = theta                                 # the rate filter at rest on theta
-    dynamic = 8                                     # filters' states; then the 2 sums
+    dynamic = law.nstates - 2                       # the filters' states; then the 2 sums
 
     def step(z):
         x, xc = z[:2 * n], np.concatenate([z[2 * n:], xc0[dynamic:]])
@@ -502,12 +501,7 @@ def quanser_delay_margin(params=None, theta=(math.pi / 4, math.pi / 6), *, feedb
 
     z0 = np.concatenate([np.zeros(2 * n), xc0[:dynamic]])
     z0[:2] = theta
-    jac = np.empty((2 + dynamic, z0.size))
-    for i in range(z0.size):
-        e = np.zeros_like(z0)
-        e[i] = 1e-7
-        jac[:, i] = (step(z0 + e) - step(z0 - e)) / 2e-7
-    controller = ct.ss(jac[2:, 2 * n:], jac[2:, :2 * n], jac[:2, 2 * n:], jac[:2, :2 * n], ts)
-    return sampled_delay_margin(rest_plant(arm, theta), controller, max_delay=max_delay,
-                                resolution=resolution)
+    jac = central_jacobian(step, z0, [1e-7] * z0.size)
+    return sampled_delay_margin(rest_plant(arm, theta), law_state_space(jac, 2 * n, ts),
+                                max_delay=max_delay, resolution=resolution)
 

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis import sampled_delay_margin
 from ..closedloop import design_gains, linearize_sampled_loop, sampled_delay_parts
+from ..delays import sampled_delay_margin
 from ..model import TLFM
 from ..params import check_instance, check_real
 from .sweeps import workspace_grid
