@@ -15,6 +15,7 @@ from tlfmctl.rig import (COLUMNS, DEFAULT_FIT, FIT_COLUMNS, FIT_PARAMETERS, QUAN
 from tlfmctl.sensors import encoder_resolution
 
 RUN = load_run("quanser_2dsfl_fsf")
+READINGS = FIT_COLUMNS[:4]   # the joints and the gauges, not the commanded currents
 
 
 def test_the_shipped_run_loads_with_its_columns_and_notice():
@@ -427,9 +428,18 @@ def test_a_model_run_in_quarc_logs_fits_back_saves_designs_and_exports_c(tmp_pat
     identified arm (Coulomb friction on both joints, joint 2 sticking under stage 1's
     moves), logged as QUARC files under other names. It loads through a column map;
     `fit`, from its default start (the hand calibration, the gauges at 1: up to 30 % off
-    the truth), finds each of the eleven parameters within 2 % (measured within 0.8 %);
-    the fitted arm saves and reloads exactly; the digital composite designed on it,
-    exported as C and compiled, steps as the Python controller to 1e-9."""
+    the truth), finds each of the eleven parameters within 2 % (measured within 0.3 % on
+    three BLAS kernels, SkylakeX, Haswell, Sandybridge); the fitted arm saves and reloads
+    exactly; the digital composite designed on it, exported as C and compiled, steps as
+    the Python controller to 1e-9.
+
+    The fit compares the readings (joints and gauges), not the commanded currents: on a
+    run without noise those are Quanser's law of the readings and nothing more, and its
+    rate filters turn each encoder count that flips between two nearby arms into a
+    current spike. Measured on this run: a step of 1e-4 of the way from the truth to the
+    fit's end costs 5e-5 in the current of joint 1 and 3e-8 in all readings together, so
+    the default columns end on that floor (cost 1.3e-4) wherever round-off leaves them:
+    joint_damping_2 3.8 % (SkylakeX), 4.9 % (Haswell) and 2.1 % (Sandybridge) off."""
     from test_export import CC, _compile, _recorded_inputs, _step_both
 
     from tlfmctl import TLFM
@@ -440,7 +450,7 @@ def test_a_model_run_in_quarc_logs_fits_back_saves_designs_and_exports_c(tmp_pat
     files, columns, units, _, _ = _quarc_logs(tmp_path, replay(RUN.window(0.0, 3.5), truth))
     run = load_run(files, columns=columns, units=units)
     base = TLFMParams()
-    found = fit(run, base)
+    found = fit(run, base, columns=READINGS)
     exact = {n: _fit_value(truth, base, n) for n in DEFAULT_FIT}
     for name, value in exact.items():
         assert found.values[name] == pytest.approx(value, rel=0.02), (name, found.values)

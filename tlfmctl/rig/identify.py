@@ -273,7 +273,12 @@ def fit(runs, params=None, *, parameters=DEFAULT_FIT, start=None, n_modes=2,
         The loop that produced the runs, Quanser's full- or partial-state feedback: one
         for all, or one per run (runs of both loops fitted at once).
     columns : sequence of str
-        The columns compared (default `FIT_COLUMNS`).
+        The columns compared (default `FIT_COLUMNS`). The commanded currents are Quanser's
+        law of the readings: on a measured run they weigh the readings' errors through
+        its rate filters; on a run without noise (the model's own) every encoder count
+        that flips between two nearby arms is a current spike, and the cost has a floor
+        there (1e-4 against 1e-7 from the readings on 3.5 s of the shipped run's
+        references), so fit such a run on the readings, ``FIT_COLUMNS[:4]``.
     max_nfev : int
         Most least-squares iterations' function evaluations (each replays every run).
     jobs : int
