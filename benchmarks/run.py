@@ -352,6 +352,58 @@ def bench_digital_monte_carlo(draws=1000, workers=2):
           f"stable {mc.stable_fraction:.3f})")
 
 
+def bench_output_feedback_monte_carlo(draws=1000, workers=2, serial=4, quanser=32):
+    """The rig's robustness question on the rig's terms: the digital composite designed
+    on the identified arm, on `draws` plants drawn around it (2 modes per link, Coulomb
+    friction kept), each read through the rig's sensors with its own seed, its Kalman
+    filter's estimates fed back, current limits, 500 Hz; the batched engine on
+    `workers` processes against `serial` of the same draws run one at a time, and the
+    tip RMS beside Quanser's LQR's on the first `quanser` draws (same plants, sensors and
+    drives, run serially: its loop has no batched kernel here)."""
+    import numpy as np
+
+    from tlfmctl import TLFM, simulate
+    from tlfmctl.closedloop import design_gains
+    from tlfmctl.rig import identified_params, quanser_lqr
+    from tlfmctl.studies import monte_carlo, run_metrics
+    from tlfmctl.workers import process_pool
+
+    params = identified_params()
+    design = TLFM(params)
+    gains = design_gains(design, "composite", sample_time=0.002)
+    options = dict(seed=0, params=params, gains=gains, sample_time=0.002, feedback="output",
+                   saturate="current", ranges={"modes_1": (2, 2), "modes_2": (2, 2)})
+    start = time.perf_counter()
+    with process_pool(workers) as pool:
+        mc = monte_carlo(draws, executor=pool, chunk=-(-draws // (2 * workers)), **options)
+    took = time.perf_counter() - start
+    start = time.perf_counter()
+    for i in range(serial):
+        simulate("composite", T=10.0, arm=design, gains=gains, plant=mc.plant(i),
+                 sample_time=0.002, saturate="current", sensors=mc.draw_sensors(i))
+    single = (time.perf_counter() - start) / serial
+
+    def p95(values):
+        return np.round(1e3 * np.nanpercentile(values, 95, axis=0), 3).tolist()
+
+    tips = np.array([mc.column("rms_tip_deflection_m", j) for j in (0, 1)]).T
+    quanser_tips = []
+    for i in range(min(quanser, draws)):
+        run = simulate(quanser_lqr(params), T=10.0, arm=design, plant=mc.plant(i),
+                       sample_time=0.002, saturate="current", sensors=mc.draw_sensors(i))
+        quanser_tips.append(run_metrics(run, mc.plant(i).params)["rms_tip_deflection_m"])
+    print(f"Output-feedback Monte Carlo on the rig's terms: {draws} draws around the "
+          f"identified arm (2 modes per link, Coulomb friction), rig sensors, current limits, "
+          f"500 Hz, {workers} workers")
+    print(f"  batched engine                {took:8.1f} s   ({took / draws:.3f} s per draw; "
+          f"{single:.2f} s per draw serially: {single * draws / took:.1f} x)")
+    print(f"  stable {mc.stable_fraction:.3f} (linearised at rest), diverged "
+          f"{sum(d is not None for d in mc.diverged)}; tip RMS 95th percentile "
+          f"{p95(tips)} mm")
+    print(f"  first {len(quanser_tips)} draws: composite {p95(tips[:len(quanser_tips)])} mm, "
+          f"Quanser's LQR {p95(np.array(quanser_tips))} mm (tip RMS, 95th percentile)")
+
+
 def bench_dask_monte_carlo(draws=4000, workers=2):
     """Issue 21's Dask figure: the digital Monte Carlo of `bench_digital_monte_carlo` on a
     Dask LocalCluster in chunks, against the same draws on a process pool (which the
@@ -426,6 +478,7 @@ def main():
     else:
         bench_monte_carlo()
         bench_digital_monte_carlo()
+        bench_output_feedback_monte_carlo()
     if "--dask" in sys.argv:   # 4,000 draws twice: about 12 minutes on 2 cores
         bench_dask_monte_carlo()
     return 0

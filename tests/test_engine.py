@@ -181,3 +181,69 @@ def test_digital_monte_carlo_draws_are_their_single_runs_whatever_the_chunks(arm
             np.testing.assert_allclose(mc.metrics[i][key], value, rtol=1e-9, atol=1e-15)
     with pytest.raises(ValueError, match="delay=True needs sample_time="):
         monte_carlo(2, T=1.0, delay=True)
+
+
+def test_output_feedback_members_are_their_single_runs_on_the_rigs_sensors(arm, digital):
+    """The composite on its Kalman filter's estimates, each member reading its plant
+    through its own seeded sensors (quantised encoders, noisy biased gauges): every
+    member's outputs (readings and estimates included) are its single run's,
+    ``simulate(..., sensors=)``, bit for bit (measured; asserted to 1e-9), on a plant it
+    does not know and on the identified arm with Coulomb friction (the ROS2 stepper),
+    while the members' noise differs."""
+    from tlfmctl.sensors import Sensors
+
+    gains = digital("composite")
+    plants = [TLFM(TLFMParams(payload_mass=0.3)), TLFM(rig.identified_params())]
+    sensors = [Sensors(seed=4), Sensors(seed=5)]
+    runs = sampled_runs("composite", plants, arm=arm, gains=gains, T=1.2, saturate=True,
+                        sensors=sensors)
+    for run, plant, s in zip(runs, plants, sensors):
+        single = simulate("composite", T=1.2, arm=arm, gains=gains, plant=plant,
+                          sample_time=TS, saturate=True, sensors=s)
+        assert list(run.output_labels) == list(single.output_labels)
+        assert "theta_hat[0]" in run.output_labels and "defl_m[1]" in run.output_labels
+        assert _relative(run, single) <= 1e-9
+    noise = [r.outputs[r.output_labels.index("defl_m[0]")] - r.outputs[
+        r.output_labels.index("defl[0]")] for r in runs]
+    assert not np.allclose(noise[0], noise[1])       # each member its own seed
+    with pytest.raises(ValueError, match="sensors= goes with an OutputFeedbackBatch"):
+        sampled_batch_response(DigitalLawBatch(arm, gains, "composite", TS),
+                               ArmBatch([arm]), T=0.1, sensors=Sensors())
+    with pytest.raises(ValueError, match="delay=True is for state feedback"):
+        sampled_runs("composite", [arm], arm=arm, gains=gains, T=0.1, delay=True,
+                     sensors=Sensors())
+    with pytest.raises(ValueError, match="delay=True is for state feedback"):
+        simulate("composite", T=0.1, gains=gains, sample_time=TS, delay=True,
+                 sensors=Sensors())   # was run without the delay, silently
+
+
+def test_output_feedback_monte_carlo_draws_are_their_single_runs(arm, digital):
+    """`monte_carlo(..., feedback="output", saturate="current")`: draw i is
+    ``simulate(..., sensors=result.draw_sensors(i), saturate="current")`` exactly (its
+    chaotic metrics equal), whatever the chunks; its max_real is the observer-based
+    sampled loop's, which differs from the state feedback's on the same draws."""
+    gains = digital("composite")
+    options = dict(T=2.1, seed=2, gains=gains, sample_time=TS, feedback="output",
+                   saturate="current")
+    mc = monte_carlo(3, chunk=2, **options)
+    again = monte_carlo(3, chunk=1, **options)
+    np.testing.assert_equal(mc.metrics, again.metrics)
+    np.testing.assert_array_equal(mc.max_real, again.max_real)
+    assert mc.draw_sensors(2).seed == mc.sensors.seed + 2
+    for i in range(3):
+        single = simulate("composite", T=2.1, arm=arm, gains=gains, plant=mc.plant(i),
+                          sample_time=TS, sensors=mc.draw_sensors(i), saturate="current")
+        assert "current[0]" in single.output_labels
+        np.testing.assert_equal(run_metrics(single, mc.plant(i).params), mc.metrics[i])
+    state = monte_carlo(3, T=0.2, seed=2, gains=gains, sample_time=TS)
+    assert not np.array_equal(state.max_real, mc.max_real)
+    assert state.draw_sensors(0) is None
+    with pytest.raises(ValueError, match="feedback='output' needs sample_time="):
+        monte_carlo(2, T=1.0, feedback="output")
+    with pytest.raises(ValueError, match="give feedback='output' too"):
+        from tlfmctl.sensors import Sensors
+        monte_carlo(2, T=1.0, sample_time=TS, sensors=Sensors())
+    with pytest.raises(ValueError, match="feedback must be 'state' or 'output'"):
+        monte_carlo(2, T=1.0, sample_time=TS, feedback="outputs")
+    with pytest.raises(ValueError, match="saturate='current' runs the drives of a digital"):
+        monte_carlo(2, T=1.0, saturate="current")

@@ -22,9 +22,13 @@ once:
   on the machines measured (the tests hold it to 1e-9 relative, and the chaotic metrics
   of a Monte Carlo draw exactly).
 
-What it does not do yet: output feedback (the Kalman filter on the rig's sensors), a
-controller system of one's own (say `tlfmctl.rig.quanser_lqr`), and a slow or fast law
-registered by a user; those run through `simulate` one at a time.
+With ``sensors=`` the members run on the rig's readings: `tlfmctl.laws.OutputFeedbackBatch`
+is the law on a Kalman filter's estimates (``digital_controller(feedback="output")``), each
+member reading its plant through its own seeded `Sensors` (quantised encoders, noisy and
+biased gauges), bit for bit the single run's where measured.
+
+What it does not do yet: a controller system of one's own (say `tlfmctl.rig.quanser_lqr`),
+and a slow or fast law registered by a user; those run through `simulate` one at a time.
 """
 
 from __future__ import annotations
@@ -37,16 +41,18 @@ from .closedloop import (DIVERGENCE_LIMITS, LoopResponse, SimulationDiverged, de
                          design_gains, initial_angles, same_model, sampled_run_labels)
 from .controllers import (DISTURBANCE_AMPLITUDE, disturbance_system, modal_map,
                           paper_reference, signal_labels)
+from .estimation import design_estimator
 from .model import SMALL_DEFLECTION_RANGE, TLFM
-from .laws import DigitalLawBatch, member_matvec
+from .laws import DigitalLawBatch, OutputFeedbackBatch, member_matvec
 from .params import check_bool, check_count, check_instance, check_positive
 from .registry import controller_spec
-from .sensors import gauge_matrix
+from .sensors import Sensors, encoder_resolution, gauge_matrix, quantise
 from .stepping import (ArmBatch, arms_of_one_count, held_batch_stepper, run_times,
                        sample_grid, sample_substeps, substep_plan)
 
-__all__ = ["ArmBatch", "DigitalLawBatch", "BatchResponse", "held_batch_stepper",
-           "sampled_batch_response", "sampled_runs"]
+__all__ = ["ArmBatch", "DigitalLawBatch", "OutputFeedbackBatch", "BatchResponse",
+           "held_batch_stepper", "member_estimators", "sampled_batch_response",
+           "sampled_runs"]
 
 
 def _member_angles(theta0, b):
@@ -118,8 +124,9 @@ class BatchResponse:
 def _check_members(law, plants):
     """A ValueError unless `law` and `plants` are batches of one size whose plants hold
     at least their design models' modes."""
-    if not isinstance(law, DigitalLawBatch):
-        raise ValueError(f"law must be a DigitalLawBatch, got {type(law).__name__}")
+    if not isinstance(law, (DigitalLawBatch, OutputFeedbackBatch)):
+        raise ValueError(f"law must be a DigitalLawBatch or an OutputFeedbackBatch, got "
+                         f"{type(law).__name__}")
     if not isinstance(plants, ArmBatch):
         raise ValueError(f"plants must be an ArmBatch, got {type(plants).__name__}")
     if plants.size != law.size:
@@ -209,13 +216,17 @@ class _BatchRecord:
         self.stopped[bad] = True
         out[bad] = 0.0
 
-    def keep(self, t, x, out, tau, current, ref):
-        """One recorded point: the members' signals at `t` (NaN for the stopped)."""
+    def keep(self, t, x, out, tau, current, ref, readings=None):
+        """One recorded point: the members' signals at `t` (NaN for the stopped): with
+        output feedback, the estimates (the law's outputs after its first eight) and the
+        sample's `readings` (B, 4) too."""
         n, b = self.n, self.b
         q, qd = x[:, :n], x[:, n:]
         parts = [q[:, :2], qd[:, :2], np.broadcast_to(ref[0], (b, 2)), q[:, 2:], qd[:, 2:],
                  member_matvec(self.tip, q), member_matvec(self.gauge, q), out[:, 6:8],
-                 out[:, 2:4], out[:, 4:6], tau]
+                 out[:, 2:4], out[:, 4:6], out[:, 8:], tau]
+        if readings is not None:
+            parts.append(readings)
         if current is not None:
             parts.append(current)
         if self.dist is not None:
@@ -231,10 +242,37 @@ class _BatchRecord:
         self._column += 1
 
 
+def _batch_reader(sensors, plants, samples):
+    """``read(k, q) -> y`` (B, 4): the members' encoder and gauge readings at sample k,
+    as `Sensors.reader` reads each plant (its own seeded noise, drawn for the whole run
+    at once: the same numbers as one draw per sample)."""
+    b = plants.size
+    sensors = tuple(sensors) if isinstance(sensors, (list, tuple)) else (sensors,) * b
+    if len(sensors) != b:
+        raise ValueError(f"sensors must be one Sensors or one per member ({b}), got "
+                         f"{len(sensors)}")
+    for i, s in enumerate(sensors):
+        check_instance(f"sensors[{i}]", s, Sensors)
+    quantised = np.array([s.quantised for s in sensors])
+    resolution = np.array([encoder_resolution(p) for p in plants.arms], dtype=float)
+    gauge = np.stack([gauge_matrix(p) for p in plants.arms])
+    bias = np.array([s.gauge_bias for s in sensors], dtype=float)
+    rms = np.array([s.gauge_noise for s in sensors], dtype=float)
+    noise = np.stack([np.random.default_rng(s.seed).standard_normal((samples + 1, 2))
+                      for s in sensors], axis=1)
+
+    def read(k, q):
+        theta = q[:, :2]
+        if quantised.any():
+            theta = np.where(quantised[:, None], quantise(theta, resolution), theta)
+        return np.concatenate([theta, member_matvec(gauge, q) + bias + rms * noise[k]], 1)
+    return read
+
+
 def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
                            trajectory=paper_reference, disturbance=True, saturate=False,
                            sensor_points=None, substeps=None, keep_states=False,
-                           name=None):
+                           name=None, sensors=None):
     """Run B digital closed loops together: `law` (a `DigitalLawBatch`) on `plants` (an
     `ArmBatch`), as `simulate(sample_time=law.sample_time)` runs each one.
 
@@ -255,6 +293,11 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
     keep_states : bool
         Return the plant's states too.
     name : str, optional
+    sensors : Sensors or sequence of Sensors, optional
+        With an `tlfmctl.laws.OutputFeedbackBatch` law (and only then): what each member
+        reads (one for all or one per member, each its own seed), as
+        ``simulate(..., sensors=)`` reads its plant; the run then records the readings
+        (``theta_m[i]``, ``defl_m[i]``) and the filter's estimates.
 
     Returns
     -------
@@ -273,6 +316,11 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
     ((2, 28, 101), [None, None])
     """
     _check_members(law, plants)
+    output = isinstance(law, OutputFeedbackBatch)
+    if output != (sensors is not None):
+        raise ValueError("sensors= goes with an OutputFeedbackBatch law (the readings it "
+                         "corrects its filter with), and an OutputFeedbackBatch needs "
+                         f"sensors=; got {type(law).__name__} with sensors={sensors!r}")
     T, output_dt = run_times(T, output_dt)
     if saturate != "current":
         saturate = check_bool("saturate", saturate)
@@ -296,10 +344,14 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
     x0 = np.zeros((b, 2 * n))
     x0[:, :2] = theta0
     x = x0.copy()
-    xc = law.initial_state()
+    read = _batch_reader(sensors, plants, samples) if output else None
+    y = read(0, x[:, :n]) if output else None     # one reading per sample
+    xc = law.initial_state(y) if output else law.initial_state()
     n_rec = sum(per_output for k in range(samples) if k % every == 0) + (samples % every == 0)
     labels = sampled_run_labels(m_p, signal_labels("s", 2) + signal_labels("tau_s", 2)
-                                + signal_labels("tau_f", 2), current=saturate == "current",
+                                + signal_labels("tau_f", 2)
+                                + (law.state_labels[:law.nx] if output else []),
+                                measured=output, current=saturate == "current",
                                 disturbance=dist is not None)
     rec = _BatchRecord(plants, gauge, tip, dist, len(labels), n_rec, keep_states,
                        f"sampled simulation of {name or 'batch'!r}")
@@ -317,14 +369,19 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
                 x[stopped] = x0[stopped]
                 xc[stopped] = 0.0
             q, qd = x[:, :n], x[:, n:]
-            x_fast = np.concatenate([member_matvec(tmap, q[:, 2:]),
-                                     member_matvec(tmap, qd[:, 2:])], axis=1)
-            out, xc = law.step(xc, q[:, :2], qd[:, :2], x_fast, ref)
+            if output:
+                if k:
+                    y = read(k, q)
+                out, xc = law.step(xc, y, ref)
+            else:
+                x_fast = np.concatenate([member_matvec(tmap, q[:, 2:]),
+                                         member_matvec(tmap, qd[:, 2:])], axis=1)
+                out, xc = law.step(xc, q[:, :2], qd[:, :2], x_fast, ref)
             rec.screen_law(t, out)
             tau, current = command(out)
             if k == samples:
                 if k % every == 0:
-                    rec.keep(t, x, out, tau, current, ref)
+                    rec.keep(t, x, out, tau, current, ref, y)
                 break
             step = hold(t, x, tau)
             if k % every:
@@ -332,7 +389,7 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
                 continue
             for j in range(0, sub, record):
                 tj = t + j * h
-                rec.keep(tj, x, out, tau, current, ref if j == 0 else reference(tj))
+                rec.keep(tj, x, out, tau, current, ref if j == 0 else reference(tj), y)
                 x = step(tj, x, record, stopped)
     state_labels = (list(plants.arms[0].state_names) + signal_labels("dtheta", 2)
                     + signal_labels("deta", m_p))
@@ -340,13 +397,29 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
                          rec.diverged, name or "batch", ts, sub, samples)
 
 
+def member_estimators(designs, sensors, ts):
+    """Each member's Kalman filter, as `simulate(sensors=)` designs it: on its design
+    model for its sensors' gauge noise (the rig's where they have none), each distinct
+    one designed once."""
+    made, out = {}, []
+    for design, s in zip(designs, sensors):
+        noisy = min(s.gauge_noise) > 0
+        key = (id(design), tuple(s.gauge_noise) if noisy else None)
+        if key not in made:
+            made[key] = design_estimator(design, ts, sensors=s if noisy else None)
+        out.append(made[key])
+    return out
+
+
 def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
                  sample_time=0.002, T=10.0, output_dt=1e-3, theta0=None,
                  trajectory=paper_reference, disturbance=True, saturate=False, delay=False,
-                 phi=1.0, sensor_points=None, chunk=64, keep_states=True, remodel=False):
+                 phi=1.0, sensor_points=None, chunk=64, keep_states=True, remodel=False,
+                 sensors=None):
     """Many digital runs of one controller, batched: member i is
     ``simulate(controller, T=T, arm=arm, gains=gains, plant=plants[i],
-    sample_time=sample_time, ...)`` to round-off.
+    sample_time=sample_time, ...)`` to round-off (with `sensors`, ``sensors=sensors[i]``:
+    the controller on the rig's readings through its Kalman filter).
 
     Members are grouped by what their single runs take (mode count, sub-steps, RK4 or
     ROS2) and each group is advanced in batches of at most `chunk`.
@@ -373,6 +446,13 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
         Run digital gains on design models other than their own on purpose (a Monte
         Carlo whose controller knows each plant, with the nominal gains); without it
         that is a ValueError (`tlfmctl.registry.Gains.check_model`).
+    sensors : Sensors or sequence of Sensors, optional
+        Output feedback: each member reads its plant through these (one for all, or one
+        per member with its own seed), and its controller is
+        ``digital_controller(arm, controller, sample_time, gains, feedback="output")``
+        with the Kalman filter `simulate` designs for them
+        (`tlfmctl.estimation.design_estimator`, for their gauge noise, or the rig's
+        where they have none). Not with `delay`.
 
     Returns
     -------
@@ -410,6 +490,18 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
     if len(gains) != b:
         raise ValueError(f"gains must be one Gains or one per plant ({b}), got {len(gains)}")
     theta0 = _member_angles(theta0, b)
+    if sensors is not None:
+        sensors = (tuple(sensors) if isinstance(sensors, (list, tuple))
+                   else (sensors,) * b)
+        if len(sensors) != b:
+            raise ValueError(f"sensors must be one Sensors or one per plant ({b}), got "
+                             f"{len(sensors)}")
+        for i, s in enumerate(sensors):
+            check_instance(f"sensors[{i}]", s, Sensors)
+        if delay:
+            raise ValueError("delay=True is for state feedback; an output-feedback "
+                             "controller's estimator would need the delayed torque too")
+        estimators = member_estimators(designs, sensors, ts)
     groups = {}
     for i, p in enumerate(plants):
         sub, stiff = substep_plan(p, ts, per_output)
@@ -420,11 +512,14 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
             part = members[start:start + chunk]
             law = DigitalLawBatch([designs[i] for i in part], [gains[i] for i in part],
                                   spec.name, ts, phi=phi, delay=delay, remodel=remodel)
+            if sensors is not None:
+                law = OutputFeedbackBatch(law, [estimators[i] for i in part])
             batch = sampled_batch_response(
                 law, ArmBatch([plants[i] for i in part]), T=T, output_dt=output_dt,
                 theta0=theta0[part], trajectory=trajectory, disturbance=disturbance,
                 saturate=saturate, sensor_points=sensor_points, substeps=sub,
-                keep_states=keep_states, name=spec.name)
+                keep_states=keep_states, name=spec.name,
+                sensors=None if sensors is None else [sensors[i] for i in part])
             for j, i in enumerate(part):
                 try:
                     response = batch.response(j)

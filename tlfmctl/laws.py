@@ -19,12 +19,14 @@ import math
 
 import numpy as np
 
+from .estimation import Estimator
 from .params import check_bool, check_positive, check_real
 from .perturbation import epsilon, scaled_stiffness
 from .registry import Gains, controller_spec
 from .stepping import arms_of_one_count
 
-__all__ = ["RATE_FILTER", "DigitalLawBatch", "has_kernel", "member_matvec"]
+__all__ = ["RATE_FILTER", "DigitalLawBatch", "OutputFeedbackBatch", "has_kernel",
+           "member_matvec"]
 
 
 RATE_FILTER = 20.0
@@ -272,6 +274,132 @@ class DigitalLawBatch:
             parts.append(out)
             out = xc[:, -8:]
         return out, (np.concatenate(parts, axis=1) if parts else xc)
+
+
+class OutputFeedbackBatch:
+    """The output-feedback law of ``digital_controller(..., feedback="output")`` for B
+    members: each member's Kalman filter (`tlfmctl.estimation.Estimator`, scheduled in
+    the encoder's theta2) corrects its prediction with the member's readings
+    y = [theta_enc, defl], `law` (a `DigitalLawBatch` without delay) acts on the
+    corrected estimates, the filter's input-disturbance estimate is subtracted, the
+    torque is clipped to the design model's torque limits and the filter predicts the
+    next sample from it. The same operations in the same order as the single
+    controller's (`Estimator.correct` and `predict`, `DigitalLawBatch.law_one`), over
+    the batch axis: a member is its single run (bit for bit where measured; the tests
+    hold it to 1e-9 relative).
+
+    Parameters
+    ----------
+    law : DigitalLawBatch
+        The state-feedback law (``delay=False``), B members.
+    estimators : Estimator or sequence of Estimator
+        One for all members or one per member, each designed on its member's design
+        model at the law's sample time, all on one schedule (the same grid size).
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> from tlfmctl.closedloop import design_gains
+    >>> from tlfmctl.estimation import design_estimator
+    >>> arm = TLFM()
+    >>> gains = design_gains(arm, "rigid_only", sample_time=0.002)
+    >>> law = DigitalLawBatch(arm, gains, "rigid_only", size=3)
+    >>> batch = OutputFeedbackBatch(law, design_estimator(arm, grid=1))
+    >>> batch.initial_state(np.zeros((3, 4))).shape, batch.n_outputs
+    ((3, 18), 24)
+    """
+
+    def __init__(self, law, estimators):
+        if not isinstance(law, DigitalLawBatch):
+            raise ValueError(f"law must be a DigitalLawBatch, got {type(law).__name__}")
+        if law.delay:
+            raise ValueError("law has delay=True; an output-feedback controller's "
+                             "estimator would need the delayed torque too")
+        ests = (tuple(estimators) if isinstance(estimators, (list, tuple))
+                else (estimators,))
+        for i, e in enumerate(ests):
+            if not isinstance(e, Estimator):
+                raise ValueError(f"estimators[{i}] must be an Estimator, got "
+                                 f"{type(e).__name__}")
+        if len(ests) not in (1, law.size):
+            raise ValueError(f"estimators must be one for all or one per member "
+                             f"({law.size}), got {len(ests)}")
+        grids = {len(e.theta2) for e in ests}
+        if len(grids) > 1 or len({e.nstates for e in ests}) > 1:
+            raise ValueError("estimators must share one schedule (grid size) and state "
+                             "size")
+        for i, e in enumerate(ests):
+            design = law.designs[i if len(ests) > 1 else 0]
+            if e.arm is not design and (e.arm.without_coulomb().fingerprint
+                                        != design.without_coulomb().fingerprint):
+                raise ValueError(f"estimators[{i}] was designed on another model than "
+                                 "its member's design model")
+            if abs(e.sample_time - law.sample_time) > 1e-12 * law.sample_time:
+                raise ValueError(f"estimators[{i}]'s sample time is {e.sample_time:g} s, "
+                                 f"the law's {law.sample_time:g} s")
+        self.law, self.estimators, self.size = law, ests, law.size
+        self.sample_time, self.designs, self.n_flex = law.sample_time, law.designs, law.n_flex
+        self.nx = ests[0].nstates
+        self.n_states = self.nx + law.n_states
+        self.n_outputs = 8 + self.nx
+        self.disturbance = ests[0].disturbance
+        if any(e.disturbance != self.disturbance for e in ests):
+            raise ValueError("estimators must all estimate the disturbance, or none")
+        self.state_labels = list(ests[0].state_labels)
+        self._member = np.arange(law.size) if len(ests) > 1 else np.zeros(law.size, int)
+        self._a = np.stack([e.a for e in ests])
+        self._b = np.stack([e.b for e in ests])
+        self._m = np.stack([e.m for e in ests])
+        self._c = np.broadcast_to(ests[0].c, (law.size,) + ests[0].c.shape)
+        if any(not np.array_equal(e.c, ests[0].c) for e in ests):
+            self._c = np.stack([e.c for e in ests])[self._member]
+        self._grid0 = np.array([e.theta2[0] for e in ests])[self._member]
+        self._points = len(ests[0].theta2)
+        self._limit = np.array([d.params.torque_limit for d in law.designs], dtype=float)
+
+    def initial_state(self, y):
+        """The states at t = 0 from the first readings y (B, 4): each filter's
+        `Estimator.initial_state`, the law's (filtered rates) zero."""
+        y = np.asarray(y, dtype=float)
+        n = self.designs[0].n_dof
+        x = np.zeros((self.size, self.n_states))
+        x[:, :2] = y[:, :2]
+        x[:, 2 * n:2 * n + 2] = y[:, 2:4]
+        return x
+
+    def _matrices(self, theta2):
+        """(A, B, M) of every member at its theta2 (B,): `Estimator.matrices`."""
+        e = self._member
+        if self._points == 1:
+            return self._a[e, 0], self._b[e, 0], self._m[e, 0]
+        turn = 2 * math.pi
+        x = (theta2 - self._grid0) % turn
+        step = turn / self._points
+        i = np.minimum((x / step).astype(int), self._points - 1)
+        j = (i + 1) % self._points
+        w = x / step - i
+        wa = w[:, None, None]
+        return ((1 - wa) * self._a[e, i] + wa * self._a[e, j],
+                (1 - wa) * self._b[e, i] + wa * self._b[e, j],
+                (1 - wa) * self._m[e, i] + wa * self._m[e, j])
+
+    def step(self, xc, y, ref):
+        """(outputs [tau, tau_s, tau_f, s, x(k|k)] (B, `n_outputs`), next states) from
+        the states xc (B, `n_states`), the readings y (B, 4) and the reference."""
+        nx, n = self.nx, self.designs[0].n_dof
+        a, b, m = self._matrices(y[:, 1])
+        prior = xc[:, :nx]
+        post = prior + member_matvec(m, y - member_matvec(self._c, prior))
+        x_fast = np.concatenate([post[:, 2:n], post[:, n + 2:2 * n]], axis=1)
+        xf = xc[:, nx:nx + 2] if self.law.filtered else None
+        r, out = self.law.law(xf, post[:, 0:2], post[:, n:n + 2], x_fast, ref)
+        if self.disturbance:          # cancel the torque the model leaves out
+            out[:, :2] -= post[:, -2:]
+        out[:, :2] = np.clip(out[:, :2], -self._limit, self._limit)
+        parts = [member_matvec(a, post) + member_matvec(b, out[:, :2])]
+        if self.law.filtered:
+            parts.append(r)
+        return np.concatenate([out, post], axis=1), np.concatenate(parts, axis=1)
 
 
 def member_matvec(a, v):

@@ -58,7 +58,8 @@ def _sampled_controller(controller, design, ts, gains, phi, delay, sensors, remo
     if sensors is not None:
         noisy = min(sensors.gauge_noise) > 0
         return digital_controller(design, controller, ts, gains, phi=phi, feedback="output",
-                                  sensors=sensors if noisy else None, remodel=remodel)
+                                  sensors=sensors if noisy else None, remodel=remodel,
+                                  delay=delay)   # delay=True: the ValueError saying why
     return digital_controller(design, controller, ts, gains, phi=phi, delay=delay,
                               remodel=remodel)
 

@@ -270,7 +270,9 @@ def _checked_estimator(arm, ts, estimator, sensors):
         return design_estimator(arm, ts, sensors=sensors)
     if not isinstance(estimator, Estimator):
         raise ValueError(f"estimator must be an Estimator, got {type(estimator).__name__}")
-    if estimator.arm is not arm and not same_model(estimator.arm, arm):
+    if estimator.arm is not arm and not same_model(estimator.arm.without_coulomb(),
+                                                   arm.without_coulomb()):
+        # (a filter leaves Coulomb friction out: `rest_linearisation`)
         raise ValueError("estimator was designed on another model than arm")
     if abs(estimator.sample_time - ts) > 1e-12 * ts:
         raise ValueError(f"estimator's sample time is {estimator.sample_time:g} s, the "

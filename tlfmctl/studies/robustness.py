@@ -3,6 +3,7 @@ digital."""
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 
@@ -12,12 +13,13 @@ from threadpoolctl import threadpool_limits
 from .._plotting import axes_grid, control_plot
 from ..closedloop import (SimulationDiverged, design_gains, linearize_loop,
                           linearize_sampled_loop, simulate)
-from ..engine import sampled_runs
+from ..engine import member_estimators, sampled_runs
 from ..model import TLFM
 from ..modes import MAX_MODES
 from ..params import (TLFMParams, check_bool, check_count, check_instance, check_positive,
                       check_real)
 from ..registry import controller_spec
+from ..sensors import Sensors
 from .jobs import check_executor, run_jobs
 from .metrics import PAPER_TIP_CLAIMS, run_metrics
 from .sweeps import check_controller_model
@@ -106,6 +108,9 @@ class MonteCarloResult:
         The digital controller's sample time (s), None for the continuous loop.
     delay : bool
         Digital runs with one sample of computation delay.
+    sensors : Sensors or None
+        Output feedback: the sensors the draws read through (draw i with
+        `draw_sensors` (i), its own seed); None for state feedback.
     """
 
     draws: list
@@ -120,6 +125,7 @@ class MonteCarloResult:
     controller_model: str = "nominal"
     sample_time: float = None
     delay: bool = False
+    sensors: object = None
 
     def column(self, name, index):
         """One metric of one joint/link over the draws (NaN where the run diverged)."""
@@ -129,6 +135,12 @@ class MonteCarloResult:
         """The plant of draw `i` (a `TLFM`): ``simulate(..., plant=result.plant(i))`` is
         the draw's run."""
         return monte_carlo_plant(self.params, self.draws[i])
+
+    def draw_sensors(self, i):
+        """The sensors draw `i` read through (output feedback; None for state feedback):
+        ``simulate(..., plant=result.plant(i), sensors=result.draw_sensors(i))`` is the
+        draw's run."""
+        return None if self.sensors is None else draw_sensors(self.sensors, i)
 
     @property
     def stable(self):
@@ -192,7 +204,8 @@ class MonteCarloResult:
         return monte_carlo_plot(self, ax=ax)
 
 
-def _monte_carlo_draw(params, n_modes, draw, gains, controller, T, controller_model):
+def _monte_carlo_draw(params, n_modes, draw, gains, controller, T, controller_model,
+                      saturate=False):
     with threadpool_limits(limits=1, user_api="blas"):
         plant = monte_carlo_plant(params, draw)
         design = TLFM(params if controller_model == "nominal" else plant.params, n_modes)
@@ -203,34 +216,46 @@ def _monte_carlo_draw(params, n_modes, draw, gains, controller, T, controller_mo
         except np.linalg.LinAlgError:   # numerics of this draw; a ValueError is a bug
             max_real = float("nan")
     try:
-        response = simulate(controller, T=T, arm=design, gains=gains, plant=plant)
+        response = simulate(controller, T=T, arm=design, gains=gains, plant=plant,
+                            saturate=saturate)
     except SimulationDiverged as error:
         return {}, str(error), max_real
     return run_metrics(response, plant.params), None, max_real
 
 
+def draw_sensors(sensors, i):
+    """The sensors of Monte Carlo draw `i`: `sensors` with the seed ``sensors.seed + i``
+    (each draw its own noise, the same whichever executor runs it)."""
+    return dataclasses.replace(sensors, seed=int(sensors.seed) + int(i))
+
+
 def _monte_carlo_chunk(params, n_modes, draws, gains, controller, T, controller_model,
-                       sample_time, delay, chunk):
+                       sample_time, delay, chunk, sensors=None, saturate=False):
     """The digital draws of one chunk through the batched engine: (metrics, diverged,
-    max_real) per draw, as `_monte_carlo_draw` gives them."""
+    max_real) per draw, as `_monte_carlo_draw` gives them; with `sensors` (one per draw)
+    on the rig's readings (output feedback)."""
     with threadpool_limits(limits=1, user_api="blas"):
         plants = [monte_carlo_plant(params, draw) for draw in draws]
         nominal = TLFM(params, n_modes)
         designs = [nominal if controller_model == "nominal" else TLFM(p.params, n_modes)
                    for p in plants]
         remodel = controller_model != "nominal"   # the nominal gains on each plant's model
+        estimators = ([None] * len(plants) if sensors is None
+                      else member_estimators(designs, sensors, sample_time))
+        loop = dict(controller=controller, sample_time=sample_time, delay=delay,
+                    remodel=remodel, feedback="state" if sensors is None else "output")
         rates = []
-        for design, plant in zip(designs, plants):
+        for design, plant, estimator in zip(designs, plants, estimators):
             try:
-                loop = linearize_sampled_loop(design, gains, (np.pi / 4, np.pi / 6),
-                                              controller=controller, sample_time=sample_time,
-                                              delay=delay, plant=plant, remodel=remodel)
-                rates.append(float(np.log(np.abs(loop.poles()).max()) / sample_time))
+                lin = linearize_sampled_loop(design, gains, (np.pi / 4, np.pi / 6),
+                                             plant=plant, estimator=estimator, **loop)
+                rates.append(float(np.log(np.abs(lin.poles()).max()) / sample_time))
             except np.linalg.LinAlgError:   # numerics of this draw; a ValueError is a bug
                 rates.append(float("nan"))
         runs = sampled_runs(controller, plants, arm=designs, gains=gains,
                             sample_time=sample_time, T=T, delay=delay, chunk=chunk,
-                            keep_states=False, remodel=remodel)
+                            keep_states=False, remodel=remodel, sensors=sensors,
+                            saturate=saturate)
     return [({}, str(run), rate) if isinstance(run, SimulationDiverged)
             else (run_metrics(run, plant.params), None, rate)
             for run, plant, rate in zip(runs, plants, rates)]
@@ -266,7 +291,7 @@ def _monte_carlo_bounds(ranges):
 def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10.0,
                 params=None, n_modes=2, gains=None, executor=None,
                 controller_model="nominal", sample_time=None, delay=False, chunk=64,
-                progress=None):
+                progress=None, feedback="state", sensors=None, saturate=False):
     """Robustness of a controller designed on the nominal arm, over random plants.
 
     The controller is designed once on the nominal arm (`params`, `n_modes`) and kept:
@@ -318,6 +343,18 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
     chunk : int
         With `sample_time`: draws per batch, and per job given to `executor` (the same
         numbers whatever runs them).
+    feedback : {"state", "output"}
+        With `sample_time`: ``"output"`` runs the controller on the rig's readings
+        through its Kalman filter (``digital_controller(feedback="output")``), draw i
+        reading its plant through `sensors` with its own seed (`draw_sensors`: the seed
+        plus i): ``simulate(..., sample_time=sample_time,
+        sensors=result.draw_sensors(i))``; ``max_real`` is then the observer-based
+        sampled loop's (the filter `simulate` designs).
+    sensors : Sensors, optional
+        With ``feedback="output"``: default `tlfmctl.sensors.Sensors` () (the rig's).
+    saturate : bool or "current"
+        As in `simulate`: each plant's torque limits, or (digital) its drives' current
+        limits; default none.
 
     Returns
     -------
@@ -342,6 +379,25 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
     elif check_bool("delay", delay):
         raise ValueError("delay=True needs sample_time=: a continuous loop has no samples")
     check_count("chunk", chunk)
+    if saturate != "current":
+        saturate = check_bool("saturate", saturate)
+    elif sample_time is None:
+        raise ValueError("saturate='current' runs the drives of a digital loop and needs "
+                         "sample_time=")
+    if feedback not in ("state", "output"):
+        raise ValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
+    if feedback == "state" and sensors is not None:
+        raise ValueError("sensors= is what an output-feedback controller reads: give "
+                         "feedback='output' too")
+    if feedback == "output":
+        if sample_time is None:
+            raise ValueError("feedback='output' needs sample_time=: the rig's sensors are "
+                             "read at samples")
+        if delay:
+            raise ValueError("delay=True is for state feedback; an output-feedback "
+                             "controller's estimator would need the delayed torque too")
+        sensors = Sensors() if sensors is None else sensors
+        check_instance("sensors", sensors, Sensors)
     design = TLFM(params, n_modes)
     if gains is None:
         gains = design_gains(design, controller, sample_time=sample_time)
@@ -352,8 +408,8 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
                              f"more")
     draws = _monte_carlo_draws(n_draws, seed, bounds)
     if sample_time is None:
-        jobs = [(params, design.n_modes, draw, gains, controller, T, controller_model)
-                for draw in draws]
+        jobs = [(params, design.n_modes, draw, gains, controller, T, controller_model,
+                 saturate) for draw in draws]
         # a draw whose worker fails (not a diverged run: a crash, a lost worker) is
         # reported in its place; the finished draws are kept
         results = [_failed_draw(r) if isinstance(r, Exception) else r
@@ -361,7 +417,10 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
                                        progress=progress, desc="monte_carlo")]
     else:
         jobs = [(params, design.n_modes, draws[i:i + chunk], gains, controller, T,
-                 controller_model, sample_time, delay, chunk)
+                 controller_model, sample_time, delay, chunk,
+                 None if sensors is None else [draw_sensors(sensors, j) for j in
+                                               range(i, min(i + chunk, len(draws)))],
+                 saturate)
                 for i in range(0, len(draws), chunk)]
         results = []
         for job, rows in zip(jobs, run_jobs(_monte_carlo_chunk, jobs, executor,
@@ -376,7 +435,7 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
                             seed=seed, max_real=np.array([r[2] for r in results]),
                             params=params, n_modes=design.n_modes, gains=gains,
                             controller_model=controller_model, sample_time=sample_time,
-                            delay=bool(delay))
+                            delay=bool(delay), sensors=sensors)
 
 
 def _monte_carlo_draws(n_draws, seed, bounds):
