@@ -277,3 +277,21 @@ def test_every_law_has_an_output_feedback_form_with_named_signals(controller, es
     assert ctrl.output_labels[:2] == ["tau[0]", "tau[1]"]
     assert ctrl.output_labels[8:] == estimator.state_labels
     assert ctrl.state_labels == estimator.state_labels + ["dtheta_f[0]", "dtheta_f[1]"]
+
+
+def test_a_filter_designed_on_an_arm_with_coulomb_friction_serves_its_twin():
+    """A Kalman filter leaves Coulomb friction out (`rest_linearisation`), so one designed
+    on the identified arm serves the controller of its friction-free twin (the sampled
+    loop's linearisation is made on it) and the same numbers come out; a filter of
+    another arm is still refused."""
+    from tlfmctl.rig import identified_params
+
+    arm = TLFM(identified_params())
+    gains = design_gains(arm, "rigid_only", sample_time=0.002)
+    given = linearize_sampled_loop(arm, gains, controller="rigid_only", feedback="output",
+                                   estimator=design_estimator(arm))
+    default = linearize_sampled_loop(arm, gains, controller="rigid_only", feedback="output")
+    np.testing.assert_array_equal(given.A, default.A)
+    with pytest.raises(ValueError, match="designed on another model than arm"):
+        linearize_sampled_loop(arm, gains, controller="rigid_only", feedback="output",
+                               estimator=design_estimator(TLFM()))
