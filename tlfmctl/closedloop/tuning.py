@@ -187,7 +187,12 @@ def design_gains(arm, controller="composite", **options):
     (designed without its Coulomb friction, run with it) the margins are 0.49 / 0.60
     against 0.27 / 0.19, but joint 2 tracks worse (0.047 rad after 2 s against 0.021).
     A design took 85-110 s (the default 12-20 s) before the complex solves of `_linalg`
-    made it about 0.7 of that. An option, not yet the default (issue 22).
+    made it about 0.7 of that. With alpha = 0.6 (2026-12-21, docs/model.md): at least
+    0.5 at each joint in state and output feedback over theta2 = pi/6, 0, +-pi/2, on the
+    identified arm at 1, 2 and 5 ms and the datasheet's at 2 ms, stable one sample late;
+    27-48 s a design against 8-9 s, and on 48 Monte Carlo plants around the identified
+    arm stable in 91.7 % with full state (the default: all). An option, not yet the
+    default (issue 22).
 
     A design is remembered: the last `DESIGN_MEMO_SIZE` by the arm's parameters and
     mode count, the controller's spec and the options; a repeated design returns a copy
