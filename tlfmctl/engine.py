@@ -43,7 +43,7 @@ from .controllers import (DISTURBANCE_AMPLITUDE, disturbance_system, modal_map,
                           paper_reference, signal_labels)
 from .estimation import design_estimator
 from .model import SMALL_DEFLECTION_RANGE, TLFM
-from .laws import DigitalLawBatch, OutputFeedbackBatch, member_matvec
+from .laws import DigitalLawBatch, OutputFeedbackBatch, check_output_delay, member_matvec
 from .params import check_bool, check_count, check_instance, check_positive
 from .registry import controller_spec
 from .sensors import Sensors, encoder_resolution, gauge_matrix, quantise
@@ -242,17 +242,22 @@ class _BatchRecord:
         self._column += 1
 
 
-def _batch_reader(sensors, plants, samples):
-    """``read(k, q) -> y`` (B, 4): the members' encoder and gauge readings at sample k,
-    as `Sensors.reader` reads each plant (its own seeded noise, drawn for the whole run
-    at once: the same numbers as one draw per sample)."""
-    b = plants.size
+def _member_sensors(sensors, b):
+    """`sensors` as one `Sensors` per member (one for all repeated), each checked."""
     sensors = tuple(sensors) if isinstance(sensors, (list, tuple)) else (sensors,) * b
     if len(sensors) != b:
         raise ValueError(f"sensors must be one Sensors or one per member ({b}), got "
                          f"{len(sensors)}")
     for i, s in enumerate(sensors):
         check_instance(f"sensors[{i}]", s, Sensors)
+    return sensors
+
+
+def _batch_reader(sensors, plants, samples):
+    """``read(k, q) -> y`` (B, 4): the members' encoder and gauge readings at sample k,
+    as `Sensors.reader` reads each plant (its own seeded noise, drawn for the whole run
+    at once: the same numbers as one draw per sample)."""
+    sensors = _member_sensors(sensors, plants.size)
     quantised = np.array([s.quantised for s in sensors])
     resolution = np.array([encoder_resolution(p) for p in plants.arms], dtype=float)
     gauge = np.stack([gauge_matrix(p) for p in plants.arms])
@@ -491,16 +496,8 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
         raise ValueError(f"gains must be one Gains or one per plant ({b}), got {len(gains)}")
     theta0 = _member_angles(theta0, b)
     if sensors is not None:
-        sensors = (tuple(sensors) if isinstance(sensors, (list, tuple))
-                   else (sensors,) * b)
-        if len(sensors) != b:
-            raise ValueError(f"sensors must be one Sensors or one per plant ({b}), got "
-                             f"{len(sensors)}")
-        for i, s in enumerate(sensors):
-            check_instance(f"sensors[{i}]", s, Sensors)
-        if delay:
-            raise ValueError("delay=True is for state feedback; an output-feedback "
-                             "controller's estimator would need the delayed torque too")
+        sensors = _member_sensors(sensors, b)
+        check_output_delay(delay)
         estimators = member_estimators(designs, sensors, ts)
     groups = {}
     for i, p in enumerate(plants):

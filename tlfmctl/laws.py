@@ -25,8 +25,8 @@ from .perturbation import epsilon, scaled_stiffness
 from .registry import Gains, controller_spec
 from .stepping import arms_of_one_count
 
-__all__ = ["RATE_FILTER", "DigitalLawBatch", "OutputFeedbackBatch", "has_kernel",
-           "member_matvec"]
+__all__ = ["RATE_FILTER", "DigitalLawBatch", "OutputFeedbackBatch", "check_output_delay",
+           "has_kernel", "member_matvec"]
 
 
 RATE_FILTER = 20.0
@@ -276,6 +276,14 @@ class DigitalLawBatch:
         return out, (np.concatenate(parts, axis=1) if parts else xc)
 
 
+def check_output_delay(delay):
+    """The ValueError of a computation delay asked of an output-feedback controller (its
+    estimator would need the delayed torque too), else nothing."""
+    if delay:
+        raise ValueError("delay=True is for state feedback; an output-feedback "
+                         "controller's estimator would need the delayed torque too")
+
+
 class OutputFeedbackBatch:
     """The output-feedback law of ``digital_controller(..., feedback="output")`` for B
     members: each member's Kalman filter (`tlfmctl.estimation.Estimator`, scheduled in
@@ -312,9 +320,7 @@ class OutputFeedbackBatch:
     def __init__(self, law, estimators):
         if not isinstance(law, DigitalLawBatch):
             raise ValueError(f"law must be a DigitalLawBatch, got {type(law).__name__}")
-        if law.delay:
-            raise ValueError("law has delay=True; an output-feedback controller's "
-                             "estimator would need the delayed torque too")
+        check_output_delay(law.delay)
         ests = (tuple(estimators) if isinstance(estimators, (list, tuple))
                 else (estimators,))
         for i, e in enumerate(ests):
@@ -361,10 +367,9 @@ class OutputFeedbackBatch:
         """The states at t = 0 from the first readings y (B, 4): each filter's
         `Estimator.initial_state`, the law's (filtered rates) zero."""
         y = np.asarray(y, dtype=float)
-        n = self.designs[0].n_dof
         x = np.zeros((self.size, self.n_states))
-        x[:, :2] = y[:, :2]
-        x[:, 2 * n:2 * n + 2] = y[:, 2:4]
+        for i, e in enumerate(self._member):
+            x[i, :self.nx] = self.estimators[e].initial_state(y[i])
         return x
 
     def _matrices(self, theta2):

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..controllers import paper_reference, signal_labels
 from ..estimation import Estimator, design_estimator
-from ..laws import RATE_FILTER, DigitalLawBatch, has_kernel
+from ..laws import RATE_FILTER, DigitalLawBatch, check_output_delay, has_kernel
 from ..model import TLFM
 from ..params import check_bool, check_instance, check_positive, check_real
 from ..registry import Gains, controller_spec
@@ -187,9 +187,7 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
     ts, delay = check_digital_options(arm, sample_time, delay, feedback)
     _check_design_gains(arm, gains, spec, ts, resample, remodel)
     if feedback == "output":
-        if delay:
-            raise ValueError("delay=True is for state feedback; an output-feedback "
-                             "controller's estimator would need the delayed torque too")
+        check_output_delay(delay)
         estimator = _checked_estimator(arm, ts, estimator, sensors)
     elif estimator is not None or sensors is not None:
         raise ValueError("estimator= and sensors= are for feedback='output'")

@@ -13,6 +13,7 @@ from ..analysis import loop_margins
 from ..closedloop import (SimulationDiverged, design_gains, linearize_sampled_loop,
                           sampled_loop_at_plant_input)
 from ..export import controller_c_code
+from ..laws import check_output_delay
 from ..lmi import LMISolverError
 from ..model import TLFM
 from ..params import TLFMParams, check_bool, check_instance, check_positive, check_real
@@ -46,9 +47,8 @@ def _checked_design_options(sample_time, feedback, delay, controllers):
     if feedback not in ("state", "output"):
         raise ValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
     delay = check_bool("delay", delay)
-    if delay and feedback == "output":
-        raise ValueError("delay=True is for state feedback: the output-feedback "
-                         "controller's estimator would need the delayed torque too")
+    if feedback == "output":
+        check_output_delay(delay)
     controllers = tuple(controllers)
     if not controllers:
         raise ValueError("controllers must name at least one controller")

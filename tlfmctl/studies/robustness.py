@@ -14,6 +14,7 @@ from .._plotting import axes_grid, control_plot
 from ..closedloop import (SimulationDiverged, design_gains, linearize_loop,
                           linearize_sampled_loop, simulate)
 from ..engine import member_estimators, sampled_runs
+from ..laws import check_output_delay
 from ..model import TLFM
 from ..modes import MAX_MODES
 from ..params import (TLFMParams, check_bool, check_count, check_instance, check_positive,
@@ -393,9 +394,7 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
         if sample_time is None:
             raise ValueError("feedback='output' needs sample_time=: the rig's sensors are "
                              "read at samples")
-        if delay:
-            raise ValueError("delay=True is for state feedback; an output-feedback "
-                             "controller's estimator would need the delayed torque too")
+        check_output_delay(delay)
         sensors = Sensors() if sensors is None else sensors
         check_instance("sensors", sensors, Sensors)
     design = TLFM(params, n_modes)
