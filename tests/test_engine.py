@@ -206,7 +206,7 @@ def test_output_feedback_members_are_their_single_runs_on_the_rigs_sensors(arm, 
     noise = [r.outputs[r.output_labels.index("defl_m[0]")] - r.outputs[
         r.output_labels.index("defl[0]")] for r in runs]
     assert not np.allclose(noise[0], noise[1])       # each member its own seed
-    with pytest.raises(ValueError, match="sensors= goes with an OutputFeedbackBatch"):
+    with pytest.raises(ValueError, match="sensors= goes with a law on the sensors' readings"):
         sampled_batch_response(DigitalLawBatch(arm, gains, "composite", TS),
                                ArmBatch([arm]), T=0.1, sensors=Sensors())
     with pytest.raises(ValueError, match="delay=True is for state feedback"):
@@ -247,3 +247,28 @@ def test_output_feedback_monte_carlo_draws_are_their_single_runs(arm, digital):
         monte_carlo(2, T=1.0, sample_time=TS, feedback="outputs")
     with pytest.raises(ValueError, match="saturate='current' runs the drives of a digital"):
         monte_carlo(2, T=1.0, saturate="current")
+
+
+def test_quansers_loop_batched_is_its_single_runs_on_the_rigs_sensors():
+    """`rig.QuanserBatch` through `engine.law_runs`: Quanser's lab loop (currents clipped
+    at the drives) on a plant it does not know and on the identified arm with its
+    Coulomb friction, each member through its own seeded sensors, is
+    ``simulate(quanser_lqr(params), sample_time=, sensors=, saturate="current")`` bit for
+    bit (measured; asserted to 1e-9)."""
+    from tlfmctl.engine import law_runs
+    from tlfmctl.rig import QuanserBatch, identified_params, quanser_lqr
+    from tlfmctl.sensors import Sensors
+
+    params = identified_params()
+    plants = [TLFM(dataclasses.replace(params, payload_mass=0.3)), TLFM(params)]
+    sensors = [Sensors(seed=1), Sensors(seed=2)]
+    runs = law_runs(lambda members: QuanserBatch(params, len(members)), plants,
+                    sample_time=TS, sensors=sensors, T=1.5, saturate="current")
+    for run, plant, s in zip(runs, plants, sensors):
+        single = simulate(quanser_lqr(params), T=1.5, arm=TLFM(params), plant=plant,
+                          sample_time=TS, saturate="current", sensors=s)
+        assert list(run.output_labels) == list(single.output_labels)
+        assert _relative(run, single) <= 1e-9
+        assert np.abs(run.outputs[run.output_labels.index("current[0]")]).max() <= 0.94
+    with pytest.raises(ValueError, match="size must be a positive integer"):
+        QuanserBatch(size=0)

@@ -27,7 +27,9 @@ is the law on a Kalman filter's estimates (``digital_controller(feedback="output
 member reading its plant through its own seeded `Sensors` (quantised encoders, noisy and
 biased gauges), bit for bit the single run's where measured.
 
-What it does not do yet: a controller system of one's own (say `tlfmctl.rig.quanser_lqr`),
+Quanser's lab loop is a law on the readings too (`tlfmctl.rig.QuanserBatch`, its current
+commands through each plant's drives), run by `law_runs` as `sampled_runs` runs a
+controller of `CONTROLLERS`. What it does not do yet: a controller system of one's own,
 and a slow or fast law registered by a user; those run through `simulate` one at a time.
 """
 
@@ -51,7 +53,7 @@ from .stepping import (ArmBatch, arms_of_one_count, held_batch_stepper, run_time
                        sample_grid, sample_substeps, substep_plan)
 
 __all__ = ["ArmBatch", "DigitalLawBatch", "OutputFeedbackBatch", "BatchResponse",
-           "held_batch_stepper", "member_estimators", "sampled_batch_response",
+           "held_batch_stepper", "law_runs", "member_estimators", "sampled_batch_response",
            "sampled_runs"]
 
 
@@ -124,14 +126,15 @@ class BatchResponse:
 def _check_members(law, plants):
     """A ValueError unless `law` and `plants` are batches of one size whose plants hold
     at least their design models' modes."""
-    if not isinstance(law, (DigitalLawBatch, OutputFeedbackBatch)):
-        raise ValueError(f"law must be a DigitalLawBatch or an OutputFeedbackBatch, got "
+    if not isinstance(law, DigitalLawBatch) and not getattr(law, "reads_sensors", False):
+        raise ValueError(f"law must be a DigitalLawBatch, or a law on the sensors' readings "
+                         f"(an OutputFeedbackBatch, `tlfmctl.rig.QuanserBatch`), got "
                          f"{type(law).__name__}")
     if not isinstance(plants, ArmBatch):
         raise ValueError(f"plants must be an ArmBatch, got {type(plants).__name__}")
     if plants.size != law.size:
         raise ValueError(f"plants hold {plants.size} members, law {law.size}")
-    for i, (d, p) in enumerate(zip(law.designs, plants.arms)):
+    for i, (d, p) in enumerate(zip(law.designs or (), plants.arms)):
         if any(cp < cd for cp, cd in zip(p.n_modes, d.n_modes)):
             raise ValueError(f"plants[{i}] has n_modes={p.n_modes}, fewer than its design "
                              f"model's {d.n_modes}")
@@ -157,6 +160,11 @@ def _batch_command(law, plants, saturate):
     torque_limit = np.array([p.params.torque_limit for p in plants.arms], dtype=float)
     amps = np.array([p.params.current_limit for p in plants.arms], dtype=float)
     gain = np.array([p.params.torque_per_amp for p in plants.arms], dtype=float)
+    if getattr(law, "commands", "torque") == "current":   # its outputs start with currents
+        def currents(out):
+            amp = np.clip(out[:, :2], -amps, amps) if saturate else out[:, :2]
+            return gain * amp, amp
+        return currents
     design_gain = np.array([d.params.torque_per_amp for d in law.designs], dtype=float)
 
     def command(out):
@@ -174,7 +182,9 @@ class _BatchRecord:
 
     _SIGNALS = ["theta[0]", "theta[1]", "dtheta[0]", "dtheta[1]", "tip[0]", "tip[1]"]
 
-    def __init__(self, plants, gauge, tip, dist, n_labels, n_rec, keep_states, what):
+    def __init__(self, plants, gauge, tip, dist, n_labels, n_rec, keep_states, what,
+                 columns=(6, 7, 2, 3, 4, 5)):
+        self.columns = list(columns)   # the law's outputs recorded, in the run's order
         b, n = plants.size, plants.n_dof
         self.b, self.n, self.gauge, self.tip, self.dist, self.what = b, n, gauge, tip, dist, what
         self.limits = np.concatenate([
@@ -217,14 +227,14 @@ class _BatchRecord:
         out[bad] = 0.0
 
     def keep(self, t, x, out, tau, current, ref, readings=None):
-        """One recorded point: the members' signals at `t` (NaN for the stopped): with
-        output feedback, the estimates (the law's outputs after its first eight) and the
-        sample's `readings` (B, 4) too."""
+        """One recorded point: the members' signals at `t` (NaN for the stopped): the
+        law's outputs of `columns`, and with a law on the sensors the sample's
+        `readings` (B, 4) too."""
         n, b = self.n, self.b
         q, qd = x[:, :n], x[:, n:]
         parts = [q[:, :2], qd[:, :2], np.broadcast_to(ref[0], (b, 2)), q[:, 2:], qd[:, 2:],
-                 member_matvec(self.tip, q), member_matvec(self.gauge, q), out[:, 6:8],
-                 out[:, 2:4], out[:, 4:6], out[:, 8:], tau]
+                 member_matvec(self.tip, q), member_matvec(self.gauge, q),
+                 out[:, self.columns], tau]
         if readings is not None:
             parts.append(readings)
         if current is not None:
@@ -321,10 +331,10 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
     ((2, 28, 101), [None, None])
     """
     _check_members(law, plants)
-    output = isinstance(law, OutputFeedbackBatch)
+    output = getattr(law, "reads_sensors", False)
     if output != (sensors is not None):
-        raise ValueError("sensors= goes with an OutputFeedbackBatch law (the readings it "
-                         "corrects its filter with), and an OutputFeedbackBatch needs "
+        raise ValueError("sensors= goes with a law on the sensors' readings (an "
+                         "OutputFeedbackBatch, a QuanserBatch), and such a law needs "
                          f"sensors=; got {type(law).__name__} with sensors={sensors!r}")
     T, output_dt = run_times(T, output_dt)
     if saturate != "current":
@@ -338,9 +348,9 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
     h = ts / sub
     record = sub // per_output
     theta0 = _member_angles(theta0, b)
-    tmap = np.stack([modal_map(d, p, sensor_points)
-                     if sensor_points is not None or not same_model(d, p)
-                     else np.eye(law.n_flex) for d, p in zip(law.designs, plants.arms)])
+    tmap = None if output else np.stack([
+        modal_map(d, p, sensor_points) if sensor_points is not None or not same_model(d, p)
+        else np.eye(law.n_flex) for d, p in zip(law.designs, plants.arms)])
     gauge = np.stack([gauge_matrix(p) for p in plants.arms])
     tip = np.stack([p.tip_matrix for p in plants.arms])
     dist = disturbance_system().outfcn if disturbance else None
@@ -353,13 +363,14 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
     y = read(0, x[:, :n]) if output else None     # one reading per sample
     xc = law.initial_state(y) if output else law.initial_state()
     n_rec = sum(per_output for k in range(samples) if k % every == 0) + (samples % every == 0)
-    labels = sampled_run_labels(m_p, signal_labels("s", 2) + signal_labels("tau_s", 2)
-                                + signal_labels("tau_f", 2)
-                                + (law.state_labels[:law.nx] if output else []),
-                                measured=output, current=saturate == "current",
+    columns, law_labels = getattr(law, "record", ((6, 7, 2, 3, 4, 5), signal_labels(
+        "s", 2) + signal_labels("tau_s", 2) + signal_labels("tau_f", 2)))
+    labels = sampled_run_labels(m_p, law_labels, measured=output,
+                                current=(saturate == "current"
+                                         or getattr(law, "commands", "torque") == "current"),
                                 disturbance=dist is not None)
     rec = _BatchRecord(plants, gauge, tip, dist, len(labels), n_rec, keep_states,
-                       f"sampled simulation of {name or 'batch'!r}")
+                       f"sampled simulation of {name or 'batch'!r}", columns)
     stopped = rec.stopped
 
     def reference(t):
@@ -377,7 +388,7 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
             if output:
                 if k:
                     y = read(k, q)
-                out, xc = law.step(xc, y, ref)
+                out, xc = law.step(xc, y, ref, t)
             else:
                 x_fast = np.concatenate([member_matvec(tmap, q[:, 2:]),
                                          member_matvec(tmap, qd[:, 2:])], axis=1)
@@ -486,7 +497,7 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
     check_count("chunk", chunk)
     spec = controller_spec(controller)
     ts = check_positive("sample_time", sample_time, "s")
-    per_output, _, _ = sample_grid(*run_times(T, output_dt), ts)
+    sample_grid(*run_times(T, output_dt), ts)     # before a design that may take seconds
     if gains is None:
         if len(set(map(id, designs))) > 1:
             raise ValueError("gains must be given when each plant has its own design model")
@@ -494,37 +505,83 @@ def sampled_runs(controller="composite", plants=None, *, arm=None, gains=None,
     gains = tuple(gains) if isinstance(gains, (list, tuple)) else (gains,) * b
     if len(gains) != b:
         raise ValueError(f"gains must be one Gains or one per plant ({b}), got {len(gains)}")
-    theta0 = _member_angles(theta0, b)
     if sensors is not None:
         sensors = _member_sensors(sensors, b)
         check_output_delay(delay)
         estimators = member_estimators(designs, sensors, ts)
+
+    def make_law(part):
+        law = DigitalLawBatch([designs[i] for i in part], [gains[i] for i in part],
+                              spec.name, ts, phi=phi, delay=delay, remodel=remodel)
+        if sensors is not None:
+            law = OutputFeedbackBatch(law, [estimators[i] for i in part])
+        return law
+
+    results = law_runs(make_law, plants, sample_time=ts, sensors=sensors, chunk=chunk,
+                       group=lambda i: designs[i].n_modes, T=T, output_dt=output_dt,
+                       theta0=theta0, trajectory=trajectory, disturbance=disturbance,
+                       saturate=saturate, sensor_points=sensor_points,
+                       keep_states=keep_states, name=spec.name)
+    for i, response in enumerate(results):
+        if not isinstance(response, SimulationDiverged):
+            response.n_modes = plants[i].n_modes
+            response.design_modes = designs[i].n_modes
+            response.design_model = designs[i].fingerprint
+    return results
+
+
+def law_runs(make_law, plants, *, sample_time, sensors=None, chunk=64, group=None,
+             T=10.0, output_dt=1e-3, theta0=None, **options):
+    """Many digital runs batched, the law of each batch made by ``make_law(members)`` (a
+    `DigitalLawBatch`, or a law on the sensors' readings with `sensors`, one per plant):
+    the members grouped by what their single runs take (mode count, sub-steps, RK4 or
+    ROS2, and ``group(i)`` if given) and each group run in batches of at most `chunk`
+    (`sampled_batch_response`, its `options`). `sampled_runs` is this for a controller
+    of `CONTROLLERS`; Quanser's loop is ``make_law = lambda members:
+    rig.QuanserBatch(params, len(members))``.
+
+    Returns
+    -------
+    list of LoopResponse or SimulationDiverged
+        In the plants' order.
+
+    Examples
+    --------
+    >>> from tlfmctl import TLFM
+    >>> from tlfmctl.rig import QuanserBatch
+    >>> from tlfmctl.sensors import Sensors
+    >>> runs = law_runs(lambda m: QuanserBatch(size=len(m)), [TLFM(), TLFM()],
+    ...                 sample_time=0.002, sensors=[Sensors(seed=0), Sensors(seed=1)],
+    ...                 T=0.1, saturate="current")
+    >>> [c for c in runs[0].output_labels if c.startswith("current")], runs[0].outputs.shape
+    (['current_cmd[0]', 'current_cmd[1]', 'current[0]', 'current[1]'], (36, 101))
+    """
+    plants = tuple(plants) if isinstance(plants, (list, tuple)) else (plants,)
+    for i, p in enumerate(plants):
+        check_instance(f"plants[{i}]", p, TLFM)
+    b = len(plants)
+    check_count("chunk", chunk)
+    ts = check_positive("sample_time", sample_time, "s")
+    per_output, _, _ = sample_grid(*run_times(T, output_dt), ts)
+    theta0 = _member_angles(theta0, b)
+    if sensors is not None:
+        sensors = _member_sensors(sensors, b)
     groups = {}
     for i, p in enumerate(plants):
         sub, stiff = substep_plan(p, ts, per_output)
-        groups.setdefault((p.n_modes, designs[i].n_modes, sub, stiff), []).append(i)
+        key = (p.n_modes, None if group is None else group(i), sub, stiff)
+        groups.setdefault(key, []).append(i)
     results = [None] * b
     for (_, _, sub, _), members in groups.items():
         for start in range(0, len(members), chunk):
             part = members[start:start + chunk]
-            law = DigitalLawBatch([designs[i] for i in part], [gains[i] for i in part],
-                                  spec.name, ts, phi=phi, delay=delay, remodel=remodel)
-            if sensors is not None:
-                law = OutputFeedbackBatch(law, [estimators[i] for i in part])
             batch = sampled_batch_response(
-                law, ArmBatch([plants[i] for i in part]), T=T, output_dt=output_dt,
-                theta0=theta0[part], trajectory=trajectory, disturbance=disturbance,
-                saturate=saturate, sensor_points=sensor_points, substeps=sub,
-                keep_states=keep_states, name=spec.name,
-                sensors=None if sensors is None else [sensors[i] for i in part])
+                make_law(part), ArmBatch([plants[i] for i in part]), T=T,
+                output_dt=output_dt, theta0=theta0[part], substeps=sub,
+                sensors=None if sensors is None else [sensors[i] for i in part], **options)
             for j, i in enumerate(part):
                 try:
-                    response = batch.response(j)
+                    results[i] = batch.response(j)
                 except SimulationDiverged as error:
                     results[i] = error
-                    continue
-                response.n_modes = plants[i].n_modes
-                response.design_modes = designs[i].n_modes
-                response.design_model = designs[i].fingerprint
-                results[i] = response
     return results

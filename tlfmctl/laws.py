@@ -352,6 +352,9 @@ class OutputFeedbackBatch:
         if any(e.disturbance != self.disturbance for e in ests):
             raise ValueError("estimators must all estimate the disturbance, or none")
         self.state_labels = list(ests[0].state_labels)
+        labels = [f"{g}[{i}]" for g in ("s", "tau_s", "tau_f") for i in range(2)]
+        self.record = ((6, 7, 2, 3, 4, 5, *range(8, 8 + self.nx)),
+                       labels + self.state_labels)
         self._member = np.arange(law.size) if len(ests) > 1 else np.zeros(law.size, int)
         self._a = np.stack([e.a for e in ests])
         self._b = np.stack([e.b for e in ests])
@@ -388,9 +391,13 @@ class OutputFeedbackBatch:
                 (1 - wa) * self._b[e, i] + wa * self._b[e, j],
                 (1 - wa) * self._m[e, i] + wa * self._m[e, j])
 
-    def step(self, xc, y, ref):
+    reads_sensors = True
+    """The engine reads each member's plant through its sensors for it."""
+
+    def step(self, xc, y, ref, t=None):
         """(outputs [tau, tau_s, tau_f, s, x(k|k)] (B, `n_outputs`), next states) from
-        the states xc (B, `n_states`), the readings y (B, 4) and the reference."""
+        the states xc (B, `n_states`), the readings y (B, 4) and the reference (`t`, the
+        sample's time, is not needed)."""
         nx, n = self.nx, self.designs[0].n_dof
         a, b, m = self._matrices(y[:, 1])
         prior = xc[:, :nx]

@@ -27,7 +27,7 @@ from .identify import (DEFAULT_FIT, FIT_PARAMETERS, FIT_STEP, FitResult, HAND_CA
                        SEPARABLE, apply_parameters, default_start, fit, fit_provenance,
                        identified_params, run_feedbacks, sensitivity)
 from .quanser import (QUANSER_BIAS_WINDOW, QUANSER_GAINS, QUANSER_GAUGE_FILTER,
-                      QUANSER_RATE_FILTER, QUANSER_SAMPLE_TIME, quanser_lqr)
+                      QUANSER_RATE_FILTER, QUANSER_SAMPLE_TIME, QuanserBatch, quanser_lqr)
 from .replays import replay, replay_batch
 from .runs import COLUMNS, FIT_COLUMNS, RigRun, SHIPPED_RUNS, UNITS, load_run
 from .sensing import (ANCHOR_STEP, ANCHOR_STEP_MEASURED, LoggedReference, QUIET_AFTER,
@@ -41,7 +41,8 @@ from .fronts import FRONT_BANDWIDTHS, ShapedReference, TrackingFront, tracking_f
 
 __all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GAINS",
            "QUANSER_RATE_FILTER", "QUANSER_GAUGE_FILTER", "QUANSER_BIAS_WINDOW",
-           "QUANSER_SAMPLE_TIME", "quanser_lqr", "replay", "replay_batch", "FIT_PARAMETERS",
+           "QUANSER_SAMPLE_TIME", "QuanserBatch", "quanser_lqr", "replay", "replay_batch",
+           "FIT_PARAMETERS",
            "FIT_COLUMNS", "FitResult", "fit", "fit_provenance", "apply_parameters",
            "identified_params", "DEFAULT_FIT", "HAND_CALIBRATION", "SEPARABLE", "sensitivity",
            "FIT_STEP", "raw_gauge", "gauge_noise_rms", "QUIET_AFTER", "LoggedReference",

@@ -160,3 +160,67 @@ def quanser_lqr(params=None, *, sample_time=QUANSER_SAMPLE_TIME, feedback="full"
                     + labels("ddefl_f"),
                     states=labels("theta_f") + labels("dtheta_f") + labels("defl_f")
                     + labels("ddefl_f") + labels("bias_sum"))
+
+
+class QuanserBatch:
+    """Quanser's lab loop (`quanser_lqr`) for B members, as the batched engine's law on
+    the sensors' readings (`tlfmctl.engine.sampled_batch_response` with ``sensors=``):
+    `quanser_law`'s kernels over the batch axis, the same operations as the single
+    controller's, which `simulate(quanser_lqr(params), sample_time=..., sensors=...)`
+    steps (a member is its single run: bit for bit where measured, tested to 1e-9).
+
+    Its outputs are the drives' current commands (``commands = "current"``: the engine
+    clips them to each plant's current limits with ``saturate`` and gives the plant's
+    torque), the rates and deflections it feeds back.
+
+    Parameters
+    ----------
+    params : TLFMParams, optional
+        For the current limits (default the rig's), as `quanser_lqr`.
+    size : int
+        B.
+    sample_time : float
+    feedback : {"full", "partial"}
+    gains : pair of 4-sequences
+
+    Examples
+    --------
+    >>> law = QuanserBatch(size=3)
+    >>> law.initial_state(np.zeros((3, 4))).shape, law.record[1][:2]
+    ((3, 10), ['current_cmd[0]', 'current_cmd[1]'])
+    """
+
+    reads_sensors = True
+    commands = "current"
+    designs = None
+
+    def __init__(self, params=None, size=1, *, sample_time=QUANSER_SAMPLE_TIME,
+                 feedback="full", gains=QUANSER_GAINS):
+        p = TLFMParams() if params is None else params
+        if not isinstance(p, TLFMParams):
+            raise ValueError(f"params must be a TLFMParams, got {type(params).__name__}")
+        if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
+            raise ValueError(f"size must be a positive integer, got {size!r}")
+        self.size = int(size)
+        self.sample_time = check_positive("sample_time", sample_time, "s")
+        limit = np.asarray(p.current_limit, dtype=float)[:, None]
+        self._output, self._update = quanser_law(quanser_gains(gains, feedback), limit,
+                                                 self.sample_time)
+        names = [f"{g}[{i}]" for g in ("current_cmd", "dtheta_f", "defl_f", "ddefl_f")
+                 for i in range(2)]
+        self.record = (tuple(range(8)), names)
+        self.n_states = 10
+
+    def initial_state(self, y):
+        """The states at t = 0 (the filters and bias sums): zero, as `simulate` starts a
+        controller system of one's own."""
+        return np.zeros((self.size, self.n_states))
+
+    def step(self, xc, y, ref, t):
+        """(outputs [current_cmd, dtheta_f, defl_f, ddefl_f] (B, 8), next states) at the
+        sample of time `t` from the states xc (B, 10), the readings y (B, 4) and the
+        reference (its angles)."""
+        u = np.concatenate([y.T, np.broadcast_to(ref[0], (self.size, 2)).T])
+        x = xc.T
+        return self._output(t, x, u).T, self._update(t, x, u).T
+
