@@ -1,7 +1,9 @@
 """Benchmarks of tlfmctl's hot paths: run with ``python benchmarks/run.py``
 (``--quick`` makes the Monte-Carlo study 4 serial draws instead of 16, serially and on
 two workers; ``--dask`` adds 4,000 digital draws on a Dask LocalCluster against a process
-pool, about 12 minutes more).
+pool, about 12 minutes more). The full run includes the rig's-terms output-feedback Monte
+Carlo of 1,000 draws and Quanser's LQR on them (`bench_output_feedback_monte_carlo`,
+about 11 minutes on two cores).
 
 Shared, noisy machines: each figure is a median over repeats, and every speed target is a
 ratio against a reference measured side by side in the same run.
