@@ -360,15 +360,14 @@ def bench_output_feedback_monte_carlo(draws=1000, workers=2, serial=4):
     friction kept), each read through the rig's sensors with its own seed, its Kalman
     filter's estimates fed back, current limits, 500 Hz; the batched engine on
     `workers` processes against `serial` of the same draws run one at a time; and
-    Quanser's LQR on the same plants, sensors and drives (`rig.QuanserBatch` through
-    `engine.law_runs`, one process), their tip RMS side by side."""
+    Quanser's LQR on the same plants, sensors and drives (`rig.quanser_monte_carlo`,
+    batched on one process), their tip RMS side by side."""
     import numpy as np
 
     from tlfmctl import TLFM, simulate
-    from tlfmctl.closedloop import SimulationDiverged, design_gains
-    from tlfmctl.engine import law_runs
-    from tlfmctl.rig import QuanserBatch, identified_params
-    from tlfmctl.studies import monte_carlo, run_metrics
+    from tlfmctl.closedloop import design_gains
+    from tlfmctl.rig import identified_params, quanser_monte_carlo
+    from tlfmctl.studies import monte_carlo
     from tlfmctl.workers import process_pool
 
     params = identified_params()
@@ -386,21 +385,13 @@ def bench_output_feedback_monte_carlo(draws=1000, workers=2, serial=4):
                  sample_time=0.002, saturate="current", sensors=mc.draw_sensors(i))
     single = (time.perf_counter() - start) / serial
     start = time.perf_counter()
-    quanser = law_runs(lambda members: QuanserBatch(params, len(members)),
-                       [mc.plant(i) for i in range(draws)], sample_time=0.002,
-                       sensors=[mc.draw_sensors(i) for i in range(draws)], T=10.0,
-                       saturate="current", chunk=256, keep_states=False)
+    quanser = quanser_monte_carlo(mc)
     quanser_took = time.perf_counter() - start
 
-    def tips(rows):
-        return np.array([r["rms_tip_deflection_m"] if r else [np.nan, np.nan]
-                         for r in rows])
+    def p95(result):
+        tips = [result.column("rms_tip_deflection_m", j) for j in (0, 1)]
+        return [round(1e3 * float(np.nanpercentile(t, 95)), 3) for t in tips]
 
-    def p95(values):
-        return np.round(1e3 * np.nanpercentile(values, 95, axis=0), 3).tolist()
-
-    q_rows = [None if isinstance(r, SimulationDiverged) else
-              run_metrics(r, mc.plant(i).params) for i, r in enumerate(quanser)]
     print(f"Output-feedback Monte Carlo on the rig's terms: {draws} draws around the "
           f"identified arm (2 modes per link, Coulomb friction), rig sensors, current limits, "
           f"500 Hz, {workers} workers")
@@ -408,10 +399,11 @@ def bench_output_feedback_monte_carlo(draws=1000, workers=2, serial=4):
           f"{single:.2f} s per draw serially: {single * draws / took:.1f} x)")
     print(f"  composite: stable {mc.stable_fraction:.3f} (linearised at rest), diverged "
           f"{sum(d is not None for d in mc.diverged)}; tip RMS 95th percentile "
-          f"{p95(tips(mc.metrics))} mm")
+          f"{p95(mc)} mm")
     print(f"  Quanser's LQR, same draws, batched on one process {quanser_took:6.1f} s: "
-          f"diverged {sum(r is None for r in q_rows)}; tip RMS 95th percentile "
-          f"{p95(tips(q_rows))} mm")
+          f"stable {quanser.stable_fraction:.3f}, diverged "
+          f"{sum(d is not None for d in quanser.diverged)}; tip RMS 95th percentile "
+          f"{p95(quanser)} mm")
 
 
 def bench_dask_monte_carlo(draws=4000, workers=2):

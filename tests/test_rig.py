@@ -856,3 +856,37 @@ def test_a_shaped_reference_trades_tracking_for_vibration_along_each_front():
         front.family("lqg")
     with pytest.raises(ValueError, match=r"bandwidths\[1\]"):
         tracking_front(run=short, bandwidths=(None, -1.0))
+
+
+def test_quansers_loop_on_the_draws_of_an_output_feedback_monte_carlo():
+    """`rig.quanser_monte_carlo`: Quanser's LQR on the draws of
+    ``monte_carlo(..., feedback="output", saturate="current")`` around the identified
+    arm, batched: each draw exactly its single ``simulate(quanser_lqr(params), ...)`` on
+    the draw's plant and readings, and its max_real that of `quanser_delay_margin`'s
+    loop on the draw's plant (largest abs(z) of the undelayed scan); the two studies'
+    numbers side by side, draw by draw. A state-feedback result has no readings for it."""
+    from tlfmctl import TLFM, simulate
+    from tlfmctl.closedloop import design_gains
+    from tlfmctl.rig import quanser_delay_margin, quanser_lqr, quanser_monte_carlo
+    from tlfmctl.studies import monte_carlo, run_metrics
+
+    params = identified_params()
+    gains = design_gains(TLFM(params), "rigid_only", sample_time=0.002)
+    options = dict(T=2.1, seed=1, params=params, controller="rigid_only", gains=gains,
+                   sample_time=0.002, ranges={"modes_1": (2, 2), "modes_2": (2, 2)})
+    mc = monte_carlo(3, feedback="output", saturate="current", **options)
+    quanser = quanser_monte_carlo(mc)
+    assert quanser.controller == "quanser_lqr" and quanser.draws == mc.draws
+    for i in (0, 2):
+        single = simulate(quanser_lqr(params), T=2.1, arm=TLFM(params), plant=mc.plant(i),
+                          sample_time=0.002, saturate="current", sensors=mc.draw_sensors(i))
+        np.testing.assert_equal(run_metrics(single, mc.plant(i).params), quanser.metrics[i])
+    for i in range(3):      # two modes per link: the public function's arm is the plant
+        own = quanser_delay_margin(mc.plant(i).params, max_delay=0.002)
+        assert quanser.max_real[i] == np.log(own.radius[0]) / 0.002
+    assert len(set(quanser.max_real)) == 3 and np.all(quanser.max_real < 0)
+    assert quanser.stable_fraction == 1.0
+    assert len(quanser.summary()) == len(mc.summary())
+    with pytest.raises(ValueError, match="reads the rig's sensors"):
+        quanser_monte_carlo(monte_carlo(2, T=0.1, **{k: v for k, v in options.items()
+                                                      if k != "T"}))

@@ -33,8 +33,8 @@ from .runs import COLUMNS, FIT_COLUMNS, RigRun, SHIPPED_RUNS, UNITS, load_run
 from .sensing import (ANCHOR_STEP, ANCHOR_STEP_MEASURED, LoggedReference, QUIET_AFTER,
                       SENSOR_SCENARIOS, SETTLE_BAND,
                            SETTLE_WITHIN, SensorStudy, design_params, gauge_noise_rms,
-                           quanser_delay_margin, raw_gauge, sensor_run_metrics,
-                           sensor_study)
+                           quanser_delay_margin, quanser_monte_carlo, raw_gauge,
+                           sensor_run_metrics, sensor_study)
 from .trust import (NEAR_BEST, START_FACTOR, CrossValidation, MultiStartFit,
                     cross_validation, fit_multistart)
 from .fronts import FRONT_BANDWIDTHS, ShapedReference, TrackingFront, tracking_front
@@ -47,7 +47,7 @@ __all__ = ["COLUMNS", "UNITS", "SHIPPED_RUNS", "RigRun", "load_run", "QUANSER_GA
            "identified_params", "DEFAULT_FIT", "HAND_CALIBRATION", "SEPARABLE", "sensitivity",
            "FIT_STEP", "raw_gauge", "gauge_noise_rms", "QUIET_AFTER", "LoggedReference",
            "design_params", "SENSOR_SCENARIOS", "SensorStudy", "sensor_study",
-           "quanser_delay_margin",
+           "quanser_delay_margin", "quanser_monte_carlo",
            "sensor_run_metrics", "SETTLE_BAND", "SETTLE_WITHIN", "default_start",
            "NEAR_BEST", "START_FACTOR", "MultiStartFit", "fit_multistart", "CrossValidation",
            "cross_validation", "run_feedbacks", "ANCHOR_STEP", "ANCHOR_STEP_MEASURED",

@@ -14,12 +14,15 @@ from ..closedloop import (SimulationDiverged, central_jacobian, design_gains, di
                           law_state_space, rest_plant, simulate)
 from ..controllers import StepReference, paper_reference
 from ..delays import sampled_delay_margin
+from ..engine import law_runs
 from ..estimation import design_estimator
 from ..model import TLFM
 from ..params import IDENTIFIED_PARAMS, TLFMParams, check_array, check_instance, check_real
 from ..sensors import Sensors, gauge_matrix
-from ..studies import digital_delay_margin, reference_moves, step_metrics, step_settling
-from .quanser import QUANSER_BIAS_WINDOW, QUANSER_GAUGE_FILTER, QUANSER_SAMPLE_TIME, quanser_lqr
+from ..studies import (MonteCarloResult, digital_delay_margin, reference_moves, run_metrics,
+                       step_metrics, step_settling)
+from .quanser import (QUANSER_BIAS_WINDOW, QUANSER_GAUGE_FILTER, QUANSER_SAMPLE_TIME,
+                      QuanserBatch, quanser_lqr)
 from .runs import RigRun, load_run
 
 
@@ -484,7 +487,16 @@ def quanser_delay_margin(params=None, theta=(math.pi / 4, math.pi / 6), *, feedb
     params = IDENTIFIED_PARAMS if params is None else params
     check_instance("params", params, TLFMParams)
     theta = np.asarray(check_array("theta", theta, (2,)), dtype=float)
-    arm = TLFM(params).without_coulomb()
+    return sampled_delay_margin(*_quanser_loop(TLFM(params), theta, feedback),
+                                max_delay=max_delay, resolution=resolution)
+
+
+def _quanser_loop(arm, theta, feedback):
+    """(plant, law) of `quanser_delay_margin`: the arm without its Coulomb friction at
+    rest at theta (`rest_plant`) and Quanser's law linearised there after its bias
+    window, its currents as the arm's joint torques."""
+    arm = arm.without_coulomb()
+    params = arm.params
     law = quanser_lqr(params, feedback=feedback)
     n, ts = arm.n_dof, law.dt
     gauge, per_amp = gauge_matrix(arm), np.asarray(params.torque_per_amp, dtype=float)
@@ -502,6 +514,64 @@ def quanser_delay_margin(params=None, theta=(math.pi / 4, math.pi / 6), *, feedb
     z0 = np.concatenate([np.zeros(2 * n), xc0[:dynamic]])
     z0[:2] = theta
     jac = central_jacobian(step, z0, [1e-7] * z0.size)
-    return sampled_delay_margin(rest_plant(arm, theta), law_state_space(jac, 2 * n, ts),
-                                max_delay=max_delay, resolution=resolution)
+    return rest_plant(arm, theta), law_state_space(jac, 2 * n, ts)
+
+
+def quanser_monte_carlo(result, *, feedback="full", chunk=256):
+    """Quanser's lab LQR (`quanser_lqr`, with the current limits of the result's nominal
+    arm) on the draws of an output-feedback Monte Carlo study (`tlfmctl.studies.
+    monte_carlo` (..., feedback="output")): the same plants (`result.plant(i)`), the
+    same readings (`result.draw_sensors(i)`), the same run length and drives
+    (``result.T``, ``result.saturate``), batched (`QuanserBatch` through
+    `tlfmctl.engine.law_runs`): draw i is exactly ``simulate(quanser_lqr(result.params),
+    arm=..., plant=result.plant(i), sample_time=QUANSER_SAMPLE_TIME,
+    sensors=result.draw_sensors(i), saturate=result.saturate)``. ``max_real`` is
+    log(max abs(z)) / T of its loop linearised at rest at (pi/4, pi/6) on each plant
+    (`quanser_delay_margin`'s loop, undelayed). The composite's numbers and Quanser's
+    then stand side by side draw by draw (``summary()``, ``column()``).
+
+    Parameters
+    ----------
+    result : MonteCarloResult
+        Of ``feedback="output"`` at Quanser's sample time.
+    feedback : {"full", "partial"}
+        Quanser's switch.
+    chunk : int
+        Draws per batch.
+
+    Returns
+    -------
+    MonteCarloResult
+        ``controller`` "quanser_lqr", ``gains`` None.
+    """
+    check_instance("result", result, MonteCarloResult)
+    if result.sensors is None:
+        raise ValueError("Quanser's loop reads the rig's sensors: give the result of "
+                         "monte_carlo(..., feedback='output')")
+    if result.sample_time is None or abs(result.sample_time - QUANSER_SAMPLE_TIME) > 1e-12:
+        raise ValueError(f"Quanser's loop runs at {QUANSER_SAMPLE_TIME:g} s; the result's "
+                         f"sample time is {result.sample_time!r}")
+    if result.T is None:
+        raise ValueError("the result does not say its runs' length (T): make it again "
+                         "with this version's monte_carlo")
+    ts, n = QUANSER_SAMPLE_TIME, len(result.draws)
+    plants = [result.plant(i) for i in range(n)]
+    runs = law_runs(lambda members: QuanserBatch(result.params, len(members),
+                                                 feedback=feedback),
+                    plants, sample_time=ts, sensors=[result.draw_sensors(i) for i in range(n)],
+                    chunk=chunk, T=result.T, saturate=result.saturate, keep_states=False,
+                    name="quanser_lqr")
+    metrics, diverged, max_real = [], [], []
+    for run, plant in zip(runs, plants):
+        failed = isinstance(run, SimulationDiverged)
+        metrics.append({} if failed else run_metrics(run, plant.params))
+        diverged.append(str(run) if failed else None)
+        radius = sampled_delay_margin(*_quanser_loop(plant, (math.pi / 4, math.pi / 6),
+                                                     feedback), max_delay=ts).radius[0]
+        max_real.append(float(np.log(radius) / ts))
+    return MonteCarloResult(draws=result.draws, metrics=metrics, diverged=diverged,
+                            controller="quanser_lqr", seed=result.seed,
+                            max_real=np.array(max_real), params=result.params,
+                            n_modes=result.n_modes, gains=None, sample_time=ts,
+                            sensors=result.sensors, T=result.T, saturate=result.saturate)
 

@@ -112,6 +112,10 @@ class MonteCarloResult:
     sensors : Sensors or None
         Output feedback: the sensors the draws read through (draw i with
         `draw_sensors` (i), its own seed); None for state feedback.
+    T : float or None
+        Each run's length (s).
+    saturate : bool or "current"
+        The runs' saturation (`simulate`'s).
     """
 
     draws: list
@@ -127,6 +131,8 @@ class MonteCarloResult:
     sample_time: float = None
     delay: bool = False
     sensors: object = None
+    T: float = None
+    saturate: object = False
 
     def column(self, name, index):
         """One metric of one joint/link over the draws (NaN where the run diverged)."""
@@ -434,7 +440,7 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
                             seed=seed, max_real=np.array([r[2] for r in results]),
                             params=params, n_modes=design.n_modes, gains=gains,
                             controller_model=controller_model, sample_time=sample_time,
-                            delay=bool(delay), sensors=sensors)
+                            delay=bool(delay), sensors=sensors, T=T, saturate=saturate)
 
 
 def _monte_carlo_draws(n_draws, seed, bounds):
