@@ -147,6 +147,19 @@ class Estimator:
                 + _labels("deta_hat", m) + _labels("bias_hat", 2)
                 + (_labels("dist_hat", 2) if self.disturbance else []))
 
+    def check_fits(self, arm, sample_time, name="estimator", model="arm",
+                   owner="the controller's"):
+        """A ValueError (naming `name`) unless the filter serves a controller designed on
+        `arm` at `sample_time`: designed on that arm or on its friction-free twin (a
+        filter leaves Coulomb friction out: `rest_linearisation`), at that sample time."""
+        mine, theirs = self.arm.without_coulomb(), arm.without_coulomb()
+        if self.arm is not arm and not (mine.params == theirs.params
+                                        and mine.n_modes == theirs.n_modes):
+            raise ValueError(f"{name} was designed on another model than {model}")
+        if abs(self.sample_time - sample_time) > 1e-12 * sample_time:
+            raise ValueError(f"{name}'s sample time is {self.sample_time:g} s, {owner} "
+                             f"{sample_time:g} s")
+
     def _weights(self, theta2):
         grid = self.theta2
         if len(grid) == 1:

@@ -317,6 +317,9 @@ class OutputFeedbackBatch:
     ((3, 18), 24)
     """
 
+    reads_sensors = True
+    """The engine reads each member's plant through its sensors for it."""
+
     def __init__(self, law, estimators):
         if not isinstance(law, DigitalLawBatch):
             raise ValueError(f"law must be a DigitalLawBatch, got {type(law).__name__}")
@@ -335,14 +338,8 @@ class OutputFeedbackBatch:
             raise ValueError("estimators must share one schedule (grid size) and state "
                              "size")
         for i, e in enumerate(ests):
-            design = law.designs[i if len(ests) > 1 else 0]
-            if e.arm is not design and (e.arm.without_coulomb().fingerprint
-                                        != design.without_coulomb().fingerprint):
-                raise ValueError(f"estimators[{i}] was designed on another model than "
-                                 "its member's design model")
-            if abs(e.sample_time - law.sample_time) > 1e-12 * law.sample_time:
-                raise ValueError(f"estimators[{i}]'s sample time is {e.sample_time:g} s, "
-                                 f"the law's {law.sample_time:g} s")
+            e.check_fits(law.designs[i if len(ests) > 1 else 0], law.sample_time,
+                         f"estimators[{i}]", "its member's design model", "the law's")
         self.law, self.estimators, self.size = law, ests, law.size
         self.sample_time, self.designs, self.n_flex = law.sample_time, law.designs, law.n_flex
         self.nx = ests[0].nstates
@@ -359,9 +356,7 @@ class OutputFeedbackBatch:
         self._a = np.stack([e.a for e in ests])
         self._b = np.stack([e.b for e in ests])
         self._m = np.stack([e.m for e in ests])
-        self._c = np.broadcast_to(ests[0].c, (law.size,) + ests[0].c.shape)
-        if any(not np.array_equal(e.c, ests[0].c) for e in ests):
-            self._c = np.stack([e.c for e in ests])[self._member]
+        self._c = np.stack([e.c for e in ests])[self._member]
         self._grid0 = np.array([e.theta2[0] for e in ests])[self._member]
         self._points = len(ests[0].theta2)
         self._limit = np.array([d.params.torque_limit for d in law.designs], dtype=float)
@@ -390,9 +385,6 @@ class OutputFeedbackBatch:
         return ((1 - wa) * self._a[e, i] + wa * self._a[e, j],
                 (1 - wa) * self._b[e, i] + wa * self._b[e, j],
                 (1 - wa) * self._m[e, i] + wa * self._m[e, j])
-
-    reads_sensors = True
-    """The engine reads each member's plant through its sensors for it."""
 
     def step(self, xc, y, ref, t=None):
         """(outputs [tau, tau_s, tau_f, s, x(k|k)] (B, `n_outputs`), next states) from

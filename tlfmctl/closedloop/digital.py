@@ -14,7 +14,7 @@ from ..laws import RATE_FILTER, DigitalLawBatch, check_output_delay, has_kernel
 from ..model import TLFM
 from ..params import check_bool, check_instance, check_positive, check_real
 from ..registry import Gains, controller_spec
-from .wiring import FAST_BLOCK, SLOW_BLOCK, loop_blocks, same_model
+from .wiring import FAST_BLOCK, SLOW_BLOCK, loop_blocks
 
 
 def _digital_inputs(m):
@@ -268,13 +268,7 @@ def _checked_estimator(arm, ts, estimator, sensors):
         return design_estimator(arm, ts, sensors=sensors)
     if not isinstance(estimator, Estimator):
         raise ValueError(f"estimator must be an Estimator, got {type(estimator).__name__}")
-    if estimator.arm is not arm and not same_model(estimator.arm.without_coulomb(),
-                                                   arm.without_coulomb()):
-        # (a filter leaves Coulomb friction out: `rest_linearisation`)
-        raise ValueError("estimator was designed on another model than arm")
-    if abs(estimator.sample_time - ts) > 1e-12 * ts:
-        raise ValueError(f"estimator's sample time is {estimator.sample_time:g} s, the "
-                         f"controller's {ts:g} s")
+    estimator.check_fits(arm, ts)
     return estimator
 
 
