@@ -12,6 +12,7 @@ from tlfmctl.closedloop import (CONTROLLERS, RATE_FILTER, SimulationDiverged,
                                 linearize_loop, linearize_sampled_loop,
                                 sampled_fast_gain, sampled_loop_at_plant_input, simulate)
 from tlfmctl.controllers import paper_reference
+from tlfmctl.laws import DigitalLawBatch
 from tlfmctl.lmi import LMISolverError
 from tlfmctl.studies import max_stable_sample_time, run_metrics
 
@@ -486,6 +487,60 @@ def test_a_design_on_the_identified_arm_as_it_is_does_what_the_design_without_fr
         assert max(m["max_abs_error_after_2s_rad"]) < 0.01, name
         tips[name] = np.array(m["rms_tip_deflection_m"])
     assert np.all(np.abs(tips["as it is"] / tips["without friction"] - 1) < 0.1), tips
+
+
+@pytest.mark.slow
+def test_integral_action_drives_the_joints_through_coulomb_friction_to_the_reference():
+    """Issue 22's friction offset: on the identified arm (Coulomb friction 0.39 / 0.36 N m)
+    with full state, the digital composite leaves joint 2 off the paper's reference
+    after it has stopped (the reaching law's torque at the offset is what the friction
+    holds: measured 0.125 rad at 6 s); with ``integral=True`` the sliding variable
+    carries lambda_I times the summed error, which grows until the joint moves, and the
+    joints end on the reference (measured 6e-5 / 6e-4 rad). The law's integral states
+    are the sum of T e over the samples, and the sampled loop stays stable at every
+    design angle (the design chose its reaching rate and fast gain with them in)."""
+    from tlfmctl.rig import identified_params
+
+    arm = TLFM(identified_params())
+    plain = design_gains(arm, "composite", sample_time=TS)
+    gains = design_gains(arm, "composite", sample_time=TS, integral=True)
+    assert plain.integral is None
+    np.testing.assert_allclose(gains.integral, gains.lam @ gains.lam / 4)
+    end = {}
+    for name, g in (("plain", plain), ("integral", gains)):
+        run = simulate("composite", T=6.0, arm=arm, gains=g, sample_time=TS, output_dt=TS,
+                       saturate=True)
+        theta = run.outputs[[run.output_labels.index(f"theta[{i}]") for i in range(2)]]
+        wanted = run.outputs[[run.output_labels.index(f"theta_d[{i}]") for i in range(2)]]
+        end[name] = np.abs(theta - wanted)[:, -1]
+    assert end["plain"][1] > 0.05, end
+    assert np.all(end["integral"] < 2e-3), end
+    ctrl = digital_controller(arm, "composite", TS, gains)
+    assert ctrl.state_labels == ["dtheta_f[0]", "dtheta_f[1]", "e_int[0]", "e_int[1]"]
+    # the integral state is T times the sum of the errors the law saw before each sample
+    # (the controller's state is not recorded: step the controller on the run's samples)
+    x, total = np.zeros(ctrl.nstates), np.zeros(2)
+    n = arm.n_dof
+    for k, t in enumerate(run.time[:200]):
+        states = run.states[:, k]
+        ref = np.concatenate([np.ravel(v) for v in paper_reference(t)])
+        u = np.concatenate([states[:2], states[n:n + 2], states[2:n], states[n + 2:], ref])
+        np.testing.assert_allclose(x[2:], TS * total, rtol=1e-12, atol=1e-15)
+        total += states[:2] - ref[:2]
+        x = ctrl.dynamics(t, x, u)
+    for theta2 in (np.pi / 6, 0.0, -np.pi / 2):
+        loop = linearize_sampled_loop(arm, gains, (np.pi / 4, theta2),
+                                      controller="composite", sample_time=TS)
+        assert np.abs(loop.poles()).max() < 1, theta2
+    with pytest.raises(ValueError, match="integral=True adds integral action .* needs "
+                                         "sample_time="):
+        design_gains(arm, integral=True)
+    with pytest.raises(ValueError, match="'computed_torque' does not have"):
+        design_gains(arm, "computed_torque", sample_time=TS, integral=True)
+    with pytest.raises(ValueError, match="integral must be"):
+        design_gains(arm, sample_time=TS, integral="yes")
+    with pytest.raises(ValueError, match="gains mix designs with and without integral"):
+        DigitalLawBatch(arm, [plain, gains], "composite", TS)
 
 
 def test_the_sampled_loop_refinement_runs_on_one_blas_thread(digital_composite_gains,

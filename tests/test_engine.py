@@ -21,6 +21,21 @@ def _relative(batch, single):
     return float((np.abs(batch.outputs - single.outputs) / np.where(scale > 0, scale, 1)).max())
 
 
+def _members_are_their_single_runs(controller, plants, arm, gains, *, T, sensors=None,
+                                   **options):
+    """`sampled_runs` of `plants`, each member held to its single run (`simulate` with
+    the member's sensors): its labels, and its outputs to 1e-9 relative. The runs."""
+    runs = sampled_runs(controller, plants, arm=arm, gains=gains, T=T, sensors=sensors,
+                        **options)
+    for i, (plant, run) in enumerate(zip(plants, runs)):
+        single = simulate(controller, T=T, arm=arm, gains=gains, plant=plant,
+                          sample_time=TS, sensors=None if sensors is None else sensors[i],
+                          **options)
+        assert list(run.output_labels) == list(single.output_labels)
+        assert _relative(run, single) <= 1e-9
+    return runs
+
+
 @pytest.fixture(scope="module")
 def arm():
     return TLFM()
@@ -104,6 +119,24 @@ def test_continuous_gains_and_per_member_gains(arm, digital, plants):
     run = sampled_runs("rigid_only", [arm], arm=arm, gains=continuous, **fast)[0]
     single = simulate("rigid_only", arm=arm, gains=continuous, **fast)
     assert _relative(run, single) <= 1e-9
+
+
+def test_members_with_integral_action_are_their_single_runs(arm, digital, plants):
+    """The law's integral states (`Gains.integral`) in a batch: with a computation delay
+    behind them (digital rigid-only designed for it), and on the rig's sensors through
+    the Kalman filter (its states before the law's), each member is its single run
+    (measured bit for bit; asserted to 1e-9), on the identified arm with Coulomb
+    friction as well."""
+    from tlfmctl.sensors import Sensors
+
+    # designed for the delay with the integral in (a hand-set one rings one sample late)
+    gains = design_gains(arm, "rigid_only", sample_time=TS, integral=True, delay=True)
+    _members_are_their_single_runs("rigid_only", plants, arm, gains, T=0.6, delay=True)
+    base = digital("composite")                # the integral gain set by hand
+    gains = dataclasses.replace(base, integral=base.lam @ base.lam / 4)
+    _members_are_their_single_runs("composite", [TLFM(rig.identified_params()), plants[1]],
+                                   arm, gains, T=0.6, saturate=True,
+                                   sensors=[Sensors(seed=1), Sensors(seed=2)])
 
 
 def test_stiff_friction_members_take_ros2_steps_like_their_single_runs():
@@ -194,15 +227,11 @@ def test_output_feedback_members_are_their_single_runs_on_the_rigs_sensors(arm, 
 
     gains = digital("composite")
     plants = [TLFM(TLFMParams(payload_mass=0.3)), TLFM(rig.identified_params())]
-    sensors = [Sensors(seed=4), Sensors(seed=5)]
-    runs = sampled_runs("composite", plants, arm=arm, gains=gains, T=1.2, saturate=True,
-                        sensors=sensors)
-    for run, plant, s in zip(runs, plants, sensors):
-        single = simulate("composite", T=1.2, arm=arm, gains=gains, plant=plant,
-                          sample_time=TS, saturate=True, sensors=s)
-        assert list(run.output_labels) == list(single.output_labels)
+    runs = _members_are_their_single_runs("composite", plants, arm, gains, T=1.2,
+                                          saturate=True,
+                                          sensors=[Sensors(seed=4), Sensors(seed=5)])
+    for run in runs:
         assert "theta_hat[0]" in run.output_labels and "defl_m[1]" in run.output_labels
-        assert _relative(run, single) <= 1e-9
     noise = [r.outputs[r.output_labels.index("defl_m[0]")] - r.outputs[
         r.output_labels.index("defl[0]")] for r in runs]
     assert not np.allclose(noise[0], noise[1])       # each member its own seed

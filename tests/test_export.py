@@ -84,18 +84,50 @@ def _step_both(ctrl, state, step, times, readings, refs):
 
 
 @needs_cc
+@pytest.mark.parametrize("controller, delay", [("composite", False), ("rigid_only", True)])
+def test_the_c_controller_with_integral_action_steps_as_the_python_one(tmp_path, controller,
+                                                                       delay):
+    """The law with integral action (`Gains.integral`; its two states after the rate
+    filter's, before the delay's) written as C: the commands to 1e-9 of their scale on
+    a 10 s run of an arm with Coulomb friction (the joints held off, so the integral
+    grows). The integral gain is set by hand here: the C law is the Python law for any
+    gains, whatever the design."""
+    import dataclasses
+
+    from tlfmctl import TLFMParams
+
+    arm = TLFM(TLFMParams(joint_coulomb=(0.3, 0.3)))
+    gains = design_gains(arm, controller, sample_time=TS)
+    gains = dataclasses.replace(gains, integral=gains.lam @ gains.lam / 4)
+    times, readings, refs = _recorded_inputs(arm, controller, gains, delay)
+    ctrl = digital_controller(arm, controller, TS, gains, delay=delay)
+    assert ctrl.nstates == 4 + (8 if delay else 0)
+    state, step = _compile(tmp_path, arm, controller, gains, delay=delay)
+    worst, scale = _step_both(ctrl, state, step, times, readings, refs)
+    assert scale > 0.1
+    assert worst <= 1e-9 * scale, (worst, scale)
+    assert abs(state[2]) > 1e-6           # the C law's integral state moved
+
+
+@needs_cc
 @pytest.mark.slow
+@pytest.mark.parametrize("integral", [False, True])
 def test_the_c_controller_on_the_rigs_sensors_steps_as_the_python_one(
-        tmp_path, digital_composite_gains):
+        tmp_path, digital_composite_gains, integral):
     """Output feedback exported whole (the theta2-scheduled Kalman filter, the law on its
     estimates, the disturbance cancelled, the torque saturated), compiled and stepped on
     the encoder and gauge readings of a recorded 10 s run on the rig's sensors (noise,
     quantisation, a gauge bias) against ``digital_controller(feedback="output")``: the
-    commands and the filter's estimates to 1e-9 of their scale."""
+    commands and the filter's estimates to 1e-9 of their scale; with integral action
+    (set by hand) too, its states among the law's."""
+    import dataclasses
+
     from tlfmctl.estimation import design_estimator
     from tlfmctl.sensors import Sensors
 
     arm, controller, gains = TLFM(), "composite", digital_composite_gains
+    if integral:
+        gains = dataclasses.replace(gains, integral=gains.lam @ gains.lam / 4)
     run = simulate(controller, T=10.0, arm=arm, gains=gains, sample_time=TS, output_dt=TS,
                    saturate=True, sensors=Sensors(seed=3))
     labels = [f"theta_m[{i}]" for i in range(2)] + [f"defl_m[{i}]" for i in range(2)]

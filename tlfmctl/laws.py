@@ -55,10 +55,13 @@ class DigitalLawBatch:
     one array kernel: `tlfmctl.closedloop.digital_controller`'s law (state feedback),
     member b with its own design model and gains.
 
-    Per member: s = e' + lambda e on the rates the law sees (filtered or not),
+    Per member: s = e' + lambda e on the rates the law sees (filtered or not), plus
+    lambda_I z with the gains' integral action (`tlfmctl.registry.Gains.integral`; z the
+    sum of T e over the past samples, the law's own state),
     tau_s = M_s (theta_d'' - G_1 e' - G_2 e - a(s)) + h_s + D_1 theta' - r(s) with
     (G_1, G_2, a, r) = (lambda, 0, 0, rho tanh(s / phi)) for eq. (34),
-    (lambda, 0, q s + eps sat(s / boundary), 0) for the digital reaching law and
+    (lambda, 0, q s + eps sat(s / boundary), 0) for the digital reaching law
+    ((lambda, lambda_I, ...) with integral action) and
     (k_d, k_p, 0, 0) for computed torque; tau_f = k_1 delta-bar - k x_f measured
     (`tlfmctl.controllers.fast_controller_system`), zero without a fast loop.
 
@@ -137,7 +140,16 @@ class DigitalLawBatch:
             raise ValueError(f"gains mix slow laws {sorted(kinds)}")
         self.kind = kinds.pop()
         eye = np.eye(2)
+        integral = {g.integral is not None for g in gains}
+        if len(integral) > 1:
+            raise ValueError("gains mix designs with and without integral action: the "
+                             "law's states would differ between members")
+        self.integral = integral.pop()
+        if self.integral and self.kind != "reaching":
+            raise ValueError(f"integral action is part of the digital reaching law; these "
+                             f"gains have the {self.kind!r} slow law")
         lam, g1, g2, rho, rate, eps_r, boundary = [], [], [], [], [], [], []
+        lam_int = []
         k1, kmeas, n0, p, t, d1, ks = [], [], [], [], [], [], []
         terms = {}
         for i, (arm, g) in enumerate(zip(designs, gains)):
@@ -150,7 +162,11 @@ class DigitalLawBatch:
                           g.kp * eye)
             else:
                 g1.append(lam_i)
-                g2.append(np.zeros((2, 2)))
+                li = (np.zeros((2, 2)) if g.integral is None else
+                      np.asarray(g.integral, dtype=float) * (eye if np.ndim(g.integral) == 0
+                                                             else 1))
+                lam_int.append(li)
+                g2.append(li)
             rho.append(np.broadcast_to(g.rho, (2,)) if self.kind == "sliding" else np.zeros(2))
             q, e, bd = g.reaching if self.kind == "reaching" else (0.0, 0.0, 1.0)
             rate.append(q)
@@ -183,6 +199,7 @@ class DigitalLawBatch:
             ks.append(ks_i)
         stack = np.stack
         self._lam, self._g1, self._g2 = stack(lam), stack(g1), stack(g2)
+        self._lam_i = stack(lam_int) if lam_int else np.zeros((b, 2, 2))
         self._rho, self._phi = stack(rho), float(phi)
         self._rate = np.array(rate)[:, None]
         self._eps = np.array(eps_r)[:, None]
@@ -190,27 +207,35 @@ class DigitalLawBatch:
         self._k1, self._kmeas = stack(k1), stack(kmeas)
         self._n0, self._p, self._t = stack(n0), stack(p), stack(t)
         self._d1, self._ks = stack(d1), stack(ks)
-        self.n_states = (2 if self.filtered else 0) + (8 if self.delay else 0)
+        self.n_memory = (2 if self.filtered else 0) + (2 if self.integral else 0)
+        self.n_states = self.n_memory + (8 if self.delay else 0)
         # member 0's rows, for law_one; k1 None where the member has no fast gain (kmeas
         # is k rescaled: zero exactly when k is)
         self._one = {name: getattr(self, f"_{name}")[0] for name in (
-            "lam", "g1", "g2", "n0", "p", "t", "d1", "ks", "rho", "rate", "eps", "boundary",
-            "k1", "kmeas")}
+            "lam", "lam_i", "g1", "g2", "n0", "p", "t", "d1", "ks", "rho", "rate", "eps",
+            "boundary", "k1", "kmeas")}
         if not np.any(self._one["kmeas"]):
             self._one["k1"] = None
 
     def initial_state(self):
-        """The law's states at t = 0: filtered rates and (with delay) last outputs, zero."""
+        """The law's states at t = 0: filtered rates, integral of the error and (with
+        delay) last outputs, zero."""
         return np.zeros((self.size, self.n_states))
 
-    def law(self, xf, theta, dtheta, x_fast, ref):
-        """(rates seen, [tau, tau_s, tau_f, s]) of every member: xf the filter states
-        (B, 2), theta and dtheta (B, 2), x_fast = [eta; eta'] in the design model's modes
-        (B, 2 m), ref the reference (theta_d, theta_d', theta_d'') each (2,) or (B, 2)."""
-        r = self._a * xf + (1 - self._a) * dtheta if self.filtered else dtheta
+    def law(self, xm, theta, dtheta, x_fast, ref):
+        """(next memory, [tau, tau_s, tau_f, s]) of every member: xm the law's memory
+        (B, `n_memory`: the filter states, then the integral states; None without
+        either), theta and dtheta (B, 2), x_fast = [eta; eta'] in the design model's
+        modes (B, 2 m), ref the reference (theta_d, theta_d', theta_d'') each (2,) or
+        (B, 2). The next memory is (B, `n_memory`): the rates seen and z + T e."""
+        nf = 2 if self.filtered else 0
+        r = self._a * xm[:, :2] + (1 - self._a) * dtheta if self.filtered else dtheta
         e = theta - ref[0]
         de = r - ref[1]
         s = de + member_matvec(self._lam, e)
+        if self.integral:
+            z = xm[:, nf:nf + 2]
+            s = s + member_matvec(self._lam_i, z)
         c, sn = np.cos(theta[:, 1:2, None]), np.sin(theta[:, 1:2])
         cols = self._n0 + c * self._p
         a, bb = r[:, 0:1], r[:, 1:2]
@@ -222,32 +247,51 @@ class DigitalLawBatch:
         inner = _solve2(cols[:, :2], self._d1 * r + h[:, :2] - tau_s)
         dbar = (member_matvec(cols[:, 2:], inner) - h[:, 2:]) / self._ks
         tau_f = member_matvec(self._k1, dbar) - member_matvec(self._kmeas, x_fast)
-        return r, np.concatenate([tau_s + tau_f, tau_s, tau_f, s], axis=1)
+        memory = ([r] if self.filtered else []) + (
+            [z + self.sample_time * e] if self.integral else [])
+        memory = np.concatenate(memory, axis=1) if memory else np.zeros((len(theta), 0))
+        return memory, np.concatenate([tau_s + tau_f, tau_s, tau_f, s], axis=1)
 
-    def law_one(self, xf, theta, dtheta, x_fast, ref):
-        """`law` of a batch of one, on 1-D arrays (xf (2,) or None, theta, dtheta (2,),
-        x_fast (2 m,), ref three (2,)): the same operations in the same order on the
-        member's rows, less the terms that are zero for its kind (exactly zero: the sums
-        are unchanged), without the batch axis's reshapes, which would make a single
-        run's law twice as slow. `create_digital_controller` steps it; the tests hold a
-        batch's members to their single runs (bit for bit where measured). The delay, a
-        state of the controller, is the caller's (`step` holds it for a batch)."""
+    def memory_one(self, xm, theta, dtheta, ref):
+        """The next memory of `law_one` alone (the filtered rates, z + T e), for the
+        controller system's update: the same operations as `law_one`'s."""
+        parts = []
+        if self.filtered:
+            parts.append(self._a * xm[:2] + (1 - self._a) * dtheta)
+        if self.integral:
+            nf = 2 if self.filtered else 0
+            parts.append(xm[nf:nf + 2] + self.sample_time * (theta - ref[0]))
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def law_one(self, xm, theta, dtheta, x_fast, ref):
+        """`law` of a batch of one, on 1-D arrays (xm (`n_memory`,) or None, theta,
+        dtheta (2,), x_fast (2 m,), ref three (2,)): the same operations in the same
+        order on the member's rows, less the terms that are zero for its kind (exactly
+        zero: the sums are unchanged), without the batch axis's reshapes, which would
+        make a single run's law twice as slow. `create_digital_controller` steps it; the
+        tests hold a batch's members to their single runs (bit for bit where measured).
+        The delay, a state of the controller, is the caller's (`step` holds it for a
+        batch)."""
         if self.size != 1:
             raise ValueError(f"law_one is the law of a batch of one; this batch has "
                              f"{self.size} members: use law")
         one = self._one
-        r = self._a * xf + (1 - self._a) * dtheta if self.filtered else dtheta
+        nf = 2 if self.filtered else 0
+        r = self._a * xm[:2] + (1 - self._a) * dtheta if self.filtered else dtheta
         e = theta - ref[0]
         de = r - ref[1]
         s = de + one["lam"] @ e
+        if self.integral:
+            z = xm[nf:nf + 2]
+            s = s + one["lam_i"] @ z
         theta2 = float(theta[1])
         cols = one["n0"] + math.cos(theta2) * one["p"]
         a, bb = float(r[0]), float(r[1])
         h = math.sin(theta2) * (one["t"] @ np.array([a * a, a * bb, a * bb, bb * bb]))
         wanted = ref[2] - one["g1"] @ de
-        if self.kind == "computed_torque":
+        if self.kind == "computed_torque" or self.integral:
             wanted = wanted - one["g2"] @ e
-        elif self.kind == "reaching":
+        if self.kind == "reaching":
             wanted = wanted - (one["rate"] * s + one["eps"] * np.minimum(np.maximum(
                 s / one["boundary"], -1), 1))
         tau_s = cols[:2] @ wanted + h[:2] + one["d1"] * r
@@ -262,14 +306,17 @@ class DigitalLawBatch:
                               m[0, 0] * v[1] - m[1, 0] * v[0]]) / det
             dbar = (cols[2:] @ inner - h[2:]) / one["ks"]
             tau_f = one["k1"] @ dbar - one["kmeas"] @ x_fast
-        return r, np.concatenate([tau_s + tau_f, tau_s, tau_f, s])
+        memory = ([r] if self.filtered else []) + (
+            [z + self.sample_time * e] if self.integral else [])
+        memory = np.concatenate(memory) if memory else np.zeros(0)
+        return memory, np.concatenate([tau_s + tau_f, tau_s, tau_f, s])
 
     def step(self, xc, theta, dtheta, x_fast, ref):
         """(outputs at this sample, next states), as the controller system's output and
         update functions."""
-        xf = xc[:, :2] if self.filtered else None
-        r, out = self.law(xf, theta, dtheta, x_fast, ref)
-        parts = [r] if self.filtered else []
+        nm = self.n_memory
+        memory, out = self.law(xc[:, :nm] if nm else None, theta, dtheta, x_fast, ref)
+        parts = [memory] if nm else []
         if self.delay:
             parts.append(out)
             out = xc[:, -8:]
@@ -363,7 +410,7 @@ class OutputFeedbackBatch:
 
     def initial_state(self, y):
         """The states at t = 0 from the first readings y (B, 4): each filter's
-        `Estimator.initial_state`, the law's (filtered rates) zero."""
+        `Estimator.initial_state`, the law's (filtered rates, integral) zero."""
         y = np.asarray(y, dtype=float)
         x = np.zeros((self.size, self.n_states))
         for i, e in enumerate(self._member):
@@ -395,14 +442,15 @@ class OutputFeedbackBatch:
         prior = xc[:, :nx]
         post = prior + member_matvec(m, y - member_matvec(self._c, prior))
         x_fast = np.concatenate([post[:, 2:n], post[:, n + 2:2 * n]], axis=1)
-        xf = xc[:, nx:nx + 2] if self.law.filtered else None
-        r, out = self.law.law(xf, post[:, 0:2], post[:, n:n + 2], x_fast, ref)
+        nm = self.law.n_memory
+        xm = xc[:, nx:nx + nm] if nm else None
+        memory, out = self.law.law(xm, post[:, 0:2], post[:, n:n + 2], x_fast, ref)
         if self.disturbance:          # cancel the torque the model leaves out
             out[:, :2] -= post[:, -2:]
         out[:, :2] = np.clip(out[:, :2], -self._limit, self._limit)
         parts = [member_matvec(a, post) + member_matvec(b, out[:, :2])]
-        if self.law.filtered:
-            parts.append(r)
+        if nm:
+            parts.append(memory)
         return np.concatenate([out, post], axis=1), np.concatenate(parts, axis=1)
 
 

@@ -135,6 +135,12 @@ class Gains:
     reaching : tuple of float or None
         (q, eps, boundary) of the digital sliding-mode law (`digital_reaching_law`);
         with it the slow law is `reaching_law_system` instead of eq. (34).
+    integral : ndarray, shape (2, 2), or None
+        lambda_I (1/s^2) of the digital reaching law's integral action: the sliding
+        variable s = e' + lambda e + lambda_I z, z the sum of T e over the past samples
+        (a state of the digital law), so that a joint held off its reference by a torque
+        the model leaves out (Coulomb friction) is driven back to it; None without
+        (``design_gains(..., integral=True)``).
     design_model : str or None
         The `tlfmctl.TLFM.fingerprint` of the arm they were designed on, its Coulomb
         friction left out (`tlfmctl.TLFM.without_coulomb`; None when built by hand);
@@ -152,9 +158,10 @@ class Gains:
     sample_time: float | None = None
     reaching: tuple | None = None
     design_model: str | None = None
+    integral: np.ndarray | None = None
 
     _FIELDS = ("controller", "sample_time", "lam", "rho", "k", "kp", "kd", "reaching",
-               "design_modes", "design_model")
+               "design_modes", "design_model", "integral")
 
     def check_model(self, arm, remodel=False):
         """Refuse to run a digital design on another design model than its own (its
@@ -267,7 +274,8 @@ class Gains:
                     sample_time=(None if data.get("sample_time") is None
                                  else float(data["sample_time"])),
                     reaching=None if reaching is None else tuple(float(v) for v in reaching),
-                    design_model=None if model is None else str(model))
+                    design_model=None if model is None else str(model),
+                    integral=array("integral", (2, 2)))
         if gains.k is not None and (gains.k.ndim != 2 or gains.k.shape[0] != 2):
             raise ValueError(f"data['k'] must have shape (2, n), got {gains.k.shape}")
         if data.get("designed_for_delay"):

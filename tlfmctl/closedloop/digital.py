@@ -163,12 +163,13 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
     control.NonlinearIOSystem
         ``dt == sample_time``. State feedback: inputs ``theta[i], dtheta[i], eta[j],
         deta[j], theta_d[i], dtheta_d[i], ddtheta_d[i]``; outputs ``tau[i], tau_s[i],
-        tau_f[i], s[i]``; states the filtered rates ``dtheta_f[i]`` (with a filter) and
-        the previous sample's outputs ``last_<output>`` (with `delay`). Output feedback:
-        inputs ``theta[i]`` (encoder angle), ``defl[i]`` (gauge angle) and the
+        tau_f[i], s[i]``; states the filtered rates ``dtheta_f[i]`` (with a filter), the
+        integral of the joint errors ``e_int[i]`` (with ``gains.integral``: z, the sum of
+        T e) and the previous sample's outputs ``last_<output>`` (with `delay`). Output
+        feedback: inputs ``theta[i]`` (encoder angle), ``defl[i]`` (gauge angle) and the
         reference; outputs those four and the estimates ``theta_hat[i], eta_hat[j],
         dtheta_hat[i], deta_hat[j], bias_hat[i]`` (and ``dist_hat[i]``); states the
-        estimator's prediction (the same names) and ``dtheta_f[i]``.
+        estimator's prediction (the same names), ``dtheta_f[i]`` and ``e_int[i]``.
 
     Examples
     --------
@@ -192,38 +193,31 @@ def create_digital_controller(arm, gains, controller="composite", sample_time=0.
     elif estimator is not None or sensors is not None:
         raise ValueError("estimator= and sensors= are for feedback='output'")
     rate_filter = _checked_rate_filter(rate_filter, gains)
-    filtered = rate_filter is not False
-    a = math.exp(-2 * math.pi * rate_filter * ts) if filtered else 0.0
-    nf = 2 if filtered else 0
-
-    def rates(x, u):
-        return a * x[:2] + (1 - a) * u[2:4] if filtered else u[2:4]
-
-    law = _law(arm, gains, spec, ts, phi, rate_filter, rates, remodel, resample)
+    law, memory, labels = _law(arm, gains, spec, ts, phi, rate_filter, remodel, resample)
     if feedback == "output":
         name = f"output_{spec.name}" if name is None else name
-        return _output_feedback(arm, law, rates, nf, estimator, name)
+        return _output_feedback(arm, law, memory, labels, estimator, name)
     name = f"digital_{spec.name}" if name is None else name
-    return _state_feedback(law, rates, nf, delay, arm.n_dof - 2, ts, name)
+    return _state_feedback(law, memory, labels, delay, arm.n_dof - 2, ts, name)
 
 
-def _state_feedback(law, rates, nf, delay, m, ts, name):
-    """The state-feedback controller's system: `law` on the rates filtered by `rates`
-    (`nf` filter states), its outputs held one sample with `delay`."""
-    filtered = nf > 0
+def _state_feedback(law, memory, labels, delay, m, ts, name):
+    """The state-feedback controller's system: `law` with its memory (`labels` its
+    states: the filtered rates, the integral), its outputs held one sample with
+    `delay`."""
+    nm = len(labels)
     outputs = _digital_outputs()
 
     def update(t, x, u, params):
-        parts = [rates(x, u)] if filtered else []
+        parts = [memory(x, u)] if nm else []
         if delay:
             parts.append(law(x, u))
         return np.concatenate(parts)
 
     def output(t, x, u, params):
-        return x[nf:] if delay else law(x, u)
+        return x[nm:] if delay else law(x, u)
 
-    states = (signal_labels("dtheta_f", 2) if filtered else []) + (
-        [f"last_{o}" for o in outputs] if delay else [])
+    states = labels + ([f"last_{o}" for o in outputs] if delay else [])
     if not states:
         return DigitalController(None, output, inputs=_digital_inputs(m), outputs=outputs,
                                  dt=ts, name=name)
@@ -231,21 +225,38 @@ def _state_feedback(law, rates, nf, delay, m, ts, name):
                              states=states, dt=ts, name=name)
 
 
-def _law(arm, gains, spec, ts, phi, rate_filter, rates, remodel, resample):
-    """``law(x, u) -> [tau, tau_s, tau_f, s]`` at one sample, x the rate filter's states
-    and u the controller's inputs: a batch of one of `DigitalLawBatch` (the law the engine
-    and the C export run), or the controller's IO blocks for a law of one's own."""
+def _law(arm, gains, spec, ts, phi, rate_filter, remodel, resample):
+    """(law, memory, labels): ``law(x, u) -> [tau, tau_s, tau_f, s]`` at one sample and
+    ``memory(x, u)`` the law's next memory, x the controller's states (its memory first:
+    the rate filter's states, then the integral's, named by `labels`) and u its inputs; a
+    batch of one of `DigitalLawBatch` (the law the engine and the C export run), or the
+    controller's IO blocks for a law of one's own."""
     m = arm.n_dof - 2
     f0 = 4 + 2 * m
+    filtered = rate_filter is not False
+    labels = signal_labels("dtheta_f", 2) if filtered else []
     if has_kernel(spec):
         kernel = DigitalLawBatch(arm, gains, spec.name, ts, phi=phi, rate_filter=rate_filter,
                                  remodel=remodel, resample=resample)
+        nm = kernel.n_memory
+        labels = labels + (signal_labels("e_int", 2) if kernel.integral else [])
 
         def law(x, u):
-            return kernel.law_one(x[:2] if kernel.filtered else None, u[0:2], u[2:4],
-                                  u[4:f0], (u[f0:f0 + 2], u[f0 + 2:f0 + 4], u[f0 + 4:f0 + 6]))[1]
+            return kernel.law_one(x[:nm] if nm else None, u[0:2], u[2:4], u[4:f0],
+                                  (u[f0:f0 + 2], u[f0 + 2:f0 + 4], u[f0 + 4:f0 + 6]))[1]
 
-        return law
+        def memory(x, u):
+            return kernel.memory_one(x[:nm], u[0:2], u[2:4], (u[f0:f0 + 2],))
+
+        return law, memory, labels
+    if gains.integral is not None:
+        raise ValueError(f"controller {spec.name!r} runs its own blocks, which have no "
+                         "integral action: design its gains without integral=")
+    a = math.exp(-2 * math.pi * rate_filter * ts) if filtered else 0.0
+
+    def rates(x, u):
+        return a * x[:2] + (1 - a) * u[2:4] if filtered else u[2:4]
+
     blocks = loop_blocks(arm, gains, spec.name, False, False, paper_reference, phi)
     slow, fast = blocks[SLOW_BLOCK].outfcn, blocks[FAST_BLOCK].outfcn
     slow_index = np.r_[0:4, f0:f0 + 6]
@@ -258,7 +269,7 @@ def _law(arm, gains, spec, ts, phi, rate_filter, rates, remodel, resample):
         tau_f = fast(0.0, empty, np.concatenate([u[:f0], out[:2]]), None)
         return np.concatenate([out[:2] + tau_f, out[:2], tau_f, out[2:]])
 
-    return law
+    return law, rates, labels
 
 
 def _checked_estimator(arm, ts, estimator, sensors):
@@ -272,10 +283,12 @@ def _checked_estimator(arm, ts, estimator, sensors):
     return estimator
 
 
-def _output_feedback(arm, law, rates, nf, estimator, name):
-    """The state-feedback `law` on a Kalman filter's estimates (`digital_controller`)."""
+def _output_feedback(arm, law, memory, labels, estimator, name):
+    """The state-feedback `law` on a Kalman filter's estimates (`digital_controller`),
+    its memory (`labels`) after the filter's states."""
     n = arm.n_dof
     nx = estimator.nstates
+    nm = len(labels)
     limit = np.asarray(arm.params.torque_limit)
     est_labels = estimator.state_labels
     cache = {}
@@ -300,13 +313,13 @@ def _output_feedback(arm, law, rates, nf, estimator, name):
     def update(t, x, u, params):
         post, full, out = step(x, u)
         parts = [estimator.predict(post, out[:2], u[1])]
-        if nf:
-            parts.append(rates(x[nx:], full))
+        if nm:
+            parts.append(memory(x[nx:], full))
         return np.concatenate(parts)
 
     inputs = (signal_labels("theta", 2) + signal_labels("defl", 2) + signal_labels("theta_d", 2)
               + signal_labels("dtheta_d", 2) + signal_labels("ddtheta_d", 2))
     return DigitalController(update, output, inputs=inputs,
                              outputs=_digital_outputs() + est_labels,
-                             states=est_labels + (signal_labels("dtheta_f", 2) if nf else []),
+                             states=est_labels + labels,
                              dt=estimator.sample_time, name=name, estimator=estimator)

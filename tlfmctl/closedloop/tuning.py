@@ -135,7 +135,8 @@ def _gains_copy(gains):
     def copy(a):
         return None if a is None else np.array(a, dtype=float)
     return dataclasses.replace(gains, lam=copy(gains.lam), k=copy(gains.k), kp=copy(gains.kp),
-                               kd=copy(gains.kd), results=dict(gains.results))
+                               kd=copy(gains.kd), integral=copy(gains.integral),
+                               results=dict(gains.results))
 
 
 def design_gains(arm, controller="composite", **options):
@@ -194,6 +195,22 @@ def design_gains(arm, controller="composite", **options):
     arm stable in 91.7 % with full state (the default: all). An option, not yet the
     default (issue 22).
 
+    ``integral=True`` (with ``sample_time``, for a controller with the digital reaching
+    law) adds integral action to the slow law: s = e' + lambda e + lambda_I z, z the sum
+    of T e over the past samples (a state of the digital law, ``e_int[i]``), lambda_I =
+    lambda^2 / 4 (on s = 0 the error obeys e'' + lambda e' + lambda_I e = 0, critically
+    damped), and the reaching rate and the refined fast gain are chosen with it in the
+    loop (``gains.integral``). It is the full-state law's answer to a joint held off its
+    reference by a torque the model leaves out: on the identified arm with its Coulomb
+    friction, full state, the paper's run saturated, joint 2 ends 6e-4 rad off at 6 s
+    where the default design stays 0.125 rad off (tests/test_digital.py). On the rig's
+    sensors the Kalman filter's disturbance estimate already does that job, and the two
+    together track a little worse (joint 2 0.012 rad after 2 s against 0.004). With
+    ``disk_margin=0.6`` it meets issue 22's margin, delay and tracking items on the
+    identified arm at 1, 2 and 5 ms and on the datasheet arm at 2 ms (at 1 and 5 ms
+    that loop is unstable one sample late; docs/model.md, "Integral action against
+    Coulomb friction"). An option, not the default (issue 22).
+
     A design is remembered: the last `DESIGN_MEMO_SIZE` by the arm's parameters and
     mode count, the controller's spec and the options; a repeated design returns a copy
     of the first one (a digital design takes about 12 s). ``design_gains.cache_clear()``
@@ -205,8 +222,9 @@ def design_gains(arm, controller="composite", **options):
     controller : str
     **options
         ``alpha``, ``rho``, ``solver``, ``sample_time`` of
-        `tlfmctl.registry.lmi_gains`, ``delay`` (bool, with ``sample_time``) and
-        ``disk_margin`` (float in (0, 2), with ``sample_time``).
+        `tlfmctl.registry.lmi_gains`, ``delay`` (bool, with ``sample_time``),
+        ``disk_margin`` (float in (0, 2), with ``sample_time``) and ``integral`` (bool,
+        with ``sample_time``).
 
     Returns
     -------
@@ -249,6 +267,10 @@ def _design_gains(arm, controller="composite", **options):
         raise ValueError("delay=True designs for one sample of computation delay and "
                          "needs sample_time=: a continuous design has no samples")
     delays = (False, True) if delay else (False,)
+    integral = check_bool("integral", options.pop("integral", False))
+    if integral and options.get("sample_time") is None:
+        raise ValueError("integral=True adds integral action to the digital reaching law "
+                         "and needs sample_time=")
     disk = options.pop("disk_margin", None)
     if disk is not None:
         disk_multipliers(disk)                     # checked before any design
@@ -259,7 +281,13 @@ def _design_gains(arm, controller="composite", **options):
             raise ValueError(f"disk_margin={disk!r} shapes the fast gain refined on the "
                              f"sampled loop, which {controller!r} does not have (the "
                              "composite has)")
+    if integral and not controller_spec(controller).reaching_law:
+        raise ValueError(f"integral=True is integral action in the digital reaching law, "
+                         f"which {controller!r} does not have")
     gains = registry.lmi_gains(arm, controller, **options)
+    if integral:
+        # on s = 0, e'' + lam e' + lam_I e = 0: critically damped with lam_I = lam^2 / 4
+        gains.integral = gains.lam @ gains.lam / 4
     if gains.reaching is not None and controller_spec(gains.controller).sampled_design:
         start = gains.k
         gains.k = np.zeros_like(start)
