@@ -247,21 +247,24 @@ class DigitalLawBatch:
         inner = _solve2(cols[:, :2], self._d1 * r + h[:, :2] - tau_s)
         dbar = (member_matvec(cols[:, 2:], inner) - h[:, 2:]) / self._ks
         tau_f = member_matvec(self._k1, dbar) - member_matvec(self._kmeas, x_fast)
-        memory = ([r] if self.filtered else []) + (
-            [z + self.sample_time * e] if self.integral else [])
-        memory = np.concatenate(memory, axis=1) if memory else np.zeros((len(theta), 0))
-        return memory, np.concatenate([tau_s + tau_f, tau_s, tau_f, s], axis=1)
+        return (self._memory(r, z + self.sample_time * e if self.integral else None, 1),
+                np.concatenate([tau_s + tau_f, tau_s, tau_f, s], axis=1))
+
+    def _memory(self, r, z, axis):
+        """The next memory from the rates seen `r` (kept with a filter) and the next
+        integral `z` (None without): one array, no copy for the filter alone."""
+        if z is None:
+            return r if self.filtered else r[..., :0]
+        return np.concatenate([r, z], axis=axis) if self.filtered else z
 
     def memory_one(self, xm, theta, dtheta, ref):
         """The next memory of `law_one` alone (the filtered rates, z + T e), for the
         controller system's update: the same operations as `law_one`'s."""
-        parts = []
-        if self.filtered:
-            parts.append(self._a * xm[:2] + (1 - self._a) * dtheta)
-        if self.integral:
-            nf = 2 if self.filtered else 0
-            parts.append(xm[nf:nf + 2] + self.sample_time * (theta - ref[0]))
-        return np.concatenate(parts) if parts else np.zeros(0)
+        r = self._a * xm[:2] + (1 - self._a) * dtheta if self.filtered else dtheta
+        if not self.integral:
+            return self._memory(r, None, 0)
+        nf = 2 if self.filtered else 0
+        return self._memory(r, xm[nf:nf + 2] + self.sample_time * (theta - ref[0]), 0)
 
     def law_one(self, xm, theta, dtheta, x_fast, ref):
         """`law` of a batch of one, on 1-D arrays (xm (`n_memory`,) or None, theta,
@@ -306,10 +309,10 @@ class DigitalLawBatch:
                               m[0, 0] * v[1] - m[1, 0] * v[0]]) / det
             dbar = (cols[2:] @ inner - h[2:]) / one["ks"]
             tau_f = one["k1"] @ dbar - one["kmeas"] @ x_fast
-        memory = ([r] if self.filtered else []) + (
-            [z + self.sample_time * e] if self.integral else [])
-        memory = np.concatenate(memory) if memory else np.zeros(0)
-        return memory, np.concatenate([tau_s + tau_f, tau_s, tau_f, s])
+        out = np.concatenate([tau_s + tau_f, tau_s, tau_f, s])
+        if not self.integral:
+            return (r if self.filtered else r[:0]), out
+        return self._memory(r, z + self.sample_time * e, 0), out
 
     def step(self, xc, theta, dtheta, x_fast, ref):
         """(outputs at this sample, next states), as the controller system's output and

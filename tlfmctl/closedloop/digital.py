@@ -248,15 +248,11 @@ def _law(arm, gains, spec, ts, phi, rate_filter, remodel, resample):
         def memory(x, u):
             return kernel.memory_one(x[:nm], u[0:2], u[2:4], (u[f0:f0 + 2],))
 
-        return law, memory, labels
+        return law, memory if kernel.integral else _rates(rate_filter, ts), labels
     if gains.integral is not None:
         raise ValueError(f"controller {spec.name!r} runs its own blocks, which have no "
                          "integral action: design its gains without integral=")
-    a = math.exp(-2 * math.pi * rate_filter * ts) if filtered else 0.0
-
-    def rates(x, u):
-        return a * x[:2] + (1 - a) * u[2:4] if filtered else u[2:4]
-
+    rates = _rates(rate_filter, ts)
     blocks = loop_blocks(arm, gains, spec.name, False, False, paper_reference, phi)
     slow, fast = blocks[SLOW_BLOCK].outfcn, blocks[FAST_BLOCK].outfcn
     slow_index = np.r_[0:4, f0:f0 + 6]
@@ -270,6 +266,18 @@ def _law(arm, gains, spec, ts, phi, rate_filter, remodel, resample):
         return np.concatenate([out[:2] + tau_f, out[:2], tau_f, out[2:]])
 
     return law, rates, labels
+
+
+def _rates(rate_filter, ts):
+    """``rates(x, u)``: the joint rates the law sees, x the rate filter's states and u
+    the controller's inputs (the filter's next states)."""
+    filtered = rate_filter is not False
+    a = math.exp(-2 * math.pi * rate_filter * ts) if filtered else 0.0
+
+    def rates(x, u):
+        return a * x[:2] + (1 - a) * u[2:4] if filtered else u[2:4]
+
+    return rates
 
 
 def _checked_estimator(arm, ts, estimator, sensors):
