@@ -274,13 +274,16 @@ def test_design_command_writes_gains_margins_and_predicted_runs(tmp_path, capsys
     arm_file = identified_params().to_file(tmp_path / "arm.json")
     out = tmp_path / "design"
     argv = ["design", "--params", str(arm_file), "--out", str(out), "--controllers",
-            "rigid_only", "--sample-time", "0.004", "--window", "2"]
+            "rigid_only", "--integral", "--sample-time", "0.004", "--window", "2"]
     assert main(argv) == 0
     result = json.loads((out / "design.json").read_text())
     saved = json.loads((out / "gains.json").read_text())
     gains = Gains.from_dict(saved["gains"]["rigid_only"])
     assert gains.sample_time == 0.004 and saved["params"]["joint_coulomb"] == list(
         identified_params().joint_coulomb)
+    # with --integral, integral action: lambda_I = lambda^2 / 4, a state of the law
+    np.testing.assert_allclose(gains.integral, gains.lam @ gains.lam / 4, rtol=1e-12)
+    assert result["integral"] and saved["integral"] and result["disk_margin"] is None
     design = TLFM(design_params(identified_params()))
     radius = np.abs(linearize_sampled_loop(design, gains, DESIGN_AT, controller="rigid_only",
                                            sample_time=0.004).poles()).max()
@@ -320,7 +323,8 @@ def test_design_command_writes_gains_margins_and_predicted_runs(tmp_path, capsys
     assert stop.value.code == 2 and (out / "design_report.md").read_text() == "my notes"
     assert "which it did not write" in capsys.readouterr().err
     for bad, words in ((["--feedback", "output", "--delay"], "delay=True is for state"),
-                       (["--window", "30"], "window must be in (0, 19.436] s")):
+                       (["--window", "30"], "window must be in (0, 19.436] s"),
+                       (["--disk-margin", "3"], "disk_margin must be in")):
         with pytest.raises(SystemExit):
             main(argv[:-2] + bad + ["--force"])
         assert words in capsys.readouterr().err

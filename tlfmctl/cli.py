@@ -198,6 +198,13 @@ def _parser():
                           "and gauges through a Kalman filter (default state)")
     des.add_argument("--delay", action="store_true",
                      help="design for one sample of computation delay, and run with it")
+    des.add_argument("--integral", action="store_true",
+                     help="integral action in the controllers' digital reaching law (a "
+                          "joint held off by Coulomb friction is driven back)")
+    des.add_argument("--disk-margin", type=float, default=None, metavar="ALPHA",
+                     help="refine the composite's fast gain for this balanced disk margin "
+                          "at each joint's torque (0.6: at least 0.5 where measured; "
+                          "30-90 s a design)")
     des.add_argument("--controllers", default=None,
                      help="comma-separated controllers (default: the digital composite "
                           "and its baselines, reproduction.DESIGN_CONTROLLERS)")
@@ -273,7 +280,8 @@ def main(argv=None):
         try:
             design_report(args.out, params, sample_time=args.sample_time,
                           feedback=args.feedback, delay=args.delay, window=args.window,
-                          markdown=args.markdown, force=args.force, **chosen)
+                          markdown=args.markdown, force=args.force, integral=args.integral,
+                          disk_margin=args.disk_margin, **chosen)
         except OSError as error:
             parser.exit(2, f"tlfmctl design: error: {error}\n")
         except ValueError as error:

@@ -12,6 +12,7 @@ from .. import __version__
 from ..analysis import loop_margins
 from ..closedloop import (SimulationDiverged, design_gains, linearize_sampled_loop,
                           sampled_loop_at_plant_input)
+from ..closedloop.tuning import disk_multipliers
 from ..export import controller_c_code
 from ..laws import check_output_delay
 from ..lmi import LMISolverError
@@ -41,9 +42,15 @@ the LQG of the measured anchors, `rig.ANCHOR_STEP_MEASURED`, lost stability on t
 rig at about 50 ms of input delay; issue 22)."""
 
 
-def _checked_design_options(sample_time, feedback, delay, controllers):
-    """`design_report`'s options checked by name: (T, delay, controllers)."""
+def _checked_design_options(sample_time, feedback, delay, controllers, integral=False,
+                            disk_margin=None):
+    """`design_report`'s options checked by name: (T, delay, controllers, integral,
+    disk_margin)."""
     ts = check_positive("sample_time", sample_time, "s")
+    integral = check_bool("integral", integral)
+    if disk_margin is not None:
+        disk_multipliers(disk_margin)            # its range checked before any design
+        disk_margin = float(disk_margin)
     if feedback not in ("state", "output"):
         raise ValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
     delay = check_bool("delay", delay)
@@ -54,7 +61,20 @@ def _checked_design_options(sample_time, feedback, delay, controllers):
         raise ValueError("controllers must name at least one controller")
     for c in controllers:
         controller_spec(c)
-    return ts, delay, controllers
+    return ts, delay, controllers, integral, disk_margin
+
+
+def _design_options(controller, delay, integral, disk_margin):
+    """`design_gains`' options for one controller of the report: integral action where
+    it has the digital reaching law, the disk margin where its fast gain is refined on
+    the sampled loop (the composite)."""
+    spec = controller_spec(controller)
+    options = {"delay": delay}
+    if integral and spec.reaching_law:
+        options["integral"] = True
+    if disk_margin is not None and spec.sampled_design:
+        options["disk_margin"] = disk_margin
+    return options
 
 
 def _write_prediction_figure(outputs, runs, ts, feedback, delay):
@@ -85,7 +105,7 @@ def _run_quanser_lqr(params, ts, scene, runs, result, say):
 
 def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback="state",
                   delay=False, controllers=DESIGN_CONTROLLERS, window=None, markdown=None,
-                  force=False, progress=print):
+                  force=False, progress=print, integral=False, disk_margin=None):
     """Digital designs for an arm of one's own, their gains as a file, their margins and
     their predicted response to the rig's square waves, with a report page
     (``tlfmctl design``).
@@ -117,6 +137,14 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
         Design for one sample of computation delay (``design_gains(delay=True)``) and
         run with it (state feedback).
     controllers : sequence of str
+    integral : bool
+        Integral action in the digital reaching law of every controller that has one
+        (``design_gains(integral=True)``: Coulomb friction no longer holds a joint off
+        its reference with full state).
+    disk_margin : float, optional
+        The composite's fast gain refined for this balanced disk margin at each joint's
+        torque (``design_gains(disk_margin=...)``; 0.6 gives at least 0.5 where measured,
+        docs/model.md); a design then takes 30-90 s.
     window : float, optional
         Seconds of the square waves to run (default the whole logged run, 19.4 s).
     markdown : str, optional
@@ -137,8 +165,8 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
     say = progress or (lambda text: None)
     params = TLFMParams() if params is None else params
     check_instance("params", params, TLFMParams)
-    ts, delay, controllers = _checked_design_options(sample_time, feedback, delay,
-                                                     controllers)
+    ts, delay, controllers, integral, disk_margin = _checked_design_options(
+        sample_time, feedback, delay, controllers, integral, disk_margin)
     run = load_run("quanser_2dsfl_fsf")
     length = LoggedReference(run).duration
     window = length if window is None else check_real("window", window)
@@ -159,7 +187,8 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
                  trajectory=LoggedReference(run), disturbance=False, theta0=(0.0, 0.0),
                  saturate="current")
     result = {"sample_time_s": ts, "feedback": feedback, "designed_for_delay": delay,
-              "window_s": T, "linearised_at_rad": list(DESIGN_AT),
+              "integral": integral, "disk_margin": disk_margin, "window_s": T,
+              "linearised_at_rad": list(DESIGN_AT),
               "arm": {f: getattr(params, f) for f in (
                   "payload_mass", "flexural_rigidity", "modal_damping", "joint_damping",
                   "joint_coulomb", "torque_limit")},
@@ -168,7 +197,8 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
     for c in controllers:
         start = time.perf_counter()
         try:
-            g = design_gains(design, c, sample_time=ts, delay=delay)
+            g = design_gains(design, c, sample_time=ts,
+                             **_design_options(c, delay, integral, disk_margin))
         except LMISolverError as error:
             result["designs"][c] = {"error": str(error)}
             say(f"{c}: no design at T = {ts:g} s: {error}")
@@ -190,7 +220,7 @@ def design_report(out, params=None, *, sample_time=DIGITAL_SAMPLE_TIME, feedback
         result["runs"][name] = sensor_run_metrics(r, plant, square=True)
     outputs.write_json("gains.json", {
         "tlfmctl_version": __version__, "sample_time_s": ts, "feedback": feedback,
-        "designed_for_delay": delay,
+        "designed_for_delay": delay, "integral": integral, "disk_margin": disk_margin,
         "design_model": "rig.design_params(params): Coulomb friction left out",
         "params": dataclasses.asdict(params), "gains": gains_file})
     _write_prediction_figure(outputs, runs, ts, feedback, delay)
@@ -259,7 +289,10 @@ def design_markdown(result, image_prefix=""):
     ts = result["sample_time_s"]
     lines = [f"# Digital designs at T = {1e3 * ts:g} ms ({result['feedback']} feedback"
              + (", designed for one sample of delay" if result["designed_for_delay"]
-                else "") + ")", "",
+                else "")
+             + (", with integral action" if result.get("integral") else "")
+             + (f", the composite designed for a disk margin of {result['disk_margin']:g}"
+                if result.get("disk_margin") is not None else "") + ")", "",
              "Each controller designed on the arm's controller model (Coulomb friction left "
              "out: `rig.design_params`) and run on the arm itself, friction included, on "
              f"the first {result['window_s']:.3g} s of the shipped run's square waves, from "
