@@ -344,7 +344,7 @@ def test_a_disk_margin_design_holds_the_perturbed_loops_and_widens_the_margins()
     (`sampled_loop_at_plant_input`, not the design's own model) at the design angle and
     at two angles between the design's; the default design loses at least one of those
     loops, and its balanced disk margins (`loop_margins`) are narrower at each joint."""
-    from tlfmctl.closedloop.tuning import disk_multipliers
+    from tlfmctl.closedloop.refinement import disk_multipliers
 
     arm = TLFM(n_modes=1)
     plain = design_gains(arm, sample_time=TS)
@@ -550,7 +550,7 @@ def test_the_sampled_loop_refinement_runs_on_one_blas_thread(digital_composite_g
     then does not depend on the core count."""
     from threadpoolctl import threadpool_info, threadpool_limits
 
-    from tlfmctl.closedloop import sampled_fast_gain, tuning
+    from tlfmctl.closedloop import refinement, sampled_fast_gain
 
     seen = []
 
@@ -558,7 +558,7 @@ def test_the_sampled_loop_refinement_runs_on_one_blas_thread(digital_composite_g
         seen.append({p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"})
         raise RuntimeError("probed")
 
-    monkeypatch.setattr(tuning, "_design_loops", probe)
+    monkeypatch.setattr(refinement, "_design_loops", probe)
     with threadpool_limits(limits=2, user_api="blas"), pytest.raises(RuntimeError,
                                                                      match="probed"):
         sampled_fast_gain(ARM, digital_composite_gains)

@@ -349,8 +349,8 @@ def test_the_continuous_refinement_ends_at_one_gain_whatever_its_start():
     is that of central differences (steps of 1e-3: the loop is stiff, a pole near
     -1.5e5 1/s from the sliding law's boundary layer, and its cost carries round-off of
     about 1e-10 relative)."""
-    from tlfmctl.closedloop.tuning import (_checked_scales, _continuous_loops, _loop_cost,
-                                          _loop_stacks)
+    from tlfmctl.closedloop.refinement import (_checked_scales, _continuous_loops,
+                                              _loop_cost, _loop_stacks)
 
     arm = TLFM()
     g = closedloop.design_gains(arm)

@@ -134,12 +134,10 @@ class DigitalLawBatch:
         self.designs = designs
         n = self.n_dof = designs[0].n_dof
         m = self.n_flex = n - 2
-        shape = (2, 2 * m)
         kinds = {_slow_kind(spec, g) for g in gains}
         if len(kinds) > 1:
             raise ValueError(f"gains mix slow laws {sorted(kinds)}")
         self.kind = kinds.pop()
-        eye = np.eye(2)
         integral = {g.integral is not None for g in gains}
         if len(integral) > 1:
             raise ValueError("gains mix designs with and without integral action: the "
@@ -148,65 +146,16 @@ class DigitalLawBatch:
         if self.integral and self.kind != "reaching":
             raise ValueError(f"integral action is part of the digital reaching law; these "
                              f"gains have the {self.kind!r} slow law")
-        lam, g1, g2, rho, rate, eps_r, boundary = [], [], [], [], [], [], []
-        lam_int = []
-        k1, kmeas, n0, p, t, d1, ks = [], [], [], [], [], [], []
         terms = {}
-        for i, (arm, g) in enumerate(zip(designs, gains)):
-            lam_i = np.asarray(g.lam, dtype=float) * (eye if np.ndim(g.lam) == 0 else 1)
-            lam.append(lam_i)
-            if self.kind == "computed_torque":
-                g1.append(np.asarray(g.kd, dtype=float) * np.ones((2, 2)) if np.ndim(g.kd) else
-                          g.kd * eye)
-                g2.append(np.asarray(g.kp, dtype=float) * np.ones((2, 2)) if np.ndim(g.kp) else
-                          g.kp * eye)
-            else:
-                g1.append(lam_i)
-                li = (np.zeros((2, 2)) if g.integral is None else
-                      np.asarray(g.integral, dtype=float) * (eye if np.ndim(g.integral) == 0
-                                                             else 1))
-                lam_int.append(li)
-                g2.append(li)
-            rho.append(np.broadcast_to(g.rho, (2,)) if self.kind == "sliding" else np.zeros(2))
-            q, e, bd = g.reaching if self.kind == "reaching" else (0.0, 0.0, 1.0)
-            rate.append(q)
-            eps_r.append(e)
-            boundary.append(bd)
-            fast = spec.fast_block is not None
-            if fast and spec.fast_kernel != "state_feedback":
-                raise ValueError(f"controller {spec.name!r} has a fast law the batched "
-                                 "engine has no kernel for: run it with simulate()")
-            if fast and g.k is None:
-                raise ValueError(f"gains[{i}] has no fast gain (k is None) for "
-                                 f"{spec.name!r}")
-            k = np.zeros(shape) if not fast else np.asarray(getattr(g.k, "gain", g.k), float)
-            if k.shape != shape:
-                raise ValueError(f"gains[{i}] has a fast gain of shape {k.shape}; the design "
-                                 f"model has n_modes={arm.n_modes} (shape {shape})")
-            if id(arm) not in terms:      # each design model's terms once
-                cols, pm, _ = arm.mass_matrix_terms()
-                terms[id(arm)] = (epsilon(arm), cols[:, :2], pm[:, :2],
-                                  arm.rest_bias_tensor()[:, :2, :2].reshape(n, 4),
-                                  np.diag(arm.damping_matrix)[:2],
-                                  np.diag(scaled_stiffness(arm)))
-            ep, n0_i, p_i, t_i, d1_i, ks_i = terms[id(arm)]
-            k1.append(k[:, :m])
-            kmeas.append(np.hstack([k[:, :m] / ep, k[:, m:] / np.sqrt(ep)]))
-            n0.append(n0_i)
-            p.append(p_i)
-            t.append(t_i)
-            d1.append(d1_i)
-            ks.append(ks_i)
-        stack = np.stack
-        self._lam, self._g1, self._g2 = stack(lam), stack(g1), stack(g2)
-        self._lam_i = stack(lam_int) if lam_int else np.zeros((b, 2, 2))
-        self._rho, self._phi = stack(rho), float(phi)
-        self._rate = np.array(rate)[:, None]
-        self._eps = np.array(eps_r)[:, None]
-        self._boundary = np.array(boundary)[:, None]
-        self._k1, self._kmeas = stack(k1), stack(kmeas)
-        self._n0, self._p, self._t = stack(n0), stack(p), stack(t)
-        self._d1, self._ks = stack(d1), stack(ks)
+        rows = [{**_slow_rows(self.kind, g),
+                 **_fast_rows(spec, g, i, arm, (2, 2 * m), terms)}
+                for i, (arm, g) in enumerate(zip(designs, gains))]
+        for name in ("lam", "lam_i", "g1", "g2", "rho", "k1", "kmeas", "n0", "p", "t", "d1",
+                     "ks"):
+            setattr(self, f"_{name}", np.stack([r[name] for r in rows]))
+        for name in ("rate", "eps", "boundary"):
+            setattr(self, f"_{name}", np.array([r[name] for r in rows])[:, None])
+        self._phi = float(phi)
         self.n_memory = (2 if self.filtered else 0) + (2 if self.integral else 0)
         self.n_states = self.n_memory + (8 if self.delay else 0)
         # member 0's rows, for law_one; k1 None where the member has no fast gain (kmeas
@@ -324,6 +273,56 @@ class DigitalLawBatch:
             parts.append(out)
             out = xc[:, -8:]
         return out, (np.concatenate(parts, axis=1) if parts else xc)
+
+
+def _slow_rows(kind, g):
+    """One member's slow-law numbers for `DigitalLawBatch`: lambda, lambda_I (zero
+    without integral action), G_1, G_2, rho and the reaching law's (q, eps, boundary)."""
+    eye = np.eye(2)
+
+    def square(v):
+        return np.asarray(v, dtype=float) * (eye if np.ndim(v) == 0 else 1)
+
+    lam = square(g.lam)
+    if kind == "computed_torque":
+        g1 = (np.asarray(g.kd, dtype=float) * np.ones((2, 2)) if np.ndim(g.kd)
+              else g.kd * eye)
+        g2 = (np.asarray(g.kp, dtype=float) * np.ones((2, 2)) if np.ndim(g.kp)
+              else g.kp * eye)
+        lam_i = np.zeros((2, 2))
+    else:
+        lam_i = np.zeros((2, 2)) if g.integral is None else square(g.integral)
+        g1, g2 = lam, lam_i
+    q, e, bd = g.reaching if kind == "reaching" else (0.0, 0.0, 1.0)
+    return {"lam": lam, "lam_i": lam_i, "g1": g1, "g2": g2,
+            "rho": np.broadcast_to(g.rho, (2,)) if kind == "sliding" else np.zeros(2),
+            "rate": q, "eps": e, "boundary": bd}
+
+
+def _fast_rows(spec, g, i, arm, shape, terms):
+    """One member's fast-law numbers and model terms for `DigitalLawBatch`: k_1 and the
+    measured k rescaled, M's columns (N_0, P), the bias tensor, D_1 and the scaled
+    stiffness; each design model's terms computed once (`terms`, by identity)."""
+    fast = spec.fast_block is not None
+    if fast and spec.fast_kernel != "state_feedback":
+        raise ValueError(f"controller {spec.name!r} has a fast law the batched "
+                         "engine has no kernel for: run it with simulate()")
+    if fast and g.k is None:
+        raise ValueError(f"gains[{i}] has no fast gain (k is None) for {spec.name!r}")
+    k = np.zeros(shape) if not fast else np.asarray(getattr(g.k, "gain", g.k), float)
+    if k.shape != shape:
+        raise ValueError(f"gains[{i}] has a fast gain of shape {k.shape}; the design "
+                         f"model has n_modes={arm.n_modes} (shape {shape})")
+    if id(arm) not in terms:      # each design model's terms once
+        n = arm.n_dof
+        cols, pm, _ = arm.mass_matrix_terms()
+        terms[id(arm)] = (epsilon(arm), cols[:, :2], pm[:, :2],
+                          arm.rest_bias_tensor()[:, :2, :2].reshape(n, 4),
+                          np.diag(arm.damping_matrix)[:2], np.diag(scaled_stiffness(arm)))
+    ep, n0, p, t, d1, ks = terms[id(arm)]
+    m = shape[1] // 2
+    return {"k1": k[:, :m], "kmeas": np.hstack([k[:, :m] / ep, k[:, m:] / np.sqrt(ep)]),
+            "n0": n0, "p": p, "t": t, "d1": d1, "ks": ks}
 
 
 def check_output_delay(delay):

@@ -20,8 +20,8 @@ The rooms, each importing only those before it: `divergence` (the watch over a r
 `response` (what a run returns, `LoopResponse`), `wiring` (the loop by signal names and fused), `continuous` (the continuous engine),
 `digital` (a digital controller from designed gains, `create_digital_controller`),
 `sampled` (the sampled-data engine of one run), `linear` (the loop linearised, gains
-given), `tuning` (design that needs the loop: `design_gains`, `sampled_fast_gain`,
-`continuous_fast_gain`) and
+given), `refinement` (the fast gain refined on the whole loop: `sampled_fast_gain`,
+`continuous_fast_gain`), `tuning` (design that needs the loop: `design_gains`) and
 `api` (the front door: `simulate`, and the views that design their gains when none are
 given). This face re-exports their names, so every ``tlfmctl.closedloop.<name>`` of 0.2
 keeps working.
@@ -45,10 +45,11 @@ from .response import LoopResponse, sampled_run_labels
 from .linear import (central_jacobian, law_state_space, linearize, linearize_loop,
                      loop_at_plant_input, rest_plant, sampled_closed_loop,
                      sampled_delay_parts, sampled_loop_parts, sampled_open_loop)
-from .tuning import (AFFINE_TOLERANCE, CONTINUOUS_KICK_TIME, POLISH_STEPS, REACHING_SCAN,
-                     SAMPLED_DESIGN_RATES, SAMPLED_DESIGN_SCALES, SAMPLED_GAIN_WEIGHT,
-                     ContinuousDesign, SampledDesign, continuous_fast_gain, design_gains,
-                     sampled_fast_gain)
+from .refinement import (AFFINE_TOLERANCE, CONTINUOUS_KICK_TIME, POLISH_STEPS,
+                         SAMPLED_DESIGN_RATES, SAMPLED_DESIGN_SCALES, SAMPLED_GAIN_WEIGHT,
+                         ContinuousDesign, SampledDesign, continuous_fast_gain,
+                         sampled_fast_gain)
+from .tuning import REACHING_SCAN, design_gains
 from .wiring import (FAST_BLOCK, PAPER_INITIAL_ANGLE, ROLL_OFF_BLOCK, SENSOR_BLOCK,
                      SLOW_BLOCK, FusedClosedLoop, closed_loop, design_arm, initial_angles,
                      plant_arm, same_model)

@@ -12,7 +12,7 @@ from .. import __version__
 from ..analysis import loop_margins
 from ..closedloop import (SimulationDiverged, design_gains, linearize_sampled_loop,
                           sampled_loop_at_plant_input)
-from ..closedloop.tuning import disk_multipliers
+from ..closedloop.refinement import disk_multipliers
 from ..export import controller_c_code
 from ..laws import check_output_delay
 from ..lmi import LMISolverError
