@@ -589,18 +589,13 @@ def report_markdown(metrics, image_prefix=""):
     if "fast_design_tradeoff" in metrics:
         lines += _tradeoff_section(metrics["fast_design_tradeoff"], metrics["epsilon"],
                                    image_prefix)
-    if "model_mismatch" in metrics:
-        lines += _mismatch_section(metrics["model_mismatch"], image_prefix)
-    if "spillover" in metrics:
-        lines += _spillover_section(metrics["spillover"], image_prefix)
-    if "monte_carlo" in metrics:
-        lines += _monte_carlo_section(metrics["monte_carlo"], image_prefix)
-    if "digital" in metrics:
-        lines += digital_section(metrics["digital"], image_prefix)
-    if "rig_sensors" in metrics:
-        lines += rig_sensors_section(metrics["rig_sensors"], image_prefix)
-    if "tracking_front" in metrics:
-        lines += tracking_front_section(metrics["tracking_front"], image_prefix)
+    for key, section in (("model_mismatch", _mismatch_section),
+                         ("spillover", _spillover_section),
+                         ("monte_carlo", _monte_carlo_section), ("digital", digital_section),
+                         ("rig_sensors", rig_sensors_section),
+                         ("tracking_front", tracking_front_section)):
+        if key in metrics:          # the sections a run of reproduce made, in this order
+            lines += section(metrics[key], image_prefix)
     lines += [
         "## Figures",
         "",
