@@ -90,3 +90,32 @@ def test_lyapunov_pairs_solve_both_equations_of_each_loop(discrete, complex_):
             assert np.abs(res).max() <= 1e-10 * np.abs(x).max()
             assert np.abs(x - one).max() <= 1e-10 * np.abs(x).max()
             assert np.abs(x - x.conj().T).max() <= 1e-10 * np.abs(x).max()
+    # asked to check stability on the way, the same solutions bit for bit
+    checked = _linalg.lyapunov_pairs(a, q, gram_w, discrete, stable=True)
+    assert checked is not None
+    assert np.array_equal(checked[0], p) and np.array_equal(checked[1], g)
+
+
+@pytest.mark.parametrize("discrete", [True, False])
+def test_lyapunov_pairs_say_none_when_a_loop_is_not_stable(discrete):
+    """``stable=True`` reads stability off the Schur forms it computes anyway: None when
+    one loop of the stack has an eigenvalue on or outside the unit circle (discrete) or
+    on or right of the imaginary axis (continuous); a radius or an abscissa just inside
+    is still solved. An eigenvalue at z = -1 exactly is on the circle: not stable (numpy's
+    eigvals gives its modulus as 0.9999999999999994 here)."""
+    rng = np.random.default_rng(3)
+    n = 6
+    eye = np.eye(n)
+    # (eigenvalue put in, unstable): continuous loops take it less 1
+    cases = ((1.0 + 1e-9, True), (1.0 - 1e-6, False),
+             (-1.0, discrete))                        # continuous: -2, stable
+    for edge, unstable in cases:
+        base = np.diag(np.r_[edge, np.linspace(0.1, 0.5, n - 1)])
+        m = rng.normal(size=(n, n)) + 3 * eye
+        a1 = m @ base @ np.linalg.inv(m)
+        if not discrete:
+            a1 = a1 - eye
+        a = np.stack([np.diag(np.full(n, 0.3 if discrete else -0.7)), a1])
+        pair = _linalg.lyapunov_pairs(a, np.stack([eye, eye]), np.stack([eye, eye]),
+                                      discrete, stable=True)
+        assert (pair is None) == unstable, edge

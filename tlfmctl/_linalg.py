@@ -87,7 +87,8 @@ def _inv(a):
 
 def _schur(a):
     """`scipy.linalg.schur(a, output="real")` of a float64 matrix (of a complex128 one:
-    its complex Schur form, as scipy gives it for complex input)."""
+    its complex Schur form, as scipy gives it for complex input), and the real parts of
+    a's eigenvalues, which LAPACK's gees returns with it: (T, Z, Re lambda)."""
     n, gees = a.shape[0], _ZGEES if np.iscomplexobj(a) else _GEES
     lwork = _LWORK.get((n, gees.typecode))
     if lwork is None:
@@ -99,7 +100,7 @@ def _schur(a):
         raise ValueError(f"illegal value in {-info}-th argument of internal gees")
     if info > 0:
         raise LinAlgError("Schur form not found. Possibly ill-conditioned.")
-    return result[0], result[-3]
+    return result[0], result[-3], result[2].real
 
 
 def _trsyl(r, f, trana, tranb):
@@ -118,7 +119,7 @@ def _trsyl(r, f, trana, tranb):
     return y * scale
 
 
-def lyapunov_pairs(a, q, w, discrete):
+def lyapunov_pairs(a, q, w, discrete, stable=False):
     """Both Lyapunov solutions of each loop of a stack, from one Schur form a loop.
 
     For a (L, n, n) and Hermitian q, w (L, n, n): P and G of A^H P A - P + Q = 0 and
@@ -129,20 +130,35 @@ def lyapunov_pairs(a, q, w, discrete):
     transformation `scipy.linalg.solve_discrete_lyapunov` uses from n = 10, with the same
     right-hand sides). Everything but the Schur forms and the triangular solves runs on
     the whole stack at once. The solutions are scipy's one-at-a-time ones to round-off,
-    not bit for bit (tests/test_linalg.py). Returns (P, G), each (L, n, n)."""
+    not bit for bit (tests/test_linalg.py). Returns (P, G), each (L, n, n).
+
+    With `stable`, None as soon as a loop is not stable (a discrete one with an
+    eigenvalue on or outside the unit circle, a continuous one on or right of the
+    imaginary axis): both are an eigenvalue of S with a real part >= 0 (the bilinear
+    map takes |z| < 1 to Re < 0), and LAPACK gives S's eigenvalues with its Schur form,
+    so the check costs no eigenvalue solve of its own."""
     if discrete:
         eye = np.eye(a.shape[-1])
-        inv = _inv(a + eye)
+        try:
+            inv = _inv(a + eye)
+        except LinAlgError:                 # an eigenvalue at -1: on the unit circle
+            if stable:
+                return None
+            raise
         inv_h = inv.conj().swapaxes(-1, -2)
         s = inv @ (a - eye)
         minus_q, minus_w = -2 * (inv_h @ q @ inv), -2 * (inv @ w @ inv_h)
     else:
         s, minus_q, minus_w = a, -q, -w
+    if stable and not np.isfinite(s).all():  # (A + I) near singular: |z| = 1 about
+        return None
     complex_ = np.iscomplexobj(s) or np.iscomplexobj(minus_q) or np.iscomplexobj(minus_w)
     r = np.empty(s.shape, dtype=complex if complex_ else float)
     u = np.empty_like(r)
     for i in range(s.shape[0]):
-        r[i], u[i] = _schur(s[i].astype(r.dtype, copy=False))
+        r[i], u[i], real = _schur(s[i].astype(r.dtype, copy=False))
+        if stable and not real.max() < 0:
+            return None
     u_h = u.conj().swapaxes(-1, -2)
     f_p, f_g = u_h @ minus_q @ u, u_h @ minus_w @ u
     p, g = np.empty_like(r), np.empty_like(r)

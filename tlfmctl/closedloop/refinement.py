@@ -554,11 +554,11 @@ def _loop_cost(k, models, r, discrete):
         a = a0 - b @ k @ x
         if not np.isfinite(a).all():
             return math.inf, grad
-        spectrum = eigvals(a)
-        if (np.abs(spectrum).max() >= 1) if discrete else (spectrum.real.max() >= 0):
-            return math.inf, grad
         x_t = x.swapaxes(-1, -2)
-        p, gram = lyapunov_pairs(a, q + x_t @ weight @ x, w, discrete)
+        pair = lyapunov_pairs(a, q + x_t @ weight @ x, w, discrete, stable=True)
+        if pair is None:                             # a loop is not stable
+            return math.inf, grad
+        p, gram = pair
         total += float(np.einsum("lij,lji->", p, w).real)
         ahead = p @ a if discrete else p             # A' P A - P: P A; A' P + P A: P
         grad += (2 * r @ k @ (x @ gram @ x_t).sum(axis=0)
