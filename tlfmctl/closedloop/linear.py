@@ -9,8 +9,9 @@ import control as ct
 import numpy as np
 
 from ..controllers import ConstantReference, modal_map, plant_system, signal_labels
+from ..laws import DigitalLawBatch, has_kernel
 from ..params import check_array
-from ..registry import Gains
+from ..registry import Gains, controller_spec
 from ..sensors import gauge_matrix
 from .digital import create_digital_controller
 from .wiring import (FAST_BLOCK, ROLL_OFF_BLOCK, SLOW_BLOCK, closed_loop,
@@ -232,13 +233,38 @@ def sampled_controller_jacobian(arm, gains, theta, *, controller, sample_time, d
     z0 = np.concatenate([x0, xc0])
     steps = [1e-6 if (i in (0, 1, n, n + 1) or i >= 2 * n) else 1e-9
              for i in range(2 * n + nc)]
-    return ctrl, central_jacobian(step, z0, steps)
+    if output or sensed or not has_kernel(controller_spec(controller)):
+        return ctrl, central_jacobian(step, z0, steps)
+    # the law's kernel over every perturbed point at once: a batch's member is the
+    # controller's single step (the same operations, `DigitalLawBatch.law_one`)
+    batch = DigitalLawBatch(arm, gains, controller, sample_time, phi=phi, delay=delay,
+                            rate_filter=rate_filter, size=2 * len(z0), resample=resample,
+                            remodel=remodel)
+
+    def steps_at(z):
+        x, xc = z[:, :2 * n], z[:, 2 * n:]
+        tau, nxt = batch.step(xc, x[:, :2], x[:, n:n + 2],
+                              np.concatenate([x[:, 2:n], x[:, n + 2:]], axis=1),
+                              (theta, np.zeros(2), np.zeros(2)))
+        return np.concatenate([tau[:, :2], nxt if nc else np.zeros((len(z), 0))], axis=1)
+
+    return ctrl, central_jacobian(step, z0, steps, batched=steps_at)
 
 
-def central_jacobian(step, z0, steps):
+def central_jacobian(step, z0, steps, batched=None):
     """The Jacobian of ``step`` (a vector function) at `z0` by central differences, the
     step along coordinate i ``steps[i]``: the digital controllers' linearisation at rest
-    (`sampled_controller_jacobian`, `tlfmctl.rig.quanser_delay_margin`)."""
+    (`sampled_controller_jacobian`, `tlfmctl.rig.quanser_delay_margin`). `batched`, if
+    given, is ``step`` over a stack of points (2 len(z0), len(z0)) -> (2 len(z0), ...),
+    row 2 i at z0 + h_i e_i and row 2 i + 1 at z0 - h_i e_i, called once."""
+    if batched is not None:
+        points = np.repeat(z0[None], 2 * len(z0), axis=0)
+        for i, h in enumerate(steps):
+            points[2 * i, i] = z0[i] + h
+            points[2 * i + 1, i] = z0[i] - h
+        values = batched(points)
+        return np.stack([(values[2 * i] - values[2 * i + 1]) / (2 * h)
+                         for i, h in enumerate(steps)], axis=1)
     columns = []
     for i, h in enumerate(steps):
         e = np.zeros_like(z0)
