@@ -258,10 +258,8 @@ class DigitalLawBatch:
                               m[0, 0] * v[1] - m[1, 0] * v[0]]) / det
             dbar = (cols[2:] @ inner - h[2:]) / one["ks"]
             tau_f = one["k1"] @ dbar - one["kmeas"] @ x_fast
-        out = np.concatenate([tau_s + tau_f, tau_s, tau_f, s])
-        if not self.integral:
-            return (r if self.filtered else r[:0]), out
-        return self._memory(r, z + self.sample_time * e, 0), out
+        return (self._memory(r, z + self.sample_time * e if self.integral else None, 0),
+                np.concatenate([tau_s + tau_f, tau_s, tau_f, s]))
 
     def step(self, xc, theta, dtheta, x_fast, ref):
         """(outputs at this sample, next states), as the controller system's output and

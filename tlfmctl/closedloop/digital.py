@@ -248,7 +248,7 @@ def _law(arm, gains, spec, ts, phi, rate_filter, remodel, resample):
         def memory(x, u):
             return kernel.memory_one(x[:nm], u[0:2], u[2:4], (u[f0:f0 + 2],))
 
-        return law, memory if kernel.integral else _rates(rate_filter, ts), labels
+        return law, memory, labels
     if gains.integral is not None:
         raise ValueError(f"controller {spec.name!r} runs its own blocks, which have no "
                          "integral action: design its gains without integral=")
