@@ -42,14 +42,30 @@ ROS2_MOST_SPLITS = 64
 
 def tables(arms):
     """The model tables of B arms of one mode count, stacked on a leading member axis:
-    (n0 (B, n, n), nt (B, ng, n n), ht (B, n n, ng n), k (B, n), d (B, n), c (B, 2)),
-    ng = 2 n - 2 (`TLFM`'s constant mass term, its trig-term tables, the Christoffel
-    table, stiffness, damping and Coulomb friction, zero where there is none)."""
+    (n0 (B, n, n), nt (B, ng, n n), ht (B, n n, ng n), k (B, n), d (B, n), c (B, 2), hti
+    (B, n n, ng n + 1)), ng = 2 n - 2: `TLFM`'s constant mass term, its trig-term tables,
+    the Christoffel table, stiffness, damping and Coulomb friction (zero where there is
+    none), and where the Christoffel table is not zero (`_nonzero`: 14 % of it with 2
+    modes a link, 8 % with 4). The kernels sum its nonzero terms alone, in the dense
+    table's order: a term skipped adds a zero, so the sums are the dense ones bit for bit
+    (the arm's state finite), at 0.6 to 0.9 of their cost."""
     stacks = (np.stack([a._n0 for a in arms]), np.stack([a._n_table for a in arms]),
               np.stack([a._h_table for a in arms]), np.stack([a._k_diag for a in arms]),
               np.stack([a._d_diag for a in arms]),
               np.stack([np.zeros(2) if a._coulomb is None else a._coulomb for a in arms]))
-    return tuple(np.ascontiguousarray(t, dtype=float) for t in stacks)
+    n0, nt, ht, k, d, c = (np.ascontiguousarray(t, dtype=float) for t in stacks)
+    return n0, nt, ht, k, d, c, _nonzero(ht)
+
+
+def _nonzero(table):
+    """Where the rows of B stacked tables (B, rows, width) are not zero: (B, rows, width
+    + 1) integers, a row's count first, then its nonzero columns in order (the rest of
+    the row unused)."""
+    nonzero = table != 0
+    index = np.empty(table.shape[:2] + (table.shape[2] + 1,), dtype=np.int64)
+    index[..., 0] = nonzero.sum(axis=-1)
+    index[..., 1:] = np.argsort(~nonzero, axis=-1, kind="stable")
+    return index
 
 
 @numba.njit(cache=True)
@@ -64,8 +80,20 @@ def _qdd(arm, q, qd, tau0, tau1, out, mass, g, forms):
     """q'' of one member at (q, q'), joint torques (tau0, tau1), into `out`: the terms of
     `TLFM.accelerations` (mass from the trig terms, bias from the Christoffel table,
     stiffness, damping, smoothed Coulomb friction) and a Cholesky solve; `arm` is the
-    member's tables (`_member`), `mass`, `g` and `forms` scratch (`_scratch`)."""
-    n0, nt, ht, k, d, c = arm
+    member's tables (`_member`), `mass`, `g` and `forms` scratch (`_scratch`). Its parts
+    (`_mass`, `_forms`, `_forces`, `_cholesky`, `_solve`) are what `ros2_matrix` reuses
+    between the Jacobian's columns: the forms depend on q' alone, the mass on q alone."""
+    _mass(arm, q, mass, g)
+    _forms(arm, qd, forms)
+    _forces(arm, q, qd, tau0, tau1, out, g, forms)
+    _cholesky(mass)
+    _solve(mass, out)
+
+
+@numba.njit(cache=True, inline="always")
+def _mass(arm, q, mass, g):
+    """The trig terms g of q and the mass matrix from them, its lower triangle."""
+    n0, nt = arm[0], arm[1]
     n = q.shape[0]
     m = n - 2
     cs = math.cos(q[1])
@@ -77,20 +105,37 @@ def _qdd(arm, q, qd, tau0, tau1, out, mass, g, forms):
         g[2 + m + i] = sn * q[2 + i]
     ng = 2 + 2 * m
     for i in range(n):
-        for j in range(n):
+        for j in range(i + 1):   # the lower triangle: all the Cholesky factor reads
             v = n0[i, j]
             for l in range(ng):
                 v += g[l] * nt[l, i * n + j]
             mass[i, j] = v
-    width = ng * n
+
+
+@numba.njit(cache=True, inline="always")
+def _forms(arm, qd, forms):
+    """The Christoffel forms of q': (q'_a q'_e) @ the table, row by row of it."""
+    ht, hti = arm[2], arm[6]
+    n = qd.shape[0]
+    width = ht.shape[1]
     for col in range(width):
         forms[col] = 0.0
-    for a in range(n):          # forms = (q'_a q'_e) @ ht, row by row of the table
+    for a in range(n):
         for e in range(n):
             w = qd[a] * qd[e]
             row = a * n + e
-            for col in range(width):
+            for p in range(hti[row, 0]):
+                col = hti[row, 1 + p]
                 forms[col] += w * ht[row, col]
+
+
+@numba.njit(cache=True, inline="always")
+def _forces(arm, q, qd, tau0, tau1, out, g, forms):
+    """The generalised forces at (q, q') into `out`: the torques less the bias (the trig
+    terms g on the forms), stiffness, damping and smoothed Coulomb friction."""
+    k, d, c = arm[3], arm[4], arm[5]
+    n = q.shape[0]
+    ng = g.shape[0]
     for j in range(n):
         v = 0.0
         for l in range(ng):
@@ -100,7 +145,12 @@ def _qdd(arm, q, qd, tau0, tau1, out, mass, g, forms):
         out[j] = -out[j] - k[j] * q[j] - d[j] * qd[j]
     out[0] += tau0 - c[0] * math.tanh(qd[0] / _V_S)
     out[1] += tau1 - c[1] * math.tanh(qd[1] / _V_S)
-    # Cholesky: mass = L L^T (lower triangle of `mass` overwritten by L)
+
+
+@numba.njit(cache=True, inline="always")
+def _cholesky(mass):
+    """mass = L L^T, the lower triangle of `mass` overwritten by L."""
+    n = mass.shape[0]
     for j in range(n):
         v = mass[j, j]
         for p in range(j):
@@ -112,6 +162,12 @@ def _qdd(arm, q, qd, tau0, tau1, out, mass, g, forms):
             for p in range(j):
                 w -= mass[i, p] * mass[j, p]
             mass[i, j] = w / v
+
+
+@numba.njit(cache=True, inline="always")
+def _solve(mass, out):
+    """out <- M^-1 out through the Cholesky factor in `mass`'s lower triangle."""
+    n = mass.shape[0]
     for i in range(n):
         v = out[i]
         for p in range(i):
@@ -125,7 +181,7 @@ def _qdd(arm, q, qd, tau0, tau1, out, mass, g, forms):
 
 
 @numba.njit(cache=True)
-def accelerations(n0, nt, ht, k, d, c, q, qd, tau):
+def accelerations(n0, nt, ht, k, d, c, hti, q, qd, tau):
     """q'' of B members at M states each: q, qd (B, M, n), tau (B, M, 2); the tables
     as `ArmBatch` stacks them (n0 (B, n, n), nt (B, ng, n n), ht (B, n n, ng n), k, d
     (B, n), c (B, 2), ng = 2 n - 2)."""
@@ -133,7 +189,7 @@ def accelerations(n0, nt, ht, k, d, c, q, qd, tau):
     out = np.empty((b, m, n))
     mass, g, forms = _scratch(n)
     for i in range(b):
-        arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i])
+        arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i], hti[i])
         for j in range(m):
             _qdd(arm, q[i, j], qd[i, j], tau[i, j, 0], tau[i, j, 1], out[i, j], mass, g,
                  forms)
@@ -141,7 +197,7 @@ def accelerations(n0, nt, ht, k, d, c, q, qd, tau):
 
 
 @numba.njit(cache=True)
-def state_derivative(n0, nt, ht, k, d, c, x, tau0, tau1):
+def state_derivative(n0, nt, ht, k, d, c, hti, x, tau0, tau1):
     """x' = (q', q'') of one arm at x = (q, q') (2 n), joint torques (tau0, tau1); the
     tables of one member (`tables` without the member axis). What the continuous runs
     integrate for the plant (`tlfmctl.closedloop.FusedClosedLoop`); the plant block of
@@ -151,7 +207,7 @@ def state_derivative(n0, nt, ht, k, d, c, x, tau0, tau1):
     tau = np.empty(2)
     tau[0] = tau0
     tau[1] = tau1
-    _rhs((n0, nt, ht, k, d, c), x, tau, 0.0, out, mass, g, forms)   # no disturbance
+    _rhs((n0, nt, ht, k, d, c, hti), x, tau, 0.0, out, mass, g, forms)   # no disturbance
     return out
 
 
@@ -168,17 +224,17 @@ def _rhs(arm, x, tau, amp, out, mass, g, forms):
 
 
 @numba.njit(cache=True)
-def rk4_steps(n0, nt, ht, k, d, c, x, tau, h, amp, steps, skip):
+def rk4_steps(n0, nt, ht, k, d, c, hti, x, tau, h, amp, steps, skip):
     """`steps` classical RK4 steps of h for every member not in `skip`: x (B, 2 n) is
     advanced in place."""
     none = np.empty((0, 0, 0))
-    _held_steps(n0, nt, ht, k, d, c, none, np.empty((0, 0), dtype=np.int64), none,
-                np.empty((0, 0)), none, none, x, tau, h, amp, steps, skip, False)
+    _held_steps(n0, nt, ht, k, d, c, hti, none, np.empty((0, 0), dtype=np.int64),
+                none, np.empty((0, 0)), none, none, x, tau, h, amp, steps, skip, False)
 
 
 @numba.njit(cache=True)
-def _held_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, jac, inv, x, tau, h, amp, steps, skip,
-                ros2):
+def _held_steps(n0, nt, ht, k, d, c, hti, lu, piv, z, slope, jac, inv, x, tau, h, amp,
+                steps, skip, ros2):
     """`steps` steps of h under the held torque for every member not in `skip`, x (B, 2 n)
     advanced in place: ROS2 on the sample's matrices of `ros2_matrix` (`ros2`; W = I -
     gamma h J with the friction columns of J at each step's own state, k1 = W^-1 f(x),
@@ -200,7 +256,7 @@ def _held_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, jac, inv, x, tau, h, amp
     pv = np.empty(size, dtype=np.int64)
     gh = ROS2_GAMMA * h
     for i in range(b):
-        arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i])
+        arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i], hti[i])
         if skip[i]:
             continue
         xi = x[i]
@@ -242,7 +298,7 @@ def _friction_slope(c, v):
 
 
 @numba.njit(cache=True)
-def ros2_matrix(n0, nt, ht, k, d, c, x, tau, h):
+def ros2_matrix(n0, nt, ht, k, d, c, hti, x, tau, h):
     """What ROS2's steps in a sample are built from, for every member at the sample's
     first state x: (lu (B, 2n, 2n), piv (B, 2n), z (B, 2n, 2), slope (B, 2), jac (B, n,
     2n), inv (B, n, 2)). jac holds the q'' rows of J, the Jacobian of the held arm
@@ -255,10 +311,16 @@ def ros2_matrix(n0, nt, ht, k, d, c, x, tau, h):
     factors (`_w_solve`): a joint that begins to stick within the sample is stiff there
     (F / v_s on joint 2's inertia, about 3e6 1/s), and with A alone the steps were a
     chaotic map (`tlfmctl.stepping.ROSENBROCK_STEP`). jac and inv build the matrices of
-    the finer steps (`_fine_steps`)."""
+    the finer steps (`_fine_steps`).
+
+    Each perturbed q'' is `_qdd`'s, operation for operation, from the parts that move:
+    the forms depend on q' alone and the mass on q alone, so a position column reuses
+    the sample's forms, a rate column and the torque columns its mass's factor (the
+    Jacobian bit for bit what 28 calls of `_qdd` gave, at 0.6 of their cost)."""
     b, size = x.shape
     n = size // 2
-    mass, g, forms = _scratch(n)
+    mass, g, forms = _scratch(n)          # at the sample's state
+    moved, g_moved, forms_moved = _scratch(n)   # at a column's perturbed state
     plus = np.empty(n)
     minus = np.empty(n)
     y = np.empty(size)
@@ -271,21 +333,34 @@ def ros2_matrix(n0, nt, ht, k, d, c, x, tau, h):
     inv = np.zeros((b, n, 2))
     column = np.empty(size)
     for i in range(b):
-        arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i])
+        arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i], hti[i])
         a = lu[i]
         for j in range(size):
             a[j, j] = 1.0
         for j in range(n):
             a[j, n + j] = -gh
         xi = x[i]
+        _mass(arm, xi[:n], mass, g)
+        _cholesky(mass)
+        _forms(arm, xi[n:], forms)
         for col in range(size):
             e = 1e-7 * max(1.0, abs(xi[col]))
             for j in range(size):
                 y[j] = xi[j]
-            y[col] = xi[col] + e
-            _qdd(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], plus, mass, g, forms)
-            y[col] = xi[col] - e
-            _qdd(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], minus, mass, g, forms)
+            for sign in range(2):
+                y[col] = xi[col] + e if sign == 0 else xi[col] - e
+                out = plus if sign == 0 else minus
+                # q'' at y as `_qdd`, operation for operation: a position column moves
+                # the mass and not the forms, a rate column the forms and not the mass
+                if col < n:
+                    _mass(arm, y[:n], moved, g_moved)
+                    _forces(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], out, g_moved, forms)
+                    _cholesky(moved)
+                    _solve(moved, out)
+                else:
+                    _forms(arm, y[n:], forms_moved)
+                    _forces(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], out, g, forms_moved)
+                    _solve(mass, out)
             for j in range(n):
                 jac[i, j, col] = (plus[j] - minus[j]) / (2 * e)
                 a[n + j, col] -= gh * jac[i, j, col]
@@ -294,8 +369,10 @@ def ros2_matrix(n0, nt, ht, k, d, c, x, tau, h):
             e0 = 1.0 if col == 0 else 0.0
             e1 = 1.0 - e0
             t0, t1 = tau[i, 0], tau[i, 1]
-            _qdd(arm, xi[:n], xi[n:], t0 + e0, t1 + e1, plus, mass, g, forms)
-            _qdd(arm, xi[:n], xi[n:], t0 - e0, t1 - e1, minus, mass, g, forms)
+            _forces(arm, xi[:n], xi[n:], t0 + e0, t1 + e1, plus, g, forms)
+            _solve(mass, plus)
+            _forces(arm, xi[:n], xi[n:], t0 - e0, t1 - e1, minus, g, forms)
+            _solve(mass, minus)
             for j in range(n):
                 inv[i, j, col] = (plus[j] - minus[j]) / 2
                 column[j] = 0.0
@@ -415,10 +492,10 @@ def _lu_solve(a, piv, v):
 
 
 @numba.njit(cache=True)
-def ros2_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, jac, inv, x, tau, h, amp, steps,
-               skip):
+def ros2_steps(n0, nt, ht, k, d, c, hti, lu, piv, z, slope, jac, inv, x, tau, h, amp,
+               steps, skip):
     """`steps` ROS2 steps of h on the sample's matrices of `ros2_matrix`, each step's W
     with the friction columns at its own state (`_w_solve`): k1 = W^-1 f(x), k2 = W^-1
     (f(x + h k1) - 2 k1), x + h (1.5 k1 + 0.5 k2); x advanced in place."""
-    _held_steps(n0, nt, ht, k, d, c, lu, piv, z, slope, jac, inv, x, tau, h, amp, steps,
-                skip, True)
+    _held_steps(n0, nt, ht, k, d, c, hti, lu, piv, z, slope, jac, inv, x, tau, h, amp,
+                steps, skip, True)
