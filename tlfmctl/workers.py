@@ -9,16 +9,42 @@ for 49 minutes. `process_pool` gives each worker a watch on its parent.
 
 import functools
 import os
+import sys
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from .params import check_count
 
-__all__ = ["process_pool", "PARENT_POLL", "one_blas_thread", "Progress", "PROGRESS_DELAY",
-           "PROGRESS_LINE_EVERY"]
+__all__ = ["process_pool", "PARENT_POLL", "one_blas_thread", "blas_held", "Progress",
+           "PROGRESS_DELAY", "PROGRESS_LINE_EVERY"]
+
+_CONTROLLER = {"modules": -1, "controller": None}
+
+
+def blas_held():
+    """A context that holds BLAS to one thread and restores it on leaving
+    (threadpoolctl's ``limit(limits=1, user_api="blas")``).
+
+    `threadpoolctl.threadpool_limits` looks for the loaded libraries on every entry, 1.4
+    ms a time here (2026-12-21), which an LMI design pays on each of its hundreds of
+    solves; the controller that found them is kept and found again only when a module
+    was imported since (a new BLAS comes with a module), 0.02 ms an entry.
+
+    Examples
+    --------
+    >>> from threadpoolctl import threadpool_info
+    >>> with blas_held():
+    ...     held = {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
+    >>> held <= {1}
+    True
+    """
+    if _CONTROLLER["modules"] != len(sys.modules):
+        _CONTROLLER["controller"] = ThreadpoolController()
+        _CONTROLLER["modules"] = len(sys.modules)
+    return _CONTROLLER["controller"].limit(limits=1, user_api="blas")
 
 
 def one_blas_thread(function):
@@ -40,7 +66,7 @@ def one_blas_thread(function):
     """
     @functools.wraps(function)
     def wrapper(*args, **kwargs):
-        with threadpool_limits(limits=1, user_api="blas"):
+        with blas_held():
             return function(*args, **kwargs)
     return wrapper
 

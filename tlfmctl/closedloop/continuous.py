@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import control as ct
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from ..interconnect import NonFiniteSignal
 from ..params import check_array
+from ..workers import blas_held
 from .divergence import DivergenceWatch, SimulationDiverged, out_of_range
 from .response import LoopResponse
 from .wiring import FusedClosedLoop, closed_loop, initial_angles
@@ -61,7 +61,7 @@ def continuous_response(design, plant, gains, name, *, T, output_dt, theta0, dis
         # threads, and a thread count changes round-off, which the adaptive step control
         # turns into differences of ~1e-5 between otherwise identical runs (say, on a
         # process pool and on a Dask worker, which sets its own thread count).
-        with threadpool_limits(limits=1, user_api="blas"), np.errstate(all="ignore"):
+        with blas_held(), np.errstate(all="ignore"):
             response = ct.input_output_response(system, [0.0, timepts[-1]], 0, x0,
                                                 evaluation_times=timepts,
                                                 solve_ivp_kwargs=kwargs)

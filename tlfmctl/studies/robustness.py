@@ -8,7 +8,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from .._plotting import axes_grid, control_plot
 from ..closedloop import (SimulationDiverged, design_gains, linearize_loop,
@@ -21,6 +20,7 @@ from ..params import (TLFMParams, check_bool, check_count, check_instance, check
                       check_real)
 from ..registry import controller_spec
 from ..sensors import Sensors
+from ..workers import blas_held
 from .jobs import check_executor, run_jobs
 from .metrics import PAPER_TIP_CLAIMS, run_metrics
 from .sweeps import check_controller_model
@@ -213,7 +213,7 @@ class MonteCarloResult:
 
 def _monte_carlo_draw(params, n_modes, draw, gains, controller, T, controller_model,
                       saturate=False):
-    with threadpool_limits(limits=1, user_api="blas"):
+    with blas_held():
         plant = monte_carlo_plant(params, draw)
         design = TLFM(params if controller_model == "nominal" else plant.params, n_modes)
         try:
@@ -241,7 +241,7 @@ def _monte_carlo_chunk(params, n_modes, draws, gains, controller, T, controller_
     """The digital draws of one chunk through the batched engine: (metrics, diverged,
     max_real) per draw, as `_monte_carlo_draw` gives them; with `sensors` (one per draw)
     on the rig's readings (output feedback)."""
-    with threadpool_limits(limits=1, user_api="blas"):
+    with blas_held():
         plants = [monte_carlo_plant(params, draw) for draw in draws]
         nominal = TLFM(params, n_modes)
         designs = [nominal if controller_model == "nominal" else TLFM(p.params, n_modes)

@@ -6,7 +6,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from .._plotting import axes_grid, control_plot
 from ..analysis import (GainResult, closed_loop_poles,
@@ -16,6 +15,7 @@ from ..model import TLFM
 from ..params import check_bool, check_instance, check_real
 from ..perturbation import fast_matrices
 from ..registry import FAST_DAMPING, controller_spec
+from ..workers import blas_held
 from .jobs import check_executor, run_jobs
 
 
@@ -110,7 +110,7 @@ def _sweep_point(arm, theta2, gain, timescale, damping, margins):
 
 def _sweep_payload(params, n_modes, grid, gain, timescale, damping, margins):
     # one BLAS thread, as in `tlfmctl.simulate`: identical numbers on every executor
-    with threadpool_limits(limits=1, user_api="blas"):
+    with blas_held():
         arm = TLFM(params, n_modes)
         return [_sweep_point(arm, t, gain, timescale, damping, margins) for t in grid]
 
@@ -211,7 +211,7 @@ def check_controller_model(controller_model):
 
 def _loop_sweep_payload(nominal, params, n_modes, grid, gains, controller, theta1,
                         controller_model):
-    with threadpool_limits(limits=1, user_api="blas"):
+    with blas_held():
         plant = TLFM(params, n_modes)
         design = TLFM(nominal, n_modes) if controller_model == "nominal" else plant
         rows = []

@@ -6,7 +6,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from .._plotting import axes_grid, control_plot
 from ..closedloop import (FusedClosedLoop, PAPER_INITIAL_ANGLE, SimulationDiverged,
@@ -15,6 +14,7 @@ from ..model import TLFM
 from ..modes import MAX_MODES
 from ..params import TLFMParams, check_instance, check_positive, check_real
 from ..registry import controller_spec
+from ..workers import blas_held
 from .jobs import check_executor, run_jobs
 from .metrics import run_metrics
 from .sweeps import workspace_grid
@@ -141,7 +141,7 @@ def _higher_mode_poles(lin, design, plant):
 
 
 def _spillover_case(params, design_modes, gains, roll_off, plant_modes, points, grid, T):
-    with threadpool_limits(limits=1, user_api="blas"):
+    with blas_held():
         design = TLFM(params, design_modes)
         plant = TLFM(params, plant_modes)
         loop = dict(plant=plant, sensor_points=points, roll_off=roll_off)
@@ -383,7 +383,7 @@ class MismatchResult:
 
 
 def _mismatch_run(params, controller, case, T):
-    with threadpool_limits(limits=1, user_api="blas"):
+    with blas_held():
         design = TLFM(params.replace(**case.get("design", {})))
         plant = TLFM(params.replace(**case.get("plant", {})), case.get("plant_modes", 2))
         gains = design_gains(design, controller)
