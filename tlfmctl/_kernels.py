@@ -48,7 +48,7 @@ def tables(arms):
     none), and where the Christoffel table is not zero (`_nonzero`: 14 % of it with 2
     modes a link, 8 % with 4). The kernels sum its nonzero terms alone, in the dense
     table's order: a term skipped adds a zero, so the sums are the dense ones bit for bit
-    (the arm's state finite), at 0.6 to 0.9 of their cost."""
+    (the arm's state finite), q'' at 0.55 to 0.9 of their cost."""
     stacks = (np.stack([a._n0 for a in arms]), np.stack([a._n_table for a in arms]),
               np.stack([a._h_table for a in arms]), np.stack([a._k_diag for a in arms]),
               np.stack([a._d_diag for a in arms]),
@@ -79,10 +79,10 @@ def _scratch(n):
 def _qdd(arm, q, qd, tau0, tau1, out, mass, g, forms):
     """q'' of one member at (q, q'), joint torques (tau0, tau1), into `out`: the terms of
     `TLFM.accelerations` (mass from the trig terms, bias from the Christoffel table,
-    stiffness, damping, smoothed Coulomb friction) and a Cholesky solve; `arm` is the
-    member's tables (`_member`), `mass`, `g` and `forms` scratch (`_scratch`). Its parts
-    (`_mass`, `_forms`, `_forces`, `_cholesky`, `_solve`) are what `ros2_matrix` reuses
-    between the Jacobian's columns: the forms depend on q' alone, the mass on q alone."""
+    stiffness, damping, smoothed Coulomb friction) and a Cholesky solve; `arm` is one
+    member's `tables`, `mass`, `g` and `forms` scratch (`_scratch`). Its parts (`_mass`,
+    `_forms`, `_forces`, `_cholesky`, `_solve`) are what `ros2_matrix` reuses between the
+    Jacobian's columns: the forms depend on q' alone, the mass on q alone."""
     _mass(arm, q, mass, g)
     _forms(arm, qd, forms)
     _forces(arm, q, qd, tau0, tau1, out, g, forms)
@@ -183,8 +183,7 @@ def _solve(mass, out):
 @numba.njit(cache=True)
 def accelerations(n0, nt, ht, k, d, c, hti, q, qd, tau):
     """q'' of B members at M states each: q, qd (B, M, n), tau (B, M, 2); the tables
-    as `ArmBatch` stacks them (n0 (B, n, n), nt (B, ng, n n), ht (B, n n, ng n), k, d
-    (B, n), c (B, 2), ng = 2 n - 2)."""
+    as `ArmBatch` stacks them (`tables`)."""
     b, m, n = q.shape
     out = np.empty((b, m, n))
     mass, g, forms = _scratch(n)

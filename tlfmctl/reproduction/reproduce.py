@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import time
 
+import control as ct
 import numpy as np
 
 from .. import __version__
@@ -19,6 +20,7 @@ from ..plots import FIGURES, sampled_pole_plot
 from ..registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA, PAPER_RHO,
                         fast_design_grid)
 from ..rig import sensor_study, tracking_front
+from ..studies.jobs import run_jobs
 from ..studies import (METRIC_FIELDS, MISMATCH_CASES, MONTE_CARLO_RANGES, SPILLOVER_ROLL_OFF,
                        SPILLOVER_SENSING, digital_delay_margin, fast_design_tradeoff,
                        initial_fast_state, max_stable_sample_time, model_mismatch, monte_carlo,
@@ -141,8 +143,8 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     params = TLFMParams() if params is None else params
     arm = TLFM(params)
     outputs = Outputs(out, markdown, force)
-    runs, metrics_runs, gains_by = _paper_runs(arm, params, controllers, say)
-    metrics = _headline_metrics(arm, params, runs, gains_by["composite"], say)
+    runs, metrics_runs, gains_by, checks = _paper_runs(arm, params, controllers, executor, say)
+    metrics = _headline_metrics(arm, params, runs, gains_by["composite"], checks, say)
     metrics["runs"] = metrics_runs
     metrics["metric_fields"] = METRIC_FIELDS
     studies, trade, digital_runs, sensor_runs = {}, None, {}, None
@@ -160,7 +162,7 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
     if digital:
         start = time.perf_counter()
         metrics["digital"], digital_runs, studies["fig16_sampled_poles"] = _digital_study(
-            arm, params, controllers)
+            arm, params, controllers, gains_by["composite"], executor)
         say(f"ran {len(digital_runs)} digital runs at {1 / DIGITAL_SAMPLE_TIME:g} Hz in "
             f"{time.perf_counter() - start:5.1f} s")
     if rig_sensors:
@@ -186,28 +188,47 @@ def _write_outputs(outputs, metrics, figures, out, markdown, say):
     say(f"wrote {path}")
 
 
-def _paper_runs(arm, params, controllers, say):
-    """Each controller's design and its run of the paper's scenario, with its metrics."""
-    runs, metrics_runs, gains_by = {}, {}, {}
+def _paper_runs(arm, params, controllers, executor, say):
+    """Each controller's design and its run of the paper's scenario, with its metrics, and
+    the composite's checks beside them: its run without the disturbance ("quiet") and
+    at a tight tolerance ("reference", `_headline_metrics`). The designs are made here,
+    the runs are jobs (on `executor` if given, the longest first; the numbers are the
+    same whichever runs them)."""
+    gains_by, took = {}, {}
     for name in controllers:
         start = time.perf_counter()
         gains_by[name] = design_gains(arm, name)
-        runs[name] = simulate(name, arm=arm, gains=gains_by[name])
+        took[name] = time.perf_counter() - start
+    jobs = {"reference": ("composite", INTEGRATION_CHECK),
+            **{name: (name, {}) for name in controllers},
+            "quiet": ("composite", {"disturbance": False})}
+    done = dict(zip(jobs, run_jobs(_paper_run, [(arm, name, gains_by[name], options)
+                                                for name, options in jobs.values()],
+                                   executor, progress=False)))
+    runs, metrics_runs = {}, {}
+    for name in controllers:
+        runs[name], seconds = done[name]
         metrics_runs[name] = run_metrics(runs[name], params)
         k = gains_by[name].k
         metrics_runs[name]["fast_gain_norm"] = 0.0 if k is None else float(
             np.linalg.norm(k, 2))
-        metrics_runs[name]["wall_time_s"] = time.perf_counter() - start
+        metrics_runs[name]["wall_time_s"] = took[name] + seconds
         say(f"simulated {name:<16} in {metrics_runs[name]['wall_time_s']:5.1f} s")
-    return runs, metrics_runs, gains_by
+    return runs, metrics_runs, gains_by, {key: done[key][0] for key in ("quiet", "reference")}
 
 
-def _headline_metrics(arm, params, runs, gains, say):
+def _paper_run(arm, name, gains, options):
+    """One run of the paper's scenario and its wall time (s): a job of `_paper_runs`."""
+    start = time.perf_counter()
+    return simulate(name, arm=arm, gains=gains, **options), time.perf_counter() - start
+
+
+def _headline_metrics(arm, params, runs, gains, checks, say):
     """metrics.json's head: the composite's design, its poles, the run without the
-    disturbance and the check against a tight-tolerance reference."""
-    quiet = simulate("composite", arm=arm, gains=gains, disturbance=False)
+    disturbance and the check against a tight-tolerance reference (`checks`: those runs,
+    "quiet" and "reference", from `_paper_runs`)."""
+    quiet, reference = checks["quiet"], checks["reference"]
     say("simulated composite without the disturbance")
-    reference = simulate("composite", arm=arm, gains=gains, **INTEGRATION_CHECK)
     integration = {
         "reference_rtol": INTEGRATION_CHECK["rtol"],
         "reference_atol": INTEGRATION_CHECK["atol"],
@@ -377,49 +398,63 @@ def _write_figures(outputs, runs, studies, digital_runs, sensor_runs):
             + len(sensor_plots))
 
 
-def _digital_study(arm, params, controllers):
+def _digital_study(arm, params, controllers, paper, executor=None):
     """The digital section's numbers: each controller's digital design at
-    `DIGITAL_SAMPLE_TIME` run saturated, the paper's design sampled as it is, and the
-    largest stable sample times; the runs; the pole map of the sampled loops."""
+    `DIGITAL_SAMPLE_TIME` run saturated, the paper's design (`paper`) sampled as it is,
+    and the largest stable sample times; the runs; the pole map of the sampled loops. The
+    designs and each case's analysis and run are jobs (on `executor` if given)."""
     ts = DIGITAL_SAMPLE_TIME
-    paper = design_gains(arm)
-    rows, runs = [], {}
+    designs = run_jobs(_digital_design, [(arm, c) for c in controllers], executor,
+                       progress=False)
     cases = [("paper's design, sampled", "composite", paper)] + [
-        (f"digital {c}", c, design_gains(arm, c, sample_time=ts)) for c in controllers]
+        (f"digital {c}", c, gains) for c, gains in zip(controllers, designs)]
     for label, _, gains in list(cases):
         if "k_sampled" in gains.results:  # the same design before its sampled-loop step
             cases.append((f"{label}, LMI gain", gains.controller,
                           dataclasses.replace(gains, k=gains.results["k"].gain)))
-    loops = {}
-    for label, controller, gains in cases:
-        loop = linearize_sampled_loop(arm, gains, controller=controller, sample_time=ts)
-        radius = float(np.abs(loop.poles()).max())
-        broken = sampled_loop_at_plant_input(arm, gains, controller=controller,
-                                             sample_time=ts)
-        margins = loop_margins(broken)
-        late = digital_delay_margin(arm, gains, controller=controller, sample_time=ts,
-                                    max_delay=DELAY_SAMPLES * ts)
-        if label in ("paper's design, sampled", "digital composite"):
-            loops[label] = loop
-        row = {"label": label, "controller": controller, "spectral_radius": radius,
-               "disk_margin": margins.disk_margin.tolist(),
-               "delay_margin_samples": late.samples, "delay_margin_s": late.seconds,
-               "reaching": None if gains.reaching is None else list(gains.reaching),
-               "fast_gain_norm": 0.0 if gains.k is None else float(np.linalg.norm(gains.k, 2)),
-               "max_stable_sample_time_s": None, "shortest_sample_time_s": None}
-        res = max_stable_sample_time(arm, gains, controller=controller)
-        row["max_stable_sample_time_s"] = res.sample_time
-        row["shortest_sample_time_s"] = res.scan[0][0]
-        try:
-            runs[label] = simulate(controller, arm=arm, gains=gains, sample_time=ts,
-                                   saturate=True)
-            row["metrics"], row["error"] = run_metrics(runs[label], params), None
-        except SimulationDiverged as error:
-            row["metrics"], row["error"] = {}, str(error)
-        rows.append(row)
+    done = run_jobs(_digital_case, [(arm, params, *case) for case in cases], executor,
+                    progress=False)
+    rows = [row for row, _, _ in done]
+    runs = {label: run for (label, _, _), (_, run, _) in zip(cases, done) if run is not None}
+    loops = {label: ct.ss(*loop) for (label, _, _), (_, _, loop) in zip(cases, done)
+             if label in ("paper's design, sampled", "digital composite")}
     poles = sampled_pole_plot(loops)
     inverse = np.linalg.inv(arm.mass_matrix(np.zeros(arm.n_dof)))
     return {"sample_time_s": ts, "saturated": True, "runs": rows,
             "instantaneous_joint_inertia_kgm2": (1 / np.diag(inverse)[:2]).tolist(),
             "continuous_fastest_pole": float(linearize_loop(arm, paper).poles().real.min())
             }, runs, poles
+
+
+def _digital_design(arm, controller):
+    """`controller`'s digital design at `DIGITAL_SAMPLE_TIME`: a job of `_digital_study`."""
+    return design_gains(arm, controller, sample_time=DIGITAL_SAMPLE_TIME)
+
+
+def _digital_case(arm, params, label, controller, gains):
+    """One case of `_digital_study`: (its row, its saturated run or None where it
+    diverged, its sampled loop linearised as (A, B, C, D, dt): a python-control system
+    does not pickle, for an executor to return it)."""
+    ts = DIGITAL_SAMPLE_TIME
+    loop = linearize_sampled_loop(arm, gains, controller=controller, sample_time=ts)
+    radius = float(np.abs(loop.poles()).max())
+    broken = sampled_loop_at_plant_input(arm, gains, controller=controller, sample_time=ts)
+    margins = loop_margins(broken)
+    late = digital_delay_margin(arm, gains, controller=controller, sample_time=ts,
+                                max_delay=DELAY_SAMPLES * ts)
+    row = {"label": label, "controller": controller, "spectral_radius": radius,
+           "disk_margin": margins.disk_margin.tolist(),
+           "delay_margin_samples": late.samples, "delay_margin_s": late.seconds,
+           "reaching": None if gains.reaching is None else list(gains.reaching),
+           "fast_gain_norm": 0.0 if gains.k is None else float(np.linalg.norm(gains.k, 2)),
+           "max_stable_sample_time_s": None, "shortest_sample_time_s": None}
+    res = max_stable_sample_time(arm, gains, controller=controller)
+    row["max_stable_sample_time_s"] = res.sample_time
+    row["shortest_sample_time_s"] = res.scan[0][0]
+    run = None
+    try:
+        run = simulate(controller, arm=arm, gains=gains, sample_time=ts, saturate=True)
+        row["metrics"], row["error"] = run_metrics(run, params), None
+    except SimulationDiverged as error:
+        row["metrics"], row["error"] = {}, str(error)
+    return row, run, (loop.A, loop.B, loop.C, loop.D, loop.dt)
