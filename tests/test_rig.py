@@ -890,3 +890,43 @@ def test_quansers_loop_on_the_draws_of_an_output_feedback_monte_carlo():
     with pytest.raises(ValueError, match="reads the rig's sensors"):
         quanser_monte_carlo(monte_carlo(2, T=0.1, **{k: v for k, v in options.items()
                                                       if k != "T"}))
+
+
+def test_the_sensor_study_and_the_fronts_give_the_same_numbers_on_a_process_pool():
+    """`sensor_study` and `tracking_front` with an executor (reproduce's): every case a
+    job on two worker processes, the rows (and the responses) those of the serial study,
+    exactly, in its order."""
+    from tlfmctl.rig import tracking_front
+    from tlfmctl.workers import process_pool
+
+    short = RUN.window(0.0, 3.0)
+    options = dict(run=short, controllers=("rigid_only",), scenarios=("square_waves",),
+                   attribution=False, delay_margins=False)
+    front_options = dict(run=short, controllers=("rigid_only",), bandwidths=(None, 2.0))
+    serial, front = sensor_study(**options), tracking_front(**front_options)
+
+    class Counted:   # the pool, counting the jobs it is given
+        def __init__(self, pool):
+            self.pool, self.jobs = pool, 0
+
+        def submit(self, *args, **kwargs):
+            self.jobs += 1
+            return self.pool.submit(*args, **kwargs)
+
+    with process_pool(2) as pool:
+        counted = Counted(pool)
+        pooled = sensor_study(**options, executor=counted)
+        pooled_front = tracking_front(**front_options, executor=counted)
+    assert counted.jobs == 2 + 4   # every run a job
+
+    def strip(rows):   # the wall times differ
+        return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
+
+    assert strip(pooled.rows) == strip(serial.rows) and len(serial.rows) == 2
+    assert pooled.responses.keys() == serial.responses.keys()
+    for key, response in serial.responses.items():
+        assert np.array_equal(pooled.responses[key].outputs, response.outputs)
+    assert strip(pooled_front.rows) == strip(front.rows) and len(front.rows) == 4
+    assert all(r.get("error") is None for r in front.rows)
+    with pytest.raises(ValueError, match="executor must be None"):
+        tracking_front(executor="two")

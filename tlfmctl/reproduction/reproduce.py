@@ -166,8 +166,8 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
         say(f"ran {len(digital_runs)} digital runs at {1 / DIGITAL_SAMPLE_TIME:g} Hz in "
             f"{time.perf_counter() - start:5.1f} s")
     if rig_sensors:
-        sensor_runs = _rig_sensors_section(metrics, say)
-        studies[FRONT_FIGURE] = _front_section(metrics, say)
+        sensor_runs = _rig_sensors_section(metrics, executor, say)
+        studies[FRONT_FIGURE] = _front_section(metrics, executor, say)
     if trade is not None:
         studies[TRADEOFF_FIGURE] = trade
     _write_outputs(outputs, metrics, (runs, studies, digital_runs, sensor_runs), out,
@@ -352,10 +352,10 @@ def _monte_carlo_section(metrics, params, draws, executor, bars, say):
     return mc
 
 
-def _rig_sensors_section(metrics, say):
+def _rig_sensors_section(metrics, executor, say):
     """The runs on the rig's sensors into `metrics`; returns the study."""
     start = time.perf_counter()
-    sensor_runs = sensor_study(progress=say)
+    sensor_runs = sensor_study(progress=say, executor=executor)
     metrics["rig_sensors"] = {"setup": sensor_runs.setup, "rows": sensor_runs.rows,
                               "wall_time_s": time.perf_counter() - start}
     say(f"ran {len(sensor_runs.rows)} runs with the rig's sensors in "
@@ -363,10 +363,10 @@ def _rig_sensors_section(metrics, say):
     return sensor_runs
 
 
-def _front_section(metrics, say):
+def _front_section(metrics, executor, say):
     """The tracking fronts (`tlfmctl.rig.tracking_front`) into `metrics`; returns them."""
     start = time.perf_counter()
-    front = tracking_front()
+    front = tracking_front(executor=executor)
     metrics["tracking_front"] = {"setup": front.setup, "rows": front.rows,
                                  "wall_time_s": time.perf_counter() - start}
     say(f"ran {len(front.rows)} runs of the tracking fronts in "

@@ -17,6 +17,7 @@ from ..closedloop import SimulationDiverged, design_gains, simulate
 from ..model import TLFM
 from ..params import check_positive
 from ..studies import step_settling
+from ..studies.jobs import check_executor, run_jobs
 from .quanser import QUANSER_SAMPLE_TIME, quanser_lqr
 from .sensing import (SETTLE_BAND, LoggedReference, TabulatedReference, design_params,
                       rig_inputs, sensor_run_metrics)
@@ -153,7 +154,7 @@ def _front_row(response, plant, raw, family, bandwidth):
 
 
 def tracking_front(params=None, *, run=None, bandwidths=FRONT_BANDWIDTHS,
-                   controllers=("composite",), sensors=None, progress=None):
+                   controllers=("composite",), sensors=None, progress=None, executor=None):
     """Each family's tip vibration against its tracking on the shipped run's square
     waves, the reference shaped to each of `bandwidths` (`ShapedReference`; None: as
     logged): a front per family, compared at equal tracking (issue 22).
@@ -178,13 +179,16 @@ def tracking_front(params=None, *, run=None, bandwidths=FRONT_BANDWIDTHS,
     controllers : sequence of str
     sensors : Sensors, optional
     progress : callable, optional
-        Called with a line of text after each run.
+        Called with a line of text for each run, once they are done.
+    executor : concurrent.futures.Executor, optional
+        Runs the cases (the same numbers whichever runs them); default this process.
 
     Returns
     -------
     TrackingFront
     """
     params, run, sensors = rig_inputs(params, run, sensors)
+    check_executor(executor)
     bandwidths = [None if b is None else check_positive(f"bandwidths[{i}]", b, "Hz")
                   for i, b in enumerate(bandwidths)]
     if not bandwidths:
@@ -195,27 +199,34 @@ def tracking_front(params=None, *, run=None, bandwidths=FRONT_BANDWIDTHS,
     gains = {c: design_gains(design, c, sample_time=ts) for c in controllers}
     raw = LoggedReference(run)
     duration = round(raw.duration / ts) * ts
-    rows = []
+    cases = []
     for bandwidth in bandwidths:
         reference = raw if bandwidth is None else ShapedReference(raw, bandwidth, duration)
         scene = dict(T=duration, trajectory=reference, disturbance=False, theta0=(0.0, 0.0),
                      saturate="current", sensors=sensors)
-        for family in ("Quanser's LQR",) + tuple(controllers):
-            start = time.perf_counter()
-            try:
-                if family == "Quanser's LQR":
-                    response = simulate(quanser_lqr(params), arm=design, plant=plant, **scene)
-                else:
-                    response = simulate(family, arm=design, plant=plant, gains=gains[family],
-                                        sample_time=ts, **scene)
-                row = _front_row(response, plant, raw, family, bandwidth)
-            except SimulationDiverged as error:
-                row = {"family": family, "bandwidth_hz": bandwidth, "error": str(error)}
-            row["seconds"] = time.perf_counter() - start
-            rows.append(row)
-            shaped = "as logged" if bandwidth is None else f"shaped to {bandwidth:g} Hz"
-            say(f"ran {family} on the square waves {shaped} in {row['seconds']:.1f} s")
+        cases += [(family, bandwidth, scene) for family in ("Quanser's LQR",) + tuple(controllers)]
+    rows = run_jobs(_front_case, [(params, design, plant, gains, ts, raw) + case
+                                  for case in cases], executor, progress=False)
+    for (family, bandwidth, _), row in zip(cases, rows):
+        shaped = "as logged" if bandwidth is None else f"shaped to {bandwidth:g} Hz"
+        say(f"ran {family} on the square waves {shaped} in {row['seconds']:.1f} s")
     return TrackingFront(rows, {"sample_time_s": ts, "duration_s": duration,
                                 "bandwidths_hz": bandwidths, "settle_band_rad": SETTLE_BAND,
                                 "sensors": dataclasses.asdict(sensors),
                                 "controllers": list(controllers)})
+
+
+def _front_case(params, design, plant, gains, ts, raw, family, bandwidth, scene):
+    """One run of `tracking_front`: its row."""
+    start = time.perf_counter()
+    try:
+        if family == "Quanser's LQR":
+            response = simulate(quanser_lqr(params), arm=design, plant=plant, **scene)
+        else:
+            response = simulate(family, arm=design, plant=plant, gains=gains[family],
+                                sample_time=ts, **scene)
+        row = _front_row(response, plant, raw, family, bandwidth)
+    except SimulationDiverged as error:
+        row = {"family": family, "bandwidth_hz": bandwidth, "error": str(error)}
+    row["seconds"] = time.perf_counter() - start
+    return row

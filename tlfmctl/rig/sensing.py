@@ -19,6 +19,7 @@ from ..estimation import design_estimator
 from ..model import TLFM
 from ..params import IDENTIFIED_PARAMS, TLFMParams, check_array, check_instance, check_real
 from ..sensors import Sensors, gauge_matrix
+from ..studies.jobs import check_executor, run_jobs
 from ..studies import (MonteCarloResult, digital_delay_margin, reference_moves, run_metrics,
                        step_metrics, step_settling)
 from .quanser import (QUANSER_BIAS_WINDOW, QUANSER_GAUGE_FILTER, QUANSER_SAMPLE_TIME,
@@ -330,7 +331,7 @@ configuration, as the reproduction's digital table)."""
 
 def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite", "rigid_only"),
                  scenarios=SENSOR_SCENARIOS, attribution=True, delay_margins=True,
-                 progress=None):
+                 progress=None, executor=None):
     """Quanser's LQR and the output-feedback laws on the identified arm, with the rig's
     sensors and drives, side by side (issue 12).
 
@@ -364,13 +365,16 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
     attribution : bool
     delay_margins : bool
     progress : callable, optional
-        Called with a line of text after each run.
+        Called with a line of text for each run, once they are done.
+    executor : concurrent.futures.Executor, optional
+        Runs the cases (the same numbers whichever runs them); default this process.
 
     Returns
     -------
     SensorStudy
     """
     params, run, sensors = rig_inputs(params, run, sensors)
+    check_executor(executor)
     unknown = [s for s in scenarios if s not in SENSOR_SCENARIOS]
     if unknown:
         raise ValueError(f"scenarios must be of {SENSOR_SCENARIOS}, got {unknown}")
@@ -392,11 +396,7 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
     if delay_margins:
         setup["delay_margin"] = _delay_margins(params, design, gains, ts, sensors)
         say("computed the delay margins")
-    plain = None
-    if attribution and "composite" in controllers:
-        plain = digital_controller(design, "composite", ts, gains["composite"],
-                                   feedback="output", estimator=design_estimator(
-                                       design, ts, sensors=sensors, disturbance=False))
+    plain = attribution and "composite" in controllers
     cases = []
     for scenario in scenarios:
         square = scenario == "square_waves"
@@ -406,9 +406,9 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
         cases.append((scenario, "Quanser's LQR", "quanser_lqr", runs_on, sensors, scene))
         for c in controllers:
             cases.append((scenario, f"{c}, output feedback", c, runs_on, sensors, scene))
-        if attribution and "composite" in controllers:
+        if plain:
             cases.append((scenario, "composite, output feedback, no disturbance estimate",
-                          plain, runs_on, sensors, scene))
+                          _PLAIN, runs_on, sensors, scene))
             cases.append((scenario, "composite, full state", "composite", runs_on, None,
                           scene))
             if square:
@@ -421,30 +421,49 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
                      "quanser_lqr", smooth, sensors, scene),
                     (scenario, "composite, 3-mode plant", "composite",
                      TLFM(params, n_modes=3), sensors, scene)]
+    done = run_jobs(_sensor_case, [(params, design, gains, ts) + case for case in cases],
+                    executor, progress=False)
     rows, responses = [], {}
-    for scenario, label, controller, arm, reads, scene in cases:
-        start = time.perf_counter()
-        row = {"scenario": scenario, "label": label, "error": None,
-               "controller": controller if isinstance(controller, str) else controller.name}
-        try:
-            if controller == "quanser_lqr" or not isinstance(controller, str):
-                own = quanser_lqr(params) if controller == "quanser_lqr" else controller
-                response = simulate(own, arm=design, plant=arm, saturate="current",
-                                    sensors=reads, **scene)
-            else:
-                response = simulate(controller, arm=design, plant=arm,
-                                    gains=gains[controller], sample_time=ts,
-                                    saturate="current", sensors=reads, **scene)
-            row.update(sensor_run_metrics(response, arm, scenario == "square_waves"))
-            if scenario == "anchor_step":
-                row["step"] = step_metrics(response, arm.params, at=ANCHOR_STEP["at_s"])
+    for (scenario, label, *_), (row, response) in zip(cases, done):
+        if response is not None:
             responses[(scenario, label)] = response
-        except SimulationDiverged as error:
-            row["error"] = str(error)
-        row["seconds"] = time.perf_counter() - start
         rows.append(row)
         say(f"ran {label} on {scenario} in {row['seconds']:.1f} s")
     return SensorStudy(rows, responses, setup)
+
+
+_PLAIN = "composite without the disturbance estimate"
+"""`_sensor_case`'s name for the composite on a Kalman filter without disturbance states
+(`design_estimator(..., disturbance=False)`), built where the case runs: a
+python-control system does not pickle, for an executor to take it."""
+
+
+def _sensor_case(params, design, gains, ts, scenario, label, controller, arm, reads, scene):
+    """One run of `sensor_study`: (its row, its response or None where it diverged)."""
+    start = time.perf_counter()
+    if controller == _PLAIN:
+        controller = digital_controller(design, "composite", ts, gains["composite"],
+                                        feedback="output", estimator=design_estimator(
+                                            design, ts, sensors=reads, disturbance=False))
+    row = {"scenario": scenario, "label": label, "error": None,
+           "controller": controller if isinstance(controller, str) else controller.name}
+    response = None
+    try:
+        if controller == "quanser_lqr" or not isinstance(controller, str):
+            own = quanser_lqr(params) if controller == "quanser_lqr" else controller
+            response = simulate(own, arm=design, plant=arm, saturate="current",
+                                sensors=reads, **scene)
+        else:
+            response = simulate(controller, arm=design, plant=arm, gains=gains[controller],
+                                sample_time=ts, saturate="current", sensors=reads, **scene)
+        row.update(sensor_run_metrics(response, arm, scenario == "square_waves"))
+        if scenario == "anchor_step":
+            row["step"] = step_metrics(response, arm.params, at=ANCHOR_STEP["at_s"])
+    except SimulationDiverged as error:
+        row["error"] = str(error)
+        response = None
+    row["seconds"] = time.perf_counter() - start
+    return row, response
 
 
 def quanser_delay_margin(params=None, theta=(math.pi / 4, math.pi / 6), *, feedback="full",
