@@ -167,7 +167,7 @@ def reproduce(out, params=None, controllers=tuple(CONTROLLERS), markdown=None,
             f"{time.perf_counter() - start:5.1f} s")
     if rig_sensors:
         sensor_runs = _rig_sensors_section(metrics, executor, say)
-        studies[FRONT_FIGURE] = _front_section(metrics, executor, say)
+        studies[FRONT_FIGURE] = _front_section(metrics, executor, bars, say)
     if trade is not None:
         studies[TRADEOFF_FIGURE] = trade
     _write_outputs(outputs, metrics, (runs, studies, digital_runs, sensor_runs), out,
@@ -363,10 +363,10 @@ def _rig_sensors_section(metrics, executor, say):
     return sensor_runs
 
 
-def _front_section(metrics, executor, say):
+def _front_section(metrics, executor, bars, say):
     """The tracking fronts (`tlfmctl.rig.tracking_front`) into `metrics`; returns them."""
     start = time.perf_counter()
-    front = tracking_front(executor=executor)
+    front = tracking_front(executor=executor, progress=bars)
     metrics["tracking_front"] = {"setup": front.setup, "rows": front.rows,
                                  "wall_time_s": time.perf_counter() - start}
     say(f"ran {len(front.rows)} runs of the tracking fronts in "

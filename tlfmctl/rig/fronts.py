@@ -178,8 +178,11 @@ def tracking_front(params=None, *, run=None, bandwidths=FRONT_BANDWIDTHS,
         Prefilter bandwidths (Hz); None runs the reference as logged.
     controllers : sequence of str
     sensors : Sensors, optional
-    progress : callable, optional
-        Called with a line of text for each run, once they are done.
+    progress : callable, bool or None, optional
+        A callable is called with the runs' progress as they end
+        (`tlfmctl.workers.Progress`) and a line for each run once all are done; None: a
+        progress bar for a study that takes more than a few seconds; True: one from the
+        start; False: nothing.
     executor : concurrent.futures.Executor, optional
         Runs the cases (the same numbers whichever runs them); default this process.
 
@@ -193,7 +196,7 @@ def tracking_front(params=None, *, run=None, bandwidths=FRONT_BANDWIDTHS,
                   for i, b in enumerate(bandwidths)]
     if not bandwidths:
         raise ValueError("bandwidths must name at least one bandwidth (or None)")
-    say = progress or (lambda text: None)
+    say = progress if callable(progress) else (lambda text: None)
     ts = QUANSER_SAMPLE_TIME
     design, plant = TLFM(design_params(params)), TLFM(params)
     gains = {c: design_gains(design, c, sample_time=ts) for c in controllers}
@@ -206,7 +209,8 @@ def tracking_front(params=None, *, run=None, bandwidths=FRONT_BANDWIDTHS,
                      saturate="current", sensors=sensors)
         cases += [(family, bandwidth, scene) for family in ("Quanser's LQR",) + tuple(controllers)]
     rows = run_jobs(_front_case, [(params, design, plant, gains, ts, raw) + case
-                                  for case in cases], executor, progress=False)
+                                  for case in cases], executor, progress=progress,
+                    desc="tracking_front")
     for (family, bandwidth, _), row in zip(cases, rows):
         shaped = "as logged" if bandwidth is None else f"shaped to {bandwidth:g} Hz"
         say(f"ran {family} on the square waves {shaped} in {row['seconds']:.1f} s")

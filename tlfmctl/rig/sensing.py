@@ -364,8 +364,11 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
         Of `SENSOR_SCENARIOS`.
     attribution : bool
     delay_margins : bool
-    progress : callable, optional
-        Called with a line of text for each run, once they are done.
+    progress : callable, bool or None, optional
+        A callable is called with the runs' progress as they end
+        (`tlfmctl.workers.Progress`) and a line for each run once all are done; None: a
+        progress bar for a study that takes more than a few seconds; True: one from the
+        start; False: nothing.
     executor : concurrent.futures.Executor, optional
         Runs the cases (the same numbers whichever runs them); default this process.
 
@@ -378,7 +381,7 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
     unknown = [s for s in scenarios if s not in SENSOR_SCENARIOS]
     if unknown:
         raise ValueError(f"scenarios must be of {SENSOR_SCENARIOS}, got {unknown}")
-    say = progress or (lambda text: None)
+    say = progress if callable(progress) else (lambda text: None)
     design = TLFM(design_params(params))
     plant = TLFM(params)
     ts = QUANSER_SAMPLE_TIME
@@ -422,7 +425,7 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
                     (scenario, "composite, 3-mode plant", "composite",
                      TLFM(params, n_modes=3), sensors, scene)]
     done = run_jobs(_sensor_case, [(params, design, gains, ts) + case for case in cases],
-                    executor, progress=False)
+                    executor, progress=progress, desc="sensor_study")
     rows, responses = [], {}
     for (scenario, label, *_), (row, response) in zip(cases, done):
         if response is not None:
