@@ -178,13 +178,8 @@ def tracking_front(params=None, *, run=None, bandwidths=FRONT_BANDWIDTHS,
         Prefilter bandwidths (Hz); None runs the reference as logged.
     controllers : sequence of str
     sensors : Sensors, optional
-    progress : callable, bool or None, optional
-        A callable is called with the runs' progress as they end
-        (`tlfmctl.workers.Progress`) and a line for each run once all are done; None: a
-        progress bar for a study that takes more than a few seconds; True: one from the
-        start; False: nothing.
-    executor : concurrent.futures.Executor, optional
-        Runs the cases (the same numbers whichever runs them); default this process.
+    progress, executor
+        As in `sensor_study`.
 
     Returns
     -------
