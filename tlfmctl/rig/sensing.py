@@ -399,7 +399,7 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
     if delay_margins:
         setup["delay_margin"] = _delay_margins(params, design, gains, ts, sensors)
         say("computed the delay margins")
-    plain = attribution and "composite" in controllers
+    attributed = attribution and "composite" in controllers
     cases = []
     for scenario in scenarios:
         square = scenario == "square_waves"
@@ -409,7 +409,7 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
         cases.append((scenario, "Quanser's LQR", "quanser_lqr", runs_on, sensors, scene))
         for c in controllers:
             cases.append((scenario, f"{c}, output feedback", c, runs_on, sensors, scene))
-        if plain:
+        if attributed:
             cases.append((scenario, "composite, output feedback, no disturbance estimate",
                           _PLAIN, runs_on, sensors, scene))
             cases.append((scenario, "composite, full state", "composite", runs_on, None,
