@@ -48,6 +48,10 @@ def test_disturbance_reads_design_notes():
     u = np.array([0.3, -0.2, 1.5, 0.25])
     expected = 0.1 * np.sin(np.pi * u[:2]) * np.sin(np.pi * u[2:])
     np.testing.assert_allclose(sys.output(0.0, [], u), expected)
+    # a batch of one column after the point it holds (the same bytes): each its own shape
+    column = sys.outfcn(0.0, np.zeros(0), u[:, None], None)
+    assert column.shape == (2, 1)
+    assert sys.outfcn(0.0, np.zeros(0), u, None).shape == (2,)
 
 
 def _slow_loop(controller):

@@ -57,7 +57,9 @@ class _LastValue:
     """Output function wrapper that skips recomputation when the input repeats.
 
     The last (key, value) pair is kept as one tuple and read once per call, so a block
-    shared between threads never pairs one input with another's output.
+    shared between threads never pairs one input with another's output. The key holds
+    the input's shape with its bytes: a column of a batch (4, 1) and the point (4,) it
+    holds are the same bytes, and their outputs are not the same arrays.
     """
 
     def __init__(self, func, key_on_time=False):
@@ -66,7 +68,7 @@ class _LastValue:
         self._last = (None, None)
 
     def __call__(self, t, x, u, params):
-        key = t if self.key_on_time else u.tobytes()
+        key = t if self.key_on_time else (u.shape, u.tobytes())
         last = self._last
         if last[0] == key:
             return last[1]
