@@ -384,6 +384,57 @@ def ros2_matrix(n0, nt, ht, k, d, c, hti, x, tau, h):
 
 
 @numba.njit(cache=True)
+def qdd_jacobian(n0, nt, ht, k, d, c, hti, x, tau):
+    """d q''/d x at a held torque (B, n, 2n) and d q''/d tau (B, n, 2) of every member
+    at x (B, 2n), tau (B, 2): forward differences of step 1.5e-8 max(1e-3, |x_j|), each
+    perturbed q'' from the parts that move (as `ros2_matrix`'s), and M^-1's joint
+    columns exactly (q'' is linear in the torques). The batched continuous engine's
+    Jacobian (`tlfmctl.closedloop.batch`)."""
+    b, size = x.shape
+    n = size // 2
+    mass, g, forms = _scratch(n)
+    moved, g_moved, forms_moved = _scratch(n)
+    base = np.empty(n)
+    out = np.empty(n)
+    y = np.empty(size)
+    jac = np.zeros((b, n, size))
+    inv = np.zeros((b, n, 2))
+    for i in range(b):
+        arm = (n0[i], nt[i], ht[i], k[i], d[i], c[i], hti[i])
+        xi = x[i]
+        _mass(arm, xi[:n], mass, g)
+        _forms(arm, xi[n:], forms)
+        _forces(arm, xi[:n], xi[n:], tau[i, 0], tau[i, 1], base, g, forms)
+        _cholesky(mass)
+        _solve(mass, base)
+        for col in range(size):
+            e = 1.5e-8 * max(1e-3, abs(xi[col]))
+            for j in range(size):
+                y[j] = xi[j]
+            y[col] = xi[col] + e
+            e = y[col] - xi[col]          # the step as represented
+            if col < n:
+                _mass(arm, y[:n], moved, g_moved)
+                _forces(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], out, g_moved, forms)
+                _cholesky(moved)
+                _solve(moved, out)
+            else:
+                _forms(arm, y[n:], forms_moved)
+                _forces(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], out, g, forms_moved)
+                _solve(mass, out)
+            for j in range(n):
+                jac[i, j, col] = (out[j] - base[j]) / e
+        for col in range(2):
+            for j in range(n):
+                out[j] = 0.0
+            out[col] = 1.0
+            _solve(mass, out)
+            for j in range(n):
+                inv[i, j, col] = out[j]
+    return jac, inv
+
+
+@numba.njit(cache=True)
 def _fine_steps(arm, x, tau, amp, jac, inv, slope, c, h, m, k1, k2, y, w, piv, mass, g,
                 forms):
     """m ROS2 steps of h from x (advanced in place), each on its own W = I - gamma h J,

@@ -40,7 +40,8 @@ import dataclasses
 import numpy as np
 
 from .closedloop import (DIVERGENCE_LIMITS, LoopResponse, SimulationDiverged, design_arm,
-                         design_gains, initial_angles, same_model, sampled_run_labels)
+                         design_gains, same_model, sampled_run_labels)
+from .closedloop.wiring import member_angles
 from .controllers import (DISTURBANCE_AMPLITUDE, disturbance_system, modal_map,
                           paper_reference, signal_labels)
 from .estimation import design_estimator
@@ -55,21 +56,6 @@ from .stepping import (ArmBatch, arms_of_one_count, held_batch_stepper, run_time
 __all__ = ["ArmBatch", "DigitalLawBatch", "OutputFeedbackBatch", "BatchResponse",
            "held_batch_stepper", "law_runs", "member_estimators", "sampled_batch_response",
            "sampled_runs"]
-
-
-def _member_angles(theta0, b):
-    """theta(0) of each of b members, shape (b, 2): the paper's by default, one pair for
-    all or one per member."""
-    if theta0 is None:
-        return np.broadcast_to(initial_angles(None), (b, 2))
-    try:
-        angles = np.broadcast_to(np.asarray(theta0, dtype=float), (b, 2))
-    except (TypeError, ValueError):
-        raise ValueError(f"theta0 must be one pair of angles (rad) or one per member, shape "
-                         f"(2,) or ({b}, 2), got {theta0!r}") from None
-    if not np.all(np.isfinite(angles)):
-        raise ValueError(f"theta0 must be finite, got {theta0!r}")
-    return angles
 
 
 @dataclasses.dataclass
@@ -347,7 +333,7 @@ def sampled_batch_response(law, plants, *, T=10.0, output_dt=1e-3, theta0=None,
     sub = _batch_substeps(plants, ts, per_output, substeps)
     h = ts / sub
     record = sub // per_output
-    theta0 = _member_angles(theta0, b)
+    theta0 = member_angles(theta0, b)
     tmap = None if output else np.stack([
         modal_map(d, p, sensor_points) if sensor_points is not None or not same_model(d, p)
         else np.eye(law.n_flex) for d, p in zip(law.designs, plants.arms)])
@@ -563,7 +549,7 @@ def law_runs(make_law, plants, *, sample_time, sensors=None, chunk=64, group=Non
     check_count("chunk", chunk)
     ts = check_positive("sample_time", sample_time, "s")
     per_output, _, _ = sample_grid(*run_times(T, output_dt), ts)
-    theta0 = _member_angles(theta0, b)
+    theta0 = member_angles(theta0, b)
     if sensors is not None:
         sensors = _member_sensors(sensors, b)
     groups = {}

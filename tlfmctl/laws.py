@@ -15,6 +15,7 @@ a sample.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -158,13 +159,39 @@ class DigitalLawBatch:
         self._phi = float(phi)
         self.n_memory = (2 if self.filtered else 0) + (2 if self.integral else 0)
         self.n_states = self.n_memory + (8 if self.delay else 0)
-        # member 0's rows, for law_one; k1 None where the member has no fast gain (kmeas
-        # is k rescaled: zero exactly when k is)
-        self._one = {name: getattr(self, f"_{name}")[0] for name in (
-            "lam", "lam_i", "g1", "g2", "n0", "p", "t", "d1", "ks", "rho", "rate", "eps",
-            "boundary", "k1", "kmeas")}
+        self._set_one()
+
+    _MEMBER_ROWS = ("lam", "lam_i", "g1", "g2", "rho", "k1", "kmeas", "n0", "p", "t", "d1",
+                    "ks", "rate", "eps", "boundary")
+    """The law's per-member rows (attributes with a leading underscore)."""
+
+    def _set_one(self):
+        """Member 0's rows, for law_one; k1 None where the member has no fast gain (kmeas
+        is k rescaled: zero exactly when k is)."""
+        self._one = {name: getattr(self, f"_{name}")[0] for name in self._MEMBER_ROWS}
         if not np.any(self._one["kmeas"]):
             self._one["k1"] = None
+
+    def take(self, members):
+        """The law of `members` (indices, repeats allowed) of this batch: the same rows,
+        indexed, not designed again (what the batched continuous engine runs as members
+        finish, and for the rows of its Jacobians).
+
+        Examples
+        --------
+        >>> from tlfmctl import TLFM, design_gains
+        >>> law = DigitalLawBatch(TLFM(), design_gains(TLFM()), size=3)
+        >>> law.take([2, 2, 0]).size
+        3
+        """
+        members = np.asarray(members, dtype=np.intp).reshape(-1)
+        new = copy.copy(self)
+        for name in self._MEMBER_ROWS:   # C order, as numpy's matmul then takes one path
+            setattr(new, f"_{name}", np.ascontiguousarray(getattr(self, f"_{name}")[members]))
+        new.designs = tuple(self.designs[i] for i in members)
+        new.size = members.size
+        new._set_one()
+        return new
 
     def initial_state(self):
         """The law's states at t = 0: filtered rates, integral of the error and (with

@@ -267,6 +267,16 @@ class ArmBatch:
         self.n_modes = first.n_modes
         self._tables = _kernels.tables(self.arms)
 
+    def take(self, members):
+        """The arms `members` (indices, repeats allowed) of this batch, their tables
+        indexed, not built again."""
+        members = np.asarray(members, dtype=np.intp).reshape(-1)
+        new = ArmBatch.__new__(ArmBatch)
+        new.arms = tuple(self.arms[i] for i in members)
+        new.size, new.n_dof, new.n_modes = members.size, self.n_dof, self.n_modes
+        new._tables = tuple(np.ascontiguousarray(t[members]) for t in self._tables)
+        return new
+
     def accelerations(self, q, qd, tau):
         """q'' of every member: q, qd of shape (B, n_dof) or (B, M, n_dof) (M states per
         member), tau (B, 2) or (B, M, 2), through the compiled kernel

@@ -18,6 +18,7 @@ figures, reports and the CLI are downstream.
 
 The rooms, each importing only those before it: `divergence` (the watch over a run),
 `response` (what a run returns, `LoopResponse`), `wiring` (the loop by signal names and fused), `continuous` (the continuous engine),
+`batch` (the batched continuous engine: many plants at once, `continuous_batch_response`),
 `digital` (a digital controller from designed gains, `create_digital_controller`),
 `sampled` (the sampled-data engine of one run), `linear` (the loop linearised, gains
 given), `refinement` (the fast gain refined on the whole loop: `sampled_fast_gain`,
@@ -53,6 +54,7 @@ from .tuning import REACHING_SCAN, design_gains
 from .wiring import (FAST_BLOCK, PAPER_INITIAL_ANGLE, ROLL_OFF_BLOCK, SENSOR_BLOCK,
                      SLOW_BLOCK, FusedClosedLoop, closed_loop, design_arm, initial_angles,
                      plant_arm, same_model)
+from .batch import continuous_batch_response
 
 # CONTROLLERS, PAPER_ALPHA, PAPER_RHO, FAST_DECAY and FAST_DAMPING are importable from
 # here as in 0.1; they live in (and are documented with) tlfmctl.registry, the stepping
@@ -60,6 +62,7 @@ from .wiring import (FAST_BLOCK, PAPER_INITIAL_ANGLE, ROLL_OFF_BLOCK, SENSOR_BLO
 __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "ROLL_OFF_BLOCK",
            "DIVERGENCE_LIMITS", "Gains", "design_gains", "design_arm", "plant_arm",
            "closed_loop", "FusedClosedLoop", "RATE_FILTER", "digital_controller",
+           "continuous_batch_response",
            "SUBSTEP_PHASE",
            "SimulationDiverged", "LoopResponse", "sampled_run_labels", "simulate",
            "linearize_loop", "loop_at_plant_input",

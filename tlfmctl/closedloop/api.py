@@ -14,7 +14,9 @@ from ..params import check_bool, check_positive, check_real
 from ..registry import controller_spec
 from ..sensors import Sensors
 from ..stepping import run_times, sample_grid
+from .batch import BATCH_RTOL, continuous_batch_response
 from .continuous import METHODS, continuous_response
+from .divergence import SimulationDiverged
 from .digital import check_digital_options, create_digital_controller
 from .linear import sampled_closed_loop, sampled_open_loop
 from .sampled import sampled_response
@@ -66,7 +68,7 @@ def _sampled_controller(controller, design, ts, gains, phi, delay, sensors, remo
 
 def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_dt=1e-3,
              gains=None, theta0=None, disturbance=True, saturate=False,
-             trajectory=paper_reference, phi=1.0, method="Radau", rtol=2e-4, atol=None,
+             trajectory=paper_reference, phi=1.0, method="Radau", rtol=None, atol=None,
              ordered=True, plant=None, sensor_points=None, roll_off=None, sample_time=None,
              delay=False, sensors=None, remodel=False, params=None, dt=None):
     """Simulate a closed loop on the full nonlinear arm with `control.input_output_response`.
@@ -111,9 +113,14 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         current of its model's drives, clipped to the plant's current limits, then the
         plant's torque (`TLFMParams.torque_per_amp`).
     method : str
-        solve_ivp method; an implicit one ("Radau", "BDF") for this stiff loop.
-    rtol : float
-        Relative tolerance, in [1e-10, 0.1).
+        solve_ivp method through `control.input_output_response`; an implicit one
+        ("Radau", "BDF") for this stiff loop. Or "RODAS4": the run of the batched
+        continuous engine (`continuous_batch_response` of this plant alone), what a
+        continuous `tlfmctl.studies.monte_carlo` draw is, bit for bit (the same loop,
+        Radau's run to the tolerances; a controller with an array kernel, the disturbance
+        True or False).
+    rtol : float, optional
+        Relative tolerance, in [1e-10, 0.1): default 2e-4, or `BATCH_RTOL` with "RODAS4".
     atol : float or array, optional
         Default: 1e-7 on the joint angles (rad) and rates (rad/s), 1e-9 on the modal
         coordinates (m) and rates (m/s). With rtol = 2e-4 the default run stays within
@@ -192,7 +199,8 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         output_dt = _deprecated_keyword("dt", "output_dt", dt)
     spec, sample_time = _controller_and_sample_time(controller, sample_time, delay)
     T, output_dt = run_times(T, output_dt)
-    rtol = check_real("rtol", rtol)
+    rtol = check_real("rtol", (BATCH_RTOL if method == "RODAS4" else 2e-4) if rtol is None
+                      else rtol)
     if not 1e-10 <= rtol < 0.1:
         raise ValueError(f"rtol must be in [1e-10, 0.1), got {rtol!r} (a smaller one "
                          "makes the implicit solver crawl)")
@@ -227,6 +235,14 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
         gains = design_gains(design, spec.name)
     else:
         gains.check_sample_time(None)
+    if method == "RODAS4":
+        (run,) = continuous_batch_response(
+            design, [plant], gains, spec.name, T=T, output_dt=output_dt, theta0=theta0,
+            disturbance=disturbance, saturate=saturate, trajectory=trajectory, phi=phi,
+            sensor_points=sensor_points, roll_off=roll_off, rtol=rtol, atol=atol)
+        if isinstance(run, SimulationDiverged):
+            raise run
+        return run
     return continuous_response(design, plant, gains, spec.name, T=T, output_dt=output_dt,
                                theta0=theta0, disturbance=disturbance, saturate=saturate,
                                trajectory=trajectory, phi=phi, method=method, rtol=rtol,

@@ -18,9 +18,10 @@ from .wiring import FusedClosedLoop, closed_loop, initial_angles
 IMPLICIT_METHODS = ("Radau", "BDF", "LSODA")
 """The implicit methods of `scipy.integrate.solve_ivp` (handed the fused loop's Jacobian)."""
 
-METHODS = IMPLICIT_METHODS + ("RK45", "RK23", "DOP853")
-"""The methods `simulate` takes (the explicit ones are unstable on the stiff loop at any
-useful step, and there for comparison)."""
+METHODS = IMPLICIT_METHODS + ("RK45", "RK23", "DOP853", "RODAS4")
+"""The methods `simulate` takes: solve_ivp's (the explicit ones are unstable on the stiff
+loop at any useful step, and there for comparison), and "RODAS4", the batched continuous
+engine's (`tlfmctl.closedloop.batch`)."""
 
 
 def continuous_response(design, plant, gains, name, *, T, output_dt, theta0, disturbance,

@@ -446,13 +446,14 @@ class FusedClosedLoop:
                  tau_f, tau]
         return np.concatenate(parts if d is None else parts + [d])
 
-    def signals_at(self, times, states):
+    def signals_at(self, times, states, reference=None):
         """`signals` at many points at once: times (N,) and states (nstates, N) give the
         outputs (noutputs, N), or None when a law of the loop is one's own (no batched
         kernel: `signals` point by point then). The slow and fast laws are the batched
         kernel `tlfmctl.laws.DigitalLawBatch` on the loop's own rates (no filter), the
         other blocks their own functions on arrays, the reference its block point by
-        point: `signals` to round-off (1e-11 relative: the kernel and the IO blocks are
+        point (or `reference`, its outputs (6, N) at `times`, where the caller has them):
+        `signals` to round-off (1e-11 relative: the kernel and the IO blocks are
         written apart, tests/test_digital.py), at a fraction of the cost. The right-hand
         side the integrator follows is `__call__` either way.
 
@@ -470,8 +471,10 @@ class FusedClosedLoop:
             return None
         b, n, empty = self.blocks, self.n, self._empty
         y = b["arm"].outfcn(0.0, states[:2 * n], empty, None)      # C x, every column
-        reference = b["reference"].outfcn
-        ref = np.array([reference(t, empty, empty, None) for t in times]).T
+        if reference is None:
+            block = b["reference"].outfcn
+            reference = np.array([block(t, empty, empty, None) for t in times]).T
+        ref = reference
         joint = np.concatenate([y[0:2], y[n:n + 2]])
         modal = np.concatenate([y[2:n], y[n + 2:2 * n]])
         if self._sensor is not None:
@@ -512,3 +515,18 @@ class FusedClosedLoop:
 def initial_angles(theta0):
     """theta(0) of a run (rad): `theta0`, or the paper's (0.05, 0)."""
     return (PAPER_INITIAL_ANGLE, 0.0) if theta0 is None else check_array("theta0", theta0, (2,))
+
+
+def member_angles(theta0, b):
+    """theta(0) of each of b members, shape (b, 2): the paper's by default, one pair for
+    all or one per member."""
+    if theta0 is None:
+        return np.broadcast_to(initial_angles(None), (b, 2))
+    try:
+        angles = np.broadcast_to(np.asarray(theta0, dtype=float), (b, 2))
+    except (TypeError, ValueError):
+        raise ValueError(f"theta0 must be one pair of angles (rad) or one per member, shape "
+                         f"(2,) or ({b}, 2), got {theta0!r}") from None
+    if not np.all(np.isfinite(angles)):
+        raise ValueError(f"theta0 must be finite, got {theta0!r}")
+    return angles
