@@ -333,6 +333,48 @@ def bench_engine(batch=256, serial=3):
           f"(engine / model evaluations {batched / bare:.2f})")
 
 
+def bench_continuous_engine(batch=64, serial=3):
+    """The batched continuous engine against the serial Radau runs it replaces (what
+    simulate() does), per member, on Monte-Carlo plants of one mode count."""
+    from tlfmctl import TLFM, simulate
+    from tlfmctl.closedloop import SimulationDiverged, continuous_batch_response, design_gains
+    from tlfmctl.studies.robustness import (_monte_carlo_bounds, _monte_carlo_draws,
+                                            monte_carlo_plant)
+
+    arm = TLFM()
+    gains = design_gains(arm)
+    for modes in (2, 4):
+        draws = _monte_carlo_draws(batch, 0, _monte_carlo_bounds(
+            {"modes_1": (modes, modes), "modes_2": (modes, modes)}))
+        plants = [monte_carlo_plant(arm.params, d) for d in draws]
+        start = time.perf_counter()
+        runs = continuous_batch_response(arm, plants, gains, T=10.0)
+        batched = time.perf_counter() - start
+        start = time.perf_counter()
+        for p in plants[:serial]:
+            try:
+                simulate("composite", T=10.0, arm=arm, gains=gains, plant=p)
+            except SimulationDiverged:
+                pass
+        single = (time.perf_counter() - start) / serial
+        start = time.perf_counter()
+        for p in plants[:serial]:
+            try:
+                simulate("composite", T=10.0, arm=arm, gains=gains, plant=p, method="RODAS4")
+            except SimulationDiverged:
+                pass
+        alone = (time.perf_counter() - start) / serial
+        print(f"Batched continuous engine: {batch} Monte-Carlo plants with {modes} modes per "
+              f"link, the 10 s paper run ({sum(isinstance(r, Exception) for r in runs)} "
+              f"diverged)")
+        print(f"  batch of {batch}                   {batched:8.2f} s   "
+              f"({batched / batch:.3f} s per member)")
+        print(f"  serial simulate() (Radau), {serial}   {single:8.2f} s per member   "
+              f"(batched {single * batch / batched:.1f} x faster per member)")
+        print(f"  method='RODAS4', a batch of one {alone:8.2f} s per member   "
+              f"(Radau / RODAS4 alone {single / alone:.2f})")
+
+
 def bench_digital_monte_carlo(draws=1000, workers=2):
     """The rig's robustness question: the digital composite at 500 Hz on `draws` plants
     with 2 modes per link, through the batched engine on `workers` processes."""
@@ -453,7 +495,7 @@ def bench_monte_carlo(draws=16, pool=True):
     print(f"Monte Carlo, {draws} draws of the paper scenario (10 s each, composite; the nominal "
           f"controller on drawn plants, {min(modes)}-{max(modes)} modes in all)")
     print(f"  serial                        {serial_time:8.1f} s   "
-          f"({serial_time / draws:.2f} s per draw)")
+          f"({serial_time / draws:.2f} s per draw; the draws of a mode count batched)")
     if not pool:
         return
     with ProcessPoolExecutor(max_workers=2) as executor:
@@ -475,6 +517,7 @@ def main():
     bench_simulation()
     bench_rig(fit_time="--quick" not in sys.argv)
     bench_engine(64 if "--quick" in sys.argv else 256)
+    bench_continuous_engine(16 if "--quick" in sys.argv else 64)
     if "--quick" in sys.argv:
         bench_monte_carlo(4, pool=False)
     else:

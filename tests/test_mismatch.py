@@ -109,14 +109,20 @@ def test_the_slow_torque_is_the_design_models_smc_on_the_recorded_signals(heavy_
 
 @pytest.mark.slow
 def test_a_monte_carlo_draw_is_the_direct_run_exactly():
-    """(c) Draw i of monte_carlo equals simulate(plant=result.plant(i)), bit for bit."""
+    """(c) Draw i of monte_carlo equals simulate(plant=result.plant(i),
+    method="RODAS4") bit for bit (a batch of one: each draw has its own mode counts
+    here), and Radau's simulate to its tolerance: the tip after 2 s within 1e-4 of it,
+    relative (measured: 1e-5)."""
     mc = monte_carlo(2, T=2.1, seed=5)
     for i in range(2):
         plant = mc.plant(i)
         assert plant.n_modes == (mc.draws[i]["modes_1"], mc.draws[i]["modes_2"])
-        r = simulate("composite", T=2.1, arm=TLFM(mc.params, mc.n_modes), gains=mc.gains,
-                     plant=plant)
+        run = dict(T=2.1, arm=TLFM(mc.params, mc.n_modes), gains=mc.gains, plant=plant)
+        r = simulate("composite", method="RODAS4", **run)
         assert run_metrics(r, plant.params) == mc.metrics[i]
+        key = "max_abs_tip_deflection_after_2s_m"
+        radau = run_metrics(simulate("composite", **run), plant.params)[key]
+        np.testing.assert_allclose(mc.metrics[i][key], radau, rtol=1e-4)
     assert mc.stable_fraction == 1.0
     assert mc.plot().axes.shape == (3, 4)
     told = monte_carlo(1, T=2.1, seed=5, controller_model="plant")

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._plotting import axes_grid, control_plot
-from ..closedloop import (SimulationDiverged, design_gains, linearize_loop,
-                          linearize_sampled_loop, simulate)
+from ..closedloop import (SimulationDiverged, continuous_batch_response, design_gains,
+                          linearize_loop, linearize_sampled_loop, simulate)
 from ..engine import member_estimators, sampled_runs
-from ..laws import check_output_delay
+from ..laws import check_output_delay, has_kernel
 from ..model import TLFM
 from ..modes import MAX_MODES
 from ..params import (TLFMParams, check_bool, check_count, check_instance, check_positive,
@@ -230,6 +230,32 @@ def _monte_carlo_draw(params, n_modes, draw, gains, controller, T, controller_mo
     return run_metrics(response, plant.params), None, max_real
 
 
+def _continuous_chunk(params, n_modes, draws, gains, controller, T, controller_model,
+                      saturate=False):
+    """Continuous draws of one mode count through the batched continuous engine
+    (`tlfmctl.closedloop.continuous_batch_response`, each member bit for bit its own run
+    in any batch): (metrics, diverged, max_real) per draw, as `_monte_carlo_draw`
+    gives them."""
+    with blas_held():
+        plants = [monte_carlo_plant(params, draw) for draw in draws]
+        nominal = TLFM(params, n_modes)
+        designs = [nominal if controller_model == "nominal" else TLFM(p.params, n_modes)
+                   for p in plants]
+        rates = []
+        for design, plant in zip(designs, plants):
+            try:
+                lin = linearize_loop(design, gains, (np.pi / 4, np.pi / 6),
+                                     controller=controller, plant=plant)
+                rates.append(float(lin.poles().real.max()))
+            except np.linalg.LinAlgError:   # numerics of this draw; a ValueError is a bug
+                rates.append(float("nan"))
+        runs = continuous_batch_response(designs, plants, gains, controller, T=T,
+                                         saturate=saturate)
+    return [({}, str(run), rate) if isinstance(run, SimulationDiverged)
+            else (run_metrics(run, plant.params), None, rate)
+            for run, plant, rate in zip(runs, plants, rates)]
+
+
 def draw_sensors(sensors, i):
     """The sensors of Monte Carlo draw `i`: `sensors` with the seed ``sensors.seed + i``
     (each draw its own noise, the same whichever executor runs it)."""
@@ -308,9 +334,13 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
     each link's EI, the elbow mass, the modal damping and the plant's mode count, drawn
     uniformly within `ranges`), run in the paper's scenario and linearised at rest at
     the final configuration. Draw i is exactly ``simulate(controller, T=T,
-    arm=TLFM(params, n_modes), gains=result.gains, plant=result.plant(i))``. All draws
-    come from one seeded generator in the caller, so the numbers are the same whichever
-    executor runs the draws.
+    arm=TLFM(params, n_modes), gains=result.gains, plant=result.plant(i),
+    method="RODAS4")``: the draws of each plant mode count run through the batched
+    continuous engine (`tlfmctl.closedloop.continuous_batch_response`, a member the same
+    bit for bit in any batch), which solves the loop as Radau's ``simulate`` does, to the
+    same tolerances; a controller without an array kernel runs each draw through
+    ``simulate`` itself. All draws come from one seeded generator in the caller, so the
+    numbers are the same whichever executor runs the draws.
 
     Parameters
     ----------
@@ -348,8 +378,8 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
     delay : bool
         With `sample_time`: one sample of computation delay.
     chunk : int
-        With `sample_time`: draws per batch, and per job given to `executor` (the same
-        numbers whatever runs them).
+        Draws per batch (continuous: of one plant mode count), and per job given to
+        `executor` (the same numbers whatever runs them).
     feedback : {"state", "output"}
         With `sample_time`: ``"output"`` runs the controller on the rig's readings
         through its Kalman filter (``digital_controller(feedback="output")``), draw i
@@ -412,7 +442,7 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
                              f"than the design model's {c} on that link: start it at {c} or "
                              f"more")
     draws = _monte_carlo_draws(n_draws, seed, bounds)
-    if sample_time is None:
+    if sample_time is None and not has_kernel(controller_spec(controller)):
         jobs = [(params, design.n_modes, draw, gains, controller, T, controller_model,
                  saturate) for draw in draws]
         # a draw whose worker fails (not a diverged run: a crash, a lost worker) is
@@ -420,6 +450,24 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
         results = [_failed_draw(r) if isinstance(r, Exception) else r
                    for r in run_jobs(_monte_carlo_draw, jobs, executor, keep_errors=True,
                                        progress=progress, desc="monte_carlo")]
+    elif sample_time is None:
+        # the draws of each plant mode count in batches of at most `chunk`, a batch a job
+        # (a member is its own run in any batch: the numbers do not depend on them)
+        groups = {}
+        for i, draw in enumerate(draws):
+            groups.setdefault((draw["modes_1"], draw["modes_2"]), []).append(i)
+        parts = [g[j:j + chunk] for g in groups.values() for j in range(0, len(g), chunk)]
+        jobs = [(params, design.n_modes, [draws[i] for i in part], gains, controller, T,
+                 controller_model, saturate) for part in parts]
+        results = [None] * len(draws)
+        for part, rows in zip(parts, run_jobs(_continuous_chunk, jobs, executor,
+                                                keep_errors=True, progress=progress,
+                                                desc="monte_carlo",
+                                                sizes=[len(p) for p in parts])):
+            if isinstance(rows, Exception):
+                rows = [_failed_draw(rows)] * len(part)
+            for i, row in zip(part, rows):
+                results[i] = row
     else:
         jobs = [(params, design.n_modes, draws[i:i + chunk], gains, controller, T,
                  controller_model, sample_time, delay, chunk,

@@ -9,7 +9,8 @@ import numpy as np
 
 from .._plotting import axes_grid, control_plot
 from ..closedloop import (FusedClosedLoop, PAPER_INITIAL_ANGLE, SimulationDiverged,
-                          design_gains, linearize_loop, simulate)
+                          continuous_batch_response, design_gains, linearize_loop,
+                          simulate)
 from ..model import TLFM
 from ..modes import MAX_MODES
 from ..params import TLFMParams, check_instance, check_positive, check_real
@@ -140,7 +141,9 @@ def _higher_mode_poles(lin, design, plant):
     return rows
 
 
-def _spillover_case(params, design_modes, gains, roll_off, plant_modes, points, grid, T):
+def _spillover_case(params, design_modes, gains, roll_off, plant_modes, points, grid):
+    """The linear part of one spillover case: (the largest real part at rest over
+    `grid`, the largest at the scenario's first instant, the higher modes' poles)."""
     with blas_held():
         design = TLFM(params, design_modes)
         plant = TLFM(params, plant_modes)
@@ -156,12 +159,21 @@ def _spillover_case(params, design_modes, gains, roll_off, plant_modes, points, 
         x0 = np.zeros(2 * plant.n_dof + (0 if roll_off is None else 2))
         x0[0] = PAPER_INITIAL_ANGLE
         start = float(np.linalg.eigvals(fused.jacobian(0.0, x0)).real.max())
-    try:
-        response = simulate("composite", T=T, arm=design, gains=gains, **loop)
-    except SimulationDiverged as error:
-        return worst, start, higher, np.full(2, np.nan), str(error)
-    metrics = run_metrics(response, params)
-    return worst, start, higher, np.array(metrics["max_abs_tip_deflection_after_2s_m"]), None
+    return worst, start, higher
+
+
+def _spillover_runs(params, design_modes, gains, points, plant_modes, roll_off, T):
+    """The runs of spillover cases on one plant and roll-off, one batch of the batched
+    continuous engine (`gains` and `points` one per case): per case (the tips' largest
+    deflection after 2 s, or NaN, and the error of a diverged run or None)."""
+    with blas_held():
+        plant = TLFM(params, plant_modes)
+        runs = continuous_batch_response(TLFM(params, design_modes), [plant] * len(gains),
+                                         list(gains), sensor_points=list(points),
+                                         roll_off=roll_off, T=T)
+    return [(np.full(2, np.nan), str(run)) if isinstance(run, SimulationDiverged) else
+            (np.array(run_metrics(run, params)["max_abs_tip_deflection_after_2s_m"]), None)
+            for run in runs]
 
 
 def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
@@ -176,7 +188,11 @@ def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
     modes leak into) and one plant (the same parameters with `plant_modes` modes per
     link). Each case is linearised at rest over `theta2` (the whole loop,
     `tlfmctl.closedloop.linearize_loop`), its Jacobian taken at the scenario's first
-    instant, and simulated in the paper's scenario.
+    instant, and simulated in the paper's scenario: the cases on one plant with one
+    roll-off in one batch of the batched continuous engine
+    (`tlfmctl.closedloop.continuous_batch_response`; a case's run is
+    ``simulate("composite", ..., method="RODAS4")`` bit for bit, Radau's to the
+    tolerances).
 
     Parameters
     ----------
@@ -260,17 +276,29 @@ def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
              for p in range(len(counts))]
     names = list(gains_of)
     jobs = [(arm.params, arm.n_modes, gains_of[names[d]], roll_offs[names[d]], counts[p],
-             sensing[s], grid, T) for d, s, p in cases]
+             sensing[s], grid) for d, s, p in cases]
+    # the runs: the cases on one plant with one roll-off in one batch
+    batches = {}
+    for case in cases:
+        batches.setdefault((case[2], roll_offs[names[case[0]]]), []).append(case)
+    members = list(batches.values())
+    run_args = [(arm.params, arm.n_modes, [gains_of[names[d]] for d, _, _ in batch],
+                 [sensing[s] for _, s, _ in batch], counts[p], roll_off, T)
+                for (p, roll_off), batch in batches.items()]
     results = run_jobs(_spillover_case, jobs, executor, progress=progress,
-                       desc="spillover_study")
+                       desc="spillover_study (linear)")
+    ran = run_jobs(_spillover_runs, run_args, executor, progress=progress,
+                   desc="spillover_study (runs)", sizes=[len(b) for b in members])
     shape3 = (len(names), len(sensing), len(counts))
     max_real, start = np.empty(shape3), np.empty(shape3)
     higher = np.empty(shape3, dtype=object)
     tips = np.empty(shape3 + (2,))
     errors = np.empty(shape3, dtype=object)
-    for case, (worst, first, modes, tip, error) in zip(cases, results):
-        max_real[case], start[case], tips[case], errors[case] = worst, first, tip, error
-        higher[case] = modes
+    for case, (worst, first, modes) in zip(cases, results):
+        max_real[case], start[case], higher[case] = worst, first, modes
+    for batch, rows in zip(members, ran):
+        for case, (tip, error) in zip(batch, rows):
+            tips[case], errors[case] = tip, error
     return SpilloverResult(designs=names, sensing=labels, plant_modes=counts, theta2=grid,
                            gain_norm=np.array([np.linalg.norm(gains_of[n].k, 2)
                                                for n in names]),
