@@ -8,8 +8,8 @@ import pytest
 from scipy.integrate import quad
 
 from tlfmctl import TLFM, TLFMParams
-from tlfmctl.closedloop import (SENSOR_BLOCK, FusedClosedLoop, closed_loop, design_gains,
-                                linearize_loop, loop_at_plant_input, simulate)
+from tlfmctl.closedloop import (BATCH_MIN, SENSOR_BLOCK, FusedClosedLoop, closed_loop,
+                                design_gains, linearize_loop, loop_at_plant_input, simulate)
 from tlfmctl.controllers import modal_map, paper_reference, smc_system
 from tlfmctl.modes import arm_modes, mode_projection
 from tlfmctl.studies import (closed_loop_sweep, model_mismatch, monte_carlo,
@@ -110,19 +110,28 @@ def test_the_slow_torque_is_the_design_models_smc_on_the_recorded_signals(heavy_
 @pytest.mark.slow
 def test_a_monte_carlo_draw_is_the_direct_run_exactly():
     """(c) Draw i of monte_carlo equals simulate(plant=result.plant(i),
-    method="RODAS4") bit for bit (a batch of one: each draw has its own mode counts
-    here), and Radau's simulate to its tolerance: the tip after 2 s within 1e-4 of it,
-    relative (measured: 1e-5)."""
+    method=result.methods[i]) bit for bit: Radau for a mode count drawn fewer than
+    BATCH_MIN times, else the batched continuous engine ("RODAS4"), which is Radau's run
+    to its tolerance (the tip after 2 s within 1e-4 relative; measured: 1e-5)."""
     mc = monte_carlo(2, T=2.1, seed=5)
+    assert mc.methods == ["Radau", "Radau"]   # two mode counts, one draw each
     for i in range(2):
         plant = mc.plant(i)
         assert plant.n_modes == (mc.draws[i]["modes_1"], mc.draws[i]["modes_2"])
-        run = dict(T=2.1, arm=TLFM(mc.params, mc.n_modes), gains=mc.gains, plant=plant)
-        r = simulate("composite", method="RODAS4", **run)
+        r = simulate("composite", T=2.1, arm=TLFM(mc.params, mc.n_modes), gains=mc.gains,
+                     plant=plant)
         assert run_metrics(r, plant.params) == mc.metrics[i]
-        key = "max_abs_tip_deflection_after_2s_m"
-        radau = run_metrics(simulate("composite", **run), plant.params)[key]
-        np.testing.assert_allclose(mc.metrics[i][key], radau, rtol=1e-4)
+    ranges = {"modes_1": (2, 2), "modes_2": (2, 2)}
+    batched = monte_carlo(BATCH_MIN, T=2.1, seed=5, ranges=ranges)
+    assert batched.methods == ["RODAS4"] * BATCH_MIN
+    key = "max_abs_tip_deflection_after_2s_m"
+    for i in (0, BATCH_MIN - 1):
+        run = dict(T=2.1, arm=TLFM(mc.params, mc.n_modes), gains=mc.gains,
+                   plant=batched.plant(i))
+        r = simulate("composite", method="RODAS4", **run)
+        assert run_metrics(r, batched.plant(i).params) == batched.metrics[i]
+        radau = run_metrics(simulate("composite", **run), batched.plant(i).params)[key]
+        np.testing.assert_allclose(batched.metrics[i][key], radau, rtol=1e-4)
     assert mc.stable_fraction == 1.0
     assert mc.plot().axes.shape == (3, 4)
     told = monte_carlo(1, T=2.1, seed=5, controller_model="plant")

@@ -54,7 +54,7 @@ from .tuning import REACHING_SCAN, design_gains
 from .wiring import (FAST_BLOCK, PAPER_INITIAL_ANGLE, ROLL_OFF_BLOCK, SENSOR_BLOCK,
                      SLOW_BLOCK, FusedClosedLoop, closed_loop, design_arm, initial_angles,
                      plant_arm, same_model)
-from .batch import continuous_batch_response
+from .batch import BATCH_MIN, continuous_batch_response, continuous_runs
 
 # CONTROLLERS, PAPER_ALPHA, PAPER_RHO, FAST_DECAY and FAST_DAMPING are importable from
 # here as in 0.1; they live in (and are documented with) tlfmctl.registry, the stepping
@@ -62,7 +62,7 @@ from .batch import continuous_batch_response
 __all__ = ["PAPER_INITIAL_ANGLE", "SLOW_BLOCK", "FAST_BLOCK", "SENSOR_BLOCK", "ROLL_OFF_BLOCK",
            "DIVERGENCE_LIMITS", "Gains", "design_gains", "design_arm", "plant_arm",
            "closed_loop", "FusedClosedLoop", "RATE_FILTER", "digital_controller",
-           "continuous_batch_response",
+           "BATCH_MIN", "continuous_batch_response", "continuous_runs",
            "SUBSTEP_PHASE",
            "SimulationDiverged", "LoopResponse", "sampled_run_labels", "simulate",
            "linearize_loop", "loop_at_plant_input",

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._plotting import axes_grid, control_plot
-from ..closedloop import (SimulationDiverged, continuous_batch_response, design_gains,
+from ..closedloop import (SimulationDiverged, continuous_runs, design_gains,
                           linearize_loop, linearize_sampled_loop, simulate)
 from ..engine import member_estimators, sampled_runs
 from ..laws import check_output_delay, has_kernel
@@ -116,6 +116,9 @@ class MonteCarloResult:
         Each run's length (s).
     saturate : bool or "current"
         The runs' saturation (`simulate`'s).
+    methods : list of str or None
+        Continuous: the integrator of each draw's run, ``simulate``'s `method` that gives
+        it bit for bit ("RODAS4": the batched continuous engine; "Radau"); None digital.
     """
 
     draws: list
@@ -133,6 +136,7 @@ class MonteCarloResult:
     sensors: object = None
     T: float = None
     saturate: object = False
+    methods: list = None
 
     def column(self, name, index):
         """One metric of one joint/link over the draws (NaN where the run diverged)."""
@@ -232,10 +236,10 @@ def _monte_carlo_draw(params, n_modes, draw, gains, controller, T, controller_mo
 
 def _continuous_chunk(params, n_modes, draws, gains, controller, T, controller_model,
                       saturate=False):
-    """Continuous draws of one mode count through the batched continuous engine
-    (`tlfmctl.closedloop.continuous_batch_response`, each member bit for bit its own run
-    in any batch): (metrics, diverged, max_real) per draw, as `_monte_carlo_draw`
-    gives them."""
+    """Continuous draws of one mode count, one batch of the batched continuous engine
+    (`tlfmctl.closedloop.continuous_runs`: Radau one at a time for fewer than
+    `BATCH_MIN`): (metrics, diverged, max_real, method) per draw, as `_monte_carlo_draw`
+    gives them with the method that ran them."""
     with blas_held():
         plants = [monte_carlo_plant(params, draw) for draw in draws]
         nominal = TLFM(params, n_modes)
@@ -249,10 +253,10 @@ def _continuous_chunk(params, n_modes, draws, gains, controller, T, controller_m
                 rates.append(float(lin.poles().real.max()))
             except np.linalg.LinAlgError:   # numerics of this draw; a ValueError is a bug
                 rates.append(float("nan"))
-        runs = continuous_batch_response(designs, plants, gains, controller, T=T,
-                                         saturate=saturate)
-    return [({}, str(run), rate) if isinstance(run, SimulationDiverged)
-            else (run_metrics(run, plant.params), None, rate)
+        runs, method = continuous_runs(designs, plants, gains, controller, T=T,
+                                       saturate=saturate)
+    return [({}, str(run), rate, method) if isinstance(run, SimulationDiverged)
+            else (run_metrics(run, plant.params), None, rate, method)
             for run, plant, rate in zip(runs, plants, rates)]
 
 
@@ -335,12 +339,13 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
     uniformly within `ranges`), run in the paper's scenario and linearised at rest at
     the final configuration. Draw i is exactly ``simulate(controller, T=T,
     arm=TLFM(params, n_modes), gains=result.gains, plant=result.plant(i),
-    method="RODAS4")``: the draws of each plant mode count run through the batched
-    continuous engine (`tlfmctl.closedloop.continuous_batch_response`, a member the same
-    bit for bit in any batch), which solves the loop as Radau's ``simulate`` does, to the
-    same tolerances; a controller without an array kernel runs each draw through
-    ``simulate`` itself. All draws come from one seeded generator in the caller, so the
-    numbers are the same whichever executor runs the draws.
+    method=result.methods[i])``: the draws of a plant mode count drawn
+    `tlfmctl.closedloop.BATCH_MIN` times or more run through the batched continuous
+    engine (`tlfmctl.closedloop.continuous_batch_response`, method "RODAS4", a member the
+    same bit for bit in any batch), which solves the loop as Radau does, to the same
+    tolerances; the others, and a controller without an array kernel, through Radau one
+    at a time, as ``simulate`` runs them. All draws come from one seeded generator
+    in the caller, so the numbers are the same whichever executor runs the draws.
 
     Parameters
     ----------
@@ -452,7 +457,8 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
                                        progress=progress, desc="monte_carlo")]
     elif sample_time is None:
         # the draws of each plant mode count in batches of at most `chunk`, a batch a job
-        # (a member is its own run in any batch: the numbers do not depend on them)
+        # (a member is its own run in any batch: the numbers do not depend on them, but
+        # for a mode count drawn fewer than BATCH_MIN times, which Radau runs)
         groups = {}
         for i, draw in enumerate(draws):
             groups.setdefault((draw["modes_1"], draw["modes_2"]), []).append(i)
@@ -483,8 +489,11 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
             if isinstance(rows, Exception):
                 rows = [_failed_draw(rows)] * len(job[2])
             results.extend(rows)
+    methods = [r[3] if len(r) > 3 else ("Radau" if sample_time is None else None)
+               for r in results]
     return MonteCarloResult(draws=draws, metrics=[r[0] for r in results],
                             diverged=[r[1] for r in results], controller=controller,
+                            methods=methods,
                             seed=seed, max_real=np.array([r[2] for r in results]),
                             params=params, n_modes=design.n_modes, gains=gains,
                             controller_model=controller_model, sample_time=sample_time,

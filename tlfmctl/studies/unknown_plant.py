@@ -9,8 +9,7 @@ import numpy as np
 
 from .._plotting import axes_grid, control_plot
 from ..closedloop import (FusedClosedLoop, PAPER_INITIAL_ANGLE, SimulationDiverged,
-                          continuous_batch_response, design_gains, linearize_loop,
-                          simulate)
+                          continuous_runs, design_gains, linearize_loop, simulate)
 from ..model import TLFM
 from ..modes import MAX_MODES
 from ..params import TLFMParams, check_instance, check_positive, check_real
@@ -164,13 +163,14 @@ def _spillover_case(params, design_modes, gains, roll_off, plant_modes, points, 
 
 def _spillover_runs(params, design_modes, gains, points, plant_modes, roll_off, T):
     """The runs of spillover cases on one plant and roll-off, one batch of the batched
-    continuous engine (`gains` and `points` one per case): per case (the tips' largest
-    deflection after 2 s, or NaN, and the error of a diverged run or None)."""
+    continuous engine (`tlfmctl.closedloop.continuous_runs`; `gains` and `points` one
+    per case): per case (the tips' largest deflection after 2 s, or NaN, and the error
+    of a diverged run or None)."""
     with blas_held():
         plant = TLFM(params, plant_modes)
-        runs = continuous_batch_response(TLFM(params, design_modes), [plant] * len(gains),
-                                         list(gains), sensor_points=list(points),
-                                         roll_off=roll_off, T=T)
+        runs, _ = continuous_runs(TLFM(params, design_modes), [plant] * len(gains),
+                                  list(gains), sensor_points=list(points),
+                                  roll_off=roll_off, T=T)
     return [(np.full(2, np.nan), str(run)) if isinstance(run, SimulationDiverged) else
             (np.array(run_metrics(run, params)["max_abs_tip_deflection_after_2s_m"]), None)
             for run in runs]
@@ -190,9 +190,9 @@ def spillover_study(arm=None, designs=None, *, plant_modes=(2, 3, 4),
     `tlfmctl.closedloop.linearize_loop`), its Jacobian taken at the scenario's first
     instant, and simulated in the paper's scenario: the cases on one plant with one
     roll-off in one batch of the batched continuous engine
-    (`tlfmctl.closedloop.continuous_batch_response`; a case's run is
-    ``simulate("composite", ..., method="RODAS4")`` bit for bit, Radau's to the
-    tolerances).
+    (`tlfmctl.closedloop.continuous_runs`: a case's run is ``simulate("composite", ...,
+    method="RODAS4")`` bit for bit, Radau's to the tolerances; Radau's itself for fewer
+    than `tlfmctl.closedloop.BATCH_MIN` such cases).
 
     Parameters
     ----------
