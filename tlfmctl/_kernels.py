@@ -296,6 +296,24 @@ def _friction_slope(c, v):
     return c * (1.0 - t * t) / _V_S
 
 
+@numba.njit(cache=True, inline="always")
+def _moved_qdd(arm, y, col, tau0, tau1, out, mass, g, forms, moved, g_moved, forms_moved):
+    """q'' at y, a state moved from x in its entry `col` alone, into `out`, as `_qdd`
+    computes it operation for operation, from the parts that move: a position column
+    moves the mass (into `moved`, `g_moved`) and not x's forms, a rate column the forms
+    (into `forms_moved`) and not x's mass (`mass`: x's Cholesky factor, `g`)."""
+    n = y.shape[0] // 2
+    if col < n:
+        _mass(arm, y[:n], moved, g_moved)
+        _forces(arm, y[:n], y[n:], tau0, tau1, out, g_moved, forms)
+        _cholesky(moved)
+        _solve(moved, out)
+    else:
+        _forms(arm, y[n:], forms_moved)
+        _forces(arm, y[:n], y[n:], tau0, tau1, out, g, forms_moved)
+        _solve(mass, out)
+
+
 @numba.njit(cache=True)
 def ros2_matrix(n0, nt, ht, k, d, c, hti, x, tau, h):
     """What ROS2's steps in a sample are built from, for every member at the sample's
@@ -349,17 +367,8 @@ def ros2_matrix(n0, nt, ht, k, d, c, hti, x, tau, h):
             for sign in range(2):
                 y[col] = xi[col] + e if sign == 0 else xi[col] - e
                 out = plus if sign == 0 else minus
-                # q'' at y as `_qdd`, operation for operation: a position column moves
-                # the mass and not the forms, a rate column the forms and not the mass
-                if col < n:
-                    _mass(arm, y[:n], moved, g_moved)
-                    _forces(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], out, g_moved, forms)
-                    _cholesky(moved)
-                    _solve(moved, out)
-                else:
-                    _forms(arm, y[n:], forms_moved)
-                    _forces(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], out, g, forms_moved)
-                    _solve(mass, out)
+                _moved_qdd(arm, y, col, tau[i, 0], tau[i, 1], out, mass, g, forms, moved,
+                           g_moved, forms_moved)
             for j in range(n):
                 jac[i, j, col] = (plus[j] - minus[j]) / (2 * e)
                 a[n + j, col] -= gh * jac[i, j, col]
@@ -413,15 +422,8 @@ def qdd_jacobian(n0, nt, ht, k, d, c, hti, x, tau):
                 y[j] = xi[j]
             y[col] = xi[col] + e
             e = y[col] - xi[col]          # the step as represented
-            if col < n:
-                _mass(arm, y[:n], moved, g_moved)
-                _forces(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], out, g_moved, forms)
-                _cholesky(moved)
-                _solve(moved, out)
-            else:
-                _forms(arm, y[n:], forms_moved)
-                _forces(arm, y[:n], y[n:], tau[i, 0], tau[i, 1], out, g, forms_moved)
-                _solve(mass, out)
+            _moved_qdd(arm, y, col, tau[i, 0], tau[i, 1], out, mass, g, forms, moved,
+                       g_moved, forms_moved)
             for j in range(n):
                 jac[i, j, col] = (out[j] - base[j]) / e
         for col in range(2):
