@@ -930,3 +930,32 @@ def test_the_sensor_study_and_the_fronts_give_the_same_numbers_on_a_process_pool
     assert all(r.get("error") is None for r in front.rows)
     with pytest.raises(ValueError, match="executor must be None"):
         tracking_front(executor="two")
+
+
+def test_the_studies_on_the_rig_s_terms_refuse_a_short_run_and_a_bad_progress_first(
+        monkeypatch):
+    """A run of 2 s or less cannot give the square waves' metrics (the joints after 2 s:
+    a numpy zero-size error before), and a progress that is not one is named: both before
+    any design (a design here would raise)."""
+    from tlfmctl.rig import fronts, sensing, tracking_front
+
+    short = RUN.window(0.0, 1.5)
+
+    def no_design(*args, **kwargs):
+        raise AssertionError("designed before checking its inputs")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(sensing, "design_gains", no_design)
+        patch.setattr(fronts, "design_gains", no_design)
+        with pytest.raises(ValueError, match=r"run must be longer than 2 s .* of 1.498 s"):
+            sensor_study(run=short, controllers=("rigid_only",))
+        with pytest.raises(ValueError, match="run must be longer than 2 s"):
+            tracking_front(run=short, controllers=("rigid_only",))
+        with pytest.raises(ValueError, match="progress must be None, True, False or a "):
+            sensor_study(progress="bars")
+        with pytest.raises(ValueError, match="progress must be None, True, False or a "):
+            tracking_front(progress=1)
+    # the square waves are the short run's only use: the paper's scenario still runs
+    paper = sensor_study(run=short, controllers=("rigid_only",), scenarios=("paper",),
+                         attribution=False, delay_margins=False)
+    assert [r["scenario"] for r in paper.rows] == ["paper", "paper"]

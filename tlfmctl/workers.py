@@ -19,6 +19,7 @@ from threadpoolctl import ThreadpoolController
 from .params import check_count
 
 __all__ = ["process_pool", "PARENT_POLL", "one_blas_thread", "blas_held", "Progress",
+           "check_progress",
            "PROGRESS_DELAY", "PROGRESS_LINE_EVERY"]
 
 _CONTROLLER = {"modules": -1, "controller": None}
@@ -135,6 +136,15 @@ def _in_notebook():
     return shell is not None and "IPKernelApp" in getattr(shell, "config", {})
 
 
+def check_progress(progress):
+    """`progress` as a study takes it (`Progress`), or a ValueError naming it: None, True,
+    False or a callable taking a line of text. A study checks it before its work."""
+    if not (progress is None or isinstance(progress, bool) or callable(progress)):
+        raise ValueError("progress must be None, True, False or a callable taking a "
+                         f"line of text, got {progress!r}")
+    return progress
+
+
 class Progress:
     """How far a study has come: a tqdm bar in a terminal or a notebook, progress lines
     on stderr where there is none (a log, CI), or nothing.
@@ -165,9 +175,7 @@ class Progress:
     def __init__(self, total, desc, progress=None, stream=None):
         import sys
 
-        if not (progress is None or isinstance(progress, bool) or callable(progress)):
-            raise ValueError("progress must be None, True, False or a callable taking a "
-                             f"line of text, got {progress!r}")
+        check_progress(progress)
         self.total, self.desc, self.done = int(total), str(desc), 0
         self._stream = sys.stderr if stream is None else stream
         self._say = progress if callable(progress) else self._print

@@ -185,7 +185,7 @@ def tracking_front(params=None, *, run=None, bandwidths=FRONT_BANDWIDTHS,
     -------
     TrackingFront
     """
-    params, run, sensors = rig_inputs(params, run, sensors)
+    params, run, sensors = rig_inputs(params, run, sensors, progress)
     check_executor(executor)
     bandwidths = [None if b is None else check_positive(f"bandwidths[{i}]", b, "Hz")
                   for i, b in enumerate(bandwidths)]

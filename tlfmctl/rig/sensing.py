@@ -19,6 +19,7 @@ from ..estimation import design_estimator
 from ..model import TLFM
 from ..params import IDENTIFIED_PARAMS, TLFMParams, check_array, check_instance, check_real
 from ..sensors import Sensors, gauge_matrix
+from ..workers import check_progress
 from ..studies.jobs import check_executor, run_jobs
 from ..studies import (MonteCarloResult, digital_delay_margin, reference_moves, run_metrics,
                        step_metrics, step_settling)
@@ -293,15 +294,22 @@ def _scene(scenario, reference, duration):
     return dict(T=10.0, trajectory=paper_reference)
 
 
-def rig_inputs(params, run, sensors):
+def rig_inputs(params, run, sensors, progress=None, square_waves=True):
     """The arm, the run and the sensors of a study on the rig's terms (`sensor_study`,
-    `tlfmctl.rig.tracking_front`), checked: default the identified arm, the shipped run
-    and `Sensors()`."""
+    `tlfmctl.rig.tracking_front`), checked (and its `progress`), before any design:
+    default the identified arm, the shipped run and `Sensors()`. With `square_waves` the
+    run's references are run, and the run must be longer than 2 s: the metrics read the
+    joints after 2 s."""
+    check_progress(progress)
     params = IDENTIFIED_PARAMS if params is None else params
     check_instance("params", params, TLFMParams)
     run = load_run("quanser_2dsfl_fsf") if run is None else run
     if not isinstance(run, RigRun):
         raise ValueError(f"run must be a RigRun, got {type(run).__name__}")
+    length = float(run.t[-1] - run.t[0])
+    if square_waves and length <= 2.0:
+        raise ValueError(f"run must be longer than 2 s (the square waves' metrics read the "
+                         f"joints after 2 s), got the run {run.name!r} of {length:g} s")
     sensors = Sensors() if sensors is None else sensors
     if not isinstance(sensors, Sensors):
         raise ValueError(f"sensors must be a Sensors, got {type(sensors).__name__}")
@@ -376,11 +384,12 @@ def sensor_study(params=None, *, run=None, sensors=None, controllers=("composite
     -------
     SensorStudy
     """
-    params, run, sensors = rig_inputs(params, run, sensors)
-    check_executor(executor)
     unknown = [s for s in scenarios if s not in SENSOR_SCENARIOS]
     if unknown:
         raise ValueError(f"scenarios must be of {SENSOR_SCENARIOS}, got {unknown}")
+    params, run, sensors = rig_inputs(params, run, sensors, progress,
+                                      square_waves="square_waves" in scenarios)
+    check_executor(executor)
     say = progress if callable(progress) else (lambda text: None)
     design = TLFM(design_params(params))
     plant = TLFM(params)
