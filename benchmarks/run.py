@@ -495,7 +495,7 @@ def bench_monte_carlo(draws=16, pool=True):
     print(f"Monte Carlo, {draws} draws of the paper scenario (10 s each, composite; the nominal "
           f"controller on drawn plants, {min(modes)}-{max(modes)} modes in all)")
     print(f"  serial                        {serial_time:8.1f} s   "
-          f"({serial_time / draws:.2f} s per draw; the draws of a mode count batched)")
+          f"({serial_time / draws:.2f} s per draw; a mode count's draws batched when 4 or more)")
     if not pool:
         return
     with ProcessPoolExecutor(max_workers=2) as executor:
