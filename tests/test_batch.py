@@ -97,5 +97,7 @@ def test_what_it_cannot_run_is_named(arm, gains):
         continuous_batch_response(arm, [arm], gains, T=0.1, disturbance=None)
     with pytest.raises(ValueError, match=r"gains must be one for all or one per plant \(1\)"):
         continuous_batch_response(arm, [arm], [gains, gains], T=0.1)
+    with pytest.raises(ValueError, match="saturate"):   # "current" is the digital drives'
+        continuous_batch_response(arm, [arm], gains, T=0.1, saturate="current")
     with pytest.raises(ValueError, match="rtol"):
         continuous_batch_response(arm, [arm], gains, T=0.1, rtol=0.0)

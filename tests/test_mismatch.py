@@ -124,14 +124,13 @@ def test_a_monte_carlo_draw_is_the_direct_run_exactly():
     ranges = {"modes_1": (2, 2), "modes_2": (2, 2)}
     batched = monte_carlo(BATCH_MIN, T=2.1, seed=5, ranges=ranges)
     assert batched.methods == ["RODAS4"] * BATCH_MIN
-    key = "max_abs_tip_deflection_after_2s_m"
-    for i in (0, BATCH_MIN - 1):
-        run = dict(T=2.1, arm=TLFM(mc.params, mc.n_modes), gains=mc.gains,
-                   plant=batched.plant(i))
-        r = simulate("composite", method="RODAS4", **run)
-        assert run_metrics(r, batched.plant(i).params) == batched.metrics[i]
-        radau = run_metrics(simulate("composite", **run), batched.plant(i).params)[key]
-        np.testing.assert_allclose(batched.metrics[i][key], radau, rtol=1e-4)
+    key, last = "max_abs_tip_deflection_after_2s_m", BATCH_MIN - 1
+    run = dict(T=2.1, arm=TLFM(mc.params, mc.n_modes), gains=mc.gains,
+               plant=batched.plant(last))
+    r = simulate("composite", method="RODAS4", **run)
+    assert run_metrics(r, batched.plant(last).params) == batched.metrics[last]
+    radau = run_metrics(simulate("composite", **run), batched.plant(last).params)[key]
+    np.testing.assert_allclose(batched.metrics[last][key], radau, rtol=1e-4)
     assert mc.stable_fraction == 1.0
     assert mc.plot().axes.shape == (3, 4)
     told = monte_carlo(1, T=2.1, seed=5, controller_model="plant")

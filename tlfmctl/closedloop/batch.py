@@ -37,7 +37,7 @@ from .. import _kernels
 from ..controllers import paper_reference
 from ..laws import DigitalLawBatch, has_kernel
 from ..model import SMALL_DEFLECTION_RANGE
-from ..params import check_count, check_positive
+from ..params import check_bool, check_count, check_positive
 from ..registry import Gains, controller_spec
 from ..stepping import ArmBatch, arms_of_one_count, run_times
 from .divergence import DIVERGENCE_LIMITS, SimulationDiverged
@@ -291,6 +291,7 @@ def continuous_batch_response(design, plants, gains, controller="composite", *, 
     if disturbance is not True and disturbance is not False:
         raise ValueError(f"disturbance must be True or False here (a block of one's own "
                          f"runs with simulate), got {disturbance!r}")
+    saturate = check_bool("saturate", saturate)   # the drives' currents are digital's
     plants = arms_of_one_count("plants", plants)
     b = len(plants)
     designs = _members("design", design, b)
@@ -312,7 +313,7 @@ def continuous_batch_response(design, plants, gains, controller="composite", *, 
     rtol = check_positive("rtol", rtol)
     max_steps = check_count("max_steps", max_steps)
     angles = member_angles(theta0, b)
-    loop = _BatchLoop(designs, plants, gains, controller, disturbance, bool(saturate),
+    loop = _BatchLoop(designs, plants, gains, controller, disturbance, saturate,
                       trajectory, phi, points, roll_off)
     n, width = loop.n, loop.width
     if atol is None:
@@ -327,7 +328,7 @@ def continuous_batch_response(design, plants, gains, controller="composite", *, 
     reference = np.concatenate(loop.references(times), axis=1).T
     # the signals' names are the loop's (one structure for the batch)
     names = closed_loop(designs[0], gains[0], controller=controller, disturbance=disturbance,
-                        saturate=bool(saturate), trajectory=trajectory, phi=phi,
+                        saturate=saturate, trajectory=trajectory, phi=phi,
                         plant=plants[0], sensor_points=points[0], roll_off=roll_off)
     empty = np.zeros((0, times.size))
     responses = []
