@@ -124,6 +124,9 @@ def test_a_monte_carlo_draw_is_the_direct_run_exactly():
     ranges = {"modes_1": (2, 2), "modes_2": (2, 2)}
     batched = monte_carlo(BATCH_MIN, T=2.1, seed=5, ranges=ranges)
     assert batched.methods == ["RODAS4"] * BATCH_MIN
+    # in batches of one (chunk=1) the same numbers: the method is the mode count's
+    assert monte_carlo(BATCH_MIN, T=2.1, seed=5, ranges=ranges, chunk=1).metrics == \
+        batched.metrics
     key, last = "max_abs_tip_deflection_after_2s_m", BATCH_MIN - 1
     run = dict(T=2.1, arm=TLFM(mc.params, mc.n_modes), gains=mc.gains,
                plant=batched.plant(last))

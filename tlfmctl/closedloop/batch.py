@@ -347,16 +347,21 @@ def continuous_batch_response(design, plants, gains, controller="composite", *, 
 
 
 def continuous_runs(design, plants, gains, controller="composite", *, T=10.0,
-                    disturbance=True, saturate=False, sensor_points=None, roll_off=None):
+                    disturbance=True, saturate=False, sensor_points=None, roll_off=None,
+                    method=None):
     """A study's continuous runs of one loop on B plants of one mode count: one batch of
-    `continuous_batch_response` when there are `BATCH_MIN` or more, else each through
-    Radau as `simulate` runs it (the arguments as `continuous_batch_response`'s, the
-    paper's scenario). Returns (the runs, each a `LoopResponse` or the
-    `SimulationDiverged` of its member, and the method: "RODAS4" or "Radau"), so that
-    run i is ``simulate(..., method=method)`` bit for bit."""
+    `continuous_batch_response` (`method` "RODAS4", by default when there are
+    `BATCH_MIN` or more), or each through Radau as `simulate` runs it ("Radau"); the
+    arguments as `continuous_batch_response`'s, the paper's scenario. Returns (the runs,
+    each a `LoopResponse` or the `SimulationDiverged` of its member, and the method), so
+    that run i is ``simulate(..., method=method)`` bit for bit."""
     plants = arms_of_one_count("plants", plants)
     b = len(plants)
-    if b >= BATCH_MIN:
+    if method is None:
+        method = "RODAS4" if b >= BATCH_MIN else "Radau"
+    if method not in ("RODAS4", "Radau"):
+        raise ValueError(f"method must be 'RODAS4', 'Radau' or None, got {method!r}")
+    if method == "RODAS4":
         return continuous_batch_response(design, plants, gains, controller, T=T,
                                          disturbance=disturbance, saturate=saturate,
                                          sensor_points=sensor_points, roll_off=roll_off), \

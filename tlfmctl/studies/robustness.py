@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._plotting import axes_grid, control_plot
-from ..closedloop import (SimulationDiverged, continuous_runs, design_gains,
+from ..closedloop import (BATCH_MIN, SimulationDiverged, continuous_runs, design_gains,
                           linearize_loop, linearize_sampled_loop, simulate)
 from ..engine import member_estimators, sampled_runs
 from ..laws import check_output_delay, has_kernel
@@ -235,11 +235,11 @@ def _monte_carlo_draw(params, n_modes, draw, gains, controller, T, controller_mo
 
 
 def _continuous_chunk(params, n_modes, draws, gains, controller, T, controller_model,
-                      saturate=False):
+                      saturate, method):
     """Continuous draws of one mode count, one batch of the batched continuous engine
-    (`tlfmctl.closedloop.continuous_runs`: Radau one at a time for fewer than
-    `BATCH_MIN`): (metrics, diverged, max_real, method) per draw, as `_monte_carlo_draw`
-    gives them with the method that ran them."""
+    (`tlfmctl.closedloop.continuous_runs`, `method` "RODAS4") or Radau's runs one at a
+    time ("Radau"): (metrics, diverged, max_real, method) per draw, as
+    `_monte_carlo_draw` gives them with the method that ran them."""
     with blas_held():
         plants = [monte_carlo_plant(params, draw) for draw in draws]
         nominal = TLFM(params, n_modes)
@@ -254,7 +254,7 @@ def _continuous_chunk(params, n_modes, draws, gains, controller, T, controller_m
             except np.linalg.LinAlgError:   # numerics of this draw; a ValueError is a bug
                 rates.append(float("nan"))
         runs, method = continuous_runs(designs, plants, gains, controller, T=T,
-                                       saturate=saturate)
+                                       saturate=saturate, method=method)
     return [({}, str(run), rate, method) if isinstance(run, SimulationDiverged)
             else (run_metrics(run, plant.params), None, rate, method)
             for run, plant, rate in zip(runs, plants, rates)]
@@ -456,15 +456,17 @@ def monte_carlo(n_draws=16, *, seed=0, ranges=None, controller="composite", T=10
                    for r in run_jobs(_monte_carlo_draw, jobs, executor, keep_errors=True,
                                        progress=progress, desc="monte_carlo")]
     elif sample_time is None:
-        # the draws of each plant mode count in batches of at most `chunk`, a batch a job
-        # (a member is its own run in any batch: the numbers do not depend on them, but
-        # for a mode count drawn fewer than BATCH_MIN times, which Radau runs)
+        # the draws of each plant mode count in batches of at most `chunk`, a batch a job,
+        # all batched if the mode count was drawn BATCH_MIN times or more, else Radau's
+        # (a member is its own run in any batch: the numbers do not depend on the batches)
         groups = {}
         for i, draw in enumerate(draws):
             groups.setdefault((draw["modes_1"], draw["modes_2"]), []).append(i)
-        parts = [g[j:j + chunk] for g in groups.values() for j in range(0, len(g), chunk)]
+        parts = [(g[j:j + chunk], "RODAS4" if len(g) >= BATCH_MIN else "Radau")
+                 for g in groups.values() for j in range(0, len(g), chunk)]
         jobs = [(params, design.n_modes, [draws[i] for i in part], gains, controller, T,
-                 controller_model, saturate) for part in parts]
+                 controller_model, saturate, method) for part, method in parts]
+        parts = [part for part, _ in parts]
         results = [None] * len(draws)
         for part, rows in zip(parts, run_jobs(_continuous_chunk, jobs, executor,
                                                 keep_errors=True, progress=progress,
