@@ -19,8 +19,7 @@ from threadpoolctl import ThreadpoolController
 from .params import check_count
 
 __all__ = ["process_pool", "PARENT_POLL", "one_blas_thread", "blas_held", "Progress",
-           "check_progress",
-           "PROGRESS_DELAY", "PROGRESS_LINE_EVERY"]
+           "check_progress", "PROGRESS_DELAY", "PROGRESS_LINE_EVERY"]
 
 _CONTROLLER = {"modules": -1, "controller": None}
 
@@ -173,8 +172,6 @@ class Progress:
     """
 
     def __init__(self, total, desc, progress=None, stream=None):
-        import sys
-
         check_progress(progress)
         self.total, self.desc, self.done = int(total), str(desc), 0
         self._stream = sys.stderr if stream is None else stream

@@ -38,8 +38,8 @@ from ..registry import (CONTROLLERS, FAST_DAMPING, FAST_DECAY, PAPER_ALPHA,  # n
                         PAPER_RHO, Gains)
 from ..stepping import (ROSENBROCK_GAMMA, ROSENBROCK_STEP, SUBSTEP_PHASE, held_stepper,
                         sample_substeps)
-from .api import (digital_controller, linearize_sampled_loop, sampled_loop_at_plant_input,
-                  simulate)
+from .api import (continuous_runs, digital_controller, linearize_sampled_loop,
+                  sampled_loop_at_plant_input, simulate)
 from .digital import DigitalController, create_digital_controller
 from .divergence import DIVERGENCE_LIMITS, SimulationDiverged
 from .response import LoopResponse, sampled_run_labels
@@ -54,7 +54,7 @@ from .tuning import REACHING_SCAN, design_gains
 from .wiring import (FAST_BLOCK, PAPER_INITIAL_ANGLE, ROLL_OFF_BLOCK, SENSOR_BLOCK,
                      SLOW_BLOCK, FusedClosedLoop, closed_loop, design_arm, initial_angles,
                      plant_arm, same_model)
-from .batch import BATCH_MIN, continuous_batch_response, continuous_runs
+from .batch import BATCH_MIN, continuous_batch_response
 
 # CONTROLLERS, PAPER_ALPHA, PAPER_RHO, FAST_DECAY and FAST_DAMPING are importable from
 # here as in 0.1; they live in (and are documented with) tlfmctl.registry, the stepping

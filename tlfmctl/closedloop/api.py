@@ -13,8 +13,9 @@ from ..controllers import paper_reference
 from ..params import check_bool, check_positive, check_real
 from ..registry import controller_spec
 from ..sensors import Sensors
-from ..stepping import run_times, sample_grid
-from .batch import BATCH_RTOL, continuous_batch_response
+from ..stepping import arms_of_one_count, run_times, sample_grid
+from .batch import (BATCH_MIN, BATCH_RTOL, _members, _sensings,
+                    continuous_batch_response)
 from .continuous import METHODS, continuous_response
 from .divergence import SimulationDiverged
 from .digital import check_digital_options, create_digital_controller
@@ -249,6 +250,38 @@ def simulate(controller="composite", T=10.0, arm=None, *, n_modes=None, output_d
                                atol=atol, ordered=ordered, sensor_points=sensor_points,
                                roll_off=roll_off)
 
+
+
+def continuous_runs(design, plants, gains, controller="composite", *, T=10.0,
+                    disturbance=True, saturate=False, sensor_points=None, roll_off=None,
+                    method=None):
+    """A study's continuous runs of one loop on B plants of one mode count: one batch of
+    `continuous_batch_response` (`method` "RODAS4", by default when there are
+    `BATCH_MIN` or more), or each `simulate`'s run through Radau ("Radau"); the
+    arguments as `continuous_batch_response`'s, the paper's scenario. Returns (the runs,
+    each a `LoopResponse` or the `SimulationDiverged` of its member, and the method), so
+    that run i is ``simulate(..., method=method)`` bit for bit."""
+    plants = arms_of_one_count("plants", plants)
+    b = len(plants)
+    if method is None:
+        method = "RODAS4" if b >= BATCH_MIN else "Radau"
+    if method not in ("RODAS4", "Radau"):
+        raise ValueError(f"method must be 'RODAS4', 'Radau' or None, got {method!r}")
+    if method == "RODAS4":
+        return continuous_batch_response(design, plants, gains, controller, T=T,
+                                         disturbance=disturbance, saturate=saturate,
+                                         sensor_points=sensor_points, roll_off=roll_off), \
+            "RODAS4"
+    runs = []
+    for d, g, p, s in zip(_members("design", design, b), _members("gains", gains, b),
+                          plants, _sensings(sensor_points, b)):
+        try:
+            runs.append(simulate(controller, T=T, arm=d, gains=g, plant=p,
+                                 disturbance=disturbance, saturate=saturate,
+                                 sensor_points=s, roll_off=roll_off))
+        except SimulationDiverged as error:
+            runs.append(error)
+    return runs, "Radau"
 
 
 def _designed_view(view, arm, gains, theta, options):

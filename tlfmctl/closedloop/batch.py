@@ -41,11 +41,10 @@ from ..params import check_bool, check_count, check_positive
 from ..registry import Gains, controller_spec
 from ..stepping import ArmBatch, arms_of_one_count, run_times
 from .divergence import DIVERGENCE_LIMITS, SimulationDiverged
-from .continuous import continuous_response
 from .response import LoopResponse
 from .wiring import SENSOR_BLOCK, FusedClosedLoop, closed_loop, member_angles
 
-__all__ = ["BATCH_MIN", "BATCH_RTOL", "continuous_batch_response", "continuous_runs"]
+__all__ = ["BATCH_MIN", "BATCH_RTOL", "continuous_batch_response"]
 
 # RODAS4 in the form
 #   (I / (h gamma) - J) k_i = f(t + alpha_i h, x + sum_j a_ij k_j) + sum_j c_ij k_j / h
@@ -72,11 +71,11 @@ estimate is of a lower order than Radau's, and the torques' high gains on the st
 show it in the first 0.1 s."""
 
 BATCH_MIN = 4
-"""The fewest members a study gives this engine (`continuous_runs`); fewer run one at a
-time through Radau. Per member, 64 Monte-Carlo plants of 2 modes a link take 0.15-0.20 s
-here against Radau's 1.4-2.1 s, 16 take 0.38 s, 8 take 0.6-0.8 s, one 1.1-1.4 s; alone on a
-plant of 3 modes a link it is 2.3 times slower than Radau (2,650 steps to Radau's 1,556
-over the paper's 10 s: RODAS4's order is 4, Radau's 5)."""
+"""The fewest members a study gives this engine (`tlfmctl.closedloop.continuous_runs`);
+fewer run one at a time through Radau. Per member, 64 Monte-Carlo plants of 2 modes a
+link take 0.15-0.20 s here against Radau's 1.4-2.1 s, 16 take 0.38 s, 8 take 0.6-0.8 s,
+one 1.1-1.4 s; alone on a plant of 3 modes a link it is 2.3 times slower than Radau
+(2,650 steps to Radau's 1,556 over the paper's 10 s: RODAS4's order is 4, Radau's 5)."""
 
 _FIRST_STEP = 1e-4
 """Each member's first step (s); the error control takes it from there."""
@@ -344,41 +343,6 @@ def continuous_batch_response(design, plants, gains, controller="composite", *, 
                                          design_modes=designs[i].n_modes,
                                          design_model=designs[i].fingerprint))
     return responses
-
-
-def continuous_runs(design, plants, gains, controller="composite", *, T=10.0,
-                    disturbance=True, saturate=False, sensor_points=None, roll_off=None,
-                    method=None):
-    """A study's continuous runs of one loop on B plants of one mode count: one batch of
-    `continuous_batch_response` (`method` "RODAS4", by default when there are
-    `BATCH_MIN` or more), or each through Radau as `simulate` runs it ("Radau"); the
-    arguments as `continuous_batch_response`'s, the paper's scenario. Returns (the runs,
-    each a `LoopResponse` or the `SimulationDiverged` of its member, and the method), so
-    that run i is ``simulate(..., method=method)`` bit for bit."""
-    plants = arms_of_one_count("plants", plants)
-    b = len(plants)
-    if method is None:
-        method = "RODAS4" if b >= BATCH_MIN else "Radau"
-    if method not in ("RODAS4", "Radau"):
-        raise ValueError(f"method must be 'RODAS4', 'Radau' or None, got {method!r}")
-    if method == "RODAS4":
-        return continuous_batch_response(design, plants, gains, controller, T=T,
-                                         disturbance=disturbance, saturate=saturate,
-                                         sensor_points=sensor_points, roll_off=roll_off), \
-            "RODAS4"
-    designs, gains = _members("design", design, b), _members("gains", gains, b)
-    points = _sensings(sensor_points, b)
-    runs = []
-    for d, g, p, s in zip(designs, gains, plants, points):
-        try:
-            runs.append(continuous_response(
-                d, p, g, controller, T=T, output_dt=1e-3, theta0=None,
-                disturbance=disturbance, saturate=saturate, trajectory=paper_reference,
-                phi=1.0, method="Radau", rtol=2e-4, atol=None, ordered=True,
-                sensor_points=s, roll_off=roll_off))
-        except SimulationDiverged as error:
-            runs.append(error)
-    return runs, "Radau"
 
 
 def _integrate(loop, angles, times, rtol, atol, max_steps, controller):

@@ -473,7 +473,6 @@ def _sensor_case(params, design, gains, ts, scenario, label, controller, arm, re
             row["step"] = step_metrics(response, arm.params, at=ANCHOR_STEP["at_s"])
     except SimulationDiverged as error:
         row["error"] = str(error)
-        response = None
     row["seconds"] = time.perf_counter() - start
     return row, response
 

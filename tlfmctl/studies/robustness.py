@@ -215,17 +215,31 @@ class MonteCarloResult:
         return monte_carlo_plot(self, ax=ax)
 
 
+def _draw_arms(params, n_modes, draws, controller_model):
+    """(the plants, the controllers' design models) of Monte Carlo draws: the nominal arm
+    for all, or each plant's own parameters (``controller_model="plant"``)."""
+    plants = [monte_carlo_plant(params, draw) for draw in draws]
+    nominal = TLFM(params, n_modes)
+    return plants, [nominal if controller_model == "nominal" else TLFM(p.params, n_modes)
+                    for p in plants]
+
+
+def _rest_max_real(design, gains, controller, plant):
+    """The largest real part (1/s) of the continuous loop linearised at rest at the final
+    configuration, NaN where the numerics of the draw fail."""
+    try:
+        lin = linearize_loop(design, gains, (np.pi / 4, np.pi / 6), controller=controller,
+                             plant=plant)
+        return float(lin.poles().real.max())
+    except np.linalg.LinAlgError:   # numerics of this draw; a ValueError is a bug
+        return float("nan")
+
+
 def _monte_carlo_draw(params, n_modes, draw, gains, controller, T, controller_model,
                       saturate=False):
     with blas_held():
-        plant = monte_carlo_plant(params, draw)
-        design = TLFM(params if controller_model == "nominal" else plant.params, n_modes)
-        try:
-            lin = linearize_loop(design, gains, (np.pi / 4, np.pi / 6), controller=controller,
-                                 plant=plant)
-            max_real = float(lin.poles().real.max())
-        except np.linalg.LinAlgError:   # numerics of this draw; a ValueError is a bug
-            max_real = float("nan")
+        (plant,), (design,) = _draw_arms(params, n_modes, [draw], controller_model)
+        max_real = _rest_max_real(design, gains, controller, plant)
     try:
         response = simulate(controller, T=T, arm=design, gains=gains, plant=plant,
                             saturate=saturate)
@@ -241,18 +255,8 @@ def _continuous_chunk(params, n_modes, draws, gains, controller, T, controller_m
     time ("Radau"): (metrics, diverged, max_real, method) per draw, as
     `_monte_carlo_draw` gives them with the method that ran them."""
     with blas_held():
-        plants = [monte_carlo_plant(params, draw) for draw in draws]
-        nominal = TLFM(params, n_modes)
-        designs = [nominal if controller_model == "nominal" else TLFM(p.params, n_modes)
-                   for p in plants]
-        rates = []
-        for design, plant in zip(designs, plants):
-            try:
-                lin = linearize_loop(design, gains, (np.pi / 4, np.pi / 6),
-                                     controller=controller, plant=plant)
-                rates.append(float(lin.poles().real.max()))
-            except np.linalg.LinAlgError:   # numerics of this draw; a ValueError is a bug
-                rates.append(float("nan"))
+        plants, designs = _draw_arms(params, n_modes, draws, controller_model)
+        rates = [_rest_max_real(d, gains, controller, p) for d, p in zip(designs, plants)]
         runs, method = continuous_runs(designs, plants, gains, controller, T=T,
                                        saturate=saturate, method=method)
     return [({}, str(run), rate, method) if isinstance(run, SimulationDiverged)
@@ -272,10 +276,7 @@ def _monte_carlo_chunk(params, n_modes, draws, gains, controller, T, controller_
     max_real) per draw, as `_monte_carlo_draw` gives them; with `sensors` (one per draw)
     on the rig's readings (output feedback)."""
     with blas_held():
-        plants = [monte_carlo_plant(params, draw) for draw in draws]
-        nominal = TLFM(params, n_modes)
-        designs = [nominal if controller_model == "nominal" else TLFM(p.params, n_modes)
-                   for p in plants]
+        plants, designs = _draw_arms(params, n_modes, draws, controller_model)
         remodel = controller_model != "nominal"   # the nominal gains on each plant's model
         estimators = ([None] * len(plants) if sensors is None
                       else member_estimators(designs, sensors, sample_time))
